@@ -1,0 +1,25 @@
+"""mjrisk: risk-bounded motion planning in MuJoCo mazes (Risk Conditioned Neural Motion Planning, IROS 2021).
+
+Importing the package registers the gymnasium ids ``mjrisk/<Maze>-<Vehicle>-v0`` and ``mjrisk/Maze-*-v0``.
+"""
+
+from mjrisk import _gl
+
+_gl.configure()  # before mujoco is imported anywhere below
+
+from mjrisk.env import CustomMazeEnv, MazeEnv  # noqa: E402
+from mjrisk.maze import MAPS, Maze, MazeError, get_maze  # noqa: E402
+from mjrisk.registration import env_ids, register_envs  # noqa: E402
+from mjrisk.risk import ExactRisk, MonteCarloRisk, execution_risk, immediate_risk, make_estimator  # noqa: E402
+from mjrisk.scene import Scene, build_model, build_spec  # noqa: E402
+from mjrisk.wrappers import RiskBound  # noqa: E402
+
+__version__ = "0.1.0"
+
+register_envs()
+
+__all__ = [
+    "MAPS", "CustomMazeEnv", "ExactRisk", "Maze", "MazeEnv", "MazeError", "MonteCarloRisk", "RiskBound",
+    "Scene", "build_model", "build_spec", "env_ids", "execution_risk", "get_maze", "immediate_risk",
+    "make_estimator", "register_envs",
+]

@@ -1,0 +1,254 @@
+"""The gymnasium environment: a vehicle in a maze, rewarded for approaching the goal, scored for risk.
+
+The scene (:mod:`mjrisk.scene`) knows the geometry, the mover (:mod:`mjrisk.physics`) moves the vehicle
+through it, the risk estimators (:mod:`mjrisk.risk`) score positions; this module composes them into the
+gymnasium contract.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from mjrisk.maze import Maze, MazeError, get_maze
+from mjrisk.physics import Mover
+from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, make_estimator
+from mjrisk.scene import DEFAULT_RADIUS, Scene
+from mjrisk.vehicles import VEHICLE_TYPES
+
+STEP_DURATION = 1.0  # seconds of simulated time per environment step
+
+
+def _nonneg(name: str, value: Any) -> float:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+class MazeEnv(gym.Env):
+    """A point mass or Dubins car in a maze with physical walls and a per-step immediate risk.
+
+    ======================  ===========================================================================
+    Action (point)          ``(vx, vy)`` in ``[-1, 1]^2``, units per second, held for one step of 1 s
+    Action (dubins)         ``(d_theta, d_v)`` in ``[-pi/4, pi/4] x [-0.5, 0.5]``; speed kept in [0, 1]
+    Observation (point)     float32 ``(x, y, goal_x, goal_y)``
+    Observation (dubins)    float32 ``(x, y, cos theta, sin theta, v, goal_x, goal_y)``
+    Reward                  ``-||p - goal||`` after the step
+    Terminated              within ``goal_radius`` of the goal (default 1.2 point, 1.0 dubins)
+    Truncated               by the registered ``TimeLimit`` (100 steps)
+    ======================  ===========================================================================
+
+    ``info`` on every step (and on reset): ``risk`` (immediate risk ``r_b`` of the new position),
+    ``collision`` (the vehicle touched a wall during the step), ``distance_to_goal``, ``path_length``
+    (cumulative distance travelled), ``is_success``.
+
+    Actions outside the box are clipped to it; NaN or infinite actions, and actions of the wrong shape, raise
+    ``ValueError``. ``action_noise_std`` adds Gaussian noise to the (clipped) action, which is clipped again;
+    ``process_noise_std`` adds a Gaussian displacement to each step's motion (the walls still stop it);
+    ``risk_noise_std`` is the position uncertainty ``sigma`` that defines the immediate risk. All noise is
+    drawn from generators seeded through ``self.np_random``.
+
+    Args:
+        maze: a shipped maze name (``"OneObstacle"``, ...) or a :class:`~mjrisk.maze.Maze`.
+        maze_map: an ASCII map instead of ``maze`` (``#`` wall, ``.`` free, ``S`` start, ``G`` goal).
+        vehicle: ``"point"`` or ``"dubins"``.
+        radius: the vehicle's collision radius.
+        goal_radius: success distance to the goal (``None``: the vehicle's default).
+        random_start: draw each episode's start uniformly from the free space (how the paper trains).
+        risk_method: ``"exact"`` (closed form) or ``"mc"`` (Monte Carlo MuJoCo collision queries).
+        risk_samples: Monte Carlo samples per risk query.
+        render_mode: ``None`` or ``"rgb_array"`` (offscreen; see :mod:`mjrisk.rendering`).
+        width, height: frame size for rendering.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1.0 / STEP_DURATION)}
+
+    def __init__(
+        self,
+        maze: str | Maze = "OneObstacle",
+        *,
+        maze_map: str | None = None,
+        vehicle: str = "point",
+        radius: float = DEFAULT_RADIUS,
+        goal_radius: float | None = None,
+        random_start: bool = False,
+        risk_method: str = "exact",
+        risk_samples: int = DEFAULT_SAMPLES,
+        risk_noise_std: float = DEFAULT_SIGMA,
+        process_noise_std: float = 0.0,
+        action_noise_std: float = 0.0,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+    ):
+        if maze_map is not None:
+            maze = Maze.from_ascii(maze_map, name="Maze")
+        elif isinstance(maze, str):
+            maze = get_maze(maze)
+        elif not isinstance(maze, Maze):
+            raise TypeError(f"maze must be a maze name or a mjrisk.maze.Maze, got {type(maze).__name__}")
+        if vehicle not in VEHICLE_TYPES:
+            raise ValueError(f"unknown vehicle {vehicle!r}; choose one of {', '.join(VEHICLE_TYPES)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if not isinstance(random_start, bool):
+            raise ValueError(f"random_start must be a bool, got {random_start!r}")
+        self.vehicle = VEHICLE_TYPES[vehicle]()
+        self.goal_radius = (self.vehicle.default_goal_radius if goal_radius is None
+                            else _nonneg("goal_radius", goal_radius))
+        self.process_noise_std = _nonneg("process_noise_std", process_noise_std)
+        self.action_noise_std = _nonneg("action_noise_std", action_noise_std)
+        self.random_start = random_start
+        self.render_mode = render_mode
+        self.risk_method = risk_method
+        self.scene = Scene.create(maze, vehicle, radius=radius, goal_radius=self.goal_radius)
+        self.maze = self.scene.maze
+        self.maze.check_point(self.maze.start, what="start", radius=self.scene.radius)
+        self.risk = make_estimator(self.maze, method=risk_method, radius=self.scene.radius,
+                                   sigma=risk_noise_std, samples=risk_samples)
+        self.mover = Mover(self.scene)
+        self.model, self.data = self.scene.model, self.mover.data
+
+        h, w = (float(s) for s in self.maze.shape)
+        state_low = {"x": 0.0, "y": 0.0, "cos_theta": -1.0, "sin_theta": -1.0, "v": 0.0}
+        state_high = {"x": h, "y": w, "cos_theta": 1.0, "sin_theta": 1.0, "v": 1.0}
+        labels = self.vehicle.state_labels
+        low = [state_low[k] for k in labels] + [0.0, 0.0]
+        high = [state_high[k] for k in labels] + [h, w]
+        self.observation_space = gym.spaces.Box(np.array(low, np.float32), np.array(high, np.float32),
+                                                dtype=np.float32)
+        self.action_space = gym.spaces.Box(self.vehicle.action_low.astype(np.float32),
+                                           self.vehicle.action_high.astype(np.float32), dtype=np.float32)
+        self._act_low, self._act_high = self.vehicle.action_low, self.vehicle.action_high
+        self._width, self._height = int(width), int(height)
+        self._renderer = None
+        self._pos = np.array(self.maze.start)
+        self._goal = np.array(self.maze.goal)
+        self._trail: list[tuple[float, float]] = []
+        self._noise_rng = np.random.default_rng(0)
+        self._risk_rng = np.random.default_rng(0)
+        self._path_length = 0.0
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        start = options.pop("start", None)
+        goal = options.pop("goal", None)
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; MazeEnv takes 'start' and 'goal'")
+        # Independent streams for process/action noise and Monte Carlo risk, both seeded from np_random.
+        self._noise_rng, self._risk_rng = (np.random.default_rng(s) for s in
+                                           self.np_random.integers(0, 2**63, size=2))
+        if goal is not None:
+            self.maze.check_point(self._point(goal, "goal"), what="goal")
+            self._goal = np.array(self._point(goal, "goal"))
+        else:
+            self._goal = np.array(self.maze.goal)
+        if start is not None:
+            start = self._point(start, "start")
+            self.maze.check_point(start, what="start", radius=self.scene.radius)
+        elif self.random_start:
+            start = self.maze.sample_free(self.np_random, self.scene.radius, avoid=tuple(self._goal),
+                                          avoid_radius=self.goal_radius)
+        else:
+            start = self.maze.start
+        self.vehicle.reset()
+        self._pos = np.array(start, dtype=np.float64)
+        self._sync_pose()
+        self._path_length = 0.0
+        self._trail = [tuple(self._pos)]
+        dist = float(np.hypot(*(self._pos - self._goal)))
+        return self._observation(), self._info(self._risk_at(self._pos), False, dist)
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self._act_low.shape:
+            raise ValueError(f"action must have shape {self._act_low.shape}, got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        a = np.clip(a, self._act_low, self._act_high)
+        if self.action_noise_std > 0.0:
+            a = np.clip(a + self._noise_rng.normal(0.0, self.action_noise_std, a.shape),
+                        self._act_low, self._act_high)
+        velocity = self.vehicle.velocity(a)
+        if self.process_noise_std > 0.0:
+            velocity = velocity + self._noise_rng.normal(0.0, self.process_noise_std, 2) / STEP_DURATION
+        if self.vehicle.yaw is not None:
+            self.mover.set_yaw(self.vehicle.yaw)
+        before = self._pos
+        self._pos, collision = self.mover.move(before, velocity, STEP_DURATION)
+        self._path_length += math.hypot(self._pos[0] - before[0], self._pos[1] - before[1])
+        self._trail.append((self._pos[0], self._pos[1]))
+        dist = math.hypot(self._pos[0] - self._goal[0], self._pos[1] - self._goal[1])
+        terminated = dist < self.goal_radius
+        info = self._info(self._risk_at(self._pos), collision, dist)
+        return self._observation(), -dist, terminated, False, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from mjrisk.rendering import OffscreenRenderer
+
+        if self._renderer is None:
+            self._renderer = OffscreenRenderer(self.model, width=self._width, height=self._height)
+        return self._renderer.render(self.data, trail=self._trail)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def position(self) -> np.ndarray:
+        """The vehicle's current ``(x, y)``."""
+        return self._pos.copy()
+
+    @property
+    def goal(self) -> np.ndarray:
+        return self._goal.copy()
+
+    @staticmethod
+    def _point(value: Any, what: str) -> tuple[float, float]:
+        try:
+            x, y = (float(v) for v in value)
+        except (TypeError, ValueError):
+            raise MazeError(f"{what} must be a pair (x, y) of numbers, got {value!r}") from None
+        return (x, y)
+
+    def _sync_pose(self) -> None:
+        self.mover.data.qpos[self.scene.qpos_x:self.scene.qpos_x + 2] = self._pos
+        if self.vehicle.yaw is not None:
+            self.mover.set_yaw(self.vehicle.yaw)
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def _risk_at(self, pos: np.ndarray) -> float:
+        if self.risk_method == "exact":
+            return self.risk.at(pos[0], pos[1])
+        return float(self.risk(pos, self._risk_rng)[0])
+
+    def _observation(self) -> np.ndarray:
+        return np.array(self.vehicle.observe(self._pos) + [self._goal[0], self._goal[1]], dtype=np.float32)
+
+    def _info(self, risk: float, collision: bool, dist: float) -> dict[str, Any]:
+        return {
+            "risk": risk,
+            "collision": bool(collision),
+            "distance_to_goal": dist,
+            "path_length": self._path_length,
+            "is_success": dist < self.goal_radius,
+        }
+
+
+class CustomMazeEnv(MazeEnv):
+    """:class:`MazeEnv` on a user's ASCII map (``maze_map`` is required); registered as ``mjrisk/Maze-*-v0``."""
+
+    def __init__(self, maze_map: str, **kwargs: Any):
+        if "maze" in kwargs:
+            raise TypeError("mjrisk/Maze-*-v0 takes maze_map= (an ASCII map), not maze=")
+        super().__init__(maze_map=maze_map, **kwargs)

@@ -1,0 +1,40 @@
+"""Simple reference policies for rollouts and videos: random actions, and heading straight for the goal."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mjrisk.env import MazeEnv
+
+
+class RandomPolicy:
+    """Uniform random actions from the action space, seeded."""
+
+    def __init__(self, env: MazeEnv, seed: int | None = None):
+        self.space = env.action_space
+        self.space.seed(seed)
+
+    def __call__(self, env: MazeEnv) -> np.ndarray:
+        return self.space.sample()
+
+
+class StraightPolicy:
+    """Full speed straight at the goal (point), or steer toward it at a moderate speed (Dubins)."""
+
+    def __init__(self, env: MazeEnv, seed: int | None = None):
+        del seed
+
+    def __call__(self, env: MazeEnv) -> np.ndarray:
+        to_goal = env.goal - env.position
+        if env.vehicle.name == "point":
+            scale = max(np.abs(to_goal).max(), 1e-9)
+            return np.clip(to_goal / scale, -1.0, 1.0)
+        heading = math.atan2(to_goal[1], to_goal[0])
+        turn = math.atan2(math.sin(heading - env.vehicle.theta), math.cos(heading - env.vehicle.theta))
+        accel = 0.6 - env.vehicle.speed
+        return np.clip([turn, accel], env.vehicle.action_low, env.vehicle.action_high)
+
+
+POLICIES = {"random": RandomPolicy, "straight": StraightPolicy}
