@@ -92,6 +92,9 @@ def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, *, fps: f
                         macro_block_size=8)
         else:
             iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the video the usual permissions
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

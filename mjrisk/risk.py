@@ -216,5 +216,7 @@ def immediate_risk(maze: Maze | str, positions: np.ndarray, *, method: str = "ex
 
 def execution_risk(risks: np.ndarray) -> float:
     """The execution risk of a path from its states' immediate risks: ``1 - prod_t (1 - r_b(s_t))``."""
-    r = np.asarray(risks, dtype=np.float64)
-    return float(-np.expm1(np.sum(np.log1p(-np.clip(r, 0.0, 1.0)))))
+    r = np.clip(np.asarray(risks, dtype=np.float64), 0.0, 1.0)
+    if np.any(r >= 1.0):
+        return 1.0
+    return float(-np.expm1(np.sum(np.log1p(-r))))

@@ -91,16 +91,17 @@ def build_spec(maze: Maze | str, vehicle: str = "point", *, radius: float = DEFA
     spec.option.gravity = [0.0, 0.0, 0.0]
     spec.visual.global_.offwidth = 1024
     spec.visual.global_.offheight = 1024
-    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
-    spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
+    spec.visual.headlight.ambient = [0.45, 0.45, 0.45]
+    spec.visual.headlight.diffuse = [0.3, 0.3, 0.3]
+    spec.visual.headlight.specular = [0.0, 0.0, 0.0]
     spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                      width=64, height=64, rgb1=[0.92, 0.92, 0.9], rgb2=[0.84, 0.85, 0.83])
     spec.add_material(name="floor", textures=["", "grid"], texrepeat=[w, h], texuniform=False)
-    spec.add_material(name="wall", rgba=[0.3, 0.32, 0.38, 1.0])
+    spec.add_material(name="wall", rgba=[0.24, 0.26, 0.32, 1.0], specular=0.0, shininess=0.0)
 
     world = spec.worldbody
-    world.add_light(name="sun", pos=[h / 2, w / 2, 2.0 * max(h, w)], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                    diffuse=[0.6, 0.6, 0.6], castshadow=False)
+    world.add_light(name="sun", pos=[h / 2, w / 2, 2.0 * max(h, w)], dir=[0, 0, -1],
+                    type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.35, 0.35, 0.35], specular=[0.0, 0.0, 0.0], castshadow=False)
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[h / 2, w / 2, 0.1],
                    pos=[h / 2, w / 2, 0.0], material="floor", contype=0, conaffinity=0)
     add_walls(spec, maze, material="wall")

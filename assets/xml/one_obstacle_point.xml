@@ -5,7 +5,7 @@
 
   <visual>
     <global offwidth="1024" offheight="1024"/>
-    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.3 0.3 0.3" specular="0 0 0"/>
   </visual>
 
   <default>
@@ -15,7 +15,7 @@
   <asset>
     <texture type="2d" colorspace="auto" name="grid" builtin="checker" rgb1="0.92 0.92 0.9" rgb2="0.84 0.85 0.83" width="64" height="64"/>
     <material name="floor" texture="grid" texrepeat="11 11"/>
-    <material name="wall" rgba="0.3 0.32 0.38 1"/>
+    <material name="wall" specular="0" shininess="0" rgba="0.24 0.26 0.32 1"/>
   </asset>
 
   <worldbody>
@@ -29,11 +29,11 @@
     <site name="goal" size="1.2 0.004" pos="9 5 0.004" type="cylinder" rgba="0.2 0.75 0.3 0.45"/>
     <site name="goal_center" size="0.08" pos="9 5 0.08" rgba="0.1 0.6 0.2 1"/>
     <camera name="top" quat="0.707107 0 0 0.707107" pos="5.5 5.5 17.1752"/>
-    <light name="sun" castshadow="false" pos="5.5 5.5 22" diffuse="0.6 0.6 0.6" type="directional"/>
+    <light name="sun" castshadow="false" pos="5.5 5.5 22" diffuse="0.35 0.35 0.35" specular="0 0 0" type="directional"/>
     <body name="vehicle/body" pos="0 0 0.5">
       <joint name="vehicle/x" type="slide" axis="1 0 0"/>
       <joint name="vehicle/y" type="slide" axis="0 1 0"/>
-      <geom name="vehicle/collision" size="0.1" rgba="0.12 0.42 0.92 1" mass="1"/>
+      <geom name="vehicle/collision" size="0.1" condim="1" rgba="0.12 0.42 0.92 1" mass="1"/>
     </body>
   </worldbody>
 </mujoco>

@@ -5,7 +5,7 @@
     <body name="body" pos="0 0 0.5">
       <joint name="x" type="slide" axis="1 0 0"/>
       <joint name="y" type="slide" axis="0 1 0"/>
-      <geom name="collision" type="sphere" size="0.1" mass="1" rgba="0.12 0.42 0.92 1"/>
+      <geom name="collision" type="sphere" size="0.1" mass="1" condim="1" rgba="0.12 0.42 0.92 1"/>
     </body>
   </worldbody>
 </mujoco>

@@ -1,0 +1,103 @@
+"""The ``mjrisk`` command line: ``mjrisk scenes``, ``mjrisk render``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def _cmd_scenes(args: argparse.Namespace) -> int:
+    import mjrisk
+    from mjrisk.maze import MAPS, get_maze
+    from mjrisk.vehicles import VEHICLE_TYPES
+
+    print("mazes:")
+    for name in MAPS:
+        m = get_maze(name)
+        print(f"  {name:<12} {m.shape[0]}x{m.shape[1]} cells, {len(m.wall_boxes())} wall boxes, "
+              f"start {m.start}, goal {m.goal}")
+    print("vehicles:")
+    for name, cls in VEHICLE_TYPES.items():
+        low, high = cls.action_low, cls.action_high
+        bounds = " x ".join(f"[{lo:.3g}, {hi:.3g}]" for lo, hi in zip(low, high))
+        print(f"  {name:<12} state {', '.join(cls.state_labels)}; action {bounds}")
+    print("environment ids:")
+    for env_id in mjrisk.env_ids():
+        print(f"  {env_id}")
+    return 0
+
+
+def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = None):
+    """Run one episode of ``policy(env.unwrapped) -> action``; return (frames, last info, steps)."""
+    obs, info = env.reset(seed=seed)
+    frames = [env.render()]
+    steps, done = 0, False
+    risks = []
+    while not done and (max_steps is None or steps < max_steps):
+        obs, _, terminated, truncated, info = env.step(policy(env.unwrapped))
+        risks.append(info["risk"])
+        frames.append(env.render())
+        steps += 1
+        done = terminated or truncated
+    return frames, info, steps, np.array(risks)
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    import mjrisk  # noqa: F401  (registers the ids)
+    from mjrisk.policies import POLICIES
+    from mjrisk.rendering import write_video
+    from mjrisk.risk import execution_risk
+
+    kwargs = {"render_mode": "rgb_array", "width": args.width, "height": args.height}
+    if args.maze_map is not None:
+        kwargs["maze_map"] = Path(args.maze_map).read_text()
+    env = gym.make(args.env, **kwargs)
+    policy = POLICIES[args.policy](env.unwrapped, seed=args.seed)
+    frames, info, steps, risks = record_rollout(env, policy, seed=args.seed, max_steps=args.steps)
+    env.close()
+    out = write_video(frames, args.out, fps=args.fps)
+    print(f"{args.env}: {steps} steps, success={info['is_success']}, path length {info['path_length']:.2f}, "
+          f"execution risk {execution_risk(risks):.3f}")
+    print(f"wrote {out} ({len(frames)} frames)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mjrisk", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("scenes", help="list the shipped mazes, vehicles and environment ids")
+    p.set_defaults(func=_cmd_scenes)
+
+    p = sub.add_parser("render", help="write a rollout video, rendered offscreen")
+    p.add_argument("--env", default="mjrisk/OneObstacle-Point-v0", help="environment id (see `mjrisk scenes`)")
+    p.add_argument("--policy", choices=["random", "straight"], default="straight")
+    p.add_argument("--out", default="rollout.mp4", help="output video, .mp4 or .gif")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=None, help="stop after this many steps (default: episode end)")
+    p.add_argument("--fps", type=float, default=4.0)
+    p.add_argument("--width", type=int, default=480)
+    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--maze-map", default=None, help="ASCII map file, for mjrisk/Maze-*-v0")
+    p.set_defaults(func=_cmd_render)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    import gymnasium as gym
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, KeyError, OSError, RuntimeError, gym.error.Error) as err:
+        print(f"mjrisk {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
