@@ -101,7 +101,8 @@ def build_spec(maze: Maze | str, vehicle: str = "point", *, radius: float = DEFA
 
     world = spec.worldbody
     world.add_light(name="sun", pos=[h / 2, w / 2, 2.0 * max(h, w)], dir=[0, 0, -1],
-                    type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.35, 0.35, 0.35], specular=[0.0, 0.0, 0.0], castshadow=False)
+                    type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.35, 0.35, 0.35],
+                    specular=[0.0, 0.0, 0.0], castshadow=False)
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[h / 2, w / 2, 0.1],
                    pos=[h / 2, w / 2, 0.0], material="floor", contype=0, conaffinity=0)
     add_walls(spec, maze, material="wall")
