@@ -33,7 +33,11 @@ PUSH_OUT_PASSES = 3
 
 
 class Mover:
-    """Moves one vehicle of a :class:`~mjrisk.scene.Scene` through its walls, in a private ``MjData``."""
+    """Moves one vehicle of a :class:`~mjrisk.scene.Scene` through its walls, in a private ``MjData``.
+
+    The hot path works on Python floats: a step makes one to a few dozen MuJoCo queries, and numpy's
+    per-call overhead on 2-vectors would cost more than the queries themselves.
+    """
 
     def __init__(self, scene: Scene, data: mujoco.MjData | None = None):
         self.scene = scene
@@ -42,98 +46,154 @@ class Mover:
         self._adr = scene.qpos_x
         self._geom = scene.vehicle_geom
         self._body = int(self.model.geom_bodyid[self._geom])
-        self._walls = np.zeros(self.model.ngeom, dtype=bool)
-        self._walls[scene.wall_geoms] = True
+        self._walls = frozenset(int(g) for g in scene.wall_geoms)
+        # Persistent views into MuJoCo's buffers (attribute access creates a new view each time).
+        self._qpos = self.data.qpos
+        self._geom_margin = self.model.geom_margin
+        self._body_margin = self.model.body_margin
+        self._blocked = _BlockedCells(scene.maze.walls)
+        self._radius = scene.radius
 
     # ------------------------------------------------------------------ MuJoCo queries
-    def _contacts(self, pos: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
-        """Contacts of the vehicle at ``pos`` with walls within ``margin``: (dist (n,), normal (n, 2))."""
+    def _contacts(self, x: float, y: float, margin: float) -> list[tuple[float, float, float]]:
+        """Contacts of the vehicle at ``(x, y)`` with walls closer than ``margin``: ``(dist, nx, ny)`` each,
+        the normal pointing from the wall to the vehicle (``dist < 0``: penetration depth)."""
         m, d = self.model, self.data
-        d.qpos[self._adr:self._adr + 2] = pos
+        self._qpos[self._adr] = x
+        self._qpos[self._adr + 1] = y
         # The broadphase reads the body's margin, the narrowphase the geom's: set both.
-        m.geom_margin[self._geom] = margin
-        m.body_margin[self._body] = margin
+        self._geom_margin[self._geom] = margin
+        self._body_margin[self._body] = margin
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
         n = d.ncon
         if n == 0:
-            return _EMPTY, _EMPTY2
+            return []
         con = d.contact
-        geom = con.geom[:n]
-        normal = con.frame[:n, :2].copy()
-        # MuJoCo's normal points from geom[0] to geom[1]; make it point from the wall to the vehicle.
-        flip = geom[:, 0] == self._geom
-        normal[flip] *= -1.0
-        keep = self._walls[np.where(flip, geom[:, 1], geom[:, 0])]
-        return con.dist[:n][keep], normal[keep]
+        out = []
+        for (g0, g1), dist, (nx, ny) in zip(con.geom.tolist(), con.dist.tolist(), con.frame[:, :2].tolist()):
+            # MuJoCo's normal points from geom[0] to geom[1].
+            if g1 == self._geom and g0 in self._walls:
+                out.append((dist, nx, ny))
+            elif g0 == self._geom and g1 in self._walls:
+                out.append((dist, -nx, -ny))
+        return out
 
     def touching(self, pos: np.ndarray) -> bool:
         """Whether the vehicle's collision geom at ``pos`` touches a wall."""
-        dist, _ = self._contacts(np.asarray(pos, dtype=np.float64), 0.0)
-        return bool(len(dist) and dist.min() <= 0.0)
+        contacts = self._contacts(float(pos[0]), float(pos[1]), 0.0)
+        self._reset_margin()
+        return any(c[0] <= 0.0 for c in contacts)
 
     # ------------------------------------------------------------------ motion
     def move(self, pos: np.ndarray, velocity: np.ndarray, duration: float = 1.0) -> tuple[np.ndarray, bool]:
         """Hold ``velocity`` for ``duration`` seconds from ``pos``; return the new position and whether the
         vehicle touched a wall on the way. Leaves ``data`` at the new position (kinematics computed)."""
-        p = np.array(pos, dtype=np.float64)
-        v = np.asarray(velocity, dtype=np.float64)
-        travel = math.hypot(v[0], v[1]) * duration
+        x, y = float(pos[0]), float(pos[1])
+        vx, vy = float(velocity[0]), float(velocity[1])
+        travel = math.hypot(vx, vy) * duration
         if travel == 0.0:
-            return self._finish(p, self.touching(p))
-        t_free = self._time_to_contact(p, v, travel)
+            return self._finish(x, y, self.touching((x, y)))
+        x1, y1 = x + vx * duration, y + vy * duration
+        reach = self._radius + 1e-9
+        if self._blocked.box_is_free(min(x, x1) - reach, min(y, y1) - reach, max(x, x1) + reach, max(y, y1) + reach):
+            return self._finish(x1, y1, False)  # no wall cell anywhere near the sweep
+        t_free = self._time_to_contact(x, y, vx, vy, travel)
         if t_free >= duration:
-            return self._finish(p + v * duration, False)
+            return self._finish(x1, y1, False)
         # Exact free flight up to the earliest possible contact, then sub-steps for the rest.
-        p += v * t_free
+        x, y = x + vx * t_free, y + vy * t_free
         rest = duration - t_free
         n_sub = max(math.ceil(rest / SUBSTEP - 1e-9), math.ceil(rest * travel / duration / MAX_SUBSTEP_LENGTH))
-        step = v * (rest / n_sub)
+        sx, sy = vx * rest / n_sub, vy * rest / n_sub
         touched = False
         for _ in range(n_sub):
-            p += step
-            for _ in range(PUSH_OUT_PASSES):
-                dist, normal = self._contacts(p, 0.0)
-                if len(dist) == 0:
-                    break
-                touched = True
-                deepest = int(np.argmin(dist))
-                if dist[deepest] >= 0.0:
-                    break
-                # Push out of the deepest wall; the next pass sees what is left (a corner's second wall).
-                p -= dist[deepest] * normal[deepest]
-        return self._finish(p, touched)
+            x, y = x + sx, y + sy
+            x, y, hit = self._push_out(x, y)
+            touched = touched or hit
+        return self._finish(x, y, touched)
 
-    def _time_to_contact(self, p: np.ndarray, v: np.ndarray, travel: float) -> float:
-        """A lower bound on the time until the vehicle, moving from ``p`` at ``v``, first touches a wall
-        (``inf`` if no wall lies within ``travel``).
+    def _push_out(self, x: float, y: float) -> tuple[float, float, bool]:
+        """Move ``(x, y)`` out of every wall it penetrates, along the contact normals; report whether it touched.
+
+        One query with a margin returns the walls nearby too. The distance to a convex wall is a convex function
+        of position, so after a push ``delta`` each nearby wall's distance is at least ``dist + n . delta``; when
+        every such bound is non-negative the vehicle is free and no second query is needed. Walls outside the
+        margin cannot be reached by a push shorter than the margin (distances are 1-Lipschitz).
+        """
+        contacts = self._contacts(x, y, MAX_SUBSTEP_LENGTH)
+        touched = False
+        for _ in range(PUSH_OUT_PASSES):
+            if not contacts:
+                break
+            dist, nx, ny = min(contacts)
+            if dist > 0.0:
+                break
+            touched = True
+            if dist == 0.0:
+                break
+            px, py = -dist * nx, -dist * ny
+            x, y = x + px, y + py
+            if -dist > MAX_SUBSTEP_LENGTH:
+                contacts = self._contacts(x, y, MAX_SUBSTEP_LENGTH)
+                continue
+            bounds = [(d + px * mx + py * my, mx, my) for d, mx, my in contacts]
+            if min(bounds)[0] >= -1e-12:
+                break
+            contacts = self._contacts(x, y, MAX_SUBSTEP_LENGTH)  # a corner: ask MuJoCo again
+        return x, y, touched
+
+    def _time_to_contact(self, x: float, y: float, vx: float, vy: float, travel: float) -> float:
+        """A lower bound on the time until the vehicle, moving from ``(x, y)`` at ``(vx, vy)``, first touches a
+        wall (``inf`` if no wall lies within ``travel``).
 
         For convex walls the distance along a straight motion is a convex function of time, so
         ``dist / approach_speed`` (with MuJoCo's contact normal as the distance gradient) never
         overestimates the time of first contact with each wall.
         """
-        dist, normal = self._contacts(p, travel)
-        if len(dist) == 0:
-            return math.inf
-        if dist.min() <= 0.0:
-            return 0.0
-        approach = -(normal @ v)
-        hitting = approach > 0.0
-        if not hitting.any():
-            return math.inf
-        return float(np.min(dist[hitting] / approach[hitting]))
+        best = math.inf
+        for dist, nx, ny in self._contacts(x, y, travel):
+            if dist <= 0.0:
+                return 0.0
+            approach = -(nx * vx + ny * vy)
+            if approach > 0.0:
+                best = min(best, dist / approach)
+        return best
 
-    def _finish(self, p: np.ndarray, touched: bool) -> tuple[np.ndarray, bool]:
-        d = self.data
-        self.model.geom_margin[self._geom] = 0.0
-        self.model.body_margin[self._body] = 0.0
-        d.qpos[self._adr:self._adr + 2] = p
-        mujoco.mj_kinematics(self.model, d)
-        return p, touched
+    def _reset_margin(self) -> None:
+        self._geom_margin[self._geom] = 0.0
+        self._body_margin[self._body] = 0.0
+
+    def _finish(self, x: float, y: float, touched: bool) -> tuple[np.ndarray, bool]:
+        self._reset_margin()
+        self._qpos[self._adr] = x
+        self._qpos[self._adr + 1] = y
+        mujoco.mj_kinematics(self.model, self.data)
+        return np.array([x, y]), touched
 
     def set_yaw(self, yaw: float) -> None:
-        self.data.qpos[self._adr + 2] = yaw
+        self._qpos[self._adr + 2] = yaw
 
 
-_EMPTY = np.zeros(0)
-_EMPTY2 = np.zeros((0, 2))
+class _BlockedCells:
+    """O(1) test whether an axis-aligned box overlaps any wall cell or leaves the map (a summed-area table).
+
+    Only a shortcut: when it says free, no wall can be touched and MuJoCo need not be asked.
+    """
+
+    def __init__(self, walls: np.ndarray):
+        h, w = walls.shape
+        padded = np.ones((h + 2, w + 2), dtype=np.int64)  # the outside counts as wall
+        padded[1:-1, 1:-1] = walls
+        table = np.zeros((h + 3, w + 3), dtype=np.int64)
+        table[1:, 1:] = padded.cumsum(0).cumsum(1)
+        self._table = table.tolist()
+        self._h, self._w = h, w
+
+    def box_is_free(self, x0: float, y0: float, x1: float, y1: float) -> bool:
+        if x0 <= 0.0 or y0 <= 0.0 or x1 >= self._h or y1 >= self._w:
+            return False
+        # Cells i0..i1, j0..j1 overlap the box (closed: touching a wall cell's edge counts as blocked).
+        i0, i1, j0, j1 = int(x0) + 1, int(x1) + 1, int(y0) + 1, int(y1) + 1
+        t = self._table
+        return t[i1 + 1][j1 + 1] - t[i0][j1 + 1] - t[i1 + 1][j0] + t[i0][j0] == 0

@@ -26,7 +26,8 @@ def test_free_flight_shortcut_equals_the_sub_steps(one, monkeypatch, rng):
     starts = np.array([get_maze("OneObstacle").sample_free(rng, 0.1) for _ in range(200)])
     vels = rng.uniform(-1, 1, size=(200, 2))
     fast = [one.move(p, v) for p, v in zip(starts, vels)]
-    monkeypatch.setattr(Mover, "_time_to_contact", lambda self, p, v, travel: 0.0)
+    monkeypatch.setattr(Mover, "_time_to_contact", lambda self, *args: 0.0)
+    monkeypatch.setattr(one._blocked, "box_is_free", lambda *box: False)
     slow = [one.move(p, v) for p, v in zip(starts, vels)]
     for (pf, tf), (ps, ts) in zip(fast, slow):
         assert pf == pytest.approx(ps, abs=1e-9) and tf == ts

@@ -1,0 +1,125 @@
+"""Environment speed, measured in one run against Gymnasium-Robotics' PointMaze_UMaze-v3 as the reference.
+
+    pip install -e ".[bench]" && python benchmarks/bench_env.py [--steps 20000] [--repeats 5]
+
+Measures env steps/s (random actions, pre-drawn, episodes reset on termination or truncation) for
+PointMaze and for mjrisk envs with ``risk_method="exact"`` and ``"mc"``, and the time of one 500-sample
+MuJoCo Monte Carlo risk query. Each figure is the median of ``--repeats`` interleaved repetitions.
+Targets: a step with exact risk at least 1.5x PointMaze's plain step rate; a 500-sample MC query under 0.5 ms.
+Writes ``results/bench_env.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import mjrisk
+from mjrisk.risk import MonteCarloRisk
+
+RESULTS = Path(__file__).resolve().parent.parent / "results" / "bench_env.json"
+
+
+def steps_per_second(env: gym.Env, actions: np.ndarray) -> float:
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    return len(actions) / (time.perf_counter() - start)
+
+
+def mc_query_seconds(mc: MonteCarloRisk, positions: np.ndarray, rng: np.random.Generator) -> float:
+    mc(positions[0], rng)  # warm-up
+    start = time.perf_counter()
+    for p in positions:
+        mc(p, rng)
+    return (time.perf_counter() - start) / len(positions)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=20_000)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args()
+
+    import gymnasium_robotics
+
+    gym.register_envs(gymnasium_robotics)
+    rng = np.random.default_rng(0)
+    envs = {
+        "PointMaze_UMaze-v3 (reference)": gym.make("PointMaze_UMaze-v3"),
+        "OneObstacle-Point exact": gym.make("mjrisk/OneObstacle-Point-v0"),
+        "OneObstacle-Point exact, random starts": gym.make("mjrisk/OneObstacle-Point-v0", random_start=True),
+        "FlyTrapBig-Point exact": gym.make("mjrisk/FlyTrapBig-Point-v0"),
+        "TwoRooms-Dubins exact": gym.make("mjrisk/TwoRooms-Dubins-v0"),
+        "OneObstacle-Point mc (500 samples)": gym.make("mjrisk/OneObstacle-Point-v0", risk_method="mc"),
+    }
+    actions = {name: np.stack([env.action_space.sample() for _ in range(args.steps)])
+               for name, env in envs.items() for _ in [env.action_space.seed(0)]}
+    mc_steps = max(args.steps // 20, 200)
+    maze = mjrisk.get_maze("OneObstacle")
+    mc = MonteCarloRisk(maze, samples=500)
+    free = np.array([maze.sample_free(rng, 0.1) for _ in range(500)])
+    near = free[maze.clearance(free) < 1.0]
+
+    rates: dict[str, list[float]] = {name: [] for name in envs}
+    mc_free, mc_near = [], []
+    for _ in range(args.repeats):  # interleaved, so drifts in machine load hit every figure alike
+        for name, env in envs.items():
+            n = mc_steps if " mc " in name else args.steps
+            rates[name].append(steps_per_second(env, actions[name][:n]))
+        mc_free.append(mc_query_seconds(mc, free, rng))
+        mc_near.append(mc_query_seconds(mc, near, rng))
+
+    ref = statistics.median(rates["PointMaze_UMaze-v3 (reference)"])
+    rows = []
+    for name, values in rates.items():
+        med = statistics.median(values)
+        rows.append({"env": name, "steps_per_s": med, "ratio_to_pointmaze": med / ref,
+                     "repeats": [round(v, 1) for v in values]})
+    mc_row = {"mc_query_ms_random_free_state": statistics.median(mc_free) * 1e3,
+              "mc_query_ms_within_1_of_a_wall": statistics.median(mc_near) * 1e3}
+    exact_ratio = rows[1]["ratio_to_pointmaze"]
+    result = {
+        "command": "python benchmarks/bench_env.py " + f"--steps {args.steps} --repeats {args.repeats}",
+        "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count()},
+        "versions": {"mjrisk": mjrisk.__version__, "mujoco": __import__("mujoco").__version__,
+                     "gymnasium": gym.__version__, "gymnasium_robotics": gymnasium_robotics.__version__},
+        "env_steps": rows,
+        "mc_risk_query": mc_row,
+        "targets": {
+            "exact_step_rate_vs_pointmaze": {"target": ">= 1.5", "measured": round(exact_ratio, 3),
+                                             "met": exact_ratio >= 1.5},
+            "mc_500_sample_query_ms": {"target": "< 0.5", "measured": round(mc_row["mc_query_ms_random_free_state"], 3),
+                                       "met": mc_row["mc_query_ms_random_free_state"] < 0.5},
+        },
+    }
+    print(f"{'env':<40} {'steps/s':>10} {'x PointMaze':>12}")
+    for row in rows:
+        print(f"{row['env']:<40} {row['steps_per_s']:>10.0f} {row['ratio_to_pointmaze']:>12.2f}")
+    for key, value in mc_row.items():
+        print(f"{key:<40} {value:>10.3f} ms")
+    for key, t in result["targets"].items():
+        print(f"target {key}: {t['target']}, measured {t['measured']}, {'met' if t['met'] else 'NOT met'}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".json")
+    with os.fdopen(fd, "w") as f:
+        json.dump(result, f, indent=2)
+    os.replace(tmp, args.out)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
