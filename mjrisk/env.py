@@ -123,11 +123,12 @@ class MazeEnv(gym.Env):
                                                 dtype=np.float32)
         self.action_space = gym.spaces.Box(self.vehicle.action_low.astype(np.float32),
                                            self.vehicle.action_high.astype(np.float32), dtype=np.float32)
-        self._act_low, self._act_high = self.vehicle.action_low, self.vehicle.action_high
+        self._act_shape = self.vehicle.action_low.shape
+        self._act_bounds = (tuple(self.vehicle.action_low.tolist()), tuple(self.vehicle.action_high.tolist()))
         self._width, self._height = int(width), int(height)
         self._renderer = None
-        self._pos = np.array(self.maze.start)
-        self._goal = np.array(self.maze.goal)
+        self._x, self._y = self.maze.start
+        self._gx, self._gy = self.maze.goal
         self._trail: list[tuple[float, float]] = []
         self._noise_rng = np.random.default_rng(0)
         self._risk_rng = np.random.default_rng(0)
@@ -145,49 +146,52 @@ class MazeEnv(gym.Env):
         self._noise_rng, self._risk_rng = (np.random.default_rng(s) for s in
                                            self.np_random.integers(0, 2**63, size=2))
         if goal is not None:
-            self.maze.check_point(self._point(goal, "goal"), what="goal")
-            self._goal = np.array(self._point(goal, "goal"))
+            goal = self._point(goal, "goal")
+            self.maze.check_point(goal, what="goal")
         else:
-            self._goal = np.array(self.maze.goal)
+            goal = self.maze.goal
+        self._gx, self._gy = goal
         if start is not None:
             start = self._point(start, "start")
             self.maze.check_point(start, what="start", radius=self.scene.radius)
         elif self.random_start:
-            start = self.maze.sample_free(self.np_random, self.scene.radius, avoid=tuple(self._goal),
+            start = self.maze.sample_free(self.np_random, self.scene.radius, avoid=goal,
                                           avoid_radius=self.goal_radius)
         else:
             start = self.maze.start
         self.vehicle.reset()
-        self._pos = np.array(start, dtype=np.float64)
+        self._x, self._y = float(start[0]), float(start[1])
         self._sync_pose()
         self._path_length = 0.0
-        self._trail = [tuple(self._pos)]
-        dist = float(np.hypot(*(self._pos - self._goal)))
-        return self._observation(), self._info(self._risk_at(self._pos), False, dist)
+        self._trail = [(self._x, self._y)]
+        dist = math.hypot(self._x - self._gx, self._y - self._gy)
+        return self._observation(), self._info(self._risk_at(self._x, self._y), False, dist)
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float64)
-        if a.shape != self._act_low.shape:
-            raise ValueError(f"action must have shape {self._act_low.shape}, got {a.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError(f"action must be finite, got {a.tolist()}")
-        a = np.clip(a, self._act_low, self._act_high)
+        if a.shape != self._act_shape:
+            raise ValueError(f"action must have shape {self._act_shape}, got {a.shape}")
+        a0, a1 = a.tolist()
+        if not (math.isfinite(a0) and math.isfinite(a1)):
+            raise ValueError(f"action must be finite, got {[a0, a1]}")
+        (lo0, lo1), (hi0, hi1) = self._act_bounds
+        a0, a1 = min(max(a0, lo0), hi0), min(max(a1, lo1), hi1)
         if self.action_noise_std > 0.0:
-            a = np.clip(a + self._noise_rng.normal(0.0, self.action_noise_std, a.shape),
-                        self._act_low, self._act_high)
-        velocity = self.vehicle.velocity(a)
+            n0, n1 = self._noise_rng.normal(0.0, self.action_noise_std, 2).tolist()
+            a0, a1 = min(max(a0 + n0, lo0), hi0), min(max(a1 + n1, lo1), hi1)
+        vx, vy = self.vehicle.velocity(a0, a1)
         if self.process_noise_std > 0.0:
-            velocity = velocity + self._noise_rng.normal(0.0, self.process_noise_std, 2) / STEP_DURATION
+            e0, e1 = self._noise_rng.normal(0.0, self.process_noise_std, 2).tolist()
+            vx, vy = vx + e0 / STEP_DURATION, vy + e1 / STEP_DURATION
         if self.vehicle.yaw is not None:
             self.mover.set_yaw(self.vehicle.yaw)
-        before = self._pos
-        self._pos, collision = self.mover.move(before, velocity, STEP_DURATION)
-        self._path_length += math.hypot(self._pos[0] - before[0], self._pos[1] - before[1])
-        self._trail.append((self._pos[0], self._pos[1]))
-        dist = math.hypot(self._pos[0] - self._goal[0], self._pos[1] - self._goal[1])
-        terminated = dist < self.goal_radius
-        info = self._info(self._risk_at(self._pos), collision, dist)
-        return self._observation(), -dist, terminated, False, info
+        x0, y0 = self._x, self._y
+        self._x, self._y, collision = self.mover.move_xy(x0, y0, vx, vy, STEP_DURATION)
+        self._path_length += math.hypot(self._x - x0, self._y - y0)
+        self._trail.append((self._x, self._y))
+        dist = math.hypot(self._x - self._gx, self._y - self._gy)
+        info = self._info(self._risk_at(self._x, self._y), collision, dist)
+        return self._observation(), -dist, dist < self.goal_radius, False, info
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -207,11 +211,11 @@ class MazeEnv(gym.Env):
     @property
     def position(self) -> np.ndarray:
         """The vehicle's current ``(x, y)``."""
-        return self._pos.copy()
+        return np.array([self._x, self._y])
 
     @property
     def goal(self) -> np.ndarray:
-        return self._goal.copy()
+        return np.array([self._gx, self._gy])
 
     @staticmethod
     def _point(value: Any, what: str) -> tuple[float, float]:
@@ -222,18 +226,18 @@ class MazeEnv(gym.Env):
         return (x, y)
 
     def _sync_pose(self) -> None:
-        self.mover.data.qpos[self.scene.qpos_x:self.scene.qpos_x + 2] = self._pos
+        self.mover.data.qpos[self.scene.qpos_x:self.scene.qpos_x + 2] = (self._x, self._y)
         if self.vehicle.yaw is not None:
             self.mover.set_yaw(self.vehicle.yaw)
         mujoco.mj_kinematics(self.model, self.data)
 
-    def _risk_at(self, pos: np.ndarray) -> float:
+    def _risk_at(self, x: float, y: float) -> float:
         if self.risk_method == "exact":
-            return self.risk.at(pos[0], pos[1])
-        return float(self.risk(pos, self._risk_rng)[0])
+            return self.risk.at(x, y)
+        return float(self.risk(np.array([x, y]), self._risk_rng)[0])
 
     def _observation(self) -> np.ndarray:
-        return np.array(self.vehicle.observe(self._pos) + [self._goal[0], self._goal[1]], dtype=np.float32)
+        return np.array(self.vehicle.observe(self._x, self._y) + [self._gx, self._gy], dtype=np.float32)
 
     def _info(self, risk: float, collision: bool, dist: float) -> dict[str, Any]:
         return {

@@ -71,12 +71,13 @@ class Mover:
             return []
         con = d.contact
         out = []
-        for (g0, g1), dist, (nx, ny) in zip(con.geom.tolist(), con.dist.tolist(), con.frame[:, :2].tolist()):
-            # MuJoCo's normal points from geom[0] to geom[1].
-            if g1 == self._geom and g0 in self._walls:
-                out.append((dist, nx, ny))
-            elif g0 == self._geom and g1 in self._walls:
-                out.append((dist, -nx, -ny))
+        vehicle, walls = self._geom, self._walls
+        for (g0, g1), dist, frame in zip(con.geom.tolist(), con.dist.tolist(), con.frame.tolist()):
+            # MuJoCo's normal (frame[0:3]) points from geom[0] to geom[1].
+            if g1 == vehicle and g0 in walls:
+                out.append((dist, frame[0], frame[1]))
+            elif g0 == vehicle and g1 in walls:
+                out.append((dist, -frame[0], -frame[1]))
         return out
 
     def touching(self, pos: np.ndarray) -> bool:
@@ -89,8 +90,11 @@ class Mover:
     def move(self, pos: np.ndarray, velocity: np.ndarray, duration: float = 1.0) -> tuple[np.ndarray, bool]:
         """Hold ``velocity`` for ``duration`` seconds from ``pos``; return the new position and whether the
         vehicle touched a wall on the way. Leaves ``data`` at the new position (kinematics computed)."""
-        x, y = float(pos[0]), float(pos[1])
-        vx, vy = float(velocity[0]), float(velocity[1])
+        x, y, touched = self.move_xy(float(pos[0]), float(pos[1]), float(velocity[0]), float(velocity[1]), duration)
+        return np.array([x, y]), touched
+
+    def move_xy(self, x: float, y: float, vx: float, vy: float, duration: float = 1.0) -> tuple[float, float, bool]:
+        """:meth:`move` on plain floats: returns ``(x, y, touched)``."""
         travel = math.hypot(vx, vy) * duration
         if travel == 0.0:
             return self._finish(x, y, self.touching((x, y)))
@@ -164,12 +168,12 @@ class Mover:
         self._geom_margin[self._geom] = 0.0
         self._body_margin[self._body] = 0.0
 
-    def _finish(self, x: float, y: float, touched: bool) -> tuple[np.ndarray, bool]:
+    def _finish(self, x: float, y: float, touched: bool) -> tuple[float, float, bool]:
         self._reset_margin()
         self._qpos[self._adr] = x
         self._qpos[self._adr + 1] = y
         mujoco.mj_kinematics(self.model, self.data)
-        return np.array([x, y]), touched
+        return x, y, touched
 
     def set_yaw(self, yaw: float) -> None:
         self._qpos[self._adr + 2] = yaw

@@ -24,11 +24,12 @@ class PointMass:
     def reset(self) -> None:
         pass
 
-    def velocity(self, action: np.ndarray) -> np.ndarray:
-        return action
+    def velocity(self, a0: float, a1: float) -> tuple[float, float]:
+        """The planar velocity for a (clipped) action."""
+        return a0, a1
 
-    def observe(self, pos: np.ndarray) -> list[float]:
-        return [pos[0], pos[1]]
+    def observe(self, x: float, y: float) -> list[float]:
+        return [x, y]
 
     @property
     def yaw(self) -> float | None:
@@ -58,14 +59,15 @@ class DubinsCar:
         self.theta = self.initial_theta
         self.speed = self.initial_speed
 
-    def velocity(self, action: np.ndarray) -> np.ndarray:
-        theta = self.theta + float(action[0])
+    def velocity(self, d_theta: float, d_v: float) -> tuple[float, float]:
+        """Turn and accelerate, then the planar velocity for the step."""
+        theta = self.theta + d_theta
         self.theta = math.atan2(math.sin(theta), math.cos(theta))
-        self.speed = min(max(self.speed + float(action[1]), 0.0), self.max_speed)
-        return np.array([self.speed * math.cos(self.theta), self.speed * math.sin(self.theta)])
+        self.speed = min(max(self.speed + d_v, 0.0), self.max_speed)
+        return self.speed * math.cos(self.theta), self.speed * math.sin(self.theta)
 
-    def observe(self, pos: np.ndarray) -> list[float]:
-        return [pos[0], pos[1], math.cos(self.theta), math.sin(self.theta), self.speed]
+    def observe(self, x: float, y: float) -> list[float]:
+        return [x, y, math.cos(self.theta), math.sin(self.theta), self.speed]
 
     @property
     def yaw(self) -> float | None:

@@ -113,11 +113,11 @@ def test_agrees_with_mujoco_integrator(one, start, velocity):
 def test_dubins_kinematics():
     car = DubinsCar()
     assert (car.theta, car.speed) == (0.0, 0.5)
-    v = car.velocity(np.array([math.pi / 4, 0.5]))
+    v = car.velocity(math.pi / 4, 0.5)
     assert car.speed == 1.0 and v == pytest.approx([math.cos(math.pi / 4), math.sin(math.pi / 4)])
-    car.velocity(np.array([0.0, 0.5]))
+    car.velocity(0.0, 0.5)
     assert car.speed == 1.0  # clipped to [0, 1]
     for _ in range(5):
-        car.velocity(np.array([math.pi / 4, -0.5]))
+        car.velocity(math.pi / 4, -0.5)
     assert car.speed == 0.0 and -math.pi < car.theta <= math.pi
     assert car.theta == pytest.approx(math.atan2(math.sin(6 * math.pi / 4), math.cos(6 * math.pi / 4)))
