@@ -33,6 +33,8 @@ from mjrisk.scene import DEFAULT_RADIUS, WALL_HEIGHT, add_walls
 
 DEFAULT_SIGMA = 0.5
 DEFAULT_SAMPLES = 500
+#: Largest breakpoint grid (x by y) for which :meth:`ExactRisk.at` uses plain floats instead of numpy.
+SMALL_GRAM = 64
 #: Probes per MuJoCo collision call in :class:`MonteCarloRisk`.
 PROBE_BLOCK = 500
 
@@ -79,6 +81,8 @@ class ExactRisk:
         dy = np.diff(np.eye(len(ys)), axis=0)
         self._gram = dx.T @ self._free @ dy
         self._xs_scaled, self._ys_scaled = xs / self.sigma, ys / self.sigma
+        self._xs_list, self._ys_list = xs.tolist(), ys.tolist()
+        self._gram_rows = self._gram.tolist() if self._gram.size <= SMALL_GRAM else None
 
     def __call__(self, positions: np.ndarray) -> np.ndarray:
         """Risk at each position ``(B, 2)`` (or one ``(2,)``): array ``(B,)``."""
@@ -90,6 +94,13 @@ class ExactRisk:
 
     def at(self, x: float, y: float) -> float:
         """Risk at one position: the same value as ``self([[x, y]])[0]``, with less overhead per call."""
+        if self._gram_rows is not None:  # small maps: plain floats beat numpy's per-call overhead
+            c = 1.0 / (self.sigma * math.sqrt(2.0))
+            cy = [0.5 * math.erfc((y - b) * c) for b in self._ys_list]  # Phi((b - y) / sigma)
+            free = 0.0
+            for b, row in zip(self._xs_list, self._gram_rows):
+                free += 0.5 * math.erfc((x - b) * c) * sum(g * v for g, v in zip(row, cy))
+            return min(max(1.0 - free, 0.0), 1.0)
         inv = 1.0 / self.sigma
         cx = ndtr(self._xs_scaled - x * inv)
         cy = ndtr(self._ys_scaled - y * inv)

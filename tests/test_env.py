@@ -232,3 +232,14 @@ def test_vector_envs(mode):
     obs, rew, term, trunc, info = envs.step(envs.action_space.sample())
     assert obs.shape == (3, 4) and rew.shape == (3,) and info["risk"].shape == (3,)
     envs.close()
+
+
+def test_dubins_unobstructed_motion_follows_the_kinematics():
+    env = gym.make("mjrisk/OneObstacle-Dubins-v0")
+    env.reset(seed=0, options={"start": (2.0, 2.0)})
+    x, y, theta, v = 2.0, 2.0, 0.0, 0.5
+    for d_theta, d_v in [(0.3, 0.2), (-0.5, 0.3), (0.7, -0.4), (0.0, 0.0)]:
+        obs, *_ = env.step(np.array([d_theta, d_v]))
+        theta, v = theta + d_theta, min(max(v + d_v, 0.0), 1.0)
+        x, y = x + v * np.cos(theta), y + v * np.sin(theta)
+        assert obs[:5] == pytest.approx([x, y, np.cos(theta), np.sin(theta), v], abs=1e-6)

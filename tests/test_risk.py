@@ -119,9 +119,10 @@ def test_monte_carlo_is_reproducible_and_batched(rng):
     assert np.all((a >= 0) & (a <= 1)) and np.allclose(a * 300, np.round(a * 300))
 
 
-def test_exact_single_point_path_equals_the_batch(rng):
-    est = ExactRisk(get_maze("FlyTrapBig"))
-    pts = rng.uniform(0, 23, size=(100, 2))
+@pytest.mark.parametrize("name", MAZE_NAMES)  # small maps take the plain-float path, large ones numpy
+def test_exact_single_point_path_equals_the_batch(name, rng):
+    est = ExactRisk(get_maze(name))
+    pts = rng.uniform(-1, 24, size=(300, 2))
     assert np.array([est.at(*p) for p in pts]) == pytest.approx(est(pts), abs=1e-14)
 
 
