@@ -31,18 +31,48 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
 
 
 def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = None):
-    """Run one episode of ``policy(env.unwrapped) -> action``; return (frames, last info, steps)."""
+    """Run one episode of ``policy(env.unwrapped, obs) -> action``; return (frames, last info, steps, risks)."""
     obs, info = env.reset(seed=seed)
     frames = [env.render()]
     steps, done = 0, False
     risks = []
     while not done and (max_steps is None or steps < max_steps):
-        obs, _, terminated, truncated, info = env.step(policy(env.unwrapped))
+        obs, _, terminated, truncated, info = env.step(policy(env.unwrapped, obs))
         risks.append(info["risk"])
         frames.append(env.render())
         steps += 1
         done = terminated or truncated
     return frames, info, steps, np.array(risks)
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from mjrisk.config import ConfigError, TrainConfig, resolve_config
+    from mjrisk.trainer import Trainer, TrainingError
+
+    if args.resume is not None:
+        run_dir = Path(args.resume)
+        if not (run_dir / "config.toml").exists():
+            raise TrainingError(f"cannot resume {run_dir}: it holds no training state (config.toml)")
+        config = TrainConfig.load(run_dir / "config.toml")
+        if args.config is not None or args.set or args.seed is not None:
+            raise ConfigError("--resume continues a run with its own config: drop CONFIG, --seed and --set")
+        trainer = Trainer(config, run_dir, resume=True)
+    else:
+        if args.config is None:
+            raise ConfigError("give a CONFIG (a .toml file or a shipped name such as one_obstacle) or --resume")
+        path = resolve_config(args.config)
+        overrides = list(args.set) + ([f"seed={args.seed}"] if args.seed is not None else [])
+        config = TrainConfig.load(path, overrides)
+        run_dir = Path(args.out) if args.out else Path("runs") / f"{path.stem}-seed{config.seed}"
+        trainer = Trainer(config, run_dir)
+    print(f"training {config.env_id} ({config.algo}, {config.epochs} epochs) into {run_dir}", file=sys.stderr)
+    trainer.train()
+    print(f"done: {run_dir}/policy.pt, {run_dir}/progress.csv")
+    if args.video:
+        return _cmd_render(argparse.Namespace(
+            env=None, policy=str(run_dir), delta=args.delta, out=args.video, seed=0, steps=None, fps=4.0,
+            width=480, height=480, maze_map=None))
+    return 0
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
@@ -56,8 +86,18 @@ def _cmd_render(args: argparse.Namespace) -> int:
     kwargs = {"render_mode": "rgb_array", "width": args.width, "height": args.height}
     if args.maze_map is not None:
         kwargs["maze_map"] = Path(args.maze_map).read_text()
-    env = gym.make(args.env, **kwargs)
-    policy = POLICIES[args.policy](env.unwrapped, seed=args.seed)
+    if args.policy in POLICIES:
+        env = gym.make(args.env, **kwargs)
+        policy = POLICIES[args.policy](env.unwrapped, seed=args.seed)
+    else:
+        from mjrisk.policies import TrainedPolicy
+
+        policy = TrainedPolicy(args.policy, args.delta)
+        env_id = policy.planner.env_id if args.env is None else args.env
+        env = gym.make(env_id, risk_noise_std=policy.planner.meta["risk_noise_std"], **kwargs)
+        args.env = env_id
+    if args.env is None:
+        raise ValueError("--env is required with --policy random or straight")
     frames, info, steps, risks = record_rollout(env, policy, seed=args.seed, max_steps=args.steps)
     env.close()
     out = write_video(frames, args.out, fps=args.fps)
@@ -74,9 +114,24 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("scenes", help="list the shipped mazes, vehicles and environment ids")
     p.set_defaults(func=_cmd_scenes)
 
+    p = sub.add_parser("train", help="train risk-conditioned (or plain) SAC from a TOML config")
+    p.add_argument("config", nargs="?", default=None,
+                   help="a .toml file, or a shipped config name (one_obstacle, two_rooms_dubins, ...)")
+    p.add_argument("--seed", type=int, default=None, help="overrides the config's seed")
+    p.add_argument("--out", default=None, help="run directory (default runs/<config>-seed<N>)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key (TOML syntax), repeatable")
+    p.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue the run in RUN_DIR exactly")
+    p.add_argument("--video", default=None, help="after training, write the policy's rollout video here")
+    p.add_argument("--delta", type=float, default=0.2, help="risk bound of the video's rollout")
+    p.set_defaults(func=_cmd_train)
+
     p = sub.add_parser("render", help="write a rollout video, rendered offscreen")
-    p.add_argument("--env", default="mjrisk/OneObstacle-Point-v0", help="environment id (see `mjrisk scenes`)")
-    p.add_argument("--policy", choices=["random", "straight"], default="straight")
+    p.add_argument("--env", default=None,
+                   help="environment id (see `mjrisk scenes`); default: the policy's, or OneObstacle-Point")
+    p.add_argument("--policy", default="straight",
+                   help="random, straight, or a trained run directory / policy.pt")
+    p.add_argument("--delta", type=float, default=0.2, help="risk bound for a trained policy")
     p.add_argument("--out", default="rollout.mp4", help="output video, .mp4 or .gif")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=None, help="stop after this many steps (default: episode end)")
@@ -94,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
+    except KeyboardInterrupt:
+        print(f"mjrisk {args.command}: interrupted", file=sys.stderr)
+        return 130
     except (ValueError, KeyError, OSError, RuntimeError, gym.error.Error) as err:
         print(f"mjrisk {args.command}: error: {err}", file=sys.stderr)
         return 2

@@ -207,6 +207,35 @@ class MazeEnv(gym.Env):
             self._renderer.close()
             self._renderer = None
 
+    # ------------------------------------------------------------------ exact resume
+    def get_state(self) -> dict[str, Any]:
+        """Everything that determines the rest of the episode, as plain JSON-able values."""
+        state = {
+            "x": self._x, "y": self._y, "gx": self._gx, "gy": self._gy, "path_length": self._path_length,
+            "trail": [list(p) for p in self._trail],
+            "np_random": self.np_random.bit_generator.state,
+            "noise_rng": self._noise_rng.bit_generator.state, "risk_rng": self._risk_rng.bit_generator.state,
+        }
+        if self.vehicle.yaw is not None:
+            state["theta"], state["speed"] = self.vehicle.theta, self.vehicle.speed
+        return state
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`get_state` returned (same environment id and arguments)."""
+        self._x, self._y, self._gx, self._gy = state["x"], state["y"], state["gx"], state["gy"]
+        self._path_length = state["path_length"]
+        self._trail = [tuple(p) for p in state["trail"]]
+        for name, target in (("np_random", None), ("noise_rng", "_noise_rng"), ("risk_rng", "_risk_rng")):
+            gen = np.random.Generator(np.random.PCG64())
+            gen.bit_generator.state = state[name]
+            if target is None:
+                self.np_random = gen
+            else:
+                setattr(self, target, gen)
+        if self.vehicle.yaw is not None:
+            self.vehicle.theta, self.vehicle.speed = state["theta"], state["speed"]
+        self._sync_pose()
+
     # ------------------------------------------------------------------ helpers
     @property
     def position(self) -> np.ndarray:

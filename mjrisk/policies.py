@@ -16,7 +16,7 @@ class RandomPolicy:
         self.space = env.action_space
         self.space.seed(seed)
 
-    def __call__(self, env: MazeEnv) -> np.ndarray:
+    def __call__(self, env: MazeEnv, obs: np.ndarray) -> np.ndarray:
         return self.space.sample()
 
 
@@ -26,7 +26,7 @@ class StraightPolicy:
     def __init__(self, env: MazeEnv, seed: int | None = None):
         del seed
 
-    def __call__(self, env: MazeEnv) -> np.ndarray:
+    def __call__(self, env: MazeEnv, obs: np.ndarray) -> np.ndarray:
         to_goal = env.goal - env.position
         if env.vehicle.name == "point":
             scale = max(np.abs(to_goal).max(), 1e-9)
@@ -35,6 +35,19 @@ class StraightPolicy:
         turn = math.atan2(math.sin(heading - env.vehicle.theta), math.cos(heading - env.vehicle.theta))
         accel = 0.6 - env.vehicle.speed
         return np.clip([turn, accel], env.vehicle.action_low, env.vehicle.action_high)
+
+
+class TrainedPolicy:
+    """A trained policy (run directory or ``policy.pt``) acting deterministically at a fixed bound ``delta``."""
+
+    def __init__(self, path: str, delta: float = 0.2):
+        from mjrisk.planner import Planner
+
+        self.planner = Planner.load(path)
+        self.delta = delta
+
+    def __call__(self, env: MazeEnv, obs: np.ndarray) -> np.ndarray:
+        return self.planner.act(obs[None], self.delta)[0]
 
 
 POLICIES = {"random": RandomPolicy, "straight": StraightPolicy}

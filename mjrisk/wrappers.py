@@ -74,6 +74,12 @@ class RiskBound(gym.Wrapper):
         self._remaining = 0.0 if r >= 1.0 else max(0.0, (self._remaining - r) / (1.0 - r))
         return self._observe(obs), reward, terminated, truncated, self._augment(info)
 
+    def get_state(self) -> dict[str, Any]:
+        return {"delta": self.delta, "remaining": self._remaining, "survival": self._survival}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        self.delta, self._remaining, self._survival = state["delta"], state["remaining"], state["survival"]
+
     @property
     def observed_bound(self) -> float:
         return self.delta if self.budget == "fixed" else self._remaining

@@ -1,0 +1,237 @@
+"""The training configuration: one typed, frozen dataclass, read from TOML (``training/*.toml``).
+
+Every key is a field below, with its meaning in the field's docstring. Unknown keys and invalid values are
+errors that name the key. ``mjrisk train CONFIG --set key=value`` overrides single keys (TOML syntax).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+class ConfigError(ValueError):
+    """A configuration key is unknown or its value is invalid."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Risk-conditioned SAC (and plain SAC) training, with the paper's protocol as defaults."""
+
+    env_id: str = "mjrisk/OneObstacle-Point-v0"
+    """A registered mjrisk environment id."""
+    random_start: bool = True
+    """Training episodes start at uniformly random free positions (evaluation always uses the fixed start)."""
+    risk_noise_std: float = 0.5
+    """Per-axis std of the position uncertainty that defines the immediate risk (the paper's code: 0.5)."""
+    process_noise_std: float = 0.0
+    """Gaussian noise on the executed motion during training (the paper: none)."""
+    algo: str = "risk_sac"
+    """``"risk_sac"``: risk critic and Delta-conditioned policy; ``"sac"``: plain SAC, no Delta, no risk term."""
+    epochs: int = 200
+    """Training epochs; each is ``steps_per_epoch`` exploration steps, ``updates_per_epoch`` updates, evaluation."""
+    steps_per_epoch: int = 100
+    """Environment steps collected per epoch."""
+    updates_per_epoch: int = 100
+    """Gradient updates per epoch."""
+    warmup_steps: int = 100
+    """Uniform random actions before the policy acts, and before the first update."""
+    batch_size: int = 256
+    """Transitions per gradient update."""
+    hidden: tuple[int, ...] = (256, 256)
+    """Hidden layer sizes of every network."""
+    lr: float = 3e-4
+    """Adam learning rate of the policy, the twin Q critics and the entropy temperature."""
+    risk_lr: float = 1e-3
+    """Adam learning rate of the risk critic."""
+    gamma: float = 0.99
+    """Discount of the return (the execution risk is not discounted)."""
+    tau: float = 0.005
+    """Polyak rate of the target networks."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity in transitions."""
+    lambda_er: float = 10.0
+    """Weight of the risk penalty ``lambda_er * ReLU(Q_er - Delta)`` in the policy loss (0 for plain SAC)."""
+    delta_low: float = 0.05
+    """Lower end of the per-episode risk bound distribution U[delta_low, delta_high]."""
+    delta_high: float = 0.4
+    """Upper end of the per-episode risk bound distribution."""
+    budget: str = "fixed"
+    """``"fixed"``: the policy sees the episode's Delta; ``"remaining"``: the remaining budget (RiskBound)."""
+    risk_target: str = "bootstrap"
+    """Risk-critic target: ``"bootstrap"`` (r' + (1 - r') Q_er_target(s', a')) or ``"mc"`` (risk-to-go computed
+    backward over each finished episode)."""
+    target_entropy: float | None = None
+    """Entropy target of the temperature tuning; ``None`` means ``-|A|``."""
+    eval_deltas: tuple[float, ...] = (0.1, 0.2, 0.3)
+    """Risk bounds of the deterministic evaluation episodes from the fixed start, each epoch (plain SAC: one)."""
+    checkpoint_every: int = 20
+    """Epochs between checkpoints (the last epoch always writes one)."""
+    seed: int = 0
+    """Seed of every random number generator (environment, buffer, networks, exploration)."""
+    threads: int = 1
+    """torch intra-op threads (set deliberately: small networks run fastest on one or two)."""
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    # ------------------------------------------------------------------ I/O
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], *, source: str = "config") -> TrainConfig:
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - set(fields))
+        if unknown:
+            raise ConfigError(f"{source}: unknown key(s) {', '.join(unknown)}; known keys: {', '.join(fields)}")
+        kwargs = {name: _coerce(name, fields[name], value, source) for name, value in values.items()}
+        return cls(**kwargs)
+
+    @classmethod
+    def load(cls, path: str | Path, overrides: list[str] | None = None) -> TrainConfig:
+        """Read a TOML file, then apply ``key=value`` overrides (values in TOML syntax; bare words are strings)."""
+        path = Path(path)
+        try:
+            values = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"{path}: not valid TOML: {err}") from None
+        for item in overrides or []:
+            key, sep, raw = item.partition("=")
+            if not sep or not key.strip():
+                raise ConfigError(f"--set {item!r}: expected key=value")
+            values[key.strip()] = parse_value(raw.strip())
+        return cls.from_dict(values, source=str(path))
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}
+
+    def to_toml(self) -> str:
+        lines = []
+        for key, value in self.to_dict().items():
+            if value is None:
+                continue  # TOML has no null: an absent key means the default (None)
+            lines.append(f"{key} = {_toml_value(value)}")
+        return "\n".join(lines) + "\n"
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def conditioned(self) -> bool:
+        """Whether the networks take the risk bound as an input."""
+        return self.algo == "risk_sac"
+
+
+def configs_dir() -> Path:
+    """The shipped experiment configs (``training/`` in the checkout, ``mjrisk/configs`` in the wheel)."""
+    packaged = Path(__file__).resolve().parent / "configs"
+    return packaged if packaged.is_dir() else Path(__file__).resolve().parent.parent / "training"
+
+
+def resolve_config(name_or_path: str | Path) -> Path:
+    """A config file path, or the shipped config of that name (``one_obstacle`` -> ``one_obstacle.toml``)."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    shipped = configs_dir() / f"{path.stem}.toml"
+    if shipped.is_file() and path.suffix in ("", ".toml") and len(path.parts) == 1:
+        return shipped
+    names = ", ".join(sorted(p.stem for p in configs_dir().glob("*.toml")))
+    raise ConfigError(f"no config {str(name_or_path)!r}: not a file, nor a shipped config ({names})")
+
+
+def parse_value(raw: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _coerce(name: str, field: dataclasses.Field, value: Any, source: str) -> Any:
+    kind = field.type if isinstance(field.type, str) else str(field.type)
+
+    def bad(expected: str) -> ConfigError:
+        return ConfigError(f"{source}: {name} must be {expected}, got {value!r}")
+
+    if kind.startswith("tuple"):
+        if not isinstance(value, (list, tuple)):
+            raise bad("a list")
+        inner = "int" if "int" in kind else "float"
+        return tuple(_number(name, v, inner, source) for v in value)
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise bad("true or false")
+        return value
+    if kind == "str":
+        if not isinstance(value, str):
+            raise bad("a string")
+        return value
+    if kind == "int":
+        return _number(name, value, "int", source)
+    if kind == "float":
+        return _number(name, value, "float", source)
+    if kind == "float | None":
+        return None if value is None else _number(name, value, "float", source)
+    raise AssertionError(f"unhandled config type {kind} for {name}")  # pragma: no cover
+
+
+def _number(name: str, value: Any, kind: str, source: str) -> int | float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{source}: {name} must be a number, got {value!r}")
+    if kind == "int":
+        if isinstance(value, float) and not value.is_integer():
+            raise ConfigError(f"{source}: {name} must be an integer, got {value!r}")
+        return int(value)
+    return float(value)
+
+
+def _validate(c: TrainConfig) -> None:
+    def need(ok: bool, key: str, what: str) -> None:
+        if not ok:
+            raise ConfigError(f"{key} {what}, got {getattr(c, key)!r}")
+
+    import gymnasium as gym
+
+    import mjrisk  # noqa: F401  (registers the ids)
+
+    need(c.env_id in gym.registry and c.env_id.startswith("mjrisk/") and "/Maze-" not in c.env_id, "env_id",
+         f"must be a registered mjrisk env with a shipped maze ({', '.join(mjrisk.env_ids()[:-2])})")
+    need(c.algo in ("risk_sac", "sac"), "algo", "must be 'risk_sac' or 'sac'")
+    need(c.budget in ("fixed", "remaining"), "budget", "must be 'fixed' or 'remaining'")
+    need(c.risk_target in ("bootstrap", "mc"), "risk_target", "must be 'bootstrap' or 'mc'")
+    for key in ("epochs", "steps_per_epoch", "batch_size", "buffer_size", "checkpoint_every", "threads"):
+        need(getattr(c, key) > 0, key, "must be > 0")
+    for key in ("updates_per_epoch", "warmup_steps", "seed"):
+        need(getattr(c, key) >= 0, key, "must be >= 0")
+    need(len(c.hidden) > 0 and all(h > 0 for h in c.hidden), "hidden", "must be a non-empty list of sizes > 0")
+    for key in ("lr", "risk_lr", "tau", "risk_noise_std"):
+        need(math.isfinite(getattr(c, key)) and getattr(c, key) > 0, key, "must be a finite number > 0")
+    need(0.0 <= c.process_noise_std < math.inf, "process_noise_std", "must be >= 0")
+    need(0.0 <= c.gamma <= 1.0, "gamma", "must be in [0, 1]")
+    need(c.tau <= 1.0, "tau", "must be in (0, 1]")
+    need(math.isfinite(c.lambda_er) and c.lambda_er >= 0.0, "lambda_er", "must be a finite number >= 0")
+    need(0.0 <= c.delta_low <= 1.0, "delta_low", "must be in [0, 1]")
+    need(0.0 <= c.delta_high <= 1.0, "delta_high", "must be in [0, 1]")
+    need(c.delta_low <= c.delta_high, "delta_high", f"must be >= delta_low ({c.delta_low})")
+    need(len(c.eval_deltas) > 0 and all(0.0 <= d <= 1.0 for d in c.eval_deltas), "eval_deltas",
+         "must be a non-empty list of bounds in [0, 1]")
+    need(c.target_entropy is None or math.isfinite(c.target_entropy), "target_entropy", "must be finite or absent")

@@ -1,0 +1,212 @@
+"""Risk-conditioned soft actor-critic: networks and the update, top to bottom in :meth:`RiskSAC.update`.
+
+Section IV of the paper. Inputs are the normalised observation, the action, and (``conditioned``) the risk
+bound Delta. Twin soft Q critics share one batched ensemble forward; the risk critic ``Q_er(s, a, Delta)`` is a
+separate network (its own learning rate) whose sigmoid output is the execution risk in [0, 1].
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+
+
+class Batch(NamedTuple):
+    """A batch of transitions; every field has ``B`` rows."""
+
+    obs: Tensor  # (B, obs_dim) normalised observation at s
+    act: Tensor  # (B, act_dim) action in [-1, 1]
+    rew: Tensor  # (B,)
+    next_obs: Tensor  # (B, obs_dim)
+    terminated: Tensor  # (B,) 1.0 where s' ended the episode by reaching the goal (time-outs bootstrap)
+    delta: Tensor  # (B,) observed risk bound at s
+    next_delta: Tensor  # (B,) observed risk bound at s' (differs from delta with the remaining budget)
+    risk: Tensor  # (B,) immediate risk r_b(s')
+    risk_to_go: Tensor  # (B,) Monte Carlo execution risk from s' on (valid where risk_to_go_valid)
+    risk_to_go_valid: Tensor  # (B,) 1.0 once the transition's episode has finished
+
+
+class EnsembleLinear(nn.Module):
+    """``E`` independent linear layers applied in one batched matmul: input ``(E, B, in)``, output ``(E, B, out)``."""
+
+    def __init__(self, ensemble: int, in_features: int, out_features: int):
+        super().__init__()
+        bound = 1.0 / math.sqrt(in_features)  # the scale of nn.Linear's default initialisation
+        self.weight = nn.Parameter(torch.empty(ensemble, in_features, out_features).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(ensemble, 1, out_features).uniform_(-bound, bound))
+
+    def forward(self, x: Tensor) -> Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [nn.Linear(in_dim, h), nn.ReLU(inplace=True)]
+        in_dim = h
+    layers.append(nn.Linear(in_dim, out_dim))
+    return nn.Sequential(*layers)
+
+
+class TwinQ(nn.Module):
+    """Two soft Q critics in one ensemble: ``forward(x) -> (2, B)``."""
+
+    def __init__(self, in_dim: int, hidden: tuple[int, ...]):
+        super().__init__()
+        layers: list[nn.Module] = []
+        for h in hidden:
+            layers += [EnsembleLinear(2, in_dim, h), nn.ReLU(inplace=True)]
+            in_dim = h
+        layers.append(EnsembleLinear(2, in_dim, 1))
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.net(x.unsqueeze(0).expand(2, -1, -1)).squeeze(-1)
+
+
+class Policy(nn.Module):
+    """Tanh-Gaussian policy ``pi(a | s[, Delta])`` with actions in ``[-1, 1]``."""
+
+    def __init__(self, in_dim: int, act_dim: int, hidden: tuple[int, ...]):
+        super().__init__()
+        self.trunk = mlp(in_dim, hidden[:-1], hidden[-1]) if len(hidden) > 1 else nn.Linear(in_dim, hidden[-1])
+        self.head = nn.Linear(hidden[-1], 2 * act_dim)
+
+    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        mean, log_std = self.head(F.relu(self.trunk(x))).chunk(2, dim=-1)
+        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def sample(self, x: Tensor, generator: torch.Generator | None = None) -> tuple[Tensor, Tensor]:
+        """A reparameterised action and its log-probability ``(B,)``."""
+        mean, log_std = self(x)
+        std = log_std.exp()
+        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        u = mean + std * noise
+        a = torch.tanh(u)
+        # log N(u) minus the tanh Jacobian, in the numerically stable form 2 (log 2 - u - softplus(-2u)).
+        logp = (-0.5 * noise.pow(2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+        logp = logp - (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
+        return a, logp
+
+    def act(self, x: Tensor) -> Tensor:
+        """The deterministic action ``tanh(mean)``."""
+        return torch.tanh(self(x)[0])
+
+
+def _polyak(target: nn.Module, source: nn.Module, tau: float) -> None:
+    torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
+
+
+class RiskSAC(nn.Module):
+    """All networks, optimisers and the temperature of one agent; :meth:`update` is one gradient step."""
+
+    def __init__(self, obs_dim: int, act_dim: int, *, conditioned: bool, hidden: tuple[int, ...] = (256, 256),
+                 lr: float = 3e-4, risk_lr: float = 1e-3, gamma: float = 0.99, tau: float = 0.005,
+                 lambda_er: float = 10.0, risk_target: str = "bootstrap", target_entropy: float | None = None):
+        super().__init__()
+        self.conditioned = conditioned
+        self.gamma, self.tau, self.lambda_er, self.risk_target = gamma, tau, lambda_er, risk_target
+        self.target_entropy = float(-act_dim if target_entropy is None else target_entropy)
+        in_pi = obs_dim + (1 if conditioned else 0)
+        in_q = in_pi + act_dim
+        self.policy = Policy(in_pi, act_dim, hidden)
+        self.q = TwinQ(in_q, hidden)
+        self.q_target = TwinQ(in_q, hidden)
+        self.q_target.load_state_dict(self.q.state_dict())
+        self.er = mlp(in_q, hidden, 1)
+        self.er_target = mlp(in_q, hidden, 1)
+        self.er_target.load_state_dict(self.er.state_dict())
+        for p in (*self.q_target.parameters(), *self.er_target.parameters()):
+            p.requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.zeros(()))
+        # fused: one kernel per optimiser step instead of a loop over parameters (measured 25 % of an update).
+        self.pi_opt = torch.optim.Adam(self.policy.parameters(), lr=lr, fused=True)
+        self.q_opt = torch.optim.Adam(self.q.parameters(), lr=lr, fused=True)
+        self.er_opt = torch.optim.Adam(self.er.parameters(), lr=risk_lr, fused=True)
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=lr, fused=True)
+
+    # ------------------------------------------------------------------ inputs
+    def policy_input(self, obs: Tensor, delta: Tensor) -> Tensor:
+        return torch.cat([obs, delta.unsqueeze(-1)], dim=-1) if self.conditioned else obs
+
+    def risk(self, x_pi: Tensor, act: Tensor, target: bool = False) -> Tensor:
+        """``Q_er`` in [0, 1] for policy inputs ``x_pi`` and actions: ``(B,)``."""
+        net = self.er_target if target else self.er
+        return torch.sigmoid(net(torch.cat([x_pi, act], dim=-1)).squeeze(-1))
+
+    # ------------------------------------------------------------------ the update
+    def update(self, b: Batch, generator: torch.Generator | None = None) -> dict[str, Tensor]:
+        """One gradient step on every network; returns the losses and diagnostics as 0-d tensors (no sync)."""
+        alpha = self.log_alpha.exp().detach()
+        x = self.policy_input(b.obs, b.delta)
+        x_next = self.policy_input(b.next_obs, b.next_delta)
+
+        # Targets: soft Bellman for the return; execution-risk recursion for the risk critic.
+        with torch.no_grad():
+            a_next, logp_next = self.policy.sample(x_next, generator)
+            xa_next = torch.cat([x_next, a_next], dim=-1)
+            soft_next = self.q_target(xa_next).min(0).values - alpha * logp_next
+            y_q = b.rew + self.gamma * (1.0 - b.terminated) * soft_next
+            if self.risk_target == "bootstrap":
+                er_next = torch.sigmoid(self.er_target(xa_next).squeeze(-1))
+                y_er = b.risk + (1.0 - b.risk) * (1.0 - b.terminated) * er_next
+                er_weight = torch.ones_like(y_er)
+            else:
+                y_er, er_weight = b.risk_to_go, b.risk_to_go_valid
+
+        # Twin Q critics.
+        xa = torch.cat([x, b.act], dim=-1)
+        q = self.q(xa)
+        loss_q = (q - y_q).pow(2).mean(1).sum()
+        self.q_opt.zero_grad(set_to_none=True)
+        loss_q.backward()
+        self.q_opt.step()
+
+        # Risk critic (skipped for plain SAC: it has no risk term).
+        if self.conditioned:
+            er_logit = self.er(xa).squeeze(-1)
+            loss_er = (F.binary_cross_entropy_with_logits(er_logit, y_er, reduction="none") * er_weight).sum()
+            loss_er = loss_er / er_weight.sum().clamp_min(1.0)
+            self.er_opt.zero_grad(set_to_none=True)
+            loss_er.backward()
+            self.er_opt.step()
+            er_mean = torch.sigmoid(er_logit.detach()).mean()
+        else:
+            loss_er = er_mean = torch.zeros(())
+
+        # Policy: alpha log pi - min Q + lambda_er ReLU(Q_er - Delta), through frozen critics.
+        for p in (*self.q.parameters(), *self.er.parameters()):
+            p.requires_grad_(False)
+        a_pi, logp = self.policy.sample(x, generator)
+        xa_pi = torch.cat([x, a_pi], dim=-1)
+        loss_pi = alpha * logp - self.q(xa_pi).min(0).values
+        if self.conditioned and self.lambda_er > 0.0:
+            er_pi = torch.sigmoid(self.er(xa_pi).squeeze(-1))
+            loss_pi = loss_pi + self.lambda_er * F.relu(er_pi - b.delta)
+        loss_pi = loss_pi.mean()
+        self.pi_opt.zero_grad(set_to_none=True)
+        loss_pi.backward()
+        self.pi_opt.step()
+        for p in (*self.q.parameters(), *self.er.parameters()):
+            p.requires_grad_(True)
+
+        # Temperature, then the target networks.
+        loss_alpha = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
+        self.alpha_opt.zero_grad(set_to_none=True)
+        loss_alpha.backward()
+        self.alpha_opt.step()
+        with torch.no_grad():
+            _polyak(self.q_target, self.q, self.tau)
+            if self.conditioned:
+                _polyak(self.er_target, self.er, self.tau)
+        return {"loss_q": loss_q.detach(), "loss_er": loss_er.detach(), "loss_pi": loss_pi.detach(),
+                "loss_alpha": loss_alpha.detach(), "alpha": alpha, "q_er_mean": er_mean}
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return {"pi": self.pi_opt, "q": self.q_opt, "er": self.er_opt, "alpha": self.alpha_opt}

@@ -1,0 +1,409 @@
+"""The training loop: collect, update, evaluate, log, checkpoint; and exact resume.
+
+An epoch (the paper's released protocol) is ``steps_per_epoch`` exploration steps, ``updates_per_epoch``
+gradient updates and deterministic evaluation episodes from the fixed start, one per evaluation Delta.
+
+A run directory holds ``config.toml`` (resolved), ``progress.csv`` (one row per epoch), ``policy.pt`` (the
+exported policy: weights and metadata only, loadable with ``torch.load(weights_only=True)``),
+``checkpoint.pt`` (the full training state, for ``--resume``) and, when tensorboard is installed, ``tb/``.
+Both ``.pt`` files are written atomically: a kill at any moment leaves the previous file intact.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from mjrisk.buffer import ReplayBuffer
+from mjrisk.config import TrainConfig
+from mjrisk.sac import RiskSAC
+from mjrisk.wrappers import RiskBound
+
+POLICY_FORMAT = "mjrisk-policy-v1"
+STATE_FORMAT = "mjrisk-train-state-v1"
+PROGRESS_FIELDS = ["epoch", "env_steps", "updates", "wall_time_s", "eval_return", "eval_success",
+                   "eval_risk", "eval_distance", "eval_steps", "train_episodes", "train_return",
+                   "loss_q", "loss_er", "loss_pi", "loss_alpha", "alpha", "q_er_mean"]
+DETERMINISTIC_FIELDS = [f for f in PROGRESS_FIELDS if f != "wall_time_s"]
+
+
+class TrainingError(RuntimeError):
+    """Training cannot go on (a diverged loss, a missing or mismatched checkpoint)."""
+
+
+class UnsafeCheckpoint(TrainingError):
+    """A file that would need unpickling arbitrary objects; it is refused, never executed."""
+
+
+# ---------------------------------------------------------------------- safe files
+def _usual_permissions(path: str) -> None:
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)  # mkstemp makes 0600
+
+
+def atomic_save(obj: Any, path: Path) -> None:
+    """``torch.save`` to a temporary file beside ``path``, then rename over it."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        _usual_permissions(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(text: str, path: Path) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        _usual_permissions(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def safe_load(path: Path, expected_format: str) -> dict[str, Any]:
+    """Load a ``.pt`` file with ``weights_only=True``: tensors and plain containers only, no code."""
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise
+    except Exception as err:  # torch raises UnpicklingError (or RuntimeError wrapping it) for foreign objects
+        if "weights_only" in str(err) or "Unpickl" in type(err).__name__ or "unpickl" in str(err).lower():
+            raise UnsafeCheckpoint(
+                f"{path}: refusing to load: the file needs unpickling of arbitrary Python objects, which could "
+                "execute code. mjrisk files hold only tensors and plain values."
+            ) from None
+        raise TrainingError(f"{path}: not a readable torch file: {err}") from None
+    if not isinstance(obj, dict) or obj.get("format") != expected_format:
+        raise TrainingError(f"{path}: not an mjrisk {expected_format} file")
+    return obj
+
+
+# ---------------------------------------------------------------------- environments
+def make_env(config: TrainConfig, *, train: bool) -> RiskBound:
+    env = gym.make(config.env_id, random_start=config.random_start if train else False,
+                   risk_noise_std=config.risk_noise_std,
+                   process_noise_std=config.process_noise_std if train else 0.0)
+    return RiskBound(env, low=config.delta_low, high=config.delta_high, budget=config.budget)
+
+
+def _time_limit(env: gym.Env) -> gym.wrappers.TimeLimit:
+    while not isinstance(env, gym.wrappers.TimeLimit):
+        env = env.env
+    return env
+
+
+class Normalizer:
+    """Maps observations (without Delta) from their Box bounds to [-1, 1], and actions from [-1, 1] to the env."""
+
+    def __init__(self, obs_space: gym.spaces.Box, act_space: gym.spaces.Box):
+        self.obs_center = (obs_space.high + obs_space.low).astype(np.float64) / 2
+        self.obs_half = (obs_space.high - obs_space.low).astype(np.float64) / 2
+        self.act_low = act_space.low.astype(np.float64)
+        self.act_high = act_space.high.astype(np.float64)
+
+    def obs(self, obs: np.ndarray) -> np.ndarray:
+        return (np.asarray(obs, dtype=np.float64) - self.obs_center) / self.obs_half
+
+    def action(self, a: np.ndarray) -> np.ndarray:
+        return self.act_low + (np.asarray(a, dtype=np.float64) + 1.0) * 0.5 * (self.act_high - self.act_low)
+
+    def to_meta(self) -> dict[str, list[float]]:
+        return {"obs_center": self.obs_center.tolist(), "obs_half": self.obs_half.tolist(),
+                "act_low": self.act_low.tolist(), "act_high": self.act_high.tolist()}
+
+
+# ---------------------------------------------------------------------- progress display
+class Progress:
+    """A bar with ETA on a terminal; plain log lines otherwise."""
+
+    def __init__(self, total: int, start: int = 0, stream=None):
+        self.total, self.start, self.stream = total, start, stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.t0 = time.perf_counter()
+        self.every = max(1, total // 20)
+
+    def update(self, epoch: int, row: dict[str, Any]) -> None:
+        done = epoch - self.start
+        elapsed = time.perf_counter() - self.t0
+        eta = elapsed / max(done, 1) * (self.total - epoch)
+        text = (f"epoch {epoch}/{self.total} return {row['eval_return']:.1f} success {row['eval_success']:.2f} "
+                f"risk {row['eval_risk']:.3f} | {elapsed:.0f}s elapsed, ETA {eta:.0f}s")
+        if self.tty:
+            width = 24
+            fill = int(width * epoch / self.total)
+            self.stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {text}   ")
+            if epoch == self.total:
+                self.stream.write("\n")
+        elif epoch % self.every == 0 or epoch == self.total or epoch == self.start + 1:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+# ---------------------------------------------------------------------- the trainer
+class Trainer:
+    """Trains one agent for ``config`` into ``run_dir``; ``resume=True`` continues from its checkpoint."""
+
+    def __init__(self, config: TrainConfig, run_dir: str | Path, *, resume: bool = False, quiet: bool = False):
+        self.config, self.run_dir, self.quiet = config, Path(run_dir), quiet
+        torch.set_num_threads(config.threads)
+        self.env = make_env(config, train=True)
+        self.eval_env = make_env(config, train=False)
+        inner = self.env.unwrapped
+        self.norm = Normalizer(inner.observation_space, inner.action_space)
+        self.obs_dim, self.act_dim = inner.observation_space.shape[0], inner.action_space.shape[0]
+        torch.manual_seed(config.seed)  # network initialisation
+        self.agent = RiskSAC(self.obs_dim, self.act_dim, conditioned=config.conditioned, hidden=config.hidden,
+                             lr=config.lr, risk_lr=config.risk_lr, gamma=config.gamma, tau=config.tau,
+                             lambda_er=config.lambda_er if config.conditioned else 0.0,
+                             risk_target=config.risk_target, target_entropy=config.target_entropy)
+        total = config.warmup_steps + config.epochs * config.steps_per_epoch
+        max_episode = _time_limit(self.env)._max_episode_steps
+        if config.buffer_size < max_episode:
+            raise TrainingError(f"buffer_size ({config.buffer_size}) must hold an episode ({max_episode} steps)")
+        self.buffer = ReplayBuffer(min(config.buffer_size, total), self.obs_dim, self.act_dim)
+        self.torch_gen = torch.Generator().manual_seed(config.seed)
+        self.np_rng = np.random.default_rng(config.seed)
+        self.epoch = 0
+        self.env_steps = 0
+        self.updates = 0
+        self.wall_time = 0.0
+        self.train_returns: list[float] = []
+        self._episode: dict[str, Any] = {}
+        if resume:
+            self._load_checkpoint()
+        else:
+            self._start_run_dir()
+            self._begin_episode(self.env.reset(seed=config.seed)[0])
+
+    # ------------------------------------------------------------------ run directory
+    def _start_run_dir(self) -> None:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if (self.run_dir / "checkpoint.pt").exists() or (self.run_dir / "progress.csv").exists():
+            raise TrainingError(f"{self.run_dir} already holds a run; use --resume or another --out")
+        atomic_write_text(self.config.to_toml(), self.run_dir / "config.toml")
+        with open(self.run_dir / "progress.csv", "w", newline="") as f:
+            csv.DictWriter(f, PROGRESS_FIELDS).writeheader()
+
+    # ------------------------------------------------------------------ collection
+    def _begin_episode(self, obs: np.ndarray) -> None:
+        self._episode = {"obs": self.norm.obs(obs[:-1]).tolist(), "delta": float(obs[-1]), "ret": 0.0,
+                         "indices": [], "risks": []}
+
+    def _policy_action(self) -> np.ndarray:
+        if self.env_steps < self.config.warmup_steps:
+            return self.np_rng.uniform(-1.0, 1.0, self.act_dim)
+        with torch.no_grad():
+            x = self.agent.policy_input(torch.tensor([self._episode["obs"]], dtype=torch.float32),
+                                        torch.tensor([self._episode["delta"]], dtype=torch.float32))
+            a, _ = self.agent.policy.sample(x, self.torch_gen)
+        return a[0].double().numpy()
+
+    def _collect(self, steps: int) -> None:
+        ep = self._episode
+        for _ in range(steps):
+            a = self._policy_action()
+            obs, reward, terminated, truncated, info = self.env.step(self.norm.action(a))
+            next_obs = self.norm.obs(obs[:-1]).tolist()
+            next_delta = float(obs[-1])
+            row = [*ep["obs"], *a.tolist(), reward, *next_obs, float(terminated), ep["delta"], next_delta,
+                   info["risk"], 0.0, 0.0]
+            ep["indices"].append(self.buffer.add(torch.tensor(row, dtype=torch.float32)))
+            ep["risks"].append(info["risk"])
+            ep["ret"] += reward
+            ep["obs"], ep["delta"] = next_obs, next_delta
+            self.env_steps += 1
+            if terminated or truncated:
+                self._finish_episode()
+                self._begin_episode(self.env.reset()[0])
+                ep = self._episode
+
+    def _finish_episode(self) -> None:
+        ep = self._episode
+        # Risk-to-go from each transition's s' on, backward over the finished episode (time-outs included).
+        to_go, values = 0.0, []
+        for r in reversed(ep["risks"]):
+            to_go = r + (1.0 - r) * to_go
+            values.append(to_go)
+        values.reverse()
+        if values:  # an episode is shorter than the buffer, so all its rows are still stored
+            self.buffer.set_risk_to_go(ep["indices"], values)
+        self.train_returns.append(ep["ret"])
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self) -> dict[str, float]:
+        deltas = self.config.eval_deltas if self.config.conditioned else self.config.eval_deltas[:1]
+        rows = [evaluate_episode(self.agent, self.norm, self.eval_env, d, seed=self.config.seed) for d in deltas]
+        return {key: float(np.mean([r[key] for r in rows])) for key in rows[0]}
+
+    # ------------------------------------------------------------------ the loop
+    def train(self, stop_after: int | None = None) -> Path:
+        """Train to ``config.epochs`` (or only until epoch ``stop_after``); returns the run directory."""
+        c = self.config
+        last = c.epochs if stop_after is None else min(stop_after, c.epochs)
+        progress = None if self.quiet else Progress(c.epochs, start=self.epoch)
+        writer = _tensorboard(self.run_dir)
+        while self.epoch < last:
+            t0 = time.perf_counter()
+            self.train_returns = []
+            if self.env_steps == 0 and c.warmup_steps > 0:
+                self._collect(c.warmup_steps)
+            self._collect(c.steps_per_epoch)
+            stats = self._update(c.updates_per_epoch)
+            row = {"epoch": self.epoch + 1, "env_steps": self.env_steps, "updates": self.updates}
+            row.update(self.evaluate())
+            row["train_episodes"] = len(self.train_returns)
+            row["train_return"] = float(np.mean(self.train_returns)) if self.train_returns else float("nan")
+            row.update(stats)
+            bad = [k for k in ("loss_q", "loss_er", "loss_pi", "loss_alpha", "alpha")
+                   if c.updates_per_epoch and not math.isfinite(row[k])]
+            if bad:
+                raise TrainingError(
+                    f"{bad[0]} became {row[bad[0]]} at epoch {self.epoch + 1}; training stopped. The last good "
+                    f"checkpoint ({self.run_dir / 'checkpoint.pt'}) is kept; lower the learning rates or "
+                    "check the environment's rewards.")
+            self.epoch += 1
+            self.wall_time += time.perf_counter() - t0
+            row["wall_time_s"] = self.wall_time
+            self._append_progress(row)
+            if writer is not None:
+                for key, value in row.items():
+                    if key != "epoch":
+                        writer.add_scalar(key, value, self.epoch)
+            if self.epoch % c.checkpoint_every == 0 or self.epoch == c.epochs:
+                self.save_checkpoint()
+            if progress is not None:
+                progress.update(self.epoch, row)
+        if writer is not None:
+            writer.close()
+        return self.run_dir
+
+    def _update(self, n: int) -> dict[str, float]:
+        keys = ("loss_q", "loss_er", "loss_pi", "loss_alpha", "alpha", "q_er_mean")
+        if self.buffer.size == 0 or n == 0:  # batches are drawn with replacement, so any filled buffer will do
+            return {k: float("nan") for k in keys} | {"alpha": float(self.agent.log_alpha.detach().exp())}
+        totals = None
+        for _ in range(n):
+            out = self.agent.update(self.buffer.sample(self.config.batch_size, self.torch_gen), self.torch_gen)
+            totals = out if totals is None else {k: totals[k] + out[k] for k in keys}
+            self.updates += 1
+        means = torch.stack([totals[k] for k in keys]) / n  # one synchronisation per epoch
+        return dict(zip(keys, means.tolist()))
+
+    def _append_progress(self, row: dict[str, Any]) -> None:
+        with open(self.run_dir / "progress.csv", "a", newline="") as f:
+            csv.DictWriter(f, PROGRESS_FIELDS).writerow({k: _fmt(row[k]) for k in PROGRESS_FIELDS})
+
+    # ------------------------------------------------------------------ checkpoints
+    def export_policy(self) -> dict[str, Any]:
+        meta = {"env_id": self.config.env_id, "risk_noise_std": self.config.risk_noise_std,
+                "conditioned": self.config.conditioned, "budget": self.config.budget,
+                "hidden": list(self.config.hidden), "obs_dim": self.obs_dim, "act_dim": self.act_dim,
+                "algo": self.config.algo, "epoch": self.epoch, **self.norm.to_meta()}
+        return {"format": POLICY_FORMAT, "state_dict": self.agent.policy.state_dict(), "meta": json.dumps(meta)}
+
+    def save_checkpoint(self) -> None:
+        env_state = {"maze": self.env.unwrapped.get_state(), "bound": self.env.get_state(),
+                     "elapsed": _time_limit(self.env)._elapsed_steps, "episode": self._episode}
+        state = {
+            "format": STATE_FORMAT, "config": self.config.to_toml(), "epoch": self.epoch,
+            "env_steps": self.env_steps, "updates": self.updates, "wall_time": self.wall_time,
+            "agent": self.agent.state_dict(),
+            "optimizers": {k: o.state_dict() for k, o in self.agent.optimizers().items()},
+            "buffer": self.buffer.state_dict(), "torch_rng": self.torch_gen.get_state(),
+            "numpy_rng": json.dumps(self.np_rng.bit_generator.state), "env": json.dumps(env_state),
+        }
+        atomic_save(self.export_policy(), self.run_dir / "policy.pt")
+        atomic_save(state, self.run_dir / "checkpoint.pt")
+
+    def _load_checkpoint(self) -> None:
+        path = self.run_dir / "checkpoint.pt"
+        if not path.exists():
+            raise TrainingError(f"cannot resume {self.run_dir}: it holds no training state (checkpoint.pt)")
+        state = safe_load(path, STATE_FORMAT)
+        if TrainConfig.from_dict(_toml_dict(state["config"])) != self.config:
+            raise TrainingError(f"cannot resume {self.run_dir}: its checkpoint was made with another config")
+        self.agent.load_state_dict(state["agent"])
+        for key, opt in self.agent.optimizers().items():
+            opt.load_state_dict(state["optimizers"][key])
+        self.buffer.load_state_dict(state["buffer"])
+        self.torch_gen.set_state(state["torch_rng"])
+        self.np_rng.bit_generator.state = json.loads(state["numpy_rng"])
+        self.epoch, self.env_steps = int(state["epoch"]), int(state["env_steps"])
+        self.updates, self.wall_time = int(state["updates"]), float(state["wall_time"])
+        env_state = json.loads(state["env"])
+        self.env.reset(seed=self.config.seed)
+        self.env.unwrapped.set_state(env_state["maze"])
+        self.env.set_state(env_state["bound"])
+        _time_limit(self.env)._elapsed_steps = env_state["elapsed"]
+        self._episode = env_state["episode"]
+        # Rows written after the checkpoint (a run killed between checkpoints) are redone.
+        progress = self.run_dir / "progress.csv"
+        with open(progress, newline="") as f:
+            rows = [r for r in csv.DictReader(f) if int(r["epoch"]) <= self.epoch]
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, PROGRESS_FIELDS, lineterminator="\r\n")
+        w.writeheader()
+        w.writerows(rows)
+        atomic_write_text(buf.getvalue(), progress)
+
+
+def evaluate_episode(agent: RiskSAC, norm: Normalizer, env: RiskBound, delta: float, *, seed: int,
+                     start: tuple[float, float] | None = None) -> dict[str, float]:
+    """One deterministic episode at bound ``delta`` from the fixed start (or ``start``)."""
+    options: dict[str, Any] = {"risk_bound": delta}
+    if start is not None:
+        options["start"] = start
+    obs, info = env.reset(seed=seed, options=options)
+    ret, steps, done = 0.0, 0, False
+    while not done:
+        with torch.no_grad():
+            x = agent.policy_input(torch.tensor(norm.obs(obs[:-1])[None], dtype=torch.float32),
+                                   torch.tensor([float(obs[-1])], dtype=torch.float32))
+            a = agent.policy.act(x)[0].double().numpy()
+        obs, reward, terminated, truncated, info = env.step(norm.action(a))
+        ret += reward
+        steps += 1
+        done = terminated or truncated
+    return {"eval_return": ret, "eval_success": float(info["is_success"]), "eval_risk": info["execution_risk"],
+            "eval_distance": info["path_length"], "eval_steps": float(steps)}
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _toml_dict(text: str) -> dict[str, Any]:
+    from mjrisk.config import tomllib
+
+    return tomllib.loads(text)
+
+
+def _tensorboard(run_dir: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except Exception:  # tensorboard not installed: CSV only
+        return None
+    return SummaryWriter(str(run_dir / "tb"))

@@ -1,0 +1,78 @@
+import ast
+import dataclasses
+import inspect
+
+import pytest
+
+from mjrisk import config as config_module
+from mjrisk.config import ConfigError, TrainConfig, configs_dir, resolve_config
+
+
+def test_every_key_is_documented_in_the_dataclass():
+    tree = ast.parse(inspect.getsource(TrainConfig))
+    body = tree.body[0].body
+    documented = {body[i].target.id for i in range(len(body) - 1)
+                  if isinstance(body[i], ast.AnnAssign) and isinstance(body[i + 1], ast.Expr)
+                  and isinstance(body[i + 1].value, ast.Constant) and isinstance(body[i + 1].value.value, str)}
+    assert documented == {f.name for f in dataclasses.fields(TrainConfig)}
+
+
+@pytest.mark.parametrize(("name", "expected"), [
+    ("one_obstacle", {"env_id": "mjrisk/OneObstacle-Point-v0", "epochs": 200, "lambda_er": 10.0, "algo": "risk_sac"}),
+    ("one_obstacle_fixed_delta", {"delta_low": 0.2, "delta_high": 0.2, "epochs": 200}),
+    ("one_obstacle_sac", {"algo": "sac", "lambda_er": 0.0, "epochs": 200}),
+    ("two_rooms_dubins", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "lambda_er": 20.0}),
+    ("flytrap_big", {"env_id": "mjrisk/FlyTrapBig-Point-v0", "epochs": 1200, "lambda_er": 20.0}),
+])
+def test_shipped_configs_follow_the_paper(name, expected):
+    c = TrainConfig.load(resolve_config(name))
+    for key, value in expected.items():
+        assert getattr(c, key) == value
+    # the protocol shared by all of them
+    assert (c.steps_per_epoch, c.updates_per_epoch, c.warmup_steps, c.batch_size) == (100, 100, 100, 256)
+    assert (c.hidden, c.lr, c.risk_lr, c.gamma, c.tau, c.buffer_size) == ((256, 256), 3e-4, 1e-3, 0.99, 0.005,
+                                                                        1_000_000)
+    assert c.random_start and c.risk_noise_std == 0.5
+
+
+def test_all_shipped_configs_are_tested():
+    assert {p.stem for p in configs_dir().glob("*.toml")} == {
+        "one_obstacle", "one_obstacle_fixed_delta", "one_obstacle_sac", "two_rooms_dubins", "flytrap_big"}
+
+
+@pytest.mark.parametrize(("override", "key"), [
+    ("lambda_er=-1", "lambda_er"), ("delta_low=-0.1", "delta_low"), ("delta_high=1.5", "delta_high"),
+    ("epochs=0", "epochs"), ("env_id='mjrisk/Nope-v0'", "env_id"), ("algo='ppo'", "algo"),
+    ("hidden=[]", "hidden"), ("batch_size=2.5", "batch_size"), ("random_start=1", "random_start"),
+    ("gamma=2", "gamma"), ("eval_deltas=[1.2]", "eval_deltas"), ("budget='some'", "budget"),
+    ("risk_target='td'", "risk_target"), ("lr=0", "lr"), ("delta_low=0.5", "delta_high"),
+])
+def test_invalid_values_name_the_key(override, key):
+    with pytest.raises(ConfigError, match=key):
+        TrainConfig.load(resolve_config("one_obstacle"), [override])
+
+
+def test_unknown_keys_are_refused(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text('epochs = 3\nlamda_er = 1.0\n')
+    with pytest.raises(ConfigError, match="unknown key.*lamda_er"):
+        TrainConfig.load(path)
+    path.write_text("epochs = [\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        TrainConfig.load(path)
+    with pytest.raises(ConfigError, match="expected key=value"):
+        TrainConfig.load(resolve_config("one_obstacle"), ["epochs"])
+
+
+def test_overrides_and_round_trip(tmp_path):
+    c = TrainConfig.load(resolve_config("one_obstacle"), ["epochs=7", "hidden=[32, 16]", "budget=remaining"])
+    assert c.epochs == 7 and c.hidden == (32, 16) and c.budget == "remaining"
+    path = tmp_path / "resolved.toml"
+    path.write_text(c.to_toml())
+    assert TrainConfig.load(path) == c
+    assert config_module.parse_value("remaining") == "remaining" and config_module.parse_value("0.5") == 0.5
+
+
+def test_resolve_config_errors():
+    with pytest.raises(ConfigError, match="one_obstacle"):
+        resolve_config("no_such_config")

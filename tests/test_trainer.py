@@ -1,0 +1,155 @@
+import csv
+import json
+import math
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+from mjrisk import cli
+from mjrisk.config import TrainConfig
+from mjrisk.planner import Planner
+from mjrisk.trainer import DETERMINISTIC_FIELDS, PROGRESS_FIELDS, Trainer, TrainingError, UnsafeCheckpoint
+
+TINY = dict(epochs=4, steps_per_epoch=40, updates_per_epoch=10, warmup_steps=40, batch_size=32, hidden=(32, 32),
+            eval_deltas=(0.1, 0.3), checkpoint_every=2, buffer_size=1000)
+
+
+def tiny(**changes):
+    return TrainConfig(**{**TINY, **changes})
+
+
+def rows(run_dir, fields=DETERMINISTIC_FIELDS):
+    with open(run_dir / "progress.csv", newline="") as f:
+        return [{k: r[k] for k in fields} for r in csv.DictReader(f)]
+
+
+def test_tiny_run_writes_its_outputs(tmp_path):
+    run = Trainer(tiny(), tmp_path / "run", quiet=True).train()
+    assert sorted(p.name for p in run.iterdir() if not p.name.startswith("tb")) == [
+        "checkpoint.pt", "config.toml", "policy.pt", "progress.csv"]
+    assert TrainConfig.load(run / "config.toml") == tiny()
+    table = rows(run, PROGRESS_FIELDS)
+    assert [int(r["epoch"]) for r in table] == [1, 2, 3, 4]
+    assert [int(r["env_steps"]) for r in table] == [80, 120, 160, 200]
+    assert [int(r["updates"]) for r in table] == [10, 20, 30, 40]
+    for r in table:
+        assert all(math.isfinite(float(r[k])) for k in PROGRESS_FIELDS if k not in ("train_return",))
+        assert 0.0 <= float(r["eval_risk"]) <= 1.0 and 0.0 <= float(r["q_er_mean"]) <= 1.0
+    blob = torch.load(run / "policy.pt", weights_only=True)
+    assert blob["format"] == "mjrisk-policy-v1" and json.loads(blob["meta"])["env_id"] == tiny().env_id
+    assert not [p for p in run.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_same_seed_same_progress(tmp_path):
+    a = Trainer(tiny(), tmp_path / "a", quiet=True).train()
+    b = Trainer(tiny(), tmp_path / "b", quiet=True).train()
+    c = Trainer(tiny(seed=1), tmp_path / "c", quiet=True).train()
+    assert rows(a) == rows(b)
+    assert rows(a) != rows(c)
+
+
+@pytest.mark.parametrize("stop_after", [2, 3])  # 3: killed between checkpoints, the extra row is redone
+@pytest.mark.parametrize("changes", [{}, {"risk_target": "mc", "budget": "remaining", "process_noise_std": 0.2},
+                                     {"env_id": "mjrisk/TwoRooms-Dubins-v0", "algo": "sac", "lambda_er": 0.0}])
+def test_resume_continues_exactly(tmp_path, stop_after, changes):
+    config = tiny(**changes)
+    full = Trainer(config, tmp_path / "full", quiet=True).train()
+    part = Trainer(config, tmp_path / "part", quiet=True).train(stop_after=stop_after)
+    assert len(rows(part)) == stop_after
+    Trainer(config, part, resume=True, quiet=True).train()
+    assert rows(part) == rows(full)
+
+
+def test_resume_needs_a_training_state(tmp_path):
+    with pytest.raises(TrainingError, match="no training state"):
+        Trainer(tiny(), tmp_path / "empty", resume=True, quiet=True)
+    Trainer(tiny(), tmp_path / "run", quiet=True).train(stop_after=2)
+    with pytest.raises(TrainingError, match="another config"):
+        Trainer(tiny(lr=1e-3), tmp_path / "run", resume=True, quiet=True)
+    with pytest.raises(TrainingError, match="already holds a run"):
+        Trainer(tiny(), tmp_path / "run", quiet=True)
+
+
+def test_diverged_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
+    trainer = Trainer(tiny(), tmp_path / "run", quiet=True)
+    trainer.train(stop_after=2)
+    good = (tmp_path / "run" / "checkpoint.pt").read_bytes()
+    real_update = trainer.agent.update
+
+    def broken(batch, generator=None):
+        out = real_update(batch, generator)
+        out["loss_pi"] = torch.tensor(float("nan"))
+        return out
+
+    monkeypatch.setattr(trainer.agent, "update", broken)
+    with pytest.raises(TrainingError, match="loss_pi became nan at epoch 3"):
+        trainer.train()
+    assert (tmp_path / "run" / "checkpoint.pt").read_bytes() == good
+    assert len(rows(tmp_path / "run")) == 2
+
+
+def test_a_crash_while_saving_leaves_the_previous_checkpoint(tmp_path, monkeypatch):
+    trainer = Trainer(tiny(), tmp_path / "run", quiet=True)
+    trainer.train(stop_after=2)
+    good = (tmp_path / "run" / "checkpoint.pt").read_bytes()
+
+    def dies_midway(obj, f, *args, **kwargs):
+        f.write(b"partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(torch, "save", dies_midway)
+    with pytest.raises(KeyboardInterrupt):
+        trainer.train()
+    assert (tmp_path / "run" / "checkpoint.pt").read_bytes() == good
+    assert not [p for p in (tmp_path / "run").iterdir() if p.name.endswith(".tmp")]
+
+
+class _Evil:
+    def __reduce__(self):
+        return (open, ("/tmp/mjrisk-pwned", "w"))
+
+
+def test_files_that_need_unpickling_are_refused_not_executed(tmp_path):
+    path = tmp_path / "policy.pt"
+    with open(path, "wb") as f:
+        pickle.dump({"format": "mjrisk-policy-v1", "payload": _Evil()}, f)
+    with pytest.raises(UnsafeCheckpoint, match="refusing to load"):
+        Planner.load(path)
+    import os
+
+    assert not os.path.exists("/tmp/mjrisk-pwned")
+    torch.save({"format": "something-else"}, path)
+    with pytest.raises(TrainingError, match="not an mjrisk"):
+        Planner.load(path)
+
+
+def test_planner_plans_and_acts_in_batches(tmp_path):
+    run = Trainer(tiny(), tmp_path / "run", quiet=True).train()
+    planner = Planner.load(run)
+    plan = planner.plan(delta=0.2)
+    assert plan.positions.shape[1] == 2 and len(plan.actions) == len(plan.positions) - 1 == len(plan.risks)
+    assert plan.positions[0] == pytest.approx([2.0, 5.0]) and plan.wall_time_s > 0
+    assert isinstance(plan.success, bool) and plan.length >= 0
+    obs = np.array([[2.0, 5.0, 9.0, 5.0], [3.0, 3.0, 9.0, 5.0], [7.0, 7.0, 9.0, 5.0]])
+    a = planner.act(obs, np.array([0.1, 0.2, 0.3]))
+    assert a.shape == (3, 2) and np.all(np.abs(a) <= 1.0)
+    assert planner.act(obs[:1], 0.1) == pytest.approx(a[:1])
+    with pytest.raises(ValueError, match="delta"):
+        planner.act(obs)
+    again = Planner.load(run / "policy.pt").plan(start=(3.0, 3.0), delta=0.2)
+    assert again.positions[0] == pytest.approx([3.0, 3.0])
+
+
+def test_cli_train_resume_and_video(tmp_path, capsys):
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TrainConfig(**TINY).to_toml())
+    out = tmp_path / "run"
+    assert cli.main(["train", str(cfg), "--out", str(out), "--set", "epochs=2", "--seed", "3",
+                     "--video", str(tmp_path / "v.gif")]) == 0
+    assert TrainConfig.load(out / "config.toml").seed == 3 and (tmp_path / "v.gif").exists()
+    assert cli.main(["train", "--resume", str(tmp_path / "nowhere")]) == 2
+    assert "no training state" in capsys.readouterr().err
+    assert cli.main(["train", str(cfg), "--set", "lambda_er=-2", "--out", str(tmp_path / "x")]) == 2
+    assert "lambda_er" in capsys.readouterr().err
