@@ -18,8 +18,18 @@ __version__ = "0.1.0"
 
 register_envs()
 
+
+def __getattr__(name: str):
+    # The planner needs torch; import it only when asked, so the environments stay light to import.
+    if name in ("Plan", "Planner"):
+        from mjrisk import planner
+
+        return getattr(planner, name)
+    raise AttributeError(f"module 'mjrisk' has no attribute {name!r}")
+
 __all__ = [
-    "MAPS", "CustomMazeEnv", "ExactRisk", "Maze", "MazeEnv", "MazeError", "MonteCarloRisk", "RiskBound",
+    "MAPS", "CustomMazeEnv", "ExactRisk", "Maze", "MazeEnv", "MazeError", "MonteCarloRisk", "Plan", "Planner",
+    "RiskBound",
     "Scene", "build_model", "build_spec", "env_ids", "execution_risk", "get_maze", "immediate_risk",
     "make_estimator", "register_envs",
 ]

@@ -77,8 +77,9 @@ class TrainConfig:
     """Epochs between checkpoints (the last epoch always writes one)."""
     seed: int = 0
     """Seed of every random number generator (environment, buffer, networks, exploration)."""
-    threads: int = 1
-    """torch intra-op threads (set deliberately: small networks run fastest on one or two)."""
+    threads: int = 2
+    """torch intra-op threads, set deliberately: on the 2-core reference machine 2 threads make an update 1.5x
+    faster than 1 (measured 8.5 vs 12.9 ms); results are reproducible for a given thread count."""
 
     def __post_init__(self) -> None:
         _validate(self)

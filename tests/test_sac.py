@@ -37,7 +37,7 @@ def _chain_buffer(risks, act_dim=1, mc=False):
     for t in reversed(range(k)):
         acc = risks[t] + (1 - risks[t]) * acc
         to_go[t] = acc
-    for rep in range(40):
+    for _ in range(40):
         for t in range(k):
             a = torch.rand(act_dim) * 2 - 1
             obs, nxt = [t / k * 2 - 1], [(t + 1) / k * 2 - 1]

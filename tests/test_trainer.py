@@ -153,3 +153,49 @@ def test_cli_train_resume_and_video(tmp_path, capsys):
     assert "no training state" in capsys.readouterr().err
     assert cli.main(["train", str(cfg), "--set", "lambda_er=-2", "--out", str(tmp_path / "x")]) == 2
     assert "lambda_er" in capsys.readouterr().err
+
+
+class _Stream:
+    def __init__(self, tty):
+        self.tty, self.text = tty, ""
+
+    def isatty(self):
+        return self.tty
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+@pytest.mark.parametrize("tty", [True, False])
+def test_progress_bar_on_a_terminal_log_lines_otherwise(tty):
+    from mjrisk.trainer import Progress
+
+    stream = _Stream(tty)
+    bar = Progress(40, stream=stream)
+    for epoch in range(1, 41):
+        bar.update(epoch, {"eval_return": -10.0, "eval_success": 1.0, "eval_risk": 0.1})
+    assert "ETA" in stream.text and "epoch 40/40" in stream.text
+    if tty:
+        assert "\r[" in stream.text and stream.text.endswith("\n")
+    else:
+        assert "\r" not in stream.text and stream.text.count("\n") == 21  # first epoch, every 2nd, last
+
+
+def test_tensorboard_events_when_available(tmp_path, monkeypatch):
+    from mjrisk import trainer as trainer_module
+
+    scalars = []
+
+    class FakeWriter:
+        def add_scalar(self, key, value, step):
+            scalars.append((key, step))
+
+        def close(self):
+            scalars.append(("closed", -1))
+
+    monkeypatch.setattr(trainer_module, "_tensorboard", lambda run_dir: FakeWriter())
+    Trainer(tiny(epochs=2), tmp_path / "run", quiet=True).train()
+    assert ("eval_risk", 2) in scalars and ("loss_q", 1) in scalars and scalars[-1] == ("closed", -1)
