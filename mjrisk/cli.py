@@ -87,6 +87,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     if args.maze_map is not None:
         kwargs["maze_map"] = Path(args.maze_map).read_text()
     if args.policy in POLICIES:
+        args.env = args.env or "mjrisk/OneObstacle-Point-v0"
         env = gym.make(args.env, **kwargs)
         policy = POLICIES[args.policy](env.unwrapped, seed=args.seed)
     else:
@@ -96,8 +97,6 @@ def _cmd_render(args: argparse.Namespace) -> int:
         env_id = policy.planner.env_id if args.env is None else args.env
         env = gym.make(env_id, risk_noise_std=policy.planner.meta["risk_noise_std"], **kwargs)
         args.env = env_id
-    if args.env is None:
-        raise ValueError("--env is required with --policy random or straight")
     frames, info, steps, risks = record_rollout(env, policy, seed=args.seed, max_steps=args.steps)
     env.close()
     out = write_video(frames, args.out, fps=args.fps)
