@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -75,6 +76,51 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_rows(rows: list[dict], keys: list[str]) -> None:
+    print("  ".join(f"{k:>14}" for k in keys))
+    for row in rows:
+        cells = []
+        for k in keys:
+            v = row.get(k, "")
+            cells.append(f"{v:>14.4f}" if isinstance(v, float) else f"{v!s:>14}")
+        print("  ".join(cells))
+
+
+def _write_json(obj, path: str) -> None:
+    from mjrisk.trainer import atomic_write_text
+
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(json.dumps(obj, indent=2) + "\n", out)
+    print(f"wrote {out}")
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from mjrisk.evaluation import evaluate_policy
+    from mjrisk.planner import Planner
+
+    planner = Planner.load(args.run)
+    rows = evaluate_policy(planner, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed)
+    _print_rows(rows, ["delta", "success", "distance", "plan_time_s", "risk", "risk_exact", "risk_closed_loop",
+                       "risk_closed_loop_se"])
+    if args.json:
+        _write_json({"env": planner.env_id, "policy": str(args.run), "rows": rows}, args.json)
+    return 0
+
+
+def _cmd_ira(args: argparse.Namespace) -> int:
+    from mjrisk.evaluation import evaluate_ira
+
+    rows = evaluate_ira(args.env, args.delta, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
+                        n_waypoints=args.waypoints, alpha=args.alpha, max_iter=args.max_iter,
+                        time_limit=args.time_limit)
+    _print_rows(rows, ["delta", "status", "iterations", "distance", "plan_time_s", "risk", "risk_exact",
+                       "risk_closed_loop"])
+    if args.json:
+        _write_json({"env": args.env, "rows": rows}, args.json)
+    return 0 if all(r["status"] == "optimal" for r in rows) else 1
+
+
 def _cmd_render(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
@@ -124,6 +170,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", default=None, help="after training, write the policy's rollout video here")
     p.add_argument("--delta", type=float, default=0.2, help="risk bound of the video's rollout")
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("eval", help="score a trained policy: distance, planning time, paper-way and closed-loop risk")
+    p.add_argument("run", help="run directory or policy.pt")
+    p.add_argument("--deltas", type=float, nargs="+", default=[0.1, 0.2, 0.3])
+    p.add_argument("--repeats", type=int, default=20, help="planning-time repeats (median, after a warm-up)")
+    p.add_argument("--rollouts", type=int, default=500, help="closed-loop Monte Carlo rollouts")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", default=None, help="also write the rows here")
+    p.set_defaults(func=_cmd_eval)
+
+    p = sub.add_parser("ira", help="plan with the IRA chance-constrained MILP baseline (point mass)")
+    p.add_argument("--env", default="mjrisk/OneObstacle-Point-v0")
+    p.add_argument("--delta", type=float, nargs="+", default=[0.2])
+    p.add_argument("--waypoints", type=int, default=10)
+    p.add_argument("--alpha", type=float, default=0.5)
+    p.add_argument("--max-iter", type=int, default=30)
+    p.add_argument("--time-limit", type=float, default=10.0, help="seconds per MILP")
+    p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--rollouts", type=int, default=500)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", default=None)
+    p.set_defaults(func=_cmd_ira)
 
     p = sub.add_parser("render", help="write a rollout video, rendered offscreen")
     p.add_argument("--env", default=None,

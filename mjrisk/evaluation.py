@@ -6,12 +6,13 @@ path's states, so a learned policy and any other planner are compared by the sam
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 
 import numpy as np
 
 from mjrisk.maze import Maze
-from mjrisk.risk import execution_risk, immediate_risk
+from mjrisk.risk import ExactRisk, execution_risk, immediate_risk
 
 
 def score_path(maze: Maze | str, positions: np.ndarray, *, goal: Sequence[float], goal_radius: float,
@@ -43,4 +44,176 @@ def calibration(planner, deltas: Sequence[float]) -> list[dict[str, float]]:
         row = score_path(env.maze, plan.positions, goal=env.goal, goal_radius=env.goal_radius,
                          sigma=planner.meta["risk_noise_std"], radius=env.scene.radius)
         rows.append({"delta": float(d), **row, "plan_time_s": plan.wall_time_s})
+    return rows
+
+
+# ---------------------------------------------------------------------- closed-loop Monte Carlo risk
+def segments_touch_walls(maze: Maze, p: np.ndarray, q: np.ndarray, radius: float) -> np.ndarray:
+    """Whether a disc of ``radius`` moving straight from ``p`` to ``q`` (each ``(R, 2)``) touches a wall or
+    leaves the map on the way: exact segment-to-box distances, ``(R,)`` bool."""
+    h, w = maze.shape
+    lo, hi = radius, np.array([h - radius, w - radius])
+    hit = np.any((p < lo) | (p > hi) | (q < lo) | (q > hi), axis=1)  # the free map box is convex
+    d = q - p
+    for b in maze.wall_boxes():
+        # Does the segment cross the box itself? (slab test)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0x, t1x = (b.x0 - p[:, 0]) / d[:, 0], (b.x1 - p[:, 0]) / d[:, 0]
+            t0y, t1y = (b.y0 - p[:, 1]) / d[:, 1], (b.y1 - p[:, 1]) / d[:, 1]
+        inside_x = (p[:, 0] >= b.x0) & (p[:, 0] <= b.x1)
+        inside_y = (p[:, 1] >= b.y0) & (p[:, 1] <= b.y1)
+        enter = np.maximum(np.where(d[:, 0] == 0, np.where(inside_x, -np.inf, np.inf), np.minimum(t0x, t1x)),
+                           np.where(d[:, 1] == 0, np.where(inside_y, -np.inf, np.inf), np.minimum(t0y, t1y)))
+        leave = np.minimum(np.where(d[:, 0] == 0, np.inf, np.maximum(t0x, t1x)),
+                           np.where(d[:, 1] == 0, np.inf, np.maximum(t0y, t1y)))
+        crosses = (enter <= leave) & (leave >= 0.0) & (enter <= 1.0)
+        # Otherwise the closest pair involves a segment end point or a box corner.
+        best = np.minimum(_point_box(p, b), _point_box(q, b))
+        len2 = np.maximum(np.sum(d * d, axis=1), 1e-300)
+        for cx, cy in ((b.x0, b.y0), (b.x0, b.y1), (b.x1, b.y0), (b.x1, b.y1)):
+            t = np.clip(((cx - p[:, 0]) * d[:, 0] + (cy - p[:, 1]) * d[:, 1]) / len2, 0.0, 1.0)
+            best = np.minimum(best, np.hypot(p[:, 0] + t * d[:, 0] - cx, p[:, 1] + t * d[:, 1] - cy))
+        hit |= crosses | (best <= radius)
+    return hit
+
+
+def _point_box(p: np.ndarray, b) -> np.ndarray:
+    dx = np.maximum(np.maximum(b.x0 - p[:, 0], p[:, 0] - b.x1), 0.0)
+    dy = np.maximum(np.maximum(b.y0 - p[:, 1], p[:, 1] - b.y1), 0.0)
+    return np.hypot(dx, dy)
+
+
+def closed_loop_risk(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[float], goal_radius: float,
+                     sigma: float, vehicle: str = "point", radius: float = 0.1, rollouts: int = 500,
+                     max_steps: int = 100, swept: bool = True,
+                     rng: np.random.Generator | None = None) -> dict[str, float]:
+    """The fraction of ``rollouts`` noisy executions that touch a wall, with its standard error.
+
+    All rollouts advance together. Each step the ``controller(indices (L,), positions (L, 2), headings (L,),
+    speeds (L,), step) -> actions (L, A)`` acts on the ``L`` live rollouts; the vehicle moves by its kinematics
+    plus a Gaussian displacement of std ``sigma`` per axis (the environments' ``process_noise_std``). A rollout
+    ends at its first wall touch (exact swept-disc test), on reaching the goal region, or after ``max_steps``.
+    ``swept=False`` tests the reached states only, which is what the paper-way risk measures; touches between
+    states make the swept figure the larger one.
+    """
+    rng = np.random.default_rng() if rng is None else rng
+    pos = np.tile(np.asarray(start, dtype=np.float64), (rollouts, 1))
+    theta, speed = np.zeros(rollouts), np.full(rollouts, 0.5)
+    live = np.ones(rollouts, dtype=bool)
+    touched = np.zeros(rollouts, dtype=bool)
+    reached = np.zeros(rollouts, dtype=bool)
+    g = np.asarray(goal, dtype=np.float64)
+    for step in range(max_steps):
+        idx = np.nonzero(live)[0]
+        if len(idx) == 0:
+            break
+        a = np.asarray(controller(idx, pos[idx], theta[idx], speed[idx], step), dtype=np.float64)
+        if vehicle == "point":
+            v = np.clip(a, -1.0, 1.0)
+        else:
+            th = theta[idx] + np.clip(a[:, 0], -np.pi / 4, np.pi / 4)
+            theta[idx] = np.arctan2(np.sin(th), np.cos(th))
+            speed[idx] = np.clip(speed[idx] + np.clip(a[:, 1], -0.5, 0.5), 0.0, 1.0)
+            v = speed[idx, None] * np.stack([np.cos(theta[idx]), np.sin(theta[idx])], axis=1)
+        new = pos[idx] + v + rng.normal(0.0, sigma, size=(len(idx), 2))
+        hit = (segments_touch_walls(maze, pos[idx], new, radius) if swept
+               else maze.disc_collides(new, radius))
+        pos[idx] = new
+        touched[idx[hit]] = True
+        done = ~hit & (np.hypot(new[:, 0] - g[0], new[:, 1] - g[1]) < goal_radius)
+        reached[idx[done]] = True
+        live[idx[hit | done]] = False
+    p = float(touched.mean())
+    return {"risk_closed_loop": p, "risk_closed_loop_se": float(np.sqrt(p * (1 - p) / rollouts)),
+            "closed_loop_success": float(reached.mean()), "rollouts": float(rollouts)}
+
+
+# ---------------------------------------------------------------------- one scorer for every planner
+def _median_time(fn, repeats: int) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def _paper_way(env, positions: np.ndarray, sigma: float, rng: np.random.Generator) -> dict[str, float]:
+    exact = score_path(env.maze, positions, goal=env.goal, goal_radius=env.goal_radius, sigma=sigma,
+                       radius=env.scene.radius)
+    mc = score_path(env.maze, positions, goal=env.goal, goal_radius=env.goal_radius, sigma=sigma,
+                    radius=env.scene.radius, method="mc", samples=500, rng=rng)
+    return {"distance": exact["distance"], "success": exact["success"], "steps": exact["steps"],
+            "risk": mc["risk"], "risk_exact": exact["risk"]}
+
+
+def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, rollouts: int = 500,
+                    seed: int = 0) -> list[dict[str, float]]:
+    """Score a trained policy at each bound: path, planning time, paper-way and closed-loop risk."""
+    import gymnasium as gym
+
+    env = gym.make(planner.env_id).unwrapped
+    sigma = float(planner.meta["risk_noise_std"])
+    rng = np.random.default_rng(seed)
+    exact = ExactRisk(env.maze, radius=env.scene.radius, sigma=sigma)
+    goal = env.goal
+    rows = []
+    for d in deltas:
+        plan = planner.plan(delta=float(d))
+        row = {"method": "risk_sac" if planner.conditioned else "sac", "delta": float(d)}
+        row.update(_paper_way(env, plan.positions, sigma, rng))
+        row["plan_time_s"] = _median_time(lambda d=d: planner.plan(delta=float(d)), repeats)
+        remaining = np.full(rollouts, float(d))
+
+        def controller(idx, pos, theta, speed, step, remaining=remaining):
+            if planner.meta.get("budget") == "remaining" and step > 0:
+                r = exact(pos)
+                remaining[idx] = np.where(r >= 1.0, 0.0, np.maximum(0.0, (remaining[idx] - r) / (1.0 - r)))
+            obs = [pos] if env.vehicle.name == "point" else [pos, np.cos(theta)[:, None], np.sin(theta)[:, None],
+                                                            speed[:, None]]
+            obs = np.concatenate(obs + [np.tile(goal, (len(pos), 1))], axis=1)
+            return planner.act(obs, remaining[idx])
+
+        row.update(closed_loop_risk(env.maze, controller, start=env.maze.start, goal=goal,
+                                    goal_radius=env.goal_radius, sigma=sigma, vehicle=env.vehicle.name,
+                                    radius=env.scene.radius, rollouts=rollouts, rng=rng))
+        rows.append(row)
+    return rows
+
+
+def evaluate_ira(env_id: str, deltas: Sequence[float], *, repeats: int = 20, rollouts: int = 500, seed: int = 0,
+                 sigma: float = 0.5, **ira_kwargs) -> list[dict[str, float]]:
+    """Score IRA at each bound with the same scorer; its waypoints are also checked densely along each segment,
+    and its closed-loop risk uses a tracker that steers to the next waypoint each step."""
+    import gymnasium as gym
+
+    from mjrisk.ira import plan_ira
+
+    env = gym.make(env_id).unwrapped
+    if env.vehicle.name != "point":
+        raise ValueError(f"IRA plans for the point mass only, not {env_id}")
+    rng = np.random.default_rng(seed)
+    rows = []
+    for d in deltas:
+        kwargs = {"sigma": sigma, "radius": env.scene.radius, "goal_radius": env.goal_radius, **ira_kwargs}
+        result = plan_ira(env.maze, float(d), **kwargs)
+        row = {"method": "ira", "delta": float(d), "status": result.status, "iterations": result.iterations}
+        if not result.success:
+            rows.append(row | {"success": 0.0})
+            continue
+        wp = result.waypoints
+        row.update(_paper_way(env, wp, sigma, rng))
+        dense = np.concatenate([wp[i] + np.linspace(0, 1, 50)[:, None] * (wp[i + 1] - wp[i])
+                                for i in range(len(wp) - 1)])
+        row["segments_clear"] = float(not env.maze.disc_collides(dense, env.scene.radius).any())
+        row["plan_time_s"] = _median_time(lambda d=d, kw=kwargs: plan_ira(env.maze, float(d), **kw), repeats)
+
+        def tracker(idx, pos, theta, speed, step, wp=wp):
+            return np.clip(wp[min(step + 1, len(wp) - 1)] - pos, -1.0, 1.0)
+
+        row.update(closed_loop_risk(env.maze, tracker, start=wp[0], goal=env.goal, goal_radius=env.goal_radius,
+                                    sigma=sigma, radius=env.scene.radius, rollouts=rollouts,
+                                    max_steps=len(wp) - 1, rng=rng))
+        rows.append(row)
     return rows
