@@ -121,6 +121,14 @@ def _cmd_ira(args: argparse.Namespace) -> int:
     return 0 if all(r["status"] == "optimal" for r in rows) else 1
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from mjrisk.reproduce import reproduce
+
+    out = reproduce(args.out, quick=args.quick)
+    print(f"wrote the tables, calibration, figures and videos into {out}")
+    return 0
+
+
 def _cmd_render(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
@@ -192,6 +200,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None)
     p.set_defaults(func=_cmd_ira)
+
+    p = sub.add_parser("reproduce", help="train (or reuse runs) and write the paper's tables, figures and videos")
+    p.add_argument("--out", required=True, help="output folder (its runs/ are reused or resumed)")
+    p.add_argument("--quick", action="store_true", help="reduced budgets: minutes, and every output says so")
+    p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("render", help="write a rollout video, rendered offscreen")
     p.add_argument("--env", default=None,

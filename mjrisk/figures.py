@@ -1,0 +1,143 @@
+"""The reproduction's figures (matplotlib, Agg backend), each written atomically as a small PNG.
+
+World x is the horizontal axis and y the vertical one.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+try:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Rectangle
+except ImportError as err:  # pragma: no cover
+    raise ImportError("mjrisk's figures need matplotlib: pip install 'mjrisk[repro]'") from err
+
+COLORS = ("tab:red", "tab:orange", "tab:blue", "tab:green", "tab:purple")
+
+
+def _save(fig, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=90, bbox_inches="tight")
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        Path(tmp).unlink(missing_ok=True)
+
+
+def draw_maze(ax, env) -> None:
+    maze = env.maze
+    h, w = maze.shape
+    ax.add_patch(Rectangle((0, 0), h, w, fill=False, lw=2, color="0.2"))
+    for b in maze.wall_boxes():
+        ax.add_patch(Rectangle((b.x0, b.y0), b.x1 - b.x0, b.y1 - b.y0, color="0.35"))
+    ax.add_patch(Circle(tuple(env.goal), env.goal_radius, color="tab:green", alpha=0.25))
+    ax.plot(*maze.start, marker="*", color="k", ms=12)
+    ax.set_xlim(-0.3, h + 0.3)
+    ax.set_ylim(-0.3, w + 0.3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+
+
+def paths_figure(env_id: str, planner, deltas: Sequence[float], path: Path, suffix: str = "",
+                 ira: bool = False) -> None:
+    """Paths of the policy (circles) and, optionally, IRA (squares) at each bound (paper Fig. 3 / Fig. 4)."""
+    import gymnasium as gym
+
+    from mjrisk.ira import plan_ira
+
+    env = gym.make(env_id).unwrapped
+    fig, ax = plt.subplots(figsize=(5, 5))
+    draw_maze(ax, env)
+    for d, color in zip(deltas, COLORS):
+        p = planner.plan(delta=d).positions
+        ax.plot(p[:, 0], p[:, 1], "-o", color=color, ms=4, label=f"risk SAC, Delta={d:.1f}")
+        if ira:
+            result = plan_ira(env.maze, d, goal_radius=env.goal_radius, radius=env.scene.radius)
+            if result.success:
+                wp = result.waypoints
+                ax.plot(wp[:, 0], wp[:, 1], "--s", color=color, ms=4, mfc="none", label=f"IRA, Delta={d:.1f}")
+    ax.legend(fontsize=7, loc="upper left")
+    ax.set_title(f"{env_id.split('/')[1]}: paths by risk bound{suffix}")
+    _save(fig, path)
+
+
+def flytrap_figure(planner, path: Path, suffix: str = "", *, starts: int = 20, delta: float = 0.2) -> None:
+    """Paths from random free starts at one bound, with the success rate (paper Fig. 5)."""
+    import gymnasium as gym
+
+    env = gym.make(planner.env_id).unwrapped
+    rng = np.random.default_rng(0)
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    draw_maze(ax, env)
+    ok = 0
+    for k in range(starts):
+        start = env.maze.sample_free(rng, env.scene.radius, avoid=tuple(env.goal), avoid_radius=env.goal_radius)
+        plan = planner.plan(start=start, delta=delta)
+        ok += plan.success
+        p = plan.positions
+        ax.plot(p[:, 0], p[:, 1], "-", color=COLORS[k % len(COLORS)], lw=1.2, alpha=0.8)
+        ax.plot(*p[0], "o", color=COLORS[k % len(COLORS)], ms=3)
+    ax.set_title(f"FlyTrapBig, Delta={delta}: success {ok}/{starts}{suffix}")
+    _save(fig, path)
+
+
+def _curves(runs: Sequence[Path], key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    tables = []
+    for run in runs:
+        with open(Path(run) / "progress.csv", newline="") as f:
+            rows = list(csv.DictReader(f))
+        tables.append(([float(r["env_steps"]) for r in rows], [float(r[key]) for r in rows]))
+    n = min(len(t[0]) for t in tables)
+    x = np.array(tables[0][0][:n])
+    y = np.array([t[1][:n] for t in tables])
+    return x, y.mean(0), y.std(0)
+
+
+def training_curves(sac_runs: Sequence[Path], risk_runs: Sequence[Path], path: Path, suffix: str = "",
+                    delta: float = 0.2) -> None:
+    """Plain SAC vs risk SAC at a fixed bound: steps, distance and risk, one-std bands (paper Fig. 2)."""
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
+    for runs, label, color in ((sac_runs, f"SAC ({len(sac_runs)} seeds)", "tab:gray"),
+                               (risk_runs, f"risk SAC ({len(risk_runs)} seeds)", "tab:blue")):
+        for ax, key, title in zip(axes, ("eval_steps", "eval_distance", "eval_risk"),
+                                  ("steps to goal", "distance", "execution risk")):
+            x, m, s = _curves(runs, key)
+            ax.plot(x, m, color=color, label=label)
+            ax.fill_between(x, m - s, m + s, color=color, alpha=0.2)
+            ax.set_title(title)
+            ax.set_xlabel("environment steps")
+    axes[2].axhline(delta, color="tab:orange", ls="--", label=f"Delta={delta}")
+    axes[2].legend(fontsize=7)
+    fig.suptitle(f"OneObstacle, fixed Delta={delta}{suffix}", y=1.04)
+    _save(fig, path)
+
+
+def calibration_plot(cal: dict, path: Path, suffix: str = "") -> None:
+    """Achieved execution risk against the bound, with the line risk = Delta."""
+    deltas = np.array(cal["deltas"])
+    fig, ax = plt.subplots(figsize=(4.5, 4.2))
+    ax.plot(deltas, deltas, "--", color="0.4", label="risk = Delta")
+    for (env_id, entry), color in zip(cal["envs"].items(), COLORS[2:]):
+        m, s = np.array(entry["risk_mean"]), np.array(entry["risk_std"])
+        ax.errorbar(deltas, m, yerr=s, fmt="-o", color=color, ms=4, capsize=2,
+                    label=f"{env_id.split('/')[1]} ({entry['seeds']} seeds)")
+    ax.set_xlabel("risk bound Delta")
+    ax.set_ylabel("execution risk (exact, fixed start)")
+    ax.legend(fontsize=7)
+    ax.set_title(f"Calibration{suffix}")
+    _save(fig, path)

@@ -1,0 +1,213 @@
+"""``mjrisk reproduce``: train with the paper's configs (or reuse the runs already in ``OUT/runs``), then write
+the paper's tables, calibration, figures and rollout videos into ``OUT``.
+
+Full mode trains every config with at least 3 seeds (5 for Fig. 2); ``--quick`` uses reduced budgets (fewer
+epochs, seeds, repeats and rollouts) to finish in minutes, and every output it writes says it is a quick run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjrisk.config import TrainConfig, resolve_config
+
+TABLE_DELTAS = (0.1, 0.2, 0.3)
+CALIBRATION_DELTAS = tuple(round(0.05 * k, 2) for k in range(1, 9))
+
+
+@dataclasses.dataclass(frozen=True)
+class Budget:
+    """How much to train and evaluate."""
+
+    quick: bool
+    seeds: int  # seeds per table config
+    fig2_seeds: int
+    epochs: dict[str, int | None]  # per config; None: the config's own
+    repeats: int  # planning-time repeats
+    rollouts: int  # closed-loop Monte Carlo rollouts
+    flytrap_starts: int
+
+
+FULL = Budget(False, 3, 5, {}, 20, 500, 20)
+QUICK = Budget(True, 1, 2, {"one_obstacle": 15, "two_rooms_dubins": 15, "flytrap_big": 8,
+                            "one_obstacle_fixed_delta": 8, "one_obstacle_sac": 8}, 3, 200, 6)
+
+
+class Stages:
+    """Progress through the stages with an ETA from the planned amount of work."""
+
+    def __init__(self, total_units: float, stream=None):
+        self.total, self.done, self.t0 = total_units, 0.0, time.perf_counter()
+        self.stream = stream or sys.stderr
+
+    def log(self, text: str, units: float = 0.0) -> None:
+        self.done += units
+        elapsed = time.perf_counter() - self.t0
+        eta = f"{elapsed / self.done * max(self.total - self.done, 0.0):5.0f}s" if self.done > 0 else "    ?"
+        self.stream.write(f"[reproduce {elapsed:6.0f}s, ETA {eta}] {text}\n")
+        self.stream.flush()
+
+
+def _train(name: str, seed: int, out: Path, budget: Budget, stages: Stages) -> Path:
+    from mjrisk.trainer import Trainer
+
+    overrides = [f"seed={seed}"]
+    if budget.epochs.get(name) is not None:
+        overrides.append(f"epochs={budget.epochs[name]}")
+    config = TrainConfig.load(resolve_config(name), overrides)
+    run = out / "runs" / f"{name}-seed{seed}"
+    units = config.epochs
+    if (run / "checkpoint.pt").exists():
+        done = _epochs_done(run)
+        if done >= config.epochs and TrainConfig.load(run / "config.toml") == config:
+            stages.log(f"reusing {run.name} ({done} epochs)", units)
+            return run
+        stages.log(f"resuming {run.name} at epoch {done}")
+        Trainer(config, run, resume=True, quiet=True).train()
+    else:
+        stages.log(f"training {run.name}: {config.env_id}, {config.epochs} epochs")
+        Trainer(config, run, quiet=True).train()
+    stages.log(f"trained {run.name}", units)
+    return run
+
+
+def _epochs_done(run: Path) -> int:
+    import csv
+
+    with open(run / "progress.csv", newline="") as f:
+        return sum(1 for _ in csv.DictReader(f))
+
+
+def _mean_rows(per_seed: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Mean (and distance std) over seeds, row by row."""
+    rows = []
+    for group in zip(*per_seed):
+        row = {"method": group[0]["method"], "delta": group[0]["delta"]}
+        for key in ("distance", "plan_time_s", "risk", "risk_exact", "risk_closed_loop", "success"):
+            values = [g[key] for g in group if key in g]
+            row[key] = float(np.mean(values)) if values else float("nan")
+        row["distance_std"] = float(np.std([g["distance"] for g in group if "distance" in g])) if group else 0.0
+        row["seeds"] = len(group)
+        rows.append(row)
+    return rows
+
+
+def _table_md(title: str, rows: list[dict[str, Any]], quick: bool, paper: dict | None = None) -> str:
+    lines = [f"# {title}" + (" (QUICK RUN: reduced budgets, not the paper's protocol)" if quick else ""), ""]
+    lines.append("| method | Delta | distance | planning time [s] | risk (paper-way, MC 500) | risk (exact) "
+                 "| risk (closed loop) | success | seeds |")
+    lines.append("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        lines.append(f"| {r['method']} | {r['delta']:.2f} | {r['distance']:.2f} ± {r['distance_std']:.2f} | "
+                     f"{r['plan_time_s']:.4f} | {r['risk']:.3f} | {r['risk_exact']:.3f} | "
+                     f"{r['risk_closed_loop']:.3f} | {r['success']:.2f} | {r['seeds']} |")
+    if paper:
+        lines += ["", "The paper's numbers, for comparison:", "", "| method | Delta | distance | time [s] | risk |",
+                  "|---|---|---|---|---|"]
+        for method, values in paper.items():
+            for d, (dist, t, risk) in values.items():
+                lines.append(f"| {method} | {d:.2f} | {dist:.2f} | {t} | {risk:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+PAPER_TABLE1 = {"IRA (paper)": {0.1: (8.20, 0.16, 0.024), 0.2: (8.04, 0.15, 0.051), 0.3: (7.93, 0.16, 0.071)},
+                "risk SAC (paper)": {0.1: (8.04, 0.0128, 0.055), 0.2: (7.75, 0.0085, 0.125),
+                                     0.3: (7.52, 0.0075, 0.242)}}
+PAPER_TABLE2 = {"risk SAC (paper)": {0.1: (9.00, 0.0094, 0.076), 0.2: (8.00, 0.0071, 0.142),
+                                     0.3: (8.00, 0.0072, 0.214)}}
+
+
+def _write(out: Path, name: str, text: str) -> None:
+    from mjrisk.trainer import atomic_write_text
+
+    atomic_write_text(text, out / name)
+
+
+def _setup(budget: Budget, env_id: str) -> dict[str, Any]:
+    return {"env": env_id, "sigma": 0.5, "map_units": "1 cell = 1 unit", "quick": budget.quick,
+            "repeats": budget.repeats, "rollouts": budget.rollouts, "process_noise_std_closed_loop": 0.5,
+            "risk_paper_way": "1 - prod(1 - r_b) over the path's states after the start, r_b by 500-sample MC"}
+
+
+def reproduce(out: str | Path, *, quick: bool = False) -> Path:
+    """Run the whole reproduction into ``out``; returns it."""
+    from mjrisk.evaluation import calibration, evaluate_ira, evaluate_policy
+    from mjrisk.planner import Planner
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    budget = QUICK if quick else FULL
+    plan = {name: TrainConfig.load(resolve_config(name)).epochs if budget.epochs.get(name) is None
+            else budget.epochs[name] for name in ("one_obstacle", "two_rooms_dubins", "flytrap_big",
+                                                  "one_obstacle_fixed_delta", "one_obstacle_sac")}
+    units = (budget.seeds * (plan["one_obstacle"] + plan["two_rooms_dubins"] + plan["flytrap_big"])
+             + budget.fig2_seeds * (plan["one_obstacle_fixed_delta"] + plan["one_obstacle_sac"]))
+    stages = Stages(units * 1.15)  # ~15 % for evaluation and figures
+    runs = {name: [_train(name, seed, out, budget, stages) for seed in range(budget.seeds)]
+            for name in ("one_obstacle", "two_rooms_dubins", "flytrap_big")}
+    runs["fig2_risk"] = [_train("one_obstacle_fixed_delta", s, out, budget, stages) for s in range(budget.fig2_seeds)]
+    runs["fig2_sac"] = [_train("one_obstacle_sac", s, out, budget, stages) for s in range(budget.fig2_seeds)]
+
+    stages.log("table 1: OneObstacle, IRA vs risk SAC")
+    ira = evaluate_ira("mjrisk/OneObstacle-Point-v0", TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts)
+    sac1 = [evaluate_policy(Planner.load(r), TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts, seed=i)
+            for i, r in enumerate(runs["one_obstacle"])]
+    table1 = _mean_rows([ira]) + _mean_rows(sac1)
+    t1 = {"env": "mjrisk/OneObstacle-Point-v0", "setup": _setup(budget, "mjrisk/OneObstacle-Point-v0"),
+          "rows": table1}
+    _write(out, "table1.json", json.dumps(t1, indent=2) + "\n")
+    _write(out, "table1.md", _table_md("Table I: OneObstacle, point mass", table1, quick, PAPER_TABLE1))
+    stages.log("table 2: TwoRooms, Dubins car", units * 0.03)
+    sac2 = [evaluate_policy(Planner.load(r), TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts, seed=i)
+            for i, r in enumerate(runs["two_rooms_dubins"])]
+    table2 = _mean_rows(sac2)
+    t2 = {"env": "mjrisk/TwoRooms-Dubins-v0", "setup": _setup(budget, "mjrisk/TwoRooms-Dubins-v0"), "rows": table2}
+    _write(out, "table2.json", json.dumps(t2, indent=2) + "\n")
+    _write(out, "table2.md", _table_md("Table II: TwoRooms, Dubins car", table2, quick, PAPER_TABLE2))
+
+    stages.log("calibration", units * 0.03)
+    cal = {"quick": quick, "deltas": list(CALIBRATION_DELTAS), "envs": {}}
+    for key in ("one_obstacle", "two_rooms_dubins"):
+        per_seed = [calibration(Planner.load(r), CALIBRATION_DELTAS) for r in runs[key]]
+        risk = np.array([[row["risk"] for row in seed_rows] for seed_rows in per_seed])
+        cal["envs"][Planner.load(runs[key][0]).env_id] = {
+            "risk_mean": risk.mean(0).tolist(), "risk_std": risk.std(0).tolist(), "seeds": len(per_seed),
+            "mean_risk_over_delta": float((risk.mean(0) / np.array(CALIBRATION_DELTAS)).mean()),
+            "violations": int((risk.mean(0) > np.array(CALIBRATION_DELTAS)).sum())}
+    _write(out, "calibration.json", json.dumps(cal, indent=2) + "\n")
+
+    from mjrisk import figures
+
+    stages.log("figures", units * 0.03)
+    suffix = " (quick run)" if quick else ""
+    figures.calibration_plot(cal, out / "calibration.png", suffix)
+    figures.paths_figure("mjrisk/OneObstacle-Point-v0", Planner.load(runs["one_obstacle"][0]), TABLE_DELTAS,
+                         out / "fig3_one_obstacle_paths.png", suffix, ira=True)
+    figures.paths_figure("mjrisk/TwoRooms-Dubins-v0", Planner.load(runs["two_rooms_dubins"][0]), TABLE_DELTAS,
+                         out / "fig4_two_rooms_dubins_paths.png", suffix)
+    figures.flytrap_figure(Planner.load(runs["flytrap_big"][0]), out / "fig5_flytrap_big_paths.png", suffix,
+                           starts=budget.flytrap_starts)
+    figures.training_curves(runs["fig2_sac"], runs["fig2_risk"], out / "fig2_training_curves.png", suffix)
+
+    stages.log("videos", units * 0.03)
+    import gymnasium as gym
+
+    from mjrisk.cli import record_rollout
+    from mjrisk.policies import TrainedPolicy
+    from mjrisk.rendering import write_video
+
+    for key in ("one_obstacle", "two_rooms_dubins", "flytrap_big"):
+        policy = TrainedPolicy(str(runs[key][0]), 0.2)
+        env = gym.make(policy.planner.env_id, render_mode="rgb_array", width=320, height=320)
+        frames, *_ = record_rollout(env, policy, seed=0)
+        env.close()
+        write_video(frames, out / f"{key}_rollout{'_quick' if quick else ''}.mp4", fps=4)
+    stages.log(f"done: {out}", units * 0.03)
+    return out

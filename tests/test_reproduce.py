@@ -1,0 +1,57 @@
+import json
+
+import imageio.v3 as iio
+import pytest
+
+from mjrisk import reproduce as repro
+
+TINY = repro.Budget(True, 1, 1, {"one_obstacle": 2, "two_rooms_dubins": 2, "flytrap_big": 1,
+                                 "one_obstacle_fixed_delta": 1, "one_obstacle_sac": 1}, 1, 20, 2)
+
+SCHEMA = {"method", "delta", "distance", "distance_std", "plan_time_s", "risk", "risk_exact", "risk_closed_loop",
+          "success", "seeds"}
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro")
+    repro.QUICK, saved = TINY, repro.QUICK
+    try:
+        repro.reproduce(out, quick=True)
+    finally:
+        repro.QUICK = saved
+    return out
+
+
+def test_quick_reproduction_writes_every_output(out):
+    names = {p.name for p in out.iterdir()}
+    for name in ("table1.md", "table1.json", "table2.md", "table2.json", "calibration.json", "calibration.png",
+                 "fig2_training_curves.png", "fig3_one_obstacle_paths.png", "fig4_two_rooms_dubins_paths.png",
+                 "fig5_flytrap_big_paths.png", "one_obstacle_rollout_quick.mp4",
+                 "two_rooms_dubins_rollout_quick.mp4", "flytrap_big_rollout_quick.mp4"):
+        assert name in names
+    assert not [n for n in names if n.endswith(".tmp")]
+    assert iio.imread(out / "fig3_one_obstacle_paths.png").shape[-1] in (3, 4)
+
+
+def test_tables_follow_the_schema_and_say_quick(out):
+    t1 = json.loads((out / "table1.json").read_text())
+    assert t1["env"] == "mjrisk/OneObstacle-Point-v0" and t1["setup"]["quick"] is True
+    assert {r["method"] for r in t1["rows"]} == {"ira", "risk_sac"}
+    assert all(set(r) == SCHEMA for r in t1["rows"])
+    assert [r["delta"] for r in t1["rows"] if r["method"] == "ira"] == [0.1, 0.2, 0.3]
+    t2 = json.loads((out / "table2.json").read_text())
+    assert {r["method"] for r in t2["rows"]} == {"risk_sac"} and all(set(r) == SCHEMA for r in t2["rows"])
+    assert "QUICK RUN" in (out / "table1.md").read_text() and "QUICK RUN" in (out / "table2.md").read_text()
+    cal = json.loads((out / "calibration.json").read_text())
+    assert cal["quick"] is True and len(cal["deltas"]) == 8 and len(cal["envs"]) == 2
+
+
+def test_existing_runs_are_reused(out, capsys):
+    repro.QUICK, saved = TINY, repro.QUICK
+    try:
+        stages = repro.Stages(10)
+        run = repro._train("one_obstacle", 0, out, TINY, stages)
+    finally:
+        repro.QUICK = saved
+    assert run.name == "one_obstacle-seed0" and "reusing" in capsys.readouterr().err
