@@ -111,6 +111,7 @@ class _Evil:
         return (open, ("/tmp/mjrisk-pwned", "w"))
 
 
+@pytest.mark.filterwarnings("ignore:Detected pickle protocol")
 def test_files_that_need_unpickling_are_refused_not_executed(tmp_path):
     path = tmp_path / "policy.pt"
     with open(path, "wb") as f:
