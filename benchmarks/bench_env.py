@@ -16,7 +16,6 @@ import json
 import os
 import platform
 import statistics
-import tempfile
 import time
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 import mjrisk
+from mjrisk._io import atomic_write_text
 from mjrisk.risk import MonteCarloRisk
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "bench_env.json"
@@ -113,11 +113,7 @@ def main() -> None:
         print(f"{key:<40} {value:>10.3f} ms")
     for key, t in result["targets"].items():
         print(f"target {key}: {t['target']}, measured {t['measured']}, {'met' if t['met'] else 'NOT met'}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".json")
-    with os.fdopen(fd, "w") as f:
-        json.dump(result, f, indent=2)
-    os.replace(tmp, args.out)
+    atomic_write_text(json.dumps(result, indent=2) + "\n", args.out)
     print(f"wrote {args.out}")
 
 

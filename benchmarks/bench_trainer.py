@@ -25,6 +25,7 @@ import gymnasium as gym
 import torch
 
 import mjrisk
+from mjrisk._io import atomic_write_text
 from mjrisk.config import TrainConfig, resolve_config
 from mjrisk.trainer import Trainer
 
@@ -99,11 +100,7 @@ def main() -> None:
         print(f"full training/one_obstacle.toml: {seconds:.1f} s")
     for key, t in result["targets"].items():
         print(f"target {key}: {t['target']}, measured {t['measured']}, {'met' if t['met'] else 'NOT met'}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".json")
-    with os.fdopen(fd, "w") as f:
-        json.dump(result, f, indent=2)
-    os.replace(tmp, args.out)
+    atomic_write_text(json.dumps(result, indent=2) + "\n", args.out)
     print(f"wrote {args.out}")
 
 

@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from mjrisk._io import atomic_write_text
 from mjrisk.config import TrainConfig
 from mjrisk.evaluation import calibration
 from mjrisk.planner import Planner
@@ -49,11 +48,7 @@ def main() -> None:
         print("  dist   " + " ".join(f"{r['distance']:6.2f}" for r in rows))
         print(f"  violations {entry['violations']}/8, mean |risk - delta| {entry['mean_abs_error']:.3f}, "
               f"mean risk/delta {entry['mean_risk_over_delta']:.2f}, success {entry['success']:.2f}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".json")
-    with os.fdopen(fd, "w") as f:
-        json.dump({"deltas": DELTAS, "runs": summary}, f, indent=2)
-    os.replace(tmp, args.out)
+    atomic_write_text(json.dumps({"deltas": DELTAS, "runs": summary}, indent=2) + "\n", args.out)
     print(f"wrote {args.out}")
 
 

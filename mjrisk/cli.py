@@ -87,10 +87,9 @@ def _print_rows(rows: list[dict], keys: list[str]) -> None:
 
 
 def _write_json(obj, path: str) -> None:
-    from mjrisk.trainer import atomic_write_text
+    from mjrisk._io import atomic_write_text
 
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(json.dumps(obj, indent=2) + "\n", out)
     print(f"wrote {out}")
 

@@ -4,12 +4,13 @@ trail, and rollout videos written atomically to mp4 or gif."""
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import mujoco
 import numpy as np
+
+from mjrisk._io import atomic_path
 
 TRAIL_RGBA = np.array([0.95, 0.3, 0.1, 0.9], dtype=np.float32)
 
@@ -83,20 +84,9 @@ def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, *, fps: f
     frames = [np.asarray(f) for f in frames]
     if not frames:
         raise ValueError("no frames to write")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=suffix)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         if suffix == ".mp4":
-            iio.imwrite(tmp, np.stack(frames), extension=".mp4", plugin="FFMPEG", fps=fps,
-                        macro_block_size=8)
+            iio.imwrite(tmp, np.stack(frames), extension=".mp4", plugin="FFMPEG", fps=fps, macro_block_size=8)
         else:
             iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the video the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path

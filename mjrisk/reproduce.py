@@ -125,7 +125,7 @@ PAPER_TABLE2 = {"risk SAC (paper)": {0.1: (9.00, 0.0094, 0.076), 0.2: (8.00, 0.0
 
 
 def _write(out: Path, name: str, text: str) -> None:
-    from mjrisk.trainer import atomic_write_text
+    from mjrisk._io import atomic_write_text
 
     atomic_write_text(text, out / name)
 

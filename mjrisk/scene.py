@@ -10,13 +10,12 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from mjrisk._io import atomic_write_text
 from mjrisk.maze import MAPS, Box, Maze, get_maze
 
 VEHICLES = ("point", "dubins")
@@ -172,11 +171,7 @@ def write_assets(folder: Path | None = None) -> list[Path]:
     for name in MAPS:
         for vehicle in VEHICLES:
             path = folder / scene_filename(name, vehicle)
-            xml = build_spec(name, vehicle).to_xml()
-            fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-            with os.fdopen(fd, "w") as f:
-                f.write(xml)
-            os.replace(tmp, path)
+            atomic_write_text(build_spec(name, vehicle).to_xml(), path)
             written.append(path)
     return written
 

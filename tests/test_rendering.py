@@ -134,3 +134,15 @@ def test_frame_size_is_checked():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="offscreen buffer"):
         env.render()
+
+
+def test_atomic_path_keeps_the_old_file_on_failure(tmp_path):
+    from mjrisk._io import atomic_path, atomic_write_text
+
+    target = tmp_path / "table.json"
+    atomic_write_text("old", target)
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
+        with open(tmp, "w") as f:
+            f.write("half")
+        raise RuntimeError("killed")
+    assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["table.json"]

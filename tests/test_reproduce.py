@@ -30,7 +30,7 @@ def test_quick_reproduction_writes_every_output(out):
                  "fig5_flytrap_big_paths.png", "one_obstacle_rollout_quick.mp4",
                  "two_rooms_dubins_rollout_quick.mp4", "flytrap_big_rollout_quick.mp4"):
         assert name in names
-    assert not [n for n in names if n.endswith(".tmp")]
+    assert not [n for n in names if n.startswith(".")]
     assert iio.imread(out / "fig3_one_obstacle_paths.png").shape[-1] in (3, 4)
 
 

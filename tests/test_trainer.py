@@ -39,7 +39,7 @@ def test_tiny_run_writes_its_outputs(tmp_path):
         assert 0.0 <= float(r["eval_risk"]) <= 1.0 and 0.0 <= float(r["q_er_mean"]) <= 1.0
     blob = torch.load(run / "policy.pt", weights_only=True)
     assert blob["format"] == "mjrisk-policy-v1" and json.loads(blob["meta"])["env_id"] == tiny().env_id
-    assert not [p for p in run.iterdir() if p.name.endswith(".tmp")]
+    assert not [p for p in run.iterdir() if p.name.startswith(".")]
 
 
 def test_same_seed_same_progress(tmp_path):
@@ -103,7 +103,7 @@ def test_a_crash_while_saving_leaves_the_previous_checkpoint(tmp_path, monkeypat
     with pytest.raises(KeyboardInterrupt):
         trainer.train()
     assert (tmp_path / "run" / "checkpoint.pt").read_bytes() == good
-    assert not [p for p in (tmp_path / "run").iterdir() if p.name.endswith(".tmp")]
+    assert not [p for p in (tmp_path / "run").iterdir() if p.name.startswith(".")]
 
 
 class _Evil:
