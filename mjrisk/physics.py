@@ -1,9 +1,8 @@
 """Planar motion with physical walls: one environment step in sub-steps resolved by MuJoCo contacts.
 
 The vehicles are velocity-controlled (kinematic), as in the paper: a step holds a planar velocity for its
-duration. :class:`Mover` integrates that in sub-steps of at most :data:`mjrisk.scene.SUBSTEP` seconds and
-at most :data:`MAX_SUBSTEP_LENGTH` units of travel. After each sub-step MuJoCo's collision detection
-(``mj_collision`` on the vehicle's real collision geom against the wall geoms) reports every penetration
+duration. :class:`Mover` integrates that in sub-steps of at most :data:`MAX_SUBSTEP_LENGTH` units of
+travel. After each sub-step MuJoCo's collision detection (``mj_collision`` on the vehicle's real collision geom against the wall geoms) reports every penetration
 with its depth and normal, and the vehicle is pushed back out along the normal. The tangential part of the
 motion is kept, so the vehicle slides along walls; it never ends a sub-step inside a wall, and since a
 sub-step travels less than half the thinnest wall (one cell), it cannot tunnel.
@@ -14,7 +13,8 @@ sub-steps would compute, and a test checks the two agree. Only the rest of the s
 
 Why not ``mj_step`` with soft contacts: keeping penetration under 1 cm at speed 1.4 needs time steps of
 about 2.5 ms (400 per environment step, ~0.7 ms of compute near walls), which would make these envs an
-order of magnitude slower than Gymnasium-Robotics' PointMaze.
+order of magnitude slower than Gymnasium-Robotics' PointMaze. A test checks that these sub-steps agree with
+that ``mj_step`` reference (velocity actuators, soft frictionless contacts) within 2 cm.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import math
 import mujoco
 import numpy as np
 
-from mjrisk.scene import SUBSTEP, Scene
+from mjrisk.scene import Scene
 
 #: The longest distance one sub-step may travel (well under half a cell, so no wall can be tunnelled).
 MAX_SUBSTEP_LENGTH = 0.2
@@ -108,7 +108,7 @@ class Mover:
         # Exact free flight up to the earliest possible contact, then sub-steps for the rest.
         x, y = x + vx * t_free, y + vy * t_free
         rest = duration - t_free
-        n_sub = max(math.ceil(rest / SUBSTEP - 1e-9), math.ceil(rest * travel / duration / MAX_SUBSTEP_LENGTH))
+        n_sub = max(1, math.ceil(rest * travel / duration / MAX_SUBSTEP_LENGTH - 1e-9))
         sx, sy = vx * rest / n_sub, vy * rest / n_sub
         touched = False
         for _ in range(n_sub):
