@@ -2,8 +2,9 @@
 
 The vehicles are velocity-controlled (kinematic), as in the paper: a step holds a planar velocity for its
 duration. :class:`Mover` integrates that in sub-steps of at most :data:`MAX_SUBSTEP_LENGTH` units of
-travel. After each sub-step MuJoCo's collision detection (``mj_collision`` on the vehicle's real collision geom against the wall geoms) reports every penetration
-with its depth and normal, and the vehicle is pushed back out along the normal. The tangential part of the
+travel. After each sub-step MuJoCo's collision detection (``mj_collision`` on the vehicle's real collision
+geom against the wall geoms) reports every penetration with its depth and normal, and the vehicle is pushed
+back out along the normal. The tangential part of the
 motion is kept, so the vehicle slides along walls; it never ends a sub-step inside a wall, and since a
 sub-step travels less than half the thinnest wall (one cell), it cannot tunnel.
 
