@@ -123,7 +123,7 @@ def _cmd_ira(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from mjrisk.reproduce import reproduce
 
-    out = reproduce(args.out, quick=args.quick)
+    out = reproduce(args.out, quick=args.quick, jobs=args.jobs)
     print(f"wrote the tables, calibration, figures and videos into {out}")
     return 0
 
@@ -203,6 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="train (or reuse runs) and write the paper's tables, figures and videos")
     p.add_argument("--out", required=True, help="output folder (its runs/ are reused or resumed)")
     p.add_argument("--quick", action="store_true", help="reduced budgets: minutes, and every output says so")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="train this many runs at once (one torch thread each; 2 on a 2-core machine)")
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("render", help="write a rollout video, rendered offscreen")

@@ -55,13 +55,21 @@ class Stages:
         self.stream.flush()
 
 
-def _train(name: str, seed: int, out: Path, budget: Budget, stages: Stages) -> Path:
-    from mjrisk.trainer import Trainer
-
+def _config(name: str, seed: int, budget: Budget, threads: int | None) -> TrainConfig:
     overrides = [f"seed={seed}"]
     if budget.epochs.get(name) is not None:
         overrides.append(f"epochs={budget.epochs[name]}")
-    config = TrainConfig.load(resolve_config(name), overrides)
+    if threads is not None:
+        overrides.append(f"threads={threads}")
+    return TrainConfig.load(resolve_config(name), overrides)
+
+
+def _train(name: str, seed: int, out: Path, budget: Budget, stages: Stages | None,
+           threads: int | None = None) -> Path:
+    from mjrisk.trainer import Trainer
+
+    stages = stages if stages is not None else Stages(1, stream=_Null())
+    config = _config(name, seed, budget, threads)
     run = out / "runs" / f"{name}-seed{seed}"
     units = config.epochs
     if (run / "checkpoint.pt").exists():
@@ -136,8 +144,33 @@ def _setup(budget: Budget, env_id: str) -> dict[str, Any]:
             "risk_paper_way": "1 - prod(1 - r_b) over the path's states after the start, r_b by 500-sample MC"}
 
 
-def reproduce(out: str | Path, *, quick: bool = False) -> Path:
-    """Run the whole reproduction into ``out``; returns it."""
+def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: Stages, jobs: int) -> list[Path]:
+    """Train every ``(config, seed)``; with ``jobs > 1``, that many at once, one torch thread each."""
+    if jobs <= 1:
+        return [_train(name, seed, out, budget, stages) for name, seed in tasks]
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    stages.log(f"training {len(tasks)} runs, {jobs} at a time")
+    with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(_train, name, seed, out, budget, None, 1): (name, seed) for name, seed in tasks}
+        for future in cf.as_completed(futures):
+            name, seed = futures[future]
+            future.result()  # re-raises a worker's error here
+            stages.log(f"trained {name}-seed{seed}", _config(name, seed, budget, 1).epochs)
+        return [f.result() for f in futures]
+
+
+class _Null:
+    def write(self, text: str) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass
+
+
+def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
+    """Run the whole reproduction into ``out``; returns it. ``jobs`` trains that many runs at once."""
     from mjrisk.evaluation import calibration, evaluate_ira, evaluate_policy
     from mjrisk.planner import Planner
 
@@ -150,10 +183,13 @@ def reproduce(out: str | Path, *, quick: bool = False) -> Path:
     units = (budget.seeds * (plan["one_obstacle"] + plan["two_rooms_dubins"] + plan["flytrap_big"])
              + budget.fig2_seeds * (plan["one_obstacle_fixed_delta"] + plan["one_obstacle_sac"]))
     stages = Stages(units * 1.15)  # ~15 % for evaluation and figures
-    runs = {name: [_train(name, seed, out, budget, stages) for seed in range(budget.seeds)]
-            for name in ("one_obstacle", "two_rooms_dubins", "flytrap_big")}
-    runs["fig2_risk"] = [_train("one_obstacle_fixed_delta", s, out, budget, stages) for s in range(budget.fig2_seeds)]
-    runs["fig2_sac"] = [_train("one_obstacle_sac", s, out, budget, stages) for s in range(budget.fig2_seeds)]
+    groups = {"one_obstacle": ("one_obstacle", budget.seeds), "two_rooms_dubins": ("two_rooms_dubins", budget.seeds),
+              "flytrap_big": ("flytrap_big", budget.seeds),
+              "fig2_risk": ("one_obstacle_fixed_delta", budget.fig2_seeds),
+              "fig2_sac": ("one_obstacle_sac", budget.fig2_seeds)}
+    tasks = [(name, seed) for name, count in groups.values() for seed in range(count)]
+    trained = iter(_train_all(tasks, out, budget, stages, jobs))
+    runs = {key: [next(trained) for _ in range(count)] for key, (_, count) in groups.items()}
 
     stages.log("table 1: OneObstacle, IRA vs risk SAC")
     ira = evaluate_ira("mjrisk/OneObstacle-Point-v0", TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts)

@@ -55,3 +55,12 @@ def test_existing_runs_are_reused(out, capsys):
     finally:
         repro.QUICK = saved
     assert run.name == "one_obstacle-seed0" and "reusing" in capsys.readouterr().err
+
+
+def test_parallel_training_jobs(tmp_path):
+    runs = repro._train_all([("one_obstacle", 0), ("one_obstacle_sac", 1)], tmp_path, TINY, repro.Stages(2), 2)
+    assert [r.name for r in runs] == ["one_obstacle-seed0", "one_obstacle_sac-seed1"]
+    from mjrisk.config import TrainConfig
+
+    assert all(TrainConfig.load(r / "config.toml").threads == 1 for r in runs)
+    assert all((r / "policy.pt").exists() for r in runs)
