@@ -12,7 +12,6 @@ Writes ``results/bench_env.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -21,9 +20,9 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from _report import finish
 
 import mjrisk
-from mjrisk._io import atomic_write_text
 from mjrisk.risk import MonteCarloRisk
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "bench_env.json"
@@ -111,10 +110,7 @@ def main() -> None:
         print(f"{row['env']:<40} {row['steps_per_s']:>10.0f} {row['ratio_to_pointmaze']:>12.2f}")
     for key, value in mc_row.items():
         print(f"{key:<40} {value:>10.3f} ms")
-    for key, t in result["targets"].items():
-        print(f"target {key}: {t['target']}, measured {t['measured']}, {'met' if t['met'] else 'NOT met'}")
-    atomic_write_text(json.dumps(result, indent=2) + "\n", args.out)
-    print(f"wrote {args.out}")
+    finish(result, args.out)
 
 
 if __name__ == "__main__":

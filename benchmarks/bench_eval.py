@@ -14,34 +14,21 @@ policy has the same network, so the same planning cost per step; steps to the go
 from __future__ import annotations
 
 import argparse
-import json
 import platform
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from _report import finish
 
 import mjrisk  # noqa: F401
-from mjrisk._io import atomic_write_text
-from mjrisk.evaluation import closed_loop_risk
+from mjrisk.evaluation import closed_loop_risk, median_time
 from mjrisk.ira import plan_ira
 from mjrisk.planner import Planner
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "bench_eval.json"
 DELTAS = (0.1, 0.2, 0.3)
-
-
-def _median(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -60,8 +47,8 @@ def main() -> None:
     env = gym.make("mjrisk/OneObstacle-Point-v0").unwrapped
     rows = []
     for d in DELTAS:
-        policy_s = _median(lambda d=d: planner.plan(delta=d), args.repeats)
-        ira_s = _median(lambda d=d: plan_ira(env.maze, d), max(3, args.repeats // 4))
+        policy_s = median_time(lambda d=d: planner.plan(delta=d), args.repeats)
+        ira_s = median_time(lambda d=d: plan_ira(env.maze, d), max(3, args.repeats // 4))
         rows.append({"delta": d, "policy_plan_s": policy_s, "ira_plan_s": ira_s, "speedup": ira_s / policy_s,
                      "policy_steps": len(planner.plan(delta=d).actions)})
     wp = plan_ira(env.maze, 0.2).waypoints
@@ -77,7 +64,7 @@ def main() -> None:
     loop = {}
     for name, controller, steps in (("policy", policy_controller, 100), ("ira_tracker", tracker, len(wp) - 1)):
         rng = np.random.default_rng(0)
-        loop[name] = _median(lambda c=controller, s=steps, r=rng: closed_loop_risk(
+        loop[name] = median_time(lambda c=controller, s=steps, r=rng: closed_loop_risk(
             env.maze, c, start=env.maze.start, goal=goal, goal_radius=env.goal_radius, sigma=0.5, rollouts=500,
             max_steps=s, rng=r), 5)
     min_speedup = min(r["speedup"] for r in rows)
@@ -95,10 +82,7 @@ def main() -> None:
               f"IRA {r['ira_plan_s'] * 1e3:.0f} ms, {r['speedup']:.0f}x")
     for k, v in loop.items():
         print(f"closed loop, 500 rollouts, {k}: {v:.3f} s")
-    for key, t in result["targets"].items():
-        print(f"target {key}: {t['target']}, measured {t['measured']}, {'met' if t['met'] else 'NOT met'}")
-    atomic_write_text(json.dumps(result, indent=2) + "\n", args.out)
-    print(f"wrote {args.out}")
+    finish(result, args.out)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ Writes ``results/bench_trainer.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -23,9 +22,9 @@ from pathlib import Path
 
 import gymnasium as gym
 import torch
+from _report import finish
 
 import mjrisk
-from mjrisk._io import atomic_write_text
 from mjrisk.config import TrainConfig, resolve_config
 from mjrisk.trainer import Trainer
 
@@ -98,10 +97,7 @@ def main() -> None:
         result["targets"]["full_one_obstacle_run_s"] = {"target": "< 180", "measured": round(seconds, 1),
                                                         "met": seconds < 180}
         print(f"full training/one_obstacle.toml: {seconds:.1f} s")
-    for key, t in result["targets"].items():
-        print(f"target {key}: {t['target']}, measured {t['measured']}, {'met' if t['met'] else 'NOT met'}")
-    atomic_write_text(json.dumps(result, indent=2) + "\n", args.out)
-    print(f"wrote {args.out}")
+    finish(result, args.out)
 
 
 if __name__ == "__main__":

@@ -129,7 +129,8 @@ def closed_loop_risk(maze: Maze, controller, *, start: Sequence[float], goal: Se
 
 
 # ---------------------------------------------------------------------- one scorer for every planner
-def _median_time(fn, repeats: int) -> float:
+def median_time(fn, repeats: int) -> float:
+    """The median wall time of ``fn()`` over ``repeats`` calls, after one warm-up call."""
     fn()  # warm-up
     times = []
     for _ in range(repeats):
@@ -163,7 +164,7 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
         plan = planner.plan(delta=float(d))
         row = {"method": "risk_sac" if planner.conditioned else "sac", "delta": float(d)}
         row.update(_paper_way(env, plan.positions, sigma, rng))
-        row["plan_time_s"] = _median_time(lambda d=d: planner.plan(delta=float(d)), repeats)
+        row["plan_time_s"] = median_time(lambda d=d: planner.plan(delta=float(d)), repeats)
         remaining = np.full(rollouts, float(d))
 
         def controller(idx, pos, theta, speed, step, remaining=remaining):
@@ -207,7 +208,7 @@ def evaluate_ira(env_id: str, deltas: Sequence[float], *, repeats: int = 20, rol
         dense = np.concatenate([wp[i] + np.linspace(0, 1, 50)[:, None] * (wp[i + 1] - wp[i])
                                 for i in range(len(wp) - 1)])
         row["segments_clear"] = float(not env.maze.disc_collides(dense, env.scene.radius).any())
-        row["plan_time_s"] = _median_time(lambda d=d, kw=kwargs: plan_ira(env.maze, float(d), **kw), repeats)
+        row["plan_time_s"] = median_time(lambda d=d, kw=kwargs: plan_ira(env.maze, float(d), **kw), repeats)
 
         def tracker(idx, pos, theta, speed, step, wp=wp):
             return np.clip(wp[min(step + 1, len(wp) - 1)] - pos, -1.0, 1.0)

@@ -1,0 +1,16 @@
+"""What every benchmark ends with: the targets, met or not, and the results file written atomically."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from mjrisk._io import atomic_write_text
+
+
+def finish(result: dict, out: Path) -> None:
+    """Print each target of ``result["targets"]`` and write ``result`` to ``out`` as JSON."""
+    for key, t in result["targets"].items():
+        print(f"target {key}: {t['target']}, measured {t['measured']}, {'met' if t['met'] else 'NOT met'}")
+    atomic_write_text(json.dumps(result, indent=2) + "\n", out)
+    print(f"wrote {out}")
