@@ -112,6 +112,7 @@ class MazeEnv(gym.Env):
                                    sigma=risk_noise_std, samples=risk_samples)
         self.mover = Mover(self.scene)
         self.model, self.data = self.scene.model, self.mover.data
+        self._sites = {name: self.model.site(name).id for name in ("start", "goal", "goal_center")}
 
         h, w = (float(s) for s in self.maze.shape)
         state_low = {"x": 0.0, "y": 0.0, "cos_theta": -1.0, "sin_theta": -1.0, "v": 0.0}
@@ -161,6 +162,10 @@ class MazeEnv(gym.Env):
             start = self.maze.start
         self.vehicle.reset()
         self._x, self._y = float(start[0]), float(start[1])
+        # The frame marks this episode's start and goal, wherever options or random starts put them.
+        self.model.site_pos[self._sites["start"], :2] = (self._x, self._y)
+        self.model.site_pos[self._sites["goal"], :2] = (self._gx, self._gy)
+        self.model.site_pos[self._sites["goal_center"], :2] = (self._gx, self._gy)
         self._sync_pose()
         self._path_length = 0.0
         self._trail = [(self._x, self._y)]

@@ -146,3 +146,14 @@ def test_atomic_path_keeps_the_old_file_on_failure(tmp_path):
             f.write("half")
         raise RuntimeError("killed")
     assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["table.json"]
+
+
+def test_the_frame_marks_this_episodes_start_and_goal():
+    env = gym.make("mjrisk/OneObstacle-Point-v0", render_mode="rgb_array", width=SIZE, height=SIZE)
+    env.reset(seed=0, options={"start": (2.0, 2.0), "goal": (8.0, 8.5)})
+    frame = env.render().astype(int)
+    model = env.unwrapped.model
+    goal = frame[_project(model, (8.0, 9.2), z=0.0)]
+    old_goal = frame[_project(model, (9.0, 6.0), z=0.0)]
+    assert goal[1] > goal[0] + 40  # green where the goal now is
+    assert not old_goal[1] > old_goal[0] + 40  # and no longer at the scene's default goal
