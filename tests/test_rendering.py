@@ -47,12 +47,13 @@ def test_vehicle_is_visible_where_it_is(env_id):
 
 def test_maze_start_and_goal_are_drawn():
     env = gym.make("mjrisk/OneObstacle-Point-v0", render_mode="rgb_array", width=SIZE, height=SIZE)
-    frame = _frame_at(env, (2.0, 2.0))
+    env.reset(seed=0)
+    frame = env.render().astype(int)
     model = env.unwrapped.model
     wall = frame[_project(model, (5.5, 5.5), z=1.0)]
     floor = frame[_project(model, (7.5, 2.5), z=0.0)]
     goal = frame[_project(model, (9.0, 6.0), z=0.0)]
-    start = frame[_project(model, (2.0, 5.0), z=0.0)]
+    start = frame[_project(model, (2.0, 5.16), z=0.0)]  # the marker's rim, beside the vehicle on it
     assert np.abs(wall - floor).sum() > 60
     assert goal[1] > goal[0] + 40 and goal[1] > goal[2] + 40  # green goal region
     assert start[0] > start[1] + 60  # red start marker
