@@ -169,9 +169,55 @@ class _Null:
         pass
 
 
+def write_table1(out: Path, one_obstacle_runs: list[Path], budget: Budget) -> list[dict[str, Any]]:
+    """Table I: IRA vs risk SAC on OneObstacle (mean and std over the runs' seeds)."""
+    from mjrisk.evaluation import evaluate_ira, evaluate_policy
+    from mjrisk.planner import Planner
+
+    ira = evaluate_ira("mjrisk/OneObstacle-Point-v0", TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts)
+    sac = [evaluate_policy(Planner.load(r), TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts, seed=i)
+           for i, r in enumerate(one_obstacle_runs)]
+    rows = _mean_rows([ira]) + _mean_rows(sac)
+    table = {"env": "mjrisk/OneObstacle-Point-v0", "setup": _setup(budget, "mjrisk/OneObstacle-Point-v0"),
+             "rows": rows}
+    _write(out, "table1.json", json.dumps(table, indent=2) + "\n")
+    _write(out, "table1.md", _table_md("Table I: OneObstacle, point mass", rows, budget.quick, PAPER_TABLE1))
+    return rows
+
+
+def write_table2(out: Path, dubins_runs: list[Path], budget: Budget) -> list[dict[str, Any]]:
+    """Table II: risk SAC with the Dubins car on TwoRooms."""
+    from mjrisk.evaluation import evaluate_policy
+    from mjrisk.planner import Planner
+
+    rows = _mean_rows([evaluate_policy(Planner.load(r), TABLE_DELTAS, repeats=budget.repeats,
+                                       rollouts=budget.rollouts, seed=i) for i, r in enumerate(dubins_runs)])
+    table = {"env": "mjrisk/TwoRooms-Dubins-v0", "setup": _setup(budget, "mjrisk/TwoRooms-Dubins-v0"), "rows": rows}
+    _write(out, "table2.json", json.dumps(table, indent=2) + "\n")
+    _write(out, "table2.md", _table_md("Table II: TwoRooms, Dubins car", rows, budget.quick, PAPER_TABLE2))
+    return rows
+
+
+def write_calibration(out: Path, runs_by_env: dict[str, list[Path]], budget: Budget) -> dict[str, Any]:
+    """Achieved risk against Delta over the calibration grid, per environment: json and plot."""
+    from mjrisk import figures
+    from mjrisk.evaluation import calibration
+    from mjrisk.planner import Planner
+
+    cal: dict[str, Any] = {"quick": budget.quick, "deltas": list(CALIBRATION_DELTAS), "envs": {}}
+    for env_id, runs in runs_by_env.items():
+        risk = np.array([[row["risk"] for row in calibration(Planner.load(r), CALIBRATION_DELTAS)] for r in runs])
+        cal["envs"][env_id] = {
+            "risk_mean": risk.mean(0).tolist(), "risk_std": risk.std(0).tolist(), "seeds": len(runs),
+            "mean_risk_over_delta": float((risk.mean(0) / np.array(CALIBRATION_DELTAS)).mean()),
+            "violations": int((risk.mean(0) > np.array(CALIBRATION_DELTAS)).sum())}
+    _write(out, "calibration.json", json.dumps(cal, indent=2) + "\n")
+    figures.calibration_plot(cal, out / "calibration.png", " (quick run)" if budget.quick else "")
+    return cal
+
+
 def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
     """Run the whole reproduction into ``out``; returns it. ``jobs`` trains that many runs at once."""
-    from mjrisk.evaluation import calibration, evaluate_ira, evaluate_policy
     from mjrisk.planner import Planner
 
     out = Path(out)
@@ -192,38 +238,17 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
     runs = {key: [next(trained) for _ in range(count)] for key, (_, count) in groups.items()}
 
     stages.log("table 1: OneObstacle, IRA vs risk SAC")
-    ira = evaluate_ira("mjrisk/OneObstacle-Point-v0", TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts)
-    sac1 = [evaluate_policy(Planner.load(r), TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts, seed=i)
-            for i, r in enumerate(runs["one_obstacle"])]
-    table1 = _mean_rows([ira]) + _mean_rows(sac1)
-    t1 = {"env": "mjrisk/OneObstacle-Point-v0", "setup": _setup(budget, "mjrisk/OneObstacle-Point-v0"),
-          "rows": table1}
-    _write(out, "table1.json", json.dumps(t1, indent=2) + "\n")
-    _write(out, "table1.md", _table_md("Table I: OneObstacle, point mass", table1, quick, PAPER_TABLE1))
+    write_table1(out, runs["one_obstacle"], budget)
     stages.log("table 2: TwoRooms, Dubins car", units * 0.03)
-    sac2 = [evaluate_policy(Planner.load(r), TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts, seed=i)
-            for i, r in enumerate(runs["two_rooms_dubins"])]
-    table2 = _mean_rows(sac2)
-    t2 = {"env": "mjrisk/TwoRooms-Dubins-v0", "setup": _setup(budget, "mjrisk/TwoRooms-Dubins-v0"), "rows": table2}
-    _write(out, "table2.json", json.dumps(t2, indent=2) + "\n")
-    _write(out, "table2.md", _table_md("Table II: TwoRooms, Dubins car", table2, quick, PAPER_TABLE2))
-
+    write_table2(out, runs["two_rooms_dubins"], budget)
     stages.log("calibration", units * 0.03)
-    cal = {"quick": quick, "deltas": list(CALIBRATION_DELTAS), "envs": {}}
-    for key in ("one_obstacle", "two_rooms_dubins"):
-        per_seed = [calibration(Planner.load(r), CALIBRATION_DELTAS) for r in runs[key]]
-        risk = np.array([[row["risk"] for row in seed_rows] for seed_rows in per_seed])
-        cal["envs"][Planner.load(runs[key][0]).env_id] = {
-            "risk_mean": risk.mean(0).tolist(), "risk_std": risk.std(0).tolist(), "seeds": len(per_seed),
-            "mean_risk_over_delta": float((risk.mean(0) / np.array(CALIBRATION_DELTAS)).mean()),
-            "violations": int((risk.mean(0) > np.array(CALIBRATION_DELTAS)).sum())}
-    _write(out, "calibration.json", json.dumps(cal, indent=2) + "\n")
+    write_calibration(out, {"mjrisk/OneObstacle-Point-v0": runs["one_obstacle"],
+                            "mjrisk/TwoRooms-Dubins-v0": runs["two_rooms_dubins"]}, budget)
 
     from mjrisk import figures
 
     stages.log("figures", units * 0.03)
     suffix = " (quick run)" if quick else ""
-    figures.calibration_plot(cal, out / "calibration.png", suffix)
     figures.paths_figure("mjrisk/OneObstacle-Point-v0", Planner.load(runs["one_obstacle"][0]), TABLE_DELTAS,
                          out / "fig3_one_obstacle_paths.png", suffix, ira=True)
     figures.paths_figure("mjrisk/TwoRooms-Dubins-v0", Planner.load(runs["two_rooms_dubins"][0]), TABLE_DELTAS,
