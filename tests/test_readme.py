@@ -1,0 +1,28 @@
+"""The README stays true: its example runs, and the defaults it states are the code's."""
+
+import inspect
+import re
+from pathlib import Path
+
+from mjrisk.env import MazeEnv
+
+README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+
+
+def test_the_python_example_runs():
+    block = re.findall(r"```python\n(.*?)```", README, re.S)[0]
+    exec(compile(block, "README.md", "exec"), {})
+
+
+def test_stated_env_defaults_match_the_code():
+    defaults = {k: p.default for k, p in inspect.signature(MazeEnv.__init__).parameters.items()}
+    stated = dict(re.findall(r"`(\w+)` \(`?([\w.\"]+)`?", README))
+    for key in ("radius", "random_start", "risk_samples", "risk_noise_std", "process_noise_std", "action_noise_std"):
+        assert str(defaults[key]) == stated[key], key
+    assert defaults["goal_radius"] is None and "1.2 point / 1.0 Dubins" in README
+
+
+def test_quickstart_commands_are_the_ones_ci_runs():
+    ci = (Path(__file__).resolve().parent.parent / ".ci" / "run").read_text()
+    assert 'pip install -e ".[test]" && python -m pytest' in README
+    assert "python -m pytest" in ci and "torch==2.13.0" in ci
