@@ -98,12 +98,15 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from mjrisk.evaluation import evaluate_policy
     from mjrisk.planner import Planner
 
-    planner = Planner.load(args.run)
+    if (args.run is None) == (args.pretrained is None):
+        raise ValueError("give a run directory / policy.pt, or --pretrained NAME (one of them)")
+    planner = Planner.load(args.run) if args.run is not None else Planner.pretrained(args.pretrained)
     rows = evaluate_policy(planner, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed)
     _print_rows(rows, ["delta", "success", "distance", "plan_time_s", "risk", "risk_exact", "risk_closed_loop",
                        "risk_closed_loop_se"])
     if args.json:
-        _write_json({"env": planner.env_id, "policy": str(args.run), "rows": rows}, args.json)
+        _write_json({"env": planner.env_id, "policy": str(args.run or f"pretrained:{args.pretrained}"),
+                     "rows": rows}, args.json)
     return 0
 
 
@@ -179,7 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("eval", help="score a trained policy: distance, planning time, paper-way and closed-loop risk")
-    p.add_argument("run", help="run directory or policy.pt")
+    p.add_argument("run", nargs="?", default=None, help="run directory or policy.pt")
+    p.add_argument("--pretrained", default=None, help="a policy shipped with mjrisk, e.g. OneObstacle-Point")
     p.add_argument("--deltas", type=float, nargs="+", default=[0.1, 0.2, 0.3])
     p.add_argument("--repeats", type=int, default=20, help="planning-time repeats (median, after a warm-up)")
     p.add_argument("--rollouts", type=int, default=500, help="closed-loop Monte Carlo rollouts")
@@ -211,7 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env", default=None,
                    help="environment id (see `mjrisk scenes`); default: the policy's, or OneObstacle-Point")
     p.add_argument("--policy", default="straight",
-                   help="random, straight, or a trained run directory / policy.pt")
+                   help="random, straight, a trained run directory / policy.pt, or pretrained:NAME")
     p.add_argument("--delta", type=float, default=0.2, help="risk bound for a trained policy")
     p.add_argument("--out", default="rollout.mp4", help="output video, .mp4 or .gif")
     p.add_argument("--seed", type=int, default=0)

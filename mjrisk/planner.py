@@ -19,6 +19,13 @@ import torch
 from mjrisk.sac import Policy
 from mjrisk.trainer import POLICY_FORMAT, safe_load
 
+PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+
+
+def pretrained_names() -> list[str]:
+    """Names accepted by :meth:`Planner.pretrained`."""
+    return sorted(p.stem for p in PRETRAINED_DIR.glob("*.pt"))
+
 
 @dataclasses.dataclass(frozen=True)
 class Plan:
@@ -63,6 +70,15 @@ class Planner:
         policy = Policy(meta["obs_dim"] + (1 if meta["conditioned"] else 0), meta["act_dim"], tuple(meta["hidden"]))
         policy.load_state_dict(blob["state_dict"])
         return cls(policy, meta)
+
+    @classmethod
+    def pretrained(cls, name: str) -> Planner:
+        """A policy shipped with the package, by environment name (``"OneObstacle-Point"``); see
+        :func:`pretrained_names`. Each is the seed-0 run of the paper's full config for that environment."""
+        path = PRETRAINED_DIR / f"{name}.pt"
+        if not path.is_file():
+            raise KeyError(f"no pretrained policy {name!r}; shipped: {', '.join(pretrained_names()) or 'none'}")
+        return cls.load(path)
 
     # ------------------------------------------------------------------ batched
     @torch.no_grad()

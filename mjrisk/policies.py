@@ -43,7 +43,8 @@ class TrainedPolicy:
     def __init__(self, path: str, delta: float = 0.2):
         from mjrisk.planner import Planner
 
-        self.planner = Planner.load(path)
+        prefix = "pretrained:"
+        self.planner = Planner.pretrained(path[len(prefix):]) if path.startswith(prefix) else Planner.load(path)
         self.delta = delta
 
     def __call__(self, env: MazeEnv, obs: np.ndarray) -> np.ndarray:

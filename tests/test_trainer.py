@@ -200,3 +200,22 @@ def test_tensorboard_events_when_available(tmp_path, monkeypatch):
     monkeypatch.setattr(trainer_module, "_tensorboard", lambda run_dir: FakeWriter())
     Trainer(tiny(epochs=2), tmp_path / "run", quiet=True).train()
     assert ("eval_risk", 2) in scalars and ("loss_q", 1) in scalars and scalars[-1] == ("closed", -1)
+
+
+def test_pretrained_policies_ship_with_the_package(tmp_path, capsys):
+    from mjrisk.planner import PRETRAINED_DIR, pretrained_names
+
+    assert "OneObstacle-Point" in pretrained_names()
+    planner = Planner.pretrained("OneObstacle-Point")
+    assert planner.env_id == "mjrisk/OneObstacle-Point-v0" and planner.conditioned
+    blob = torch.load(PRETRAINED_DIR / "OneObstacle-Point.pt", weights_only=True)
+    assert json.loads(blob["meta"])["epoch"] == 200  # the full config
+    plan = planner.plan(delta=0.2)
+    assert plan.success
+    with pytest.raises(KeyError, match="shipped: .*OneObstacle-Point"):
+        Planner.pretrained("Nope")
+    assert cli.main(["eval", "--pretrained", "OneObstacle-Point", "--deltas", "0.2", "--repeats", "1",
+                     "--rollouts", "50"]) == 0
+    assert "0.2000" in capsys.readouterr().out
+    assert cli.main(["render", "--policy", "pretrained:OneObstacle-Point", "--out", str(tmp_path / "v.gif"),
+                     "--width", "64", "--height", "64"]) == 0
