@@ -1,4 +1,4 @@
-"""The ``mjrisk`` command line: ``mjrisk scenes``, ``mjrisk render``."""
+"""The ``mjrisk`` command line: ``scenes``, ``render``, ``train``, ``eval``, ``ira``, ``reproduce``."""
 
 from __future__ import annotations
 
@@ -6,8 +6,6 @@ import argparse
 import json
 import sys
 from pathlib import Path
-
-import numpy as np
 
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
@@ -29,21 +27,6 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
     for env_id in mjrisk.env_ids():
         print(f"  {env_id}")
     return 0
-
-
-def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = None):
-    """Run one episode of ``policy(env.unwrapped, obs) -> action``; return (frames, last info, steps, risks)."""
-    obs, info = env.reset(seed=seed)
-    frames = [env.render()]
-    steps, done = 0, False
-    risks = []
-    while not done and (max_steps is None or steps < max_steps):
-        obs, _, terminated, truncated, info = env.step(policy(env.unwrapped, obs))
-        risks.append(info["risk"])
-        frames.append(env.render())
-        steps += 1
-        done = terminated or truncated
-    return frames, info, steps, np.array(risks)
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -136,7 +119,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     import mjrisk  # noqa: F401  (registers the ids)
     from mjrisk.policies import POLICIES
-    from mjrisk.rendering import write_video
+    from mjrisk.rendering import record_rollout, write_video
     from mjrisk.risk import execution_risk
 
     kwargs = {"render_mode": "rgb_array", "width": args.width, "height": args.height}

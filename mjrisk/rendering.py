@@ -90,3 +90,18 @@ def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, *, fps: f
         else:
             iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
     return path
+
+
+def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = None):
+    """Run one episode of ``policy(env.unwrapped, obs) -> action``; return (frames, last info, steps, risks)."""
+    obs, info = env.reset(seed=seed)
+    frames = [env.render()]
+    steps, done = 0, False
+    risks = []
+    while not done and (max_steps is None or steps < max_steps):
+        obs, _, terminated, truncated, info = env.step(policy(env.unwrapped, obs))
+        risks.append(info["risk"])
+        frames.append(env.render())
+        steps += 1
+        done = terminated or truncated
+    return frames, info, steps, np.array(risks)

@@ -260,9 +260,8 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
     stages.log("videos", units * 0.03)
     import gymnasium as gym
 
-    from mjrisk.cli import record_rollout
     from mjrisk.policies import TrainedPolicy
-    from mjrisk.rendering import write_video
+    from mjrisk.rendering import record_rollout, write_video
 
     for key in ("one_obstacle", "two_rooms_dubins", "flytrap_big"):
         policy = TrainedPolicy(str(runs[key][0]), 0.2)
