@@ -13,6 +13,7 @@ import numpy as np
 
 from mjrisk.maze import Maze
 from mjrisk.risk import ExactRisk, execution_risk, immediate_risk
+from mjrisk.wrappers import remaining_budget
 
 
 def score_path(maze: Maze | str, positions: np.ndarray, *, goal: Sequence[float], goal_radius: float,
@@ -169,8 +170,7 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
 
         def controller(idx, pos, theta, speed, step, remaining=remaining):
             if planner.meta.get("budget") == "remaining" and step > 0:
-                r = exact(pos)
-                remaining[idx] = np.where(r >= 1.0, 0.0, np.maximum(0.0, (remaining[idx] - r) / (1.0 - r)))
+                remaining[idx] = remaining_budget(remaining[idx], exact(pos))
             obs = [pos] if env.vehicle.name == "point" else [pos, np.cos(theta)[:, None], np.sin(theta)[:, None],
                                                             speed[:, None]]
             obs = np.concatenate(obs + [np.tile(goal, (len(pos), 1))], axis=1)

@@ -18,6 +18,7 @@ import torch
 
 from mjrisk.sac import Policy
 from mjrisk.trainer import POLICY_FORMAT, safe_load
+from mjrisk.wrappers import remaining_budget
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 
@@ -122,8 +123,7 @@ class Planner:
             actions.append(a)
             risks.append(info["risk"])
             if self.meta.get("budget") == "remaining":
-                r = info["risk"]
-                remaining = 0.0 if r >= 1.0 else max(0.0, (remaining - r) / (1.0 - r))
+                remaining = remaining_budget(remaining, info["risk"])
             if terminated:
                 success = True
                 break

@@ -11,6 +11,15 @@ import numpy as np
 BUDGETS = ("fixed", "remaining")
 
 
+def remaining_budget(delta, risk):
+    """The bound left for the rest of a path after a state of immediate risk ``risk``: ``(delta - r) / (1 - r)``,
+    clipped at 0 (0 where ``r = 1``). Works on floats and on numpy arrays alike."""
+    d, r = np.asarray(delta, dtype=np.float64), np.asarray(risk, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(r >= 1.0, 0.0, np.maximum(0.0, (d - r) / (1.0 - r)))
+    return float(out) if out.ndim == 0 else out
+
+
 def _check_bound(name: str, value: Any) -> float:
     try:
         v = float(value)
@@ -71,7 +80,7 @@ class RiskBound(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         r = float(info["risk"])
         self._survival *= 1.0 - r
-        self._remaining = 0.0 if r >= 1.0 else max(0.0, (self._remaining - r) / (1.0 - r))
+        self._remaining = remaining_budget(self._remaining, r)
         return self._observe(obs), reward, terminated, truncated, self._augment(info)
 
     def get_state(self) -> dict[str, Any]:

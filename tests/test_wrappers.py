@@ -80,3 +80,12 @@ def test_works_with_vector_envs():
     envs = gym.vector.SyncVectorEnv([lambda: _env() for _ in range(2)])
     obs, info = envs.reset(seed=0)
     assert obs.shape == (2, 5) and info["risk_bound"].shape == (2,)
+
+
+def test_remaining_budget_on_floats_and_arrays():
+    from mjrisk.wrappers import remaining_budget
+
+    assert remaining_budget(0.3, 0.1) == pytest.approx(0.2 / 0.9)
+    assert remaining_budget(0.1, 0.3) == 0.0 and remaining_budget(0.3, 1.0) == 0.0
+    out = remaining_budget(np.array([0.3, 0.1, 0.3]), np.array([0.1, 0.3, 1.0]))
+    assert out == pytest.approx([0.2 / 0.9, 0.0, 0.0])
