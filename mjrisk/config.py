@@ -82,7 +82,8 @@ class TrainConfig:
     """Seed of every random number generator (environment, buffer, networks, exploration)."""
     threads: int = 2
     """torch intra-op threads, set deliberately: on the 2-core reference machine 2 threads make an update 1.5x
-    faster than 1 (measured 8.5 vs 12.9 ms); results are reproducible for a given thread count."""
+    faster than 1 (measured 8.5 vs 12.9 ms); results are reproducible for a given thread count. A performance
+    setting, not part of a run's identity: a run may be resumed or reused with another count (:meth:`same_run`)."""
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -126,6 +127,10 @@ class TrainConfig:
 
     def replace(self, **changes: Any) -> TrainConfig:
         return dataclasses.replace(self, **changes)
+
+    def same_run(self, other: TrainConfig) -> bool:
+        """Whether ``other`` describes the same run: every key equal except ``threads`` (a performance setting)."""
+        return self.replace(threads=other.threads) == other
 
     @property
     def conditioned(self) -> bool:

@@ -47,6 +47,10 @@ class Stages:
         self.total, self.done, self.t0 = total_units, 0.0, time.perf_counter()
         self.stream = stream or sys.stderr
 
+    def skip(self, units: float) -> None:
+        """Take out of the plan work an earlier invocation already did (reused or resumed runs)."""
+        self.total -= units
+
     def log(self, text: str, units: float = 0.0) -> None:
         self.done += units
         elapsed = time.perf_counter() - self.t0
@@ -66,24 +70,39 @@ def _config(name: str, seed: int, budget: Budget, threads: int | None) -> TrainC
 
 def _train(name: str, seed: int, out: Path, budget: Budget, stages: Stages | None,
            threads: int | None = None) -> Path:
+    """Train one run, or reuse it when finished, or resume it when interrupted."""
     from mjrisk.trainer import Trainer
 
     stages = stages if stages is not None else Stages(1, stream=_Null())
-    config = _config(name, seed, budget, threads)
-    run = out / "runs" / f"{name}-seed{seed}"
-    units = config.epochs
-    if (run / "checkpoint.pt").exists():
-        done = _epochs_done(run)
-        if done >= config.epochs and TrainConfig.load(run / "config.toml") == config:
-            stages.log(f"reusing {run.name} ({done} epochs)", units)
-            return run
+    config, run, done = _run_status(name, seed, out, budget, threads)
+    if done >= config.epochs:
+        stages.skip(config.epochs)
+        stages.log(f"reusing {run.name} ({done} epochs)")
+        return run
+    if done > 0:
+        stages.skip(done)
         stages.log(f"resuming {run.name} at epoch {done}")
         Trainer(config, run, resume=True, quiet=True).train()
     else:
         stages.log(f"training {run.name}: {config.env_id}, {config.epochs} epochs")
         Trainer(config, run, quiet=True).train()
-    stages.log(f"trained {run.name}", units)
+    stages.log(f"trained {run.name}", config.epochs - done)
     return run
+
+
+def _run_status(name: str, seed: int, out: Path, budget: Budget,
+                threads: int | None) -> tuple[TrainConfig, Path, int]:
+    """The run's config, its directory and the epochs it already holds (0: none); a foreign run is an error."""
+    config = _config(name, seed, budget, threads)
+    run = out / "runs" / f"{name}-seed{seed}"
+    if not (run / "checkpoint.pt").exists():
+        return config, run, 0
+    existing = TrainConfig.load(run / "config.toml")
+    if not existing.same_run(config):
+        differ = [k for k, v in config.to_dict().items() if k != "threads" and existing.to_dict()[k] != v]
+        raise ValueError(f"{run} holds a run with another config (differs in {', '.join(differ)}); "
+                         f"remove it or reproduce into another --out")
+    return config, run, _epochs_done(run)
 
 
 def _epochs_done(run: Path) -> int:
@@ -151,14 +170,25 @@ def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: 
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    stages.log(f"training {len(tasks)} runs, {jobs} at a time")
+    todo = []
+    for name, seed in tasks:
+        config, run, done = _run_status(name, seed, out, budget, 1)
+        stages.skip(min(done, config.epochs))
+        if done >= config.epochs:
+            stages.log(f"reusing {run.name} ({done} epochs)")
+        else:
+            todo.append((name, seed, config.epochs - done))
+    if not todo:
+        return [out / "runs" / f"{name}-seed{seed}" for name, seed in tasks]
+    stages.log(f"training {len(todo)} runs, {jobs} at a time")
     with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
-        futures = {pool.submit(_train, name, seed, out, budget, None, 1): (name, seed) for name, seed in tasks}
+        futures = {pool.submit(_train, name, seed, out, budget, None, 1): (name, seed, left)
+                   for name, seed, left in todo}
         for future in cf.as_completed(futures):
-            name, seed = futures[future]
+            name, seed, left = futures[future]
             future.result()  # re-raises a worker's error here
-            stages.log(f"trained {name}-seed{seed}", _config(name, seed, budget, 1).epochs)
-        return [f.result() for f in futures]
+            stages.log(f"trained {name}-seed{seed}", left)
+    return [out / "runs" / f"{name}-seed{seed}" for name, seed in tasks]
 
 
 class _Null:

@@ -316,7 +316,7 @@ class Trainer:
         if not path.exists():
             raise TrainingError(f"cannot resume {self.run_dir}: it holds no training state (checkpoint.pt)")
         state = safe_load(path, STATE_FORMAT)
-        if TrainConfig.from_dict(_toml_dict(state["config"])) != self.config:
+        if not TrainConfig.from_dict(_toml_dict(state["config"])).same_run(self.config):
             raise TrainingError(f"cannot resume {self.run_dir}: its checkpoint was made with another config")
         self.agent.load_state_dict(state["agent"])
         for key, opt in self.agent.optimizers().items():

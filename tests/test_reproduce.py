@@ -55,6 +55,15 @@ def test_existing_runs_are_reused(out, capsys):
     finally:
         repro.QUICK = saved
     assert run.name == "one_obstacle-seed0" and "reusing" in capsys.readouterr().err
+    assert stages.total == 10 - 2  # reused work leaves the plan, so the ETA covers only work still to do
+
+
+def test_a_run_is_reused_with_another_thread_count_but_not_with_another_config(out, capsys):
+    repro._train("one_obstacle", 0, out, TINY, repro.Stages(10), threads=1)
+    assert "reusing" in capsys.readouterr().err
+    longer = repro.Budget(True, 1, 1, {**TINY.epochs, "one_obstacle": 3}, 1, 20, 2)
+    with pytest.raises(ValueError, match=r"one_obstacle-seed0 holds a run with another config \(differs in epochs\)"):
+        repro._train("one_obstacle", 0, out, longer, repro.Stages(10))
 
 
 def test_parallel_training_jobs(tmp_path):
@@ -64,3 +73,13 @@ def test_parallel_training_jobs(tmp_path):
 
     assert all(TrainConfig.load(r / "config.toml").threads == 1 for r in runs)
     assert all((r / "policy.pt").exists() for r in runs)
+
+
+def test_parallel_training_reuses_finished_runs(tmp_path, capsys):
+    repro._train_all([("one_obstacle_sac", 0)], tmp_path, TINY, repro.Stages(1), 2)
+    capsys.readouterr()
+    stages = repro.Stages(1)
+    runs = repro._train_all([("one_obstacle_sac", 0)], tmp_path, TINY, stages, 2)
+    assert [r.name for r in runs] == ["one_obstacle_sac-seed0"] and stages.total == 0
+    err = capsys.readouterr().err
+    assert "reusing one_obstacle_sac-seed0" in err and "training" not in err

@@ -72,6 +72,13 @@ def test_resume_needs_a_training_state(tmp_path):
         Trainer(tiny(), tmp_path / "run", quiet=True)
 
 
+def test_resume_with_another_thread_count(tmp_path):
+    """threads is a performance setting: a run stopped with 2 threads goes on with 1."""
+    Trainer(tiny(threads=2), tmp_path / "run", quiet=True).train(stop_after=2)
+    Trainer(tiny(threads=1), tmp_path / "run", resume=True, quiet=True).train()
+    assert len(rows(tmp_path / "run")) == tiny().epochs
+
+
 def test_diverged_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
     trainer = Trainer(tiny(), tmp_path / "run", quiet=True)
     trainer.train(stop_after=2)
