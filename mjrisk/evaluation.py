@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -46,6 +47,36 @@ def calibration(planner, deltas: Sequence[float]) -> list[dict[str, float]]:
                          sigma=planner.meta["risk_noise_std"], radius=env.scene.radius)
         rows.append({"delta": float(d), **row, "plan_time_s": plan.wall_time_s})
     return rows
+
+
+def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
+    """The run's own risk critic at the scene's fixed start: ``Q_er(s0, pi(s0, Delta))`` for each bound.
+
+    Set beside the achieved risk (:func:`calibration`) it tells two failures apart: a critic that
+    underestimates the risk (critic <= Delta < achieved), and a penalty too soft to hold the bound
+    (Delta < critic, the critic seeing the violation the policy accepts). Needs the run's ``checkpoint.pt``.
+    """
+    import gymnasium as gym
+    import torch
+
+    from mjrisk.config import TrainConfig
+    from mjrisk.planner import Planner
+    from mjrisk.sac import RiskSAC
+    from mjrisk.trainer import STATE_FORMAT, safe_load
+
+    run_dir = Path(run_dir)
+    config = TrainConfig.load(run_dir / "config.toml")
+    if not config.conditioned:
+        raise ValueError(f"{run_dir} is a {config.algo!r} run: it has no risk critic")
+    planner = Planner.load(run_dir)
+    agent = RiskSAC(planner.meta["obs_dim"], planner.meta["act_dim"], conditioned=True, hidden=config.hidden)
+    agent.load_state_dict(safe_load(run_dir / "checkpoint.pt", STATE_FORMAT)["agent"])
+    obs, _ = gym.make(config.env_id).unwrapped.reset(seed=0)
+    x = (torch.as_tensor(obs, dtype=torch.float32) - planner._obs_center) / planner._obs_half
+    d = torch.as_tensor(np.asarray(deltas, dtype=np.float32))
+    x = torch.cat([x.expand(len(d), -1), d[:, None]], dim=-1)
+    with torch.no_grad():
+        return agent.risk(x, agent.policy.act(x)).double().tolist()
 
 
 # ---------------------------------------------------------------------- closed-loop Monte Carlo risk

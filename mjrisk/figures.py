@@ -131,6 +131,8 @@ def calibration_plot(cal: dict, path: Path, suffix: str = "") -> None:
         m, s = np.array(entry["risk_mean"]), np.array(entry["risk_std"])
         ax.errorbar(deltas, m, yerr=s, fmt="-o", color=color, ms=4, capsize=2,
                     label=f"{env_id.split('/')[1]} ({entry['seeds']} seeds)")
+        if "critic_risk_mean" in entry:
+            ax.plot(deltas, entry["critic_risk_mean"], ":", color=color, label="  its risk critic at the start")
     ax.set_xlabel("risk bound Delta")
     ax.set_ylabel("execution risk (exact, fixed start)")
     ax.legend(fontsize=7)

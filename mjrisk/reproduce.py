@@ -231,14 +231,16 @@ def write_table2(out: Path, dubins_runs: list[Path], budget: Budget) -> list[dic
 def write_calibration(out: Path, runs_by_env: dict[str, list[Path]], budget: Budget) -> dict[str, Any]:
     """Achieved risk against Delta over the calibration grid, per environment: json and plot."""
     from mjrisk import figures
-    from mjrisk.evaluation import calibration
+    from mjrisk.evaluation import calibration, critic_risk
     from mjrisk.planner import Planner
 
     cal: dict[str, Any] = {"quick": budget.quick, "deltas": list(CALIBRATION_DELTAS), "envs": {}}
     for env_id, runs in runs_by_env.items():
         risk = np.array([[row["risk"] for row in calibration(Planner.load(r), CALIBRATION_DELTAS)] for r in runs])
+        critic = np.array([critic_risk(r, CALIBRATION_DELTAS) for r in runs])
         cal["envs"][env_id] = {
             "risk_mean": risk.mean(0).tolist(), "risk_std": risk.std(0).tolist(), "seeds": len(runs),
+            "critic_risk_mean": critic.mean(0).tolist(),
             "mean_risk_over_delta": float((risk.mean(0) / np.array(CALIBRATION_DELTAS)).mean()),
             "violations": int((risk.mean(0) > np.array(CALIBRATION_DELTAS)).sum())}
     _write(out, "calibration.json", json.dumps(cal, indent=2) + "\n")

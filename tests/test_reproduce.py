@@ -45,6 +45,15 @@ def test_tables_follow_the_schema_and_say_quick(out):
     assert "QUICK RUN" in (out / "table1.md").read_text() and "QUICK RUN" in (out / "table2.md").read_text()
     cal = json.loads((out / "calibration.json").read_text())
     assert cal["quick"] is True and len(cal["deltas"]) == 8 and len(cal["envs"]) == 2
+    for entry in cal["envs"].values():
+        assert len(entry["critic_risk_mean"]) == 8 and all(0.0 < r < 1.0 for r in entry["critic_risk_mean"])
+
+
+def test_critic_risk_needs_a_risk_critic(out):
+    from mjrisk.evaluation import critic_risk
+
+    with pytest.raises(ValueError, match="'sac' run: it has no risk critic"):
+        critic_risk(out / "runs" / "one_obstacle_sac-seed0", [0.2])
 
 
 def test_existing_runs_are_reused(out, capsys):
@@ -83,3 +92,22 @@ def test_parallel_training_reuses_finished_runs(tmp_path, capsys):
     assert [r.name for r in runs] == ["one_obstacle_sac-seed0"] and stages.total == 0
     err = capsys.readouterr().err
     assert "reusing one_obstacle_sac-seed0" in err and "training" not in err
+
+
+def test_critic_risk_reads_the_trainers_critic(out):
+    """Cross-check against the trainer's own agent and normaliser, resumed from the same checkpoint."""
+    import gymnasium as gym
+    import numpy as np
+    import torch
+
+    from mjrisk.config import TrainConfig
+    from mjrisk.evaluation import critic_risk
+    from mjrisk.trainer import Trainer
+
+    run = out / "runs" / "one_obstacle-seed0"
+    trainer = Trainer(TrainConfig.load(run / "config.toml"), run, resume=True, quiet=True)
+    obs, _ = gym.make(trainer.config.env_id).unwrapped.reset(seed=0)
+    x = torch.tensor(np.r_[trainer.norm.obs(obs), 0.15], dtype=torch.float32)[None]
+    with torch.no_grad():
+        expected = float(trainer.agent.risk(x, trainer.agent.policy.act(x)))
+    assert critic_risk(run, [0.15])[0] == pytest.approx(expected, rel=1e-5)
