@@ -69,8 +69,8 @@ class TrainConfig:
     risk_target: str = "bootstrap"
     """Risk-critic target: ``"bootstrap"`` (r' + (1 - r') Q_er_target(s', a'), time-outs bootstrapping) or
     ``"mc"`` (risk-to-go computed backward over each finished episode, time-outs included). The default was
-    chosen by measured calibration on OneObstacle (``benchmarks/calibrate_risk_target.py``, one seed each,
-    Delta = 0.05 ... 0.40): bootstrap exceeded the bound at 2 of 8 Deltas (mean risk/Delta 1.00), mc at 4 of 8
+    chosen by measured calibration on OneObstacle (``benchmarks/calibrate_runs.py --key risk_target``, one seed
+    each, Delta = 0.05 ... 0.40): bootstrap exceeded the bound at 2 of 8 Deltas (mean risk/Delta 1.00), mc at 4 of 8
     (mean risk/Delta 1.13), so bootstrap keeps the constraint more often at the same tightness."""
     target_entropy: float | None = None
     """Entropy target of the temperature tuning; ``None`` means ``-|A|``."""

@@ -1,0 +1,84 @@
+"""Calibration of trained runs, grouped by one config key: how the defaults and the advice in
+``training/README.md`` were chosen.
+
+    # the risk critic's target (results/risk_target_calibration.json)
+    mjrisk train one_obstacle --out runs/rt-bootstrap
+    mjrisk train one_obstacle --set risk_target=mc --out runs/rt-mc
+    python benchmarks/calibrate_runs.py --key risk_target runs/rt-bootstrap runs/rt-mc \\
+        --out results/risk_target_calibration.json
+
+    # the risk penalty's weight (results/lambda_calibration.json)
+    mjrisk train one_obstacle --seed S --set lambda_er=L --out runs/l{L}-s{S}     # for each L and seed S
+    python benchmarks/calibrate_runs.py --key lambda_er runs/l*-s* --out results/lambda_calibration.json
+
+For each run, at Delta in {0.05, 0.10, ..., 0.40} from the scene's fixed start (mjrisk.evaluation):
+the exact execution risk of the planned path, its distance, the closed-loop Monte Carlo risk (500 noisy
+rollouts), and the run's own risk critic at the start (``critic_risk``). Runs are grouped by environment and
+the value of ``--key``; each group reports the mean over its seeds, the Deltas where the mean exact risk
+exceeds Delta (violations), and the mean of risk / Delta.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from mjrisk._io import atomic_write_text
+from mjrisk.config import TrainConfig
+from mjrisk.evaluation import critic_risk, evaluate_policy
+from mjrisk.planner import Planner
+
+DELTAS = [round(0.05 * k, 2) for k in range(1, 9)]
+FIELDS = ("risk_exact", "risk", "risk_closed_loop", "distance", "success")
+
+
+def measure(run: Path, rollouts: int) -> dict[str, list[float]]:
+    rows = evaluate_policy(Planner.load(run), DELTAS, repeats=1, rollouts=rollouts)
+    out = {key: [r[key] for r in rows] for key in FIELDS}
+    out["critic"] = critic_risk(run, DELTAS)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("runs", nargs="+", type=Path)
+    parser.add_argument("--key", required=True, help="the config key that tells the groups apart")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--rollouts", type=int, default=500)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    if args.key not in TrainConfig.__dataclass_fields__:
+        parser.error(f"--key {args.key!r} is not a config key")
+    groups: dict[tuple[str, object], list[tuple[Path, int, dict]]] = defaultdict(list)
+    for run in args.runs:
+        config = TrainConfig.load(run / "config.toml")
+        groups[(config.env_id, getattr(config, args.key))].append((run, config.seed, measure(run, args.rollouts)))
+    delta = np.array(DELTAS)
+    summary = []
+    for (env_id, value), members in sorted(groups.items(), key=lambda kv: (kv[0][0], str(kv[0][1]))):
+        mean = {key: np.mean([m[key] for _, _, m in members], axis=0) for key in (*FIELDS, "critic")}
+        entry = {"env": env_id, args.key: value, "seeds": sorted(s for _, s, _ in members),
+                 "runs": [{"run": str(r), "seed": s, **m} for r, s, m in members],
+                 **{f"{key}_mean": mean[key].tolist() for key in mean},
+                 "violations": int((mean["risk_exact"] > delta).sum()),
+                 "closed_loop_violations": int((mean["risk_closed_loop"] > delta).sum()),
+                 "mean_risk_over_delta": float((mean["risk_exact"] / delta).mean())}
+        summary.append(entry)
+        print(f"{env_id}, {args.key} = {value}, seeds {entry['seeds']}")
+        print("  delta        " + " ".join(f"{d:6.2f}" for d in DELTAS))
+        for key, label in (("risk_exact", "risk (exact)"), ("critic", "critic"),
+                           ("risk_closed_loop", "closed loop"), ("distance", "distance")):
+            print(f"  {label:12s} " + " ".join(f"{v:6.3f}" for v in mean[key]))
+        print(f"  violations {entry['violations']}/8 (closed loop {entry['closed_loop_violations']}/8), "
+              f"mean risk/delta {entry['mean_risk_over_delta']:.2f}")
+    atomic_write_text(json.dumps({"key": args.key, "deltas": DELTAS, "groups": summary}, indent=2) + "\n", args.out)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
