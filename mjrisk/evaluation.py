@@ -49,6 +49,32 @@ def calibration(planner, deltas: Sequence[float]) -> list[dict[str, float]]:
     return rows
 
 
+def random_start_plans(planner, delta: float, *, starts: int = 20, seed: int = 0) -> list[tuple[object, dict]]:
+    """Plans from ``starts`` random free starts (seeded, outside the goal region) at one bound, each with its
+    :func:`score_path` score (exact risk): a list of ``(plan, score)``."""
+    import gymnasium as gym
+
+    env = gym.make(planner.env_id).unwrapped
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(starts):
+        start = env.maze.sample_free(rng, env.scene.radius, avoid=tuple(env.goal), avoid_radius=env.goal_radius)
+        plan = planner.plan(start=start, delta=float(delta))
+        out.append((plan, score_path(env.maze, plan.positions, goal=env.goal, goal_radius=env.goal_radius,
+                                     sigma=planner.meta["risk_noise_std"], radius=env.scene.radius)))
+    return out
+
+
+def random_start_summary(scored: list[tuple[object, dict]], delta: float) -> dict[str, float]:
+    """Success rate, mean and max exact risk, and the fraction of paths within ``delta``, of
+    :func:`random_start_plans`' output."""
+    risk = np.array([s["risk"] for _, s in scored])
+    return {"delta": float(delta), "starts": len(scored), "success": float(np.mean([s["success"] for _, s in scored])),
+            "risk_exact_mean": float(risk.mean()), "risk_exact_max": float(risk.max()),
+            "within_bound": float((risk <= delta).mean()),
+            "distance_mean": float(np.mean([s["distance"] for _, s in scored]))}
+
+
 def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
     """The run's own risk critic at the scene's fixed start: ``Q_er(s0, pi(s0, Delta))`` for each bound.
 

@@ -71,24 +71,27 @@ def paths_figure(env_id: str, planner, deltas: Sequence[float], path: Path, suff
     _save(fig, path)
 
 
-def flytrap_figure(planner, path: Path, suffix: str = "", *, starts: int = 20, delta: float = 0.2) -> None:
-    """Paths from random free starts at one bound, with the success rate (paper Fig. 5)."""
+def flytrap_figure(planner, path: Path, suffix: str = "", *, starts: int = 20, delta: float = 0.2) -> dict:
+    """Paths from random free starts at one bound, with the success rate (paper Fig. 5); returns
+    :func:`mjrisk.evaluation.random_start_summary` of the drawn paths."""
     import gymnasium as gym
 
+    from mjrisk.evaluation import random_start_plans, random_start_summary
+
     env = gym.make(planner.env_id).unwrapped
-    rng = np.random.default_rng(0)
+    scored = random_start_plans(planner, delta, starts=starts, seed=0)
+    summary = random_start_summary(scored, delta)
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
     draw_maze(ax, env)
-    ok = 0
-    for k in range(starts):
-        start = env.maze.sample_free(rng, env.scene.radius, avoid=tuple(env.goal), avoid_radius=env.goal_radius)
-        plan = planner.plan(start=start, delta=delta)
-        ok += plan.success
+    for k, (plan, _) in enumerate(scored):
         p = plan.positions
         ax.plot(p[:, 0], p[:, 1], "-", color=COLORS[k % len(COLORS)], lw=1.2, alpha=0.8)
         ax.plot(*p[0], "o", color=COLORS[k % len(COLORS)], ms=3)
-    ax.set_title(f"FlyTrapBig, Delta={delta}: success {ok}/{starts}{suffix}")
+    ok = round(summary["success"] * starts)
+    ax.set_title(f"FlyTrapBig, Delta={delta}: success {ok}/{starts}, mean risk {summary['risk_exact_mean']:.3f}"
+                 f"{suffix}", fontsize=9)
     _save(fig, path)
+    return summary
 
 
 def _curves(runs: Sequence[Path], key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -248,6 +248,26 @@ def write_calibration(out: Path, runs_by_env: dict[str, list[Path]], budget: Bud
     return cal
 
 
+def write_flytrap(out: Path, runs: list[Path], budget: Budget, delta: float = 0.2) -> dict[str, Any]:
+    """Fig. 5 (the first run's paths from random starts) and ``fig5_flytrap_big.json``: success and exact
+    risk from the same random starts, per seed and their mean."""
+    from mjrisk import figures
+    from mjrisk.evaluation import random_start_plans, random_start_summary
+    from mjrisk.planner import Planner
+
+    suffix = " (quick run)" if budget.quick else ""
+    per_seed = [figures.flytrap_figure(Planner.load(runs[0]), out / "fig5_flytrap_big_paths.png", suffix,
+                                       starts=budget.flytrap_starts, delta=delta)]
+    per_seed += [random_start_summary(random_start_plans(Planner.load(r), delta, starts=budget.flytrap_starts), delta)
+                 for r in runs[1:]]
+    result = {"env": "mjrisk/FlyTrapBig-Point-v0", "quick": budget.quick, "delta": delta,
+              "starts": budget.flytrap_starts, "seeds": len(runs), "per_seed": per_seed,
+              **{k: float(np.mean([p[k] for p in per_seed]))  # means over seeds
+                 for k in ("success", "risk_exact_mean", "risk_exact_max", "within_bound", "distance_mean")}}
+    _write(out, "fig5_flytrap_big.json", json.dumps(result, indent=2) + "\n")
+    return result
+
+
 def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
     """Run the whole reproduction into ``out``; returns it. ``jobs`` trains that many runs at once."""
     from mjrisk.planner import Planner
@@ -285,8 +305,7 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
                          out / "fig3_one_obstacle_paths.png", suffix, ira=True)
     figures.paths_figure("mjrisk/TwoRooms-Dubins-v0", Planner.load(runs["two_rooms_dubins"][0]), TABLE_DELTAS,
                          out / "fig4_two_rooms_dubins_paths.png", suffix)
-    figures.flytrap_figure(Planner.load(runs["flytrap_big"][0]), out / "fig5_flytrap_big_paths.png", suffix,
-                           starts=budget.flytrap_starts)
+    write_flytrap(out, runs["flytrap_big"], budget)
     figures.training_curves(runs["fig2_sac"], runs["fig2_risk"], out / "fig2_training_curves.png", suffix)
 
     stages.log("videos", units * 0.03)

@@ -105,3 +105,14 @@ def test_cli_ira_and_eval(tmp_path, capsys):
     assert "optimal" in capsys.readouterr().out and (tmp_path / "ira.json").exists()
     assert cli.main(["ira", "--env", "mjrisk/TwoRooms-Dubins-v0", "--delta", "0.2"]) == 2
     assert "point mass only" in capsys.readouterr().err
+
+
+def test_random_start_summary_by_hand():
+    from mjrisk.evaluation import random_start_summary
+
+    scored = [(None, {"success": 1.0, "risk": 0.1, "distance": 4.0}),
+              (None, {"success": 1.0, "risk": 0.3, "distance": 6.0}),
+              (None, {"success": 0.0, "risk": 0.2, "distance": 2.0})]
+    s = random_start_summary(scored, 0.2)
+    assert s == pytest.approx({"delta": 0.2, "starts": 3, "success": 2 / 3, "risk_exact_mean": 0.2,
+                               "risk_exact_max": 0.3, "within_bound": 2 / 3, "distance_mean": 4.0})

@@ -27,7 +27,7 @@ def test_quick_reproduction_writes_every_output(out):
     names = {p.name for p in out.iterdir()}
     for name in ("table1.md", "table1.json", "table2.md", "table2.json", "calibration.json", "calibration.png",
                  "fig2_training_curves.png", "fig3_one_obstacle_paths.png", "fig4_two_rooms_dubins_paths.png",
-                 "fig5_flytrap_big_paths.png", "one_obstacle_rollout_quick.mp4",
+                 "fig5_flytrap_big_paths.png", "fig5_flytrap_big.json", "one_obstacle_rollout_quick.mp4",
                  "two_rooms_dubins_rollout_quick.mp4", "flytrap_big_rollout_quick.mp4"):
         assert name in names
     assert not [n for n in names if n.startswith(".")]
@@ -43,6 +43,9 @@ def test_tables_follow_the_schema_and_say_quick(out):
     t2 = json.loads((out / "table2.json").read_text())
     assert {r["method"] for r in t2["rows"]} == {"risk_sac"} and all(set(r) == SCHEMA for r in t2["rows"])
     assert "QUICK RUN" in (out / "table1.md").read_text() and "QUICK RUN" in (out / "table2.md").read_text()
+    fly = json.loads((out / "fig5_flytrap_big.json").read_text())
+    assert fly["quick"] is True and fly["seeds"] == 1 and fly["per_seed"][0]["starts"] == TINY.flytrap_starts
+    assert 0.0 <= fly["risk_exact_mean"] <= 1.0 and 0.0 <= fly["within_bound"] <= 1.0
     cal = json.loads((out / "calibration.json").read_text())
     assert cal["quick"] is True and len(cal["deltas"]) == 8 and len(cal["envs"]) == 2
     for entry in cal["envs"].values():
