@@ -32,15 +32,16 @@ from mjrisk._io import atomic_write_text
 from mjrisk.config import TrainConfig
 from mjrisk.evaluation import critic_risk, evaluate_policy
 from mjrisk.planner import Planner
+from mjrisk.reproduce import CALIBRATION_DELTAS as DELTAS
 
-DELTAS = [round(0.05 * k, 2) for k in range(1, 9)]
 FIELDS = ("risk_exact", "risk", "risk_closed_loop", "distance", "success")
 
 
-def measure(run: Path, rollouts: int) -> dict[str, list[float]]:
-    rows = evaluate_policy(Planner.load(run), DELTAS, repeats=1, rollouts=rollouts)
+def measure(run: Path, config: TrainConfig, rollouts: int) -> dict[str, list[float]]:
+    """One run's figures; the evaluation's noise is seeded by the run's seed, so seeds do not share it."""
+    rows = evaluate_policy(Planner.load(run), DELTAS, repeats=1, rollouts=rollouts, seed=config.seed)
     out = {key: [r[key] for r in rows] for key in FIELDS}
-    out["critic"] = critic_risk(run, DELTAS)
+    out["critic"] = critic_risk(run, DELTAS) if config.conditioned else [float("nan")] * len(DELTAS)
     return out
 
 
@@ -57,10 +58,15 @@ def main() -> None:
     groups: dict[tuple[str, object], list[tuple[Path, int, dict]]] = defaultdict(list)
     for run in args.runs:
         config = TrainConfig.load(run / "config.toml")
-        groups[(config.env_id, getattr(config, args.key))].append((run, config.seed, measure(run, args.rollouts)))
+        groups[(config.env_id, getattr(config, args.key))].append((run, config.seed,
+                                                                    measure(run, config, args.rollouts)))
     delta = np.array(DELTAS)
     summary = []
-    for (env_id, value), members in sorted(groups.items(), key=lambda kv: (kv[0][0], str(kv[0][1]))):
+    def order(item):  # numbers by value, anything else by name
+        env_id, value = item[0]
+        return env_id, isinstance(value, str), value if isinstance(value, (int, float)) else str(value)
+
+    for (env_id, value), members in sorted(groups.items(), key=order):
         mean = {key: np.mean([m[key] for _, _, m in members], axis=0) for key in (*FIELDS, "critic")}
         entry = {"env": env_id, args.key: value, "seeds": sorted(s for _, s, _ in members),
                  "runs": [{"run": str(r), "seed": s, **m} for r, s, m in members],
@@ -74,7 +80,8 @@ def main() -> None:
         for key, label in (("risk_exact", "risk (exact)"), ("critic", "critic"),
                            ("risk_closed_loop", "closed loop"), ("distance", "distance")):
             print(f"  {label:12s} " + " ".join(f"{v:6.3f}" for v in mean[key]))
-        print(f"  violations {entry['violations']}/8 (closed loop {entry['closed_loop_violations']}/8), "
+        print(f"  violations {entry['violations']}/{len(DELTAS)} "
+              f"(closed loop {entry['closed_loop_violations']}/{len(DELTAS)}), "
               f"mean risk/delta {entry['mean_risk_over_delta']:.2f}")
     atomic_write_text(json.dumps({"key": args.key, "deltas": DELTAS, "groups": summary}, indent=2) + "\n", args.out)
     print(f"wrote {args.out}")

@@ -14,6 +14,7 @@ import numpy as np
 
 from mjrisk.maze import Maze
 from mjrisk.risk import ExactRisk, execution_risk, immediate_risk
+from mjrisk.vehicles import DubinsCar, PointMass
 from mjrisk.wrappers import remaining_budget
 
 
@@ -66,13 +67,14 @@ def random_start_plans(planner, delta: float, *, starts: int = 20, seed: int = 0
 
 
 def random_start_summary(scored: list[tuple[object, dict]], delta: float) -> dict[str, float]:
-    """Success rate, mean and max exact risk, and the fraction of paths within ``delta``, of
-    :func:`random_start_plans`' output."""
+    """Success rate, mean and max exact risk, the fraction of paths within ``delta``, and the mean distance of
+    the paths that reached the goal, of :func:`random_start_plans`' output."""
     risk = np.array([s["risk"] for _, s in scored])
+    reached = [s["distance"] for _, s in scored if s["success"] == 1.0]
     return {"delta": float(delta), "starts": len(scored), "success": float(np.mean([s["success"] for _, s in scored])),
             "risk_exact_mean": float(risk.mean()), "risk_exact_max": float(risk.max()),
             "within_bound": float((risk <= delta).mean()),
-            "distance_mean": float(np.mean([s["distance"] for _, s in scored]))}
+            "distance_mean": float(np.mean(reached)) if reached else float("nan")}  # over the paths that reached
 
 
 def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
@@ -149,14 +151,18 @@ def closed_loop_risk(maze: Maze, controller, *, start: Sequence[float], goal: Se
 
     All rollouts advance together. Each step the ``controller(indices (L,), positions (L, 2), headings (L,),
     speeds (L,), step) -> actions (L, A)`` acts on the ``L`` live rollouts; the vehicle moves by its kinematics
-    plus a Gaussian displacement of std ``sigma`` per axis (the environments' ``process_noise_std``). A rollout
+    plus a Gaussian displacement of std ``sigma`` per axis and step (as an environment's ``process_noise_std``;
+    the evaluators pass the risk model's sigma, so the noise executed is the noise the risk bounds). A rollout
     ends at its first wall touch (exact swept-disc test), on reaching the goal region, or after ``max_steps``.
     ``swept=False`` tests the reached states only, which is what the paper-way risk measures; touches between
     states make the swept figure the larger one.
     """
+    if vehicle not in ("point", "dubins"):
+        raise ValueError(f"vehicle must be 'point' or 'dubins', got {vehicle!r}")
     rng = np.random.default_rng() if rng is None else rng
     pos = np.tile(np.asarray(start, dtype=np.float64), (rollouts, 1))
-    theta, speed = np.zeros(rollouts), np.full(rollouts, 0.5)
+    car = DubinsCar
+    theta, speed = np.full(rollouts, car.initial_theta), np.full(rollouts, car.initial_speed)
     live = np.ones(rollouts, dtype=bool)
     touched = np.zeros(rollouts, dtype=bool)
     reached = np.zeros(rollouts, dtype=bool)
@@ -167,11 +173,12 @@ def closed_loop_risk(maze: Maze, controller, *, start: Sequence[float], goal: Se
             break
         a = np.asarray(controller(idx, pos[idx], theta[idx], speed[idx], step), dtype=np.float64)
         if vehicle == "point":
-            v = np.clip(a, -1.0, 1.0)
+            v = np.clip(a, PointMass.action_low, PointMass.action_high)
         else:
-            th = theta[idx] + np.clip(a[:, 0], -np.pi / 4, np.pi / 4)
+            a = np.clip(a, car.action_low, car.action_high)
+            th = theta[idx] + a[:, 0]
             theta[idx] = np.arctan2(np.sin(th), np.cos(th))
-            speed[idx] = np.clip(speed[idx] + np.clip(a[:, 1], -0.5, 0.5), 0.0, 1.0)
+            speed[idx] = np.clip(speed[idx] + a[:, 1], 0.0, car.max_speed)
             v = speed[idx, None] * np.stack([np.cos(theta[idx]), np.sin(theta[idx])], axis=1)
         new = pos[idx] + v + rng.normal(0.0, sigma, size=(len(idx), 2))
         hit = (segments_touch_walls(maze, pos[idx], new, radius) if swept
@@ -198,6 +205,11 @@ def median_time(fn, repeats: int) -> float:
     return float(np.median(times))
 
 
+def _rng(seed: int, delta: float) -> np.random.Generator:
+    """One generator per (seed, bound): a bound's figures do not depend on which other bounds are scored."""
+    return np.random.default_rng([seed, round(float(delta) * 1_000_000)])
+
+
 def _paper_way(env, positions: np.ndarray, sigma: float, rng: np.random.Generator) -> dict[str, float]:
     exact = score_path(env.maze, positions, goal=env.goal, goal_radius=env.goal_radius, sigma=sigma,
                        radius=env.scene.radius)
@@ -214,11 +226,11 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
 
     env = gym.make(planner.env_id).unwrapped
     sigma = float(planner.meta["risk_noise_std"])
-    rng = np.random.default_rng(seed)
     exact = ExactRisk(env.maze, radius=env.scene.radius, sigma=sigma)
     goal = env.goal
     rows = []
     for d in deltas:
+        rng = _rng(seed, d)
         plan = planner.plan(delta=float(d))
         row = {"method": "risk_sac" if planner.conditioned else "sac", "delta": float(d)}
         row.update(_paper_way(env, plan.positions, sigma, rng))
@@ -251,9 +263,9 @@ def evaluate_ira(env_id: str, deltas: Sequence[float], *, repeats: int = 20, rol
     env = gym.make(env_id).unwrapped
     if env.vehicle.name != "point":
         raise ValueError(f"IRA plans for the point mass only, not {env_id}")
-    rng = np.random.default_rng(seed)
     rows = []
     for d in deltas:
+        rng = _rng(seed, d)
         kwargs = {"sigma": sigma, "radius": env.scene.radius, "goal_radius": env.goal_radius, **ira_kwargs}
         result = plan_ira(env.maze, float(d), **kwargs)
         row = {"method": "ira", "delta": float(d), "status": result.status, "iterations": result.iterations}
@@ -271,7 +283,6 @@ def evaluate_ira(env_id: str, deltas: Sequence[float], *, repeats: int = 20, rol
             return np.clip(wp[min(step + 1, len(wp) - 1)] - pos, -1.0, 1.0)
 
         row.update(closed_loop_risk(env.maze, tracker, start=wp[0], goal=env.goal, goal_radius=env.goal_radius,
-                                    sigma=sigma, radius=env.scene.radius, rollouts=rollouts,
-                                    max_steps=len(wp) - 1, rng=rng))
+                                    sigma=sigma, radius=env.scene.radius, rollouts=rollouts, rng=rng))
         rows.append(row)
     return rows

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from mjrisk.env import MazeEnv
+from mjrisk.wrappers import remaining_budget
 
 
 class RandomPolicy:
@@ -38,7 +39,11 @@ class StraightPolicy:
 
 
 class TrainedPolicy:
-    """A trained policy (run directory or ``policy.pt``) acting deterministically at a fixed bound ``delta``."""
+    """A trained policy (run directory or ``policy.pt``) acting deterministically under the bound ``delta``.
+
+    A policy trained with ``budget = "remaining"`` sees the remaining budget, updated each step with the exact
+    immediate risk of the state reached, as in :meth:`mjrisk.Planner.plan`; :meth:`reset` starts an episode.
+    """
 
     def __init__(self, path: str, delta: float = 0.2):
         from mjrisk.planner import Planner
@@ -46,9 +51,23 @@ class TrainedPolicy:
         prefix = "pretrained:"
         self.planner = Planner.pretrained(path[len(prefix):]) if path.startswith(prefix) else Planner.load(path)
         self.delta = delta
+        self._exact = None
+        self.reset()
+
+    def reset(self) -> None:
+        self._remaining, self._started = float(self.delta), False
 
     def __call__(self, env: MazeEnv, obs: np.ndarray) -> np.ndarray:
-        return self.planner.act(obs[None], self.delta)[0]
+        if self.planner.meta.get("budget") == "remaining":
+            if self._started:
+                if self._exact is None:
+                    from mjrisk.risk import ExactRisk
+
+                    self._exact = ExactRisk(env.maze, radius=env.scene.radius,
+                                            sigma=self.planner.meta["risk_noise_std"])
+                self._remaining = remaining_budget(self._remaining, self._exact.at(*env.position))
+            self._started = True
+        return self.planner.act(obs[None], self._remaining)[0]
 
 
 POLICIES = {"random": RandomPolicy, "straight": StraightPolicy}

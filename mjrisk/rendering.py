@@ -93,8 +93,11 @@ def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, *, fps: f
 
 
 def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = None):
-    """Run one episode of ``policy(env.unwrapped, obs) -> action``; return (frames, last info, steps, risks)."""
+    """Run one episode of ``policy(env.unwrapped, obs) -> action`` (its ``reset()`` first, if it has one);
+    return (frames, last info, steps, risks)."""
     obs, info = env.reset(seed=seed)
+    if hasattr(policy, "reset"):
+        policy.reset()
     frames = [env.render()]
     steps, done = 0, False
     risks = []

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -92,35 +94,43 @@ def _train(name: str, seed: int, out: Path, budget: Budget, stages: Stages | Non
 
 def _run_status(name: str, seed: int, out: Path, budget: Budget,
                 threads: int | None) -> tuple[TrainConfig, Path, int]:
-    """The run's config, its directory and the epochs it already holds (0: none); a foreign run is an error."""
+    """The run's config, its directory and the epochs its last checkpoint holds (0: none; a run stopped before
+    its first checkpoint is removed and starts again); a run of another config is an error."""
+    from mjrisk.trainer import policy_epoch
+
     config = _config(name, seed, budget, threads)
     run = out / "runs" / f"{name}-seed{seed}"
     if not (run / "checkpoint.pt").exists():
+        if run.exists():
+            shutil.rmtree(run)  # no training state in it: nothing to resume, nothing lost
         return config, run, 0
     existing = TrainConfig.load(run / "config.toml")
     if not existing.same_run(config):
         differ = [k for k, v in config.to_dict().items() if k != "threads" and existing.to_dict()[k] != v]
         raise ValueError(f"{run} holds a run with another config (differs in {', '.join(differ)}); "
                          f"remove it or reproduce into another --out")
-    return config, run, _epochs_done(run)
-
-
-def _epochs_done(run: Path) -> int:
-    import csv
-
-    with open(run / "progress.csv", newline="") as f:
-        return sum(1 for _ in csv.DictReader(f))
+    return config, run, policy_epoch(run)  # written after the checkpoint: never ahead of it
 
 
 def _mean_rows(per_seed: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
-    """Mean (and distance std) over seeds, row by row."""
+    """Row by row over seeds: the mean of each figure; the distance's mean and sample std over the seeds whose
+    path reached the goal (a failed path's length is no distance to the goal); the closed-loop risk's
+    standard error of that mean; how many seeds' exact risk exceeds the bound; IRA's solver status."""
     rows = []
     for group in zip(*per_seed):
-        row = {"method": group[0]["method"], "delta": group[0]["delta"]}
-        for key in ("distance", "plan_time_s", "risk", "risk_exact", "risk_closed_loop", "success"):
+        delta = group[0]["delta"]
+        row: dict[str, Any] = {"method": group[0]["method"], "delta": delta}
+        for key in ("plan_time_s", "risk", "risk_exact", "risk_closed_loop", "success"):
             values = [g[key] for g in group if key in g]
             row[key] = float(np.mean(values)) if values else float("nan")
-        row["distance_std"] = float(np.std([g["distance"] for g in group if "distance" in g])) if group else 0.0
+        reached = [g["distance"] for g in group if g.get("success") == 1.0]
+        row["distance"] = float(np.mean(reached)) if reached else float("nan")
+        row["distance_std"] = float(np.std(reached, ddof=1)) if len(reached) > 1 else 0.0
+        se = [g["risk_closed_loop_se"] for g in group if "risk_closed_loop_se" in g]
+        row["risk_closed_loop_se"] = float(np.sqrt(np.sum(np.square(se))) / len(se)) if se else float("nan")
+        row["seeds_over_bound"] = int(sum(g["risk_exact"] > delta for g in group if "risk_exact" in g))
+        if "status" in group[0]:
+            row["status"] = ", ".join(sorted({g["status"] for g in group}))
         row["seeds"] = len(group)
         rows.append(row)
     return rows
@@ -129,12 +139,19 @@ def _mean_rows(per_seed: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
 def _table_md(title: str, rows: list[dict[str, Any]], quick: bool, paper: dict | None = None) -> str:
     lines = [f"# {title}" + (" (QUICK RUN: reduced budgets, not the paper's protocol)" if quick else ""), ""]
     lines.append("| method | Delta | distance | planning time [s] | risk (paper-way, MC 500) | risk (exact) "
-                 "| risk (closed loop) | success | seeds |")
-    lines.append("|---|---|---|---|---|---|---|---|---|")
+                 "| seeds with exact risk > Delta | risk (closed loop) ± se | success | seeds |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        lines.append(f"| {r['method']} | {r['delta']:.2f} | {r['distance']:.2f} ± {r['distance_std']:.2f} | "
-                     f"{r['plan_time_s']:.4f} | {r['risk']:.3f} | {r['risk_exact']:.3f} | "
-                     f"{r['risk_closed_loop']:.3f} | {r['success']:.2f} | {r['seeds']} |")
+        if r.get("status", "optimal") != "optimal":
+            lines.append(f"| {r['method']} | {r['delta']:.2f} | no plan: {r['status']} | | | | | | "
+                         f"{r['success']:.2f} | {r['seeds']} |")
+            continue
+        distance = "no success" if math.isnan(r["distance"]) else f"{r['distance']:.2f} ± {r['distance_std']:.2f}"
+        lines.append(f"| {r['method']} | {r['delta']:.2f} | {distance} | {r['plan_time_s']:.4f} | "
+                     f"{r['risk']:.3f} | {r['risk_exact']:.3f} | {r['seeds_over_bound']} of {r['seeds']} | "
+                     f"{r['risk_closed_loop']:.3f} ± {r['risk_closed_loop_se']:.3f} | {r['success']:.2f} | "
+                     f"{r['seeds']} |")
+    lines += ["", "Distance: mean ± sample std over the seeds whose path reached the goal region."]
     if paper:
         lines += ["", "The paper's numbers, for comparison:", "", "| method | Delta | distance | time [s] | risk |",
                   "|---|---|---|---|---|"]
@@ -157,9 +174,19 @@ def _write(out: Path, name: str, text: str) -> None:
     atomic_write_text(text, out / name)
 
 
-def _setup(budget: Budget, env_id: str) -> dict[str, Any]:
-    return {"env": env_id, "sigma": 0.5, "map_units": "1 cell = 1 unit", "quick": budget.quick,
-            "repeats": budget.repeats, "rollouts": budget.rollouts, "process_noise_std_closed_loop": 0.5,
+def _sigma(runs: list[Path]) -> float:
+    """The position noise sigma the runs were trained with (their risk model); they must agree."""
+    from mjrisk.planner import Planner
+
+    sigmas = {float(Planner.load(r).meta["risk_noise_std"]) for r in runs}
+    if len(sigmas) != 1:
+        raise ValueError(f"the runs were trained with different risk_noise_std: {sorted(sigmas)}")
+    return sigmas.pop()
+
+
+def _setup(budget: Budget, env_id: str, sigma: float) -> dict[str, Any]:
+    return {"env": env_id, "sigma": sigma, "map_units": "1 cell = 1 unit", "quick": budget.quick,
+            "repeats": budget.repeats, "rollouts": budget.rollouts, "process_noise_std_closed_loop": sigma,
             "risk_paper_way": "1 - prod(1 - r_b) over the path's states after the start, r_b by 500-sample MC"}
 
 
@@ -186,7 +213,9 @@ def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: 
                    for name, seed, left in todo}
         for future in cf.as_completed(futures):
             name, seed, left = futures[future]
-            future.result()  # re-raises a worker's error here
+            if future.exception() is not None:
+                pool.shutdown(wait=True, cancel_futures=True)  # the queued runs do not start
+                raise future.exception()
             stages.log(f"trained {name}-seed{seed}", left)
     return [out / "runs" / f"{name}-seed{seed}" for name, seed in tasks]
 
@@ -204,11 +233,13 @@ def write_table1(out: Path, one_obstacle_runs: list[Path], budget: Budget) -> li
     from mjrisk.evaluation import evaluate_ira, evaluate_policy
     from mjrisk.planner import Planner
 
-    ira = evaluate_ira("mjrisk/OneObstacle-Point-v0", TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts)
+    sigma = _sigma(one_obstacle_runs)
+    ira = evaluate_ira("mjrisk/OneObstacle-Point-v0", TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts,
+                       sigma=sigma)
     sac = [evaluate_policy(Planner.load(r), TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts, seed=i)
            for i, r in enumerate(one_obstacle_runs)]
     rows = _mean_rows([ira]) + _mean_rows(sac)
-    table = {"env": "mjrisk/OneObstacle-Point-v0", "setup": _setup(budget, "mjrisk/OneObstacle-Point-v0"),
+    table = {"env": "mjrisk/OneObstacle-Point-v0", "setup": _setup(budget, "mjrisk/OneObstacle-Point-v0", sigma),
              "rows": rows}
     _write(out, "table1.json", json.dumps(table, indent=2) + "\n")
     _write(out, "table1.md", _table_md("Table I: OneObstacle, point mass", rows, budget.quick, PAPER_TABLE1))
@@ -222,7 +253,8 @@ def write_table2(out: Path, dubins_runs: list[Path], budget: Budget) -> list[dic
 
     rows = _mean_rows([evaluate_policy(Planner.load(r), TABLE_DELTAS, repeats=budget.repeats,
                                        rollouts=budget.rollouts, seed=i) for i, r in enumerate(dubins_runs)])
-    table = {"env": "mjrisk/TwoRooms-Dubins-v0", "setup": _setup(budget, "mjrisk/TwoRooms-Dubins-v0"), "rows": rows}
+    table = {"env": "mjrisk/TwoRooms-Dubins-v0", "setup": _setup(budget, "mjrisk/TwoRooms-Dubins-v0",
+                                                                  _sigma(dubins_runs)), "rows": rows}
     _write(out, "table2.json", json.dumps(table, indent=2) + "\n")
     _write(out, "table2.md", _table_md("Table II: TwoRooms, Dubins car", rows, budget.quick, PAPER_TABLE2))
     return rows
@@ -242,7 +274,8 @@ def write_calibration(out: Path, runs_by_env: dict[str, list[Path]], budget: Bud
             "risk_mean": risk.mean(0).tolist(), "risk_std": risk.std(0).tolist(), "seeds": len(runs),
             "critic_risk_mean": critic.mean(0).tolist(),
             "mean_risk_over_delta": float((risk.mean(0) / np.array(CALIBRATION_DELTAS)).mean()),
-            "violations": int((risk.mean(0) > np.array(CALIBRATION_DELTAS)).sum())}
+            "violations": int((risk.mean(0) > np.array(CALIBRATION_DELTAS)).sum()),  # of the mean over seeds
+            "violations_per_seed": (risk > np.array(CALIBRATION_DELTAS)).sum(1).tolist()}
     _write(out, "calibration.json", json.dumps(cal, indent=2) + "\n")
     figures.calibration_plot(cal, out / "calibration.png", " (quick run)" if budget.quick else "")
     return cal
@@ -263,7 +296,8 @@ def write_flytrap(out: Path, runs: list[Path], budget: Budget, delta: float = 0.
     result = {"env": "mjrisk/FlyTrapBig-Point-v0", "quick": budget.quick, "delta": delta,
               "starts": budget.flytrap_starts, "seeds": len(runs), "per_seed": per_seed,
               **{k: float(np.mean([p[k] for p in per_seed]))  # means over seeds
-                 for k in ("success", "risk_exact_mean", "risk_exact_max", "within_bound", "distance_mean")}}
+                 for k in ("success", "risk_exact_mean", "within_bound", "distance_mean")},
+              "risk_exact_max": float(max(p["risk_exact_max"] for p in per_seed))}
     _write(out, "fig5_flytrap_big.json", json.dumps(result, indent=2) + "\n")
     return result
 

@@ -108,6 +108,12 @@ class Normalizer:
                 "act_low": self.act_low.tolist(), "act_high": self.act_high.tolist()}
 
 
+def policy_epoch(run_dir: Path) -> int:
+    """The epoch of the run's exported ``policy.pt`` (0 when there is none)."""
+    path = Path(run_dir) / "policy.pt"
+    return int(json.loads(safe_load(path, POLICY_FORMAT)["meta"])["epoch"]) if path.exists() else 0
+
+
 # ---------------------------------------------------------------------- progress display
 class Progress:
     """A bar with ETA on a terminal; plain log lines otherwise."""
@@ -271,6 +277,8 @@ class Trainer:
                 progress.update(self.epoch, row)
         if writer is not None:
             writer.close()
+        if self.epoch == c.epochs and policy_epoch(self.run_dir) != c.epochs:
+            atomic_save(self.export_policy(), self.run_dir / "policy.pt")  # killed between the two saves
         return self.run_dir
 
     def _update(self, n: int) -> dict[str, float]:
@@ -308,8 +316,9 @@ class Trainer:
             "buffer": self.buffer.state_dict(), "torch_rng": self.torch_gen.get_state(),
             "numpy_rng": json.dumps(self.np_rng.bit_generator.state), "env": json.dumps(env_state),
         }
-        atomic_save(self.export_policy(), self.run_dir / "policy.pt")
+        # The checkpoint first: a policy.pt of epoch N then implies a checkpoint of epoch N (reuse reads its epoch).
         atomic_save(state, self.run_dir / "checkpoint.pt")
+        atomic_save(self.export_policy(), self.run_dir / "policy.pt")
 
     def _load_checkpoint(self) -> None:
         path = self.run_dir / "checkpoint.pt"

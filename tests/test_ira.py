@@ -115,4 +115,4 @@ def test_random_start_summary_by_hand():
               (None, {"success": 0.0, "risk": 0.2, "distance": 2.0})]
     s = random_start_summary(scored, 0.2)
     assert s == pytest.approx({"delta": 0.2, "starts": 3, "success": 2 / 3, "risk_exact_mean": 0.2,
-                               "risk_exact_max": 0.3, "within_bound": 2 / 3, "distance_mean": 4.0})
+                               "risk_exact_max": 0.3, "within_bound": 2 / 3, "distance_mean": 5.0})

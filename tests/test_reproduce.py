@@ -38,10 +38,10 @@ def test_tables_follow_the_schema_and_say_quick(out):
     t1 = json.loads((out / "table1.json").read_text())
     assert t1["env"] == "mjrisk/OneObstacle-Point-v0" and t1["setup"]["quick"] is True
     assert {r["method"] for r in t1["rows"]} == {"ira", "risk_sac"}
-    assert all(set(r) == SCHEMA for r in t1["rows"])
+    assert all(SCHEMA <= set(r) for r in t1["rows"])
     assert [r["delta"] for r in t1["rows"] if r["method"] == "ira"] == [0.1, 0.2, 0.3]
     t2 = json.loads((out / "table2.json").read_text())
-    assert {r["method"] for r in t2["rows"]} == {"risk_sac"} and all(set(r) == SCHEMA for r in t2["rows"])
+    assert {r["method"] for r in t2["rows"]} == {"risk_sac"} and all(SCHEMA <= set(r) for r in t2["rows"])
     assert "QUICK RUN" in (out / "table1.md").read_text() and "QUICK RUN" in (out / "table2.md").read_text()
     fly = json.loads((out / "fig5_flytrap_big.json").read_text())
     assert fly["quick"] is True and fly["seeds"] == 1 and fly["per_seed"][0]["starts"] == TINY.flytrap_starts
@@ -114,3 +114,29 @@ def test_critic_risk_reads_the_trainers_critic(out):
     with torch.no_grad():
         expected = float(trainer.agent.risk(x, trainer.agent.policy.act(x)))
     assert critic_risk(run, [0.15])[0] == pytest.approx(expected, rel=1e-5)
+
+
+def test_mean_rows_by_hand():
+    a = {"method": "risk_sac", "delta": 0.1, "distance": 8.0, "success": 1.0, "plan_time_s": 1.0, "risk": 0.1,
+         "risk_exact": 0.12, "risk_closed_loop": 0.2, "risk_closed_loop_se": 0.03}
+    b = a | {"distance": 7.0, "risk_exact": 0.08, "risk_closed_loop": 0.1, "risk_closed_loop_se": 0.04}
+    c = a | {"distance": 30.0, "success": 0.0}  # never reached the goal: its length is not a distance
+    row = repro._mean_rows([[a], [b], [c]])[0]
+    assert row["distance"] == pytest.approx(7.5) and row["distance_std"] == pytest.approx(0.5 ** 0.5)
+    assert row["success"] == pytest.approx(2 / 3) and row["seeds"] == 3 and row["seeds_over_bound"] == 2
+    assert row["risk_closed_loop_se"] == pytest.approx((0.03 ** 2 * 2 + 0.04 ** 2) ** 0.5 / 3)
+    assert "status" not in row
+
+
+def test_an_ira_failure_is_shown_as_such():
+    rows = repro._mean_rows([[{"method": "ira", "delta": 0.01, "status": "infeasible", "success": 0.0}]])
+    assert rows[0]["status"] == "infeasible" and rows[0]["success"] == 0.0
+    assert "| ira | 0.01 | no plan: infeasible |" in repro._table_md("t", rows, quick=False)
+
+
+def test_a_run_stopped_before_its_first_checkpoint_starts_again(tmp_path, capsys):
+    run = tmp_path / "runs" / "one_obstacle_sac-seed0"
+    run.mkdir(parents=True)
+    (run / "progress.csv").write_text("epoch\n1\n")
+    repro._train("one_obstacle_sac", 0, tmp_path, TINY, repro.Stages(1))
+    assert "training one_obstacle_sac-seed0" in capsys.readouterr().err and (run / "checkpoint.pt").exists()

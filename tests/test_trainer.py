@@ -226,3 +226,25 @@ def test_pretrained_policies_ship_with_the_package(tmp_path, capsys):
     assert "0.2000" in capsys.readouterr().out
     assert cli.main(["render", "--policy", "pretrained:OneObstacle-Point", "--out", str(tmp_path / "v.gif"),
                      "--width", "64", "--height", "64"]) == 0
+
+
+def test_trained_policy_follows_the_remaining_budget_like_the_planner(tmp_path):
+    """Videos (TrainedPolicy) and plans (Planner.plan) act alike for a remaining-budget policy."""
+    import gymnasium as gym
+    import numpy as np
+
+    from mjrisk.planner import Planner
+    from mjrisk.policies import TrainedPolicy
+
+    run = Trainer(tiny(budget="remaining"), tmp_path / "run", quiet=True).train()
+    plan = Planner.load(run).plan(delta=0.3, max_steps=6)
+    policy, env = TrainedPolicy(str(run), 0.3), gym.make(tiny().env_id).unwrapped
+    for _ in range(2):  # the second episode checks reset()
+        obs, _ = env.reset(seed=0)
+        policy.reset()
+        actions = []
+        for _ in range(len(plan.actions)):
+            actions.append(policy(env, obs))
+            obs, *_ = env.step(actions[-1])
+        np.testing.assert_allclose(actions, plan.actions, rtol=1e-6)
+    assert policy._remaining != 0.3  # the budget did move
