@@ -59,7 +59,10 @@ class TrainConfig:
     buffer_size: int = 1_000_000
     """Replay buffer capacity in transitions."""
     lambda_er: float = 10.0
-    """Weight of the risk penalty ``lambda_er * ReLU(Q_er - Delta)`` in the policy loss (0 for plain SAC)."""
+    """Weight of the risk penalty ``lambda_er * ReLU(Q_er - Delta)`` in the policy loss (0 for plain SAC). The
+    penalty is soft: it holds the bound only where lambda_er outweighs what the return gains by the extra risk.
+    Measured on OneObstacle (``results/lambda_calibration.json``, 3 seeds each): the paper's 10 exceeded Delta
+    in 16 of 24 (seed, Delta) pairs, 100 in none, at about 0.7 x Delta."""
     delta_low: float = 0.05
     """Lower end of the per-episode risk bound distribution U[delta_low, delta_high]."""
     delta_high: float = 0.4

@@ -23,6 +23,7 @@ def test_every_key_is_documented_in_the_dataclass():
     ("one_obstacle_sac", {"algo": "sac", "lambda_er": 0.0, "epochs": 200}),
     ("two_rooms_dubins", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "lambda_er": 20.0}),
     ("flytrap_big", {"env_id": "mjrisk/FlyTrapBig-Point-v0", "epochs": 1200, "lambda_er": 20.0}),
+    ("one_obstacle_lambda100", {"env_id": "mjrisk/OneObstacle-Point-v0", "epochs": 200, "lambda_er": 100.0}),
 ])
 def test_shipped_configs_follow_the_paper(name, expected):
     c = TrainConfig.load(resolve_config(name))
@@ -37,7 +38,8 @@ def test_shipped_configs_follow_the_paper(name, expected):
 
 def test_all_shipped_configs_are_tested():
     assert {p.stem for p in configs_dir().glob("*.toml")} == {
-        "one_obstacle", "one_obstacle_fixed_delta", "one_obstacle_sac", "two_rooms_dubins", "flytrap_big"}
+        "one_obstacle", "one_obstacle_fixed_delta", "one_obstacle_sac", "two_rooms_dubins", "flytrap_big",
+        "one_obstacle_lambda100"}
 
 
 @pytest.mark.parametrize(("override", "key"), [
