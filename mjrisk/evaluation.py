@@ -205,9 +205,20 @@ def median_time(fn, repeats: int) -> float:
     return float(np.median(times))
 
 
-def _rng(seed: int, delta: float) -> np.random.Generator:
-    """One generator per (seed, bound): a bound's figures do not depend on which other bounds are scored."""
-    return np.random.default_rng([seed, round(float(delta) * 1_000_000)])
+def _rng(seed: int, delta: float, stream: int = 0) -> np.random.Generator:
+    """One generator per (seed, bound, use): a bound's figures do not depend on which other bounds are scored."""
+    return np.random.default_rng([seed, round(float(delta) * 1_000_000), stream])
+
+
+def _closed_loop(env, make_controller, start, sigma: float, rollouts: int, seed: int, delta: float):
+    """The closed-loop risk (swept, the figure reported) and the same rollouts' noise tested at the reached
+    states only (``risk_closed_loop_states``, what the paper-way risk measures): their gap is the touches
+    between states. ``make_controller()`` gives a fresh controller for each."""
+    kw = {"start": start, "goal": env.goal, "goal_radius": env.goal_radius, "sigma": sigma,
+          "vehicle": env.vehicle.name, "radius": env.scene.radius, "rollouts": rollouts}
+    out = closed_loop_risk(env.maze, make_controller(), rng=_rng(seed, delta, 1), **kw)
+    states = closed_loop_risk(env.maze, make_controller(), swept=False, rng=_rng(seed, delta, 1), **kw)
+    return out | {"risk_closed_loop_states": states["risk_closed_loop"]}
 
 
 def _paper_way(env, positions: np.ndarray, sigma: float, rng: np.random.Generator) -> dict[str, float]:
@@ -235,19 +246,20 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
         row = {"method": "risk_sac" if planner.conditioned else "sac", "delta": float(d)}
         row.update(_paper_way(env, plan.positions, sigma, rng))
         row["plan_time_s"] = median_time(lambda d=d: planner.plan(delta=float(d)), repeats)
-        remaining = np.full(rollouts, float(d))
 
-        def controller(idx, pos, theta, speed, step, remaining=remaining):
-            if planner.meta.get("budget") == "remaining" and step > 0:
-                remaining[idx] = remaining_budget(remaining[idx], exact(pos))
-            obs = [pos] if env.vehicle.name == "point" else [pos, np.cos(theta)[:, None], np.sin(theta)[:, None],
-                                                            speed[:, None]]
-            obs = np.concatenate(obs + [np.tile(goal, (len(pos), 1))], axis=1)
-            return planner.act(obs, remaining[idx])
+        def make_controller(d=d):
+            remaining = np.full(rollouts, float(d))
 
-        row.update(closed_loop_risk(env.maze, controller, start=env.maze.start, goal=goal,
-                                    goal_radius=env.goal_radius, sigma=sigma, vehicle=env.vehicle.name,
-                                    radius=env.scene.radius, rollouts=rollouts, rng=rng))
+            def controller(idx, pos, theta, speed, step):
+                if planner.meta.get("budget") == "remaining" and step > 0:
+                    remaining[idx] = remaining_budget(remaining[idx], exact(pos))
+                obs = [pos] if env.vehicle.name == "point" else [pos, np.cos(theta)[:, None],
+                                                                np.sin(theta)[:, None], speed[:, None]]
+                obs = np.concatenate(obs + [np.tile(goal, (len(pos), 1))], axis=1)
+                return planner.act(obs, remaining[idx])
+            return controller
+
+        row.update(_closed_loop(env, make_controller, env.maze.start, sigma, rollouts, seed, d))
         rows.append(row)
     return rows
 
@@ -282,7 +294,6 @@ def evaluate_ira(env_id: str, deltas: Sequence[float], *, repeats: int = 20, rol
         def tracker(idx, pos, theta, speed, step, wp=wp):
             return np.clip(wp[min(step + 1, len(wp) - 1)] - pos, -1.0, 1.0)
 
-        row.update(closed_loop_risk(env.maze, tracker, start=wp[0], goal=env.goal, goal_radius=env.goal_radius,
-                                    sigma=sigma, radius=env.scene.radius, rollouts=rollouts, rng=rng))
+        row.update(_closed_loop(env, lambda tracker=tracker: tracker, wp[0], sigma, rollouts, seed, d))
         rows.append(row)
     return rows

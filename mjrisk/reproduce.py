@@ -120,7 +120,7 @@ def _mean_rows(per_seed: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
     for group in zip(*per_seed):
         delta = group[0]["delta"]
         row: dict[str, Any] = {"method": group[0]["method"], "delta": delta}
-        for key in ("plan_time_s", "risk", "risk_exact", "risk_closed_loop", "success"):
+        for key in ("plan_time_s", "risk", "risk_exact", "risk_closed_loop", "risk_closed_loop_states", "success"):
             values = [g[key] for g in group if key in g]
             row[key] = float(np.mean(values)) if values else float("nan")
         reached = [g["distance"] for g in group if g.get("success") == 1.0]
@@ -139,19 +139,23 @@ def _mean_rows(per_seed: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
 def _table_md(title: str, rows: list[dict[str, Any]], quick: bool, paper: dict | None = None) -> str:
     lines = [f"# {title}" + (" (QUICK RUN: reduced budgets, not the paper's protocol)" if quick else ""), ""]
     lines.append("| method | Delta | distance | planning time [s] | risk (paper-way, MC 500) | risk (exact) "
-                 "| seeds with exact risk > Delta | risk (closed loop) ± se | success | seeds |")
-    lines.append("|---|---|---|---|---|---|---|---|---|---|")
+                 "| seeds with exact risk > Delta | risk (closed loop) ± se | closed loop, states only | success "
+                 "| seeds |")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         if r.get("status", "optimal") != "optimal":
-            lines.append(f"| {r['method']} | {r['delta']:.2f} | no plan: {r['status']} | | | | | | "
+            lines.append(f"| {r['method']} | {r['delta']:.2f} | no plan: {r['status']} | | | | | | | "
                          f"{r['success']:.2f} | {r['seeds']} |")
             continue
         distance = "no success" if math.isnan(r["distance"]) else f"{r['distance']:.2f} ± {r['distance_std']:.2f}"
         lines.append(f"| {r['method']} | {r['delta']:.2f} | {distance} | {r['plan_time_s']:.4f} | "
                      f"{r['risk']:.3f} | {r['risk_exact']:.3f} | {r['seeds_over_bound']} of {r['seeds']} | "
-                     f"{r['risk_closed_loop']:.3f} ± {r['risk_closed_loop_se']:.3f} | {r['success']:.2f} | "
+                     f"{r['risk_closed_loop']:.3f} ± {r['risk_closed_loop_se']:.3f} | "
+                     f"{r['risk_closed_loop_states']:.3f} | {r['success']:.2f} | "
                      f"{r['seeds']} |")
-    lines += ["", "Distance: mean ± sample std over the seeds whose path reached the goal region."]
+    lines += ["", "Distance: mean ± sample std over the seeds whose path reached the goal region. Closed loop: "
+              "noisy executions touching a wall on the way; states only: the same executions tested at the "
+              "states reached, as the paper-way risk is."]
     if paper:
         lines += ["", "The paper's numbers, for comparison:", "", "| method | Delta | distance | time [s] | risk |",
                   "|---|---|---|---|---|"]

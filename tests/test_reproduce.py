@@ -39,6 +39,7 @@ def test_tables_follow_the_schema_and_say_quick(out):
     assert t1["env"] == "mjrisk/OneObstacle-Point-v0" and t1["setup"]["quick"] is True
     assert {r["method"] for r in t1["rows"]} == {"ira", "risk_sac"}
     assert all(SCHEMA <= set(r) for r in t1["rows"])
+    assert all(0.0 <= r["risk_closed_loop_states"] <= 1.0 for r in t1["rows"] if r["success"] > 0)
     assert [r["delta"] for r in t1["rows"] if r["method"] == "ira"] == [0.1, 0.2, 0.3]
     t2 = json.loads((out / "table2.json").read_text())
     assert {r["method"] for r in t2["rows"]} == {"risk_sac"} and all(SCHEMA <= set(r) for r in t2["rows"])
