@@ -13,9 +13,10 @@
 
 For each run, at Delta in {0.05, 0.10, ..., 0.40} from the scene's fixed start (mjrisk.evaluation):
 the exact execution risk of the planned path, its distance, the closed-loop Monte Carlo risk (500 noisy
-rollouts), and the run's own risk critic at the start (``critic_risk``). Runs are grouped by environment and
-the value of ``--key``; each group reports the mean over its seeds, the Deltas where the mean exact risk
-exceeds Delta (violations), and the mean of risk / Delta.
+rollouts; swept, and at the reached states only), and the run's own risk critic at the start
+(``critic_risk``). Runs are grouped by environment and the value of ``--key``; each group reports the
+mean over its seeds, the Deltas where the mean exact risk exceeds Delta (violations), the (seed, Delta)
+pairs where a seed's exact risk does, and the mean of risk / Delta.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from mjrisk.evaluation import critic_risk, evaluate_policy
 from mjrisk.planner import Planner
 from mjrisk.reproduce import CALIBRATION_DELTAS as DELTAS
 
-FIELDS = ("risk_exact", "risk", "risk_closed_loop", "distance", "success")
+FIELDS = ("risk_exact", "risk", "risk_closed_loop", "risk_closed_loop_states", "distance", "success")
 
 
 def measure(run: Path, config: TrainConfig, rollouts: int) -> dict[str, list[float]]:
@@ -72,15 +73,18 @@ def main() -> None:
                  "runs": [{"run": str(r), "seed": s, **m} for r, s, m in members],
                  **{f"{key}_mean": mean[key].tolist() for key in mean},
                  "violations": int((mean["risk_exact"] > delta).sum()),
+                 "pairs_over": int(sum((np.array(m["risk_exact"]) > delta).sum() for _, _, m in members)),
                  "closed_loop_violations": int((mean["risk_closed_loop"] > delta).sum()),
                  "mean_risk_over_delta": float((mean["risk_exact"] / delta).mean())}
         summary.append(entry)
         print(f"{env_id}, {args.key} = {value}, seeds {entry['seeds']}")
         print("  delta        " + " ".join(f"{d:6.2f}" for d in DELTAS))
         for key, label in (("risk_exact", "risk (exact)"), ("critic", "critic"),
-                           ("risk_closed_loop", "closed loop"), ("distance", "distance")):
+                           ("risk_closed_loop", "closed loop"), ("risk_closed_loop_states", "  states only"),
+                           ("distance", "distance")):
             print(f"  {label:12s} " + " ".join(f"{v:6.3f}" for v in mean[key]))
-        print(f"  violations {entry['violations']}/{len(DELTAS)} "
+        print(f"  violations {entry['violations']}/{len(DELTAS)}, (seed, delta) pairs over "
+              f"{entry['pairs_over']}/{len(DELTAS) * len(members)} "
               f"(closed loop {entry['closed_loop_violations']}/{len(DELTAS)}), "
               f"mean risk/delta {entry['mean_risk_over_delta']:.2f}")
     atomic_write_text(json.dumps({"key": args.key, "deltas": DELTAS, "groups": summary}, indent=2) + "\n", args.out)
