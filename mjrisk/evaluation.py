@@ -100,9 +100,7 @@ def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
     agent = RiskSAC(planner.meta["obs_dim"], planner.meta["act_dim"], conditioned=True, hidden=config.hidden)
     agent.load_state_dict(safe_load(run_dir / "checkpoint.pt", STATE_FORMAT)["agent"])
     obs, _ = gym.make(config.env_id).unwrapped.reset(seed=0)
-    x = (torch.as_tensor(obs, dtype=torch.float32) - planner._obs_center) / planner._obs_half
-    d = torch.as_tensor(np.asarray(deltas, dtype=np.float32))
-    x = torch.cat([x.expand(len(d), -1), d[:, None]], dim=-1)
+    x = planner.network_input(np.tile(obs, (len(deltas), 1)), np.asarray(deltas))
     with torch.no_grad():
         return agent.risk(x, agent.policy.act(x)).double().tolist()
 
@@ -211,9 +209,9 @@ def _rng(seed: int, delta: float, stream: int = 0) -> np.random.Generator:
 
 
 def _closed_loop(env, make_controller, start, sigma: float, rollouts: int, seed: int, delta: float):
-    """The closed-loop risk (swept, the figure reported) and the same rollouts' noise tested at the reached
-    states only (``risk_closed_loop_states``, what the paper-way risk measures): their gap is the touches
-    between states. ``make_controller()`` gives a fresh controller for each."""
+    """The closed-loop risk (swept, the figure reported) and, from the same noise seed, rollouts tested at the
+    reached states only (``risk_closed_loop_states``, what the paper-way risk measures): their gap is the
+    touches between states. ``make_controller()`` gives a fresh controller for each."""
     kw = {"start": start, "goal": env.goal, "goal_radius": env.goal_radius, "sigma": sigma,
           "vehicle": env.vehicle.name, "radius": env.scene.radius, "rollouts": rollouts}
     out = closed_loop_risk(env.maze, make_controller(), rng=_rng(seed, delta, 1), **kw)

@@ -84,10 +84,9 @@ class Planner:
         return cls.load(path)
 
     # ------------------------------------------------------------------ batched
-    @torch.no_grad()
-    def act(self, obs: np.ndarray, delta: np.ndarray | float | None = None) -> np.ndarray:
-        """Deterministic actions ``(B, act_dim)`` for observations ``(B, obs_dim)`` (the environment's, without
-        Delta) and bounds ``(B,)`` (ignored by plain SAC policies)."""
+    def network_input(self, obs: np.ndarray, delta: np.ndarray | float | None = None) -> torch.Tensor:
+        """The networks' input ``(B, obs_dim [+ 1])``: observations ``(B, obs_dim)`` (the environment's, without
+        Delta) normalised as in training, with the bounds ``(B,)`` appended for a risk-conditioned policy."""
         x = (torch.as_tensor(np.asarray(obs), dtype=torch.float32) - self._obs_center) / self._obs_half
         if x.ndim == 1:
             x = x[None]
@@ -96,7 +95,13 @@ class Planner:
                 raise ValueError("this policy is risk-conditioned: pass delta")
             d = torch.as_tensor(np.broadcast_to(np.asarray(delta, dtype=np.float32), (x.shape[0],)).copy())
             x = torch.cat([x, d[:, None]], dim=-1)
-        a = self.policy.act(x)
+        return x
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, delta: np.ndarray | float | None = None) -> np.ndarray:
+        """Deterministic actions ``(B, act_dim)`` for observations ``(B, obs_dim)`` (the environment's, without
+        Delta) and bounds ``(B,)`` (ignored by plain SAC policies)."""
+        a = self.policy.act(self.network_input(obs, delta))
         return (self._act_low + (a + 1.0) * 0.5 * (self._act_high - self._act_low)).double().numpy()
 
     # ------------------------------------------------------------------ one path
