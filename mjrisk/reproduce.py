@@ -154,8 +154,8 @@ def _table_md(title: str, rows: list[dict[str, Any]], quick: bool, paper: dict |
                      f"{r['risk_closed_loop_states']:.3f} | {r['success']:.2f} | "
                      f"{r['seeds']} |")
     lines += ["", "Distance: mean ± sample std over the seeds whose path reached the goal region. Closed loop: "
-              "noisy executions touching a wall on the way; states only: the same executions tested at the "
-              "states reached, as the paper-way risk is."]
+              "noisy executions touching a wall on the way; states only: executions from the same noise seed, "
+              "tested only at the states reached, as the paper-way risk is."]
     if paper:
         lines += ["", "The paper's numbers, for comparison:", "", "| method | Delta | distance | time [s] | risk |",
                   "|---|---|---|---|---|"]
