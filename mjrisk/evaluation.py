@@ -36,6 +36,12 @@ def score_path(maze: Maze | str, positions: np.ndarray, *, goal: Sequence[float]
             "success": float(inside.any()), "steps": float(end), "risk": execution_risk(risks)}
 
 
+def score_in_env(env, positions: np.ndarray, *, sigma: float, **kwargs) -> dict[str, float]:
+    """:func:`score_path` with the maze, goal region and vehicle radius of an (unwrapped) mjrisk env."""
+    return score_path(env.maze, positions, goal=env.goal, goal_radius=env.goal_radius, sigma=sigma,
+                      radius=env.scene.radius, **kwargs)
+
+
 def calibration(planner, deltas: Sequence[float]) -> list[dict[str, float]]:
     """For each bound: plan from the scene's fixed start and score the path (exact risk)."""
     import gymnasium as gym
@@ -44,8 +50,7 @@ def calibration(planner, deltas: Sequence[float]) -> list[dict[str, float]]:
     rows = []
     for d in deltas:
         plan = planner.plan(delta=float(d))
-        row = score_path(env.maze, plan.positions, goal=env.goal, goal_radius=env.goal_radius,
-                         sigma=planner.meta["risk_noise_std"], radius=env.scene.radius)
+        row = score_in_env(env, plan.positions, sigma=planner.meta["risk_noise_std"])
         rows.append({"delta": float(d), **row, "plan_time_s": plan.wall_time_s})
     return rows
 
@@ -61,8 +66,7 @@ def random_start_plans(planner, delta: float, *, starts: int = 20, seed: int = 0
     for _ in range(starts):
         start = env.maze.sample_free(rng, env.scene.radius, avoid=tuple(env.goal), avoid_radius=env.goal_radius)
         plan = planner.plan(start=start, delta=float(delta))
-        out.append((plan, score_path(env.maze, plan.positions, goal=env.goal, goal_radius=env.goal_radius,
-                                     sigma=planner.meta["risk_noise_std"], radius=env.scene.radius)))
+        out.append((plan, score_in_env(env, plan.positions, sigma=planner.meta["risk_noise_std"])))
     return out
 
 
@@ -220,10 +224,8 @@ def _closed_loop(env, make_controller, start, sigma: float, rollouts: int, seed:
 
 
 def _paper_way(env, positions: np.ndarray, sigma: float, rng: np.random.Generator) -> dict[str, float]:
-    exact = score_path(env.maze, positions, goal=env.goal, goal_radius=env.goal_radius, sigma=sigma,
-                       radius=env.scene.radius)
-    mc = score_path(env.maze, positions, goal=env.goal, goal_radius=env.goal_radius, sigma=sigma,
-                    radius=env.scene.radius, method="mc", samples=500, rng=rng)
+    exact = score_in_env(env, positions, sigma=sigma)
+    mc = score_in_env(env, positions, sigma=sigma, method="mc", samples=500, rng=rng)
     return {"distance": exact["distance"], "success": exact["success"], "steps": exact["steps"],
             "risk": mc["risk"], "risk_exact": exact["risk"]}
 
