@@ -31,7 +31,7 @@ import torch
 
 from mjrisk._io import atomic_write_text
 from mjrisk.config import TrainConfig
-from mjrisk.evaluation import critic_risk, evaluate_policy
+from mjrisk.evaluation import bound_summary, critic_risk, evaluate_policy
 from mjrisk.planner import Planner
 from mjrisk.reproduce import CALIBRATION_DELTAS as DELTAS
 
@@ -61,21 +61,22 @@ def main() -> None:
         config = TrainConfig.load(run / "config.toml")
         groups[(config.env_id, getattr(config, args.key))].append((run, config.seed,
                                                                     measure(run, config, args.rollouts)))
-    delta = np.array(DELTAS)
-    summary = []
+
     def order(item):  # numbers by value, anything else by name
         env_id, value = item[0]
         return env_id, isinstance(value, str), value if isinstance(value, (int, float)) else str(value)
 
+    summary = []
     for (env_id, value), members in sorted(groups.items(), key=order):
         mean = {key: np.mean([m[key] for _, _, m in members], axis=0) for key in (*FIELDS, "critic")}
+        exact = bound_summary([m["risk_exact"] for _, _, m in members], DELTAS)
         entry = {"env": env_id, args.key: value, "seeds": sorted(s for _, s, _ in members),
                  "runs": [{"run": str(r), "seed": s, **m} for r, s, m in members],
                  **{f"{key}_mean": mean[key].tolist() for key in mean},
-                 "violations": int((mean["risk_exact"] > delta).sum()),
-                 "pairs_over": int(sum((np.array(m["risk_exact"]) > delta).sum() for _, _, m in members)),
-                 "closed_loop_violations": int((mean["risk_closed_loop"] > delta).sum()),
-                 "mean_risk_over_delta": float((mean["risk_exact"] / delta).mean())}
+                 "violations": exact["violations"], "pairs_over": sum(exact["violations_per_seed"]),
+                 "closed_loop_violations": bound_summary([m["risk_closed_loop"] for _, _, m in members],
+                                                         DELTAS)["violations"],
+                 "mean_risk_over_delta": exact["mean_risk_over_delta"]}
         summary.append(entry)
         print(f"{env_id}, {args.key} = {value}, seeds {entry['seeds']}")
         print("  delta        " + " ".join(f"{d:6.2f}" for d in DELTAS))

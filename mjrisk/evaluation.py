@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -53,6 +54,15 @@ def calibration(planner, deltas: Sequence[float]) -> list[dict[str, float]]:
         row = score_in_env(env, plan.positions, sigma=planner.meta["risk_noise_std"])
         rows.append({"delta": float(d), **row, "plan_time_s": plan.wall_time_s})
     return rows
+
+
+def bound_summary(risk, deltas: Sequence[float]) -> dict[str, Any]:
+    """Of execution risks ``(seeds, len(deltas))``: the Deltas where the mean over seeds exceeds the bound
+    (``violations``), the same count per seed (a mean can hide a seed's), and the mean of mean-risk / Delta."""
+    risk, d = np.atleast_2d(np.asarray(risk, dtype=np.float64)), np.asarray(deltas, dtype=np.float64)
+    mean = risk.mean(0)
+    return {"violations": int((mean > d).sum()), "violations_per_seed": (risk > d).sum(1).tolist(),
+            "mean_risk_over_delta": float((mean / d).mean())}
 
 
 def random_start_plans(planner, delta: float, *, starts: int = 20, seed: int = 0) -> list[tuple[object, dict]]:

@@ -62,7 +62,8 @@ def paths_figure(env_id: str, planner, deltas: Sequence[float], path: Path, suff
         p = planner.plan(delta=d).positions
         ax.plot(p[:, 0], p[:, 1], "-o", color=color, ms=4, label=f"risk SAC, Delta={d:.1f}")
         if ira:
-            result = plan_ira(env.maze, d, goal_radius=env.goal_radius, radius=env.scene.radius)
+            result = plan_ira(env.maze, d, sigma=planner.meta["risk_noise_std"], goal_radius=env.goal_radius,
+                              radius=env.scene.radius)
             if result.success:
                 wp = result.waypoints
                 ax.plot(wp[:, 0], wp[:, 1], "--s", color=color, ms=4, mfc="none", label=f"IRA, Delta={d:.1f}")

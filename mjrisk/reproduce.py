@@ -36,6 +36,11 @@ class Budget:
     rollouts: int  # closed-loop Monte Carlo rollouts
     flytrap_starts: int
 
+    @property
+    def suffix(self) -> str:
+        """What every figure title of a quick run says."""
+        return " (quick run)" if self.quick else ""
+
 
 FULL = Budget(False, 3, 5, {}, 20, 500, 20)
 QUICK = Budget(True, 1, 2, {"one_obstacle": 15, "two_rooms_dubins": 15, "flytrap_big": 8,
@@ -267,7 +272,7 @@ def write_table2(out: Path, dubins_runs: list[Path], budget: Budget) -> list[dic
 def write_calibration(out: Path, runs_by_env: dict[str, list[Path]], budget: Budget) -> dict[str, Any]:
     """Achieved risk against Delta over the calibration grid, per environment: json and plot."""
     from mjrisk import figures
-    from mjrisk.evaluation import calibration, critic_risk
+    from mjrisk.evaluation import bound_summary, calibration, critic_risk
     from mjrisk.planner import Planner
 
     cal: dict[str, Any] = {"quick": budget.quick, "deltas": list(CALIBRATION_DELTAS), "envs": {}}
@@ -276,12 +281,9 @@ def write_calibration(out: Path, runs_by_env: dict[str, list[Path]], budget: Bud
         critic = np.array([critic_risk(r, CALIBRATION_DELTAS) for r in runs])
         cal["envs"][env_id] = {
             "risk_mean": risk.mean(0).tolist(), "risk_std": risk.std(0).tolist(), "seeds": len(runs),
-            "critic_risk_mean": critic.mean(0).tolist(),
-            "mean_risk_over_delta": float((risk.mean(0) / np.array(CALIBRATION_DELTAS)).mean()),
-            "violations": int((risk.mean(0) > np.array(CALIBRATION_DELTAS)).sum()),  # of the mean over seeds
-            "violations_per_seed": (risk > np.array(CALIBRATION_DELTAS)).sum(1).tolist()}
+            "critic_risk_mean": critic.mean(0).tolist(), **bound_summary(risk, CALIBRATION_DELTAS)}
     _write(out, "calibration.json", json.dumps(cal, indent=2) + "\n")
-    figures.calibration_plot(cal, out / "calibration.png", " (quick run)" if budget.quick else "")
+    figures.calibration_plot(cal, out / "calibration.png", budget.suffix)
     return cal
 
 
@@ -292,8 +294,7 @@ def write_flytrap(out: Path, runs: list[Path], budget: Budget, delta: float = 0.
     from mjrisk.evaluation import random_start_plans, random_start_summary
     from mjrisk.planner import Planner
 
-    suffix = " (quick run)" if budget.quick else ""
-    per_seed = [figures.flytrap_figure(Planner.load(runs[0]), out / "fig5_flytrap_big_paths.png", suffix,
+    per_seed = [figures.flytrap_figure(Planner.load(runs[0]), out / "fig5_flytrap_big_paths.png", budget.suffix,
                                        starts=budget.flytrap_starts, delta=delta)]
     per_seed += [random_start_summary(random_start_plans(Planner.load(r), delta, starts=budget.flytrap_starts), delta)
                  for r in runs[1:]]
@@ -313,17 +314,13 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     budget = QUICK if quick else FULL
-    plan = {name: TrainConfig.load(resolve_config(name)).epochs if budget.epochs.get(name) is None
-            else budget.epochs[name] for name in ("one_obstacle", "two_rooms_dubins", "flytrap_big",
-                                                  "one_obstacle_fixed_delta", "one_obstacle_sac")}
-    units = (budget.seeds * (plan["one_obstacle"] + plan["two_rooms_dubins"] + plan["flytrap_big"])
-             + budget.fig2_seeds * (plan["one_obstacle_fixed_delta"] + plan["one_obstacle_sac"]))
-    stages = Stages(units * 1.15)  # ~15 % for evaluation and figures
     groups = {"one_obstacle": ("one_obstacle", budget.seeds), "two_rooms_dubins": ("two_rooms_dubins", budget.seeds),
               "flytrap_big": ("flytrap_big", budget.seeds),
               "fig2_risk": ("one_obstacle_fixed_delta", budget.fig2_seeds),
               "fig2_sac": ("one_obstacle_sac", budget.fig2_seeds)}
     tasks = [(name, seed) for name, count in groups.values() for seed in range(count)]
+    units = sum(_config(name, seed, budget, None).epochs for name, seed in tasks)
+    stages = Stages(units * 1.15)  # ~15 % for evaluation and figures
     trained = iter(_train_all(tasks, out, budget, stages, jobs))
     runs = {key: [next(trained) for _ in range(count)] for key, (_, count) in groups.items()}
 
@@ -338,13 +335,12 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
     from mjrisk import figures
 
     stages.log("figures", units * 0.03)
-    suffix = " (quick run)" if quick else ""
     figures.paths_figure("mjrisk/OneObstacle-Point-v0", Planner.load(runs["one_obstacle"][0]), TABLE_DELTAS,
-                         out / "fig3_one_obstacle_paths.png", suffix, ira=True)
+                         out / "fig3_one_obstacle_paths.png", budget.suffix, ira=True)
     figures.paths_figure("mjrisk/TwoRooms-Dubins-v0", Planner.load(runs["two_rooms_dubins"][0]), TABLE_DELTAS,
-                         out / "fig4_two_rooms_dubins_paths.png", suffix)
+                         out / "fig4_two_rooms_dubins_paths.png", budget.suffix)
     write_flytrap(out, runs["flytrap_big"], budget)
-    figures.training_curves(runs["fig2_sac"], runs["fig2_risk"], out / "fig2_training_curves.png", suffix)
+    figures.training_curves(runs["fig2_sac"], runs["fig2_risk"], out / "fig2_training_curves.png", budget.suffix)
 
     stages.log("videos", units * 0.03)
     import gymnasium as gym

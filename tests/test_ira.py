@@ -116,3 +116,11 @@ def test_random_start_summary_by_hand():
     s = random_start_summary(scored, 0.2)
     assert s == pytest.approx({"delta": 0.2, "starts": 3, "success": 2 / 3, "risk_exact_mean": 0.2,
                                "risk_exact_max": 0.3, "within_bound": 2 / 3, "distance_mean": 5.0})
+
+
+def test_bound_summary_by_hand():
+    from mjrisk.evaluation import bound_summary
+
+    s = bound_summary([[0.05, 0.3], [0.15, 0.1]], [0.1, 0.2])  # mean 0.10, 0.20: on the bound, not over it
+    assert s == pytest.approx({"violations": 0, "violations_per_seed": [1, 1], "mean_risk_over_delta": 1.0})
+    assert bound_summary([0.2, 0.1], [0.1, 0.2])["violations_per_seed"] == [1]
