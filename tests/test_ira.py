@@ -122,5 +122,6 @@ def test_bound_summary_by_hand():
     from mjrisk.evaluation import bound_summary
 
     s = bound_summary([[0.05, 0.3], [0.15, 0.1]], [0.1, 0.2])  # mean 0.10, 0.20: on the bound, not over it
-    assert s == pytest.approx({"violations": 0, "violations_per_seed": [1, 1], "mean_risk_over_delta": 1.0})
+    assert s["violations"] == 0 and s["violations_per_seed"] == [1, 1]
+    assert s["mean_risk_over_delta"] == pytest.approx(1.0)
     assert bound_summary([0.2, 0.1], [0.1, 0.2])["violations_per_seed"] == [1]
