@@ -23,7 +23,8 @@ import numpy as np
 from _report import finish
 
 import mjrisk  # noqa: F401
-from mjrisk.evaluation import closed_loop_risk, median_time
+from mjrisk.closed_loop import closed_loop_risk
+from mjrisk.evaluation import median_time
 from mjrisk.ira import plan_ira
 from mjrisk.planner import Planner
 

@@ -1,14 +1,22 @@
 """Planning with a trained policy: ``Planner.load(run_dir_or_policy_file)``, then ``plan`` or batched ``act``.
 
 A plan is a rollout of the deterministic policy in the noise-free environment from a start to the goal, the
-way the paper measures planning: the path, its actions, success and the wall time it took. Only the exported
-policy (``policy.pt``: weights and metadata, loaded with ``torch.load(weights_only=True)``) is needed.
+way the paper measures planning: the path, its actions, success and the wall time it took. By default a plan
+is *certified* (:mod:`mjrisk.certify`): its risk is checked against the bound, and where the plan drawn for
+Delta exceeds it, the planner conditions the policy on a lower bound Delta' until the plan passes, or says
+that no plan does. Only the exported policy (``policy.pt``: weights and metadata, loaded with
+``torch.load(weights_only=True)``, :mod:`mjrisk.checkpoints`) is needed.
+
+Executing a plan: the certificate is about the policy conditioned on ``plan.conditioned_delta``, not on the
+Delta asked for. Replay ``plan.actions`` open loop, or act in the loop with ``planner.act(obs,
+plan.conditioned_delta)`` (a remaining-budget policy: :class:`mjrisk.policies.TrainedPolicy` with that bound),
+or simulate with :meth:`Planner.controller` in :func:`mjrisk.closed_loop.closed_loop_risk`. A
+``"closed_loop"`` certificate holds for the closed-loop execution.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 
@@ -16,11 +24,26 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from mjrisk.certify import (
+    CERTIFIED,
+    DEFAULT_ALPHA,
+    DEFAULT_MAX_EVALS,
+    MEASURES,
+    NOT_CERTIFIED,
+    UNCERTIFIED,
+    Trial,
+    clopper_pearson_upper,
+    search_conditioning,
+)
+from mjrisk.checkpoints import CheckpointError, read_policy
+from mjrisk.paths import distance_to_goal
+from mjrisk.risk import execution_risk
 from mjrisk.sac import Policy
-from mjrisk.trainer import POLICY_FORMAT, safe_load
 from mjrisk.wrappers import remaining_budget
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+#: Closed-loop executions per certification try, by default.
+DEFAULT_ROLLOUTS = 500
 
 
 def pretrained_names() -> list[str]:
@@ -30,18 +53,43 @@ def pretrained_names() -> list[str]:
 
 @dataclasses.dataclass(frozen=True)
 class Plan:
-    """A planned path."""
+    """A planned path, with the risk it was checked for (see :mod:`mjrisk.certify`)."""
 
     positions: np.ndarray  # (T + 1, 2) from the start
     actions: np.ndarray  # (T, act_dim) in the environment's units
-    risks: np.ndarray  # (T,) immediate risk of each reached state
+    risks: np.ndarray  # (T,) exact immediate risk of each reached state
     success: bool
-    wall_time_s: float
-    delta: float
+    wall_time_s: float  # the whole planning call, certification included
+    delta: float  # the bound asked for
+    goal: tuple[float, float] = (0.0, 0.0)
+    goal_radius: float = 0.0
+    measure: str = "state"  # the risk measure of ``risk``: "state" (paper-way) or "closed_loop" (swept)
+    risk: float = float("nan")  # under ``measure``: exact execution risk, or the closed-loop touch fraction
+    risk_upper: float = float("nan")  # what was tested against delta: ``risk`` (state) or its upper bound
+    conditioned_delta: float = float("nan")  # the bound the policy was conditioned on to draw this plan
+    status: str = UNCERTIFIED  # "certified", "no certified plan" or "uncertified" (certify=None)
+    trials: tuple[Trial, ...] = ()  # the certification search's tries, in order
+    monotone: bool = True  # whether the tried risks never fell as the conditioning bound grew
+
+    @property
+    def certified(self) -> bool:
+        """Whether the plan passed its risk test against ``delta``."""
+        return self.status == CERTIFIED
+
+    @property
+    def state_risk(self) -> float:
+        """The path's exact paper-way execution risk ``1 - prod(1 - r_b)`` over its states."""
+        return execution_risk(self.risks)
 
     @property
     def length(self) -> float:
+        """The whole path's length."""
         return float(np.sum(np.linalg.norm(np.diff(self.positions, axis=0), axis=1)))
+
+    @property
+    def distance(self) -> float:
+        """The distance travelled until the path enters the goal region (:mod:`mjrisk.paths`)."""
+        return distance_to_goal(self.positions, self.goal, self.goal_radius)
 
 
 class Planner:
@@ -66,10 +114,13 @@ class Planner:
             path = path / "policy.pt"
         if not path.exists():
             raise FileNotFoundError(f"no policy at {path}")
-        blob = safe_load(path, POLICY_FORMAT)
-        meta = json.loads(blob["meta"])
+        state_dict, meta = read_policy(path)
         policy = Policy(meta["obs_dim"] + (1 if meta["conditioned"] else 0), meta["act_dim"], tuple(meta["hidden"]))
-        policy.load_state_dict(blob["state_dict"])
+        try:
+            policy.load_state_dict(state_dict)
+        except (RuntimeError, TypeError) as err:
+            raise CheckpointError(f"{path}: the weights do not fit the network its metadata describes: {err}") \
+                from None
         return cls(policy, meta)
 
     @classmethod
@@ -104,24 +155,72 @@ class Planner:
         a = self.policy.act(self.network_input(obs, delta))
         return (self._act_low + (a + 1.0) * 0.5 * (self._act_high - self._act_low)).double().numpy()
 
+    def controller(self, delta: float, *, goal=None, rollouts: int = DEFAULT_ROLLOUTS):
+        """A batched controller for :func:`mjrisk.closed_loop.closed_loop_risk`: this policy conditioned on
+        ``delta`` (pass a certified plan's ``conditioned_delta``), steering to ``goal`` (default: the scene's)."""
+        from mjrisk.closed_loop import policy_controller
+
+        env = self._planning_env()
+        return policy_controller(self, delta, goal=env.maze.goal if goal is None else goal,
+                                 vehicle=env.vehicle.name, rollouts=rollouts, exact=env.risk)
+
     # ------------------------------------------------------------------ one path
     def plan(self, start: tuple[float, float] | None = None, goal: tuple[float, float] | None = None,
-             delta: float = 0.2, *, max_steps: int = 100) -> Plan:
-        """Roll the policy out from ``start`` (default: the scene's) to ``goal`` under bound ``delta``."""
+             delta: float = 0.2, *, certify: str | None = "state", max_steps: int = 100,
+             rollouts: int = DEFAULT_ROLLOUTS, alpha: float = DEFAULT_ALPHA, max_evals: int = DEFAULT_MAX_EVALS,
+             seed: int = 0) -> Plan:
+        """Roll the policy out from ``start`` (default: the scene's) to ``goal`` under bound ``delta``.
+
+        ``certify``: ``"state"`` (default) checks the plan's exact paper-way risk against ``delta``;
+        ``"closed_loop"`` checks a ``1 - alpha`` Clopper-Pearson upper bound on the closed-loop touch
+        probability over ``rollouts`` noisy executions (noise seeded by ``seed``, the risk model's sigma);
+        either searches the conditioning bound in ``[0, delta]`` with at most ``max_evals`` rollouts of the
+        policy when the plan for ``delta`` fails (see :mod:`mjrisk.certify`). ``None``: the raw plan for
+        ``delta``, scored with the exact state risk but not checked. ``plan.status`` says which it is.
+        """
         if not (0.0 <= float(delta) <= 1.0):
             raise ValueError(f"delta must be in [0, 1], got {delta!r}")
+        if certify is not None and certify not in MEASURES:
+            raise ValueError(f"certify must be one of {MEASURES} or None, got {certify!r}")
+        delta = float(delta)
+        t0 = time.perf_counter()
+        if certify is None:
+            path = self._rollout(start, goal, delta, max_steps)
+            return self._plan(path, delta, t0, measure="state", risk=path["state_risk"],
+                              risk_upper=path["state_risk"], conditioned_delta=delta, status=UNCERTIFIED)
+
+        def evaluate(d: float):
+            path = self._rollout(start, goal, d, max_steps)
+            if certify == "state":
+                return path, Trial(d, path["state_risk"], path["state_risk"], path["success"])
+            k = self._closed_loop_touches(path, d, rollouts, max_steps, seed)
+            return path, Trial(d, k / rollouts, clopper_pearson_upper(k, rollouts, alpha), path["success"])
+
+        found = search_conditioning(evaluate, delta, max_evals=max_evals)
+        if found.certified:
+            path, trial, status = found.candidate, found.trial, CERTIFIED
+        else:  # the raw plan, never presented as certified
+            path, trial, status = evaluate(delta)[0], found.trials[0], NOT_CERTIFIED
+        return self._plan(path, delta, t0, measure=certify, risk=trial.risk, risk_upper=trial.risk_upper,
+                          conditioned_delta=trial.conditioned_delta, status=status, trials=found.trials,
+                          monotone=found.monotone)
+
+    def _planning_env(self):
         if self._env is None:
             self._env = gym.make(self.env_id, risk_noise_std=self.meta["risk_noise_std"]).unwrapped
-        env = self._env
+        return self._env
+
+    def _rollout(self, start, goal, delta: float, max_steps: int) -> dict:
+        """The deterministic policy conditioned on ``delta``, from ``start`` until it reaches the goal."""
+        env = self._planning_env()
         options = {}
         if start is not None:
             options["start"] = start
         if goal is not None:
             options["goal"] = goal
-        t0 = time.perf_counter()
         obs, info = env.reset(seed=0, options=options)
         positions, actions, risks = [env.position], [], []
-        remaining = float(delta)
+        remaining = delta
         success = False
         for _ in range(max_steps):
             a = self.act(obs[None], remaining)[0]
@@ -134,6 +233,24 @@ class Planner:
             if terminated:
                 success = True
                 break
-        wall = time.perf_counter() - t0
-        return Plan(np.array(positions), np.array(actions).reshape(len(actions), -1), np.array(risks), success,
-                    wall, float(delta))
+        return {"positions": np.array(positions), "actions": np.array(actions).reshape(len(actions), -1),
+                "risks": np.array(risks), "success": success, "state_risk": execution_risk(risks),
+                "goal": tuple(env.goal.tolist()), "goal_radius": env.goal_radius}
+
+    def _closed_loop_touches(self, path: dict, d: float, rollouts: int, max_steps: int, seed: int) -> int:
+        """How many of ``rollouts`` noisy executions of the policy conditioned on ``d`` touch a wall. Fresh noise
+        for each try, from a stream of its own (the evaluators report with other streams)."""
+        from mjrisk.closed_loop import closed_loop_risk
+
+        env = self._planning_env()
+        rng = np.random.default_rng([0x63657274, int(seed), round(d * 1_000_000)])  # "cert"
+        out = closed_loop_risk(env.maze, self.controller(d, goal=path["goal"], rollouts=rollouts),
+                               start=path["positions"][0], goal=path["goal"], goal_radius=path["goal_radius"],
+                               sigma=float(self.meta["risk_noise_std"]), vehicle=env.vehicle.name,
+                               radius=env.scene.radius, rollouts=rollouts, max_steps=max_steps, rng=rng)
+        return int(out["touches"])
+
+    @staticmethod
+    def _plan(path: dict, delta: float, t0: float, **fields) -> Plan:
+        return Plan(path["positions"], path["actions"], path["risks"], path["success"], time.perf_counter() - t0,
+                    delta, goal=path["goal"], goal_radius=path["goal_radius"], **fields)

@@ -15,7 +15,6 @@ import csv
 import io
 import json
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -25,14 +24,13 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from mjrisk._io import atomic_path, atomic_write_text
+from mjrisk._io import atomic_write_text
 from mjrisk.buffer import ReplayBuffer
+from mjrisk.checkpoints import POLICY_FORMAT, STATE_FORMAT, atomic_save, policy_epoch, safe_load
 from mjrisk.config import TrainConfig
 from mjrisk.sac import RiskSAC
 from mjrisk.wrappers import RiskBound
 
-POLICY_FORMAT = "mjrisk-policy-v1"
-STATE_FORMAT = "mjrisk-train-state-v1"
 PROGRESS_FIELDS = ["epoch", "env_steps", "updates", "wall_time_s", "eval_return", "eval_success",
                    "eval_risk", "eval_distance", "eval_steps", "train_episodes", "train_return",
                    "loss_q", "loss_er", "loss_pi", "loss_alpha", "alpha", "q_er_mean"]
@@ -41,37 +39,6 @@ DETERMINISTIC_FIELDS = [f for f in PROGRESS_FIELDS if f != "wall_time_s"]
 
 class TrainingError(RuntimeError):
     """Training cannot go on (a diverged loss, a missing or mismatched checkpoint)."""
-
-
-class UnsafeCheckpoint(TrainingError):
-    """A file that would need unpickling arbitrary objects; it is refused, never executed."""
-
-
-# ---------------------------------------------------------------------- safe files
-def atomic_save(obj: Any, path: Path) -> None:
-    """``torch.save`` atomically (see :mod:`mjrisk._io`), synced to disk before the rename."""
-    with atomic_path(path) as tmp, open(tmp, "wb") as f:
-        torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-
-
-def safe_load(path: Path, expected_format: str) -> dict[str, Any]:
-    """Load a ``.pt`` file with ``weights_only=True``: tensors and plain containers only, no code."""
-    try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise
-    except Exception as err:  # torch raises UnpicklingError (or RuntimeError wrapping it) for foreign objects
-        if "weights_only" in str(err) or "Unpickl" in type(err).__name__ or "unpickl" in str(err).lower():
-            raise UnsafeCheckpoint(
-                f"{path}: refusing to load: the file needs unpickling of arbitrary Python objects, which could "
-                "execute code. mjrisk files hold only tensors and plain values."
-            ) from None
-        raise TrainingError(f"{path}: not a readable torch file: {err}") from None
-    if not isinstance(obj, dict) or obj.get("format") != expected_format:
-        raise TrainingError(f"{path}: not an mjrisk {expected_format} file")
-    return obj
 
 
 # ---------------------------------------------------------------------- environments
@@ -106,12 +73,6 @@ class Normalizer:
     def to_meta(self) -> dict[str, list[float]]:
         return {"obs_center": self.obs_center.tolist(), "obs_half": self.obs_half.tolist(),
                 "act_low": self.act_low.tolist(), "act_high": self.act_high.tolist()}
-
-
-def policy_epoch(run_dir: Path) -> int:
-    """The epoch of the run's exported ``policy.pt`` (0 when there is none)."""
-    path = Path(run_dir) / "policy.pt"
-    return int(json.loads(safe_load(path, POLICY_FORMAT)["meta"])["epoch"]) if path.exists() else 0
 
 
 # ---------------------------------------------------------------------- progress display

@@ -2,10 +2,12 @@ import numpy as np
 import pytest
 
 from mjrisk import cli
-from mjrisk.evaluation import closed_loop_risk, score_path, segments_touch_walls
+from mjrisk.closed_loop import closed_loop_risk
+from mjrisk.evaluation import score_path
 from mjrisk.ira import plan_ira
 from mjrisk.maze import Maze, get_maze
 from mjrisk.risk import ExactRisk
+from mjrisk.swept import segments_touch_walls
 
 EMPTY = Maze.from_ascii("\n".join(["." * 11] * 11), name="Empty", start=(2.0, 5.0), goal=(9.0, 5.0))
 
@@ -66,7 +68,10 @@ def test_exact_risk_of_a_hand_made_path_equals_a_hand_computation():
 
     expected = 1.0 - np.prod([1.0 - r(x, y) for x, y in path[1:]])  # the start is given, not counted
     assert got["risk"] == pytest.approx(expected, abs=1e-12)
-    assert got["distance"] == pytest.approx(1.0 + 2 * np.sqrt(2) + np.hypot(3.5, 1.5))
+    # The distance ends where the last segment, (5, 3) + t (3.5, 1.5), crosses the goal circle |p - (9, 5)| = 1.2:
+    # 14.5 t^2 - 34 t + 18.56 = 0 (by hand), the smaller root.
+    t = (34.0 - np.sqrt(34.0**2 - 4 * 14.5 * 18.56)) / (2 * 14.5)
+    assert got["distance"] == pytest.approx(1.0 + 2 * np.sqrt(2) + t * np.hypot(3.5, 1.5))
     assert got["success"] == 1.0 and got["steps"] == 4
 
 
@@ -110,12 +115,13 @@ def test_cli_ira_and_eval(tmp_path, capsys):
 def test_random_start_summary_by_hand():
     from mjrisk.evaluation import random_start_summary
 
-    scored = [(None, {"success": 1.0, "risk": 0.1, "distance": 4.0}),
-              (None, {"success": 1.0, "risk": 0.3, "distance": 6.0}),
-              (None, {"success": 0.0, "risk": 0.2, "distance": 2.0})]
+    scored = [(None, {"success": 1.0, "risk": 0.1, "distance": 4.0, "certified": 1.0}),
+              (None, {"success": 1.0, "risk": 0.3, "distance": 6.0, "certified": 0.0}),
+              (None, {"success": 0.0, "risk": 0.2, "distance": 2.0, "certified": 0.0})]
     s = random_start_summary(scored, 0.2)
     assert s == pytest.approx({"delta": 0.2, "starts": 3, "success": 2 / 3, "risk_exact_mean": 0.2,
-                               "risk_exact_max": 0.3, "within_bound": 2 / 3, "distance_mean": 5.0})
+                               "risk_exact_max": 0.3, "within_bound": 2 / 3, "certified": 1 / 3,
+                               "distance_mean": 5.0})
 
 
 def test_bound_summary_by_hand():

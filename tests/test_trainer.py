@@ -8,9 +8,10 @@ import pytest
 import torch
 
 from mjrisk import cli
+from mjrisk.checkpoints import CheckpointError, UnsafeCheckpoint
 from mjrisk.config import TrainConfig
 from mjrisk.planner import Planner
-from mjrisk.trainer import DETERMINISTIC_FIELDS, PROGRESS_FIELDS, Trainer, TrainingError, UnsafeCheckpoint
+from mjrisk.trainer import DETERMINISTIC_FIELDS, PROGRESS_FIELDS, Trainer, TrainingError
 
 TINY = dict(epochs=4, steps_per_epoch=40, updates_per_epoch=10, warmup_steps=40, batch_size=32, hidden=(32, 32),
             eval_deltas=(0.1, 0.3), checkpoint_every=2, buffer_size=1000)
@@ -129,7 +130,7 @@ def test_files_that_need_unpickling_are_refused_not_executed(tmp_path):
 
     assert not os.path.exists("/tmp/mjrisk-pwned")
     torch.save({"format": "something-else"}, path)
-    with pytest.raises(TrainingError, match="not an mjrisk"):
+    with pytest.raises(CheckpointError, match="not an mjrisk"):
         Planner.load(path)
 
 

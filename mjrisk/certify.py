@@ -1,0 +1,112 @@
+"""Certified plans: a plan presented as within the bound Delta is within it by a check, not by hope.
+
+A risk-conditioned policy takes its bound as an input, and nothing in training forces the plan it draws for
+Delta to keep Delta. The input is a knob, though: a lower conditioning bound Delta' gives a more careful plan.
+:func:`search_conditioning` finds the largest Delta' in ``[0, Delta]`` whose plan passes a risk test against
+Delta, with a bounded number of tries, and :class:`mjrisk.Planner` returns that plan. Two tests (the
+*measures*):
+
+- ``"state"``: the plan's exact paper-way execution risk ``1 - prod(1 - r_b(s_t))`` over its states (closed
+  form, :class:`mjrisk.risk.ExactRisk`, which never underestimates a disc's risk) is at most Delta.
+- ``"closed_loop"``: the policy, conditioned on Delta', is executed ``N`` times under the risk model's noise
+  (:func:`mjrisk.closed_loop.closed_loop_risk`, swept disc); with ``k`` executions touching a wall, the
+  one-sided Clopper-Pearson upper confidence bound on the touch probability (:func:`clopper_pearson_upper`,
+  level ``1 - alpha``) is at most Delta. It is a statement about executing the *policy* with Delta' in the
+  loop, not about replaying the nominal path.
+
+Either test also requires the nominal plan to reach the goal. Risk need not be monotone in Delta'; the search
+keeps the best certified plan seen, not the last one tried, and reports whether the tries were monotone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+MEASURES = ("state", "closed_loop")
+CERTIFIED, NOT_CERTIFIED, UNCERTIFIED = "certified", "no certified plan", "uncertified"
+DEFAULT_ALPHA = 0.05
+DEFAULT_MAX_EVALS = 8
+
+
+def clopper_pearson_upper(touches: int, n: int, alpha: float = DEFAULT_ALPHA) -> float:
+    """The one-sided ``1 - alpha`` Clopper-Pearson upper bound on a probability after ``touches`` of ``n``
+    independent trials: the ``Beta(1 - alpha; touches + 1, n - touches)`` quantile, 1 where ``touches = n``."""
+    from scipy.stats import beta
+
+    if not (isinstance(n, int) and n > 0 and 0 <= touches <= n):
+        raise ValueError(f"need 0 <= touches <= n and n > 0, got touches={touches!r}, n={n!r}")
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
+    if touches == n:
+        return 1.0
+    return float(beta.ppf(1.0 - alpha, touches + 1, n - touches))
+
+
+@dataclasses.dataclass(frozen=True)
+class Trial:
+    """One try of the search: the plan drawn with conditioning bound ``conditioned_delta``, scored."""
+
+    conditioned_delta: float
+    risk: float  # under the measure: exact state risk, or the closed-loop touch fraction
+    risk_upper: float  # what is tested against Delta: the risk itself (state) or its upper confidence bound
+    success: bool  # the nominal plan reaches the goal
+
+    def passes(self, delta: float) -> bool:
+        return self.success and self.risk_upper <= delta
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchResult:
+    """What :func:`search_conditioning` found: the chosen candidate (``None`` where no try passed), its trial,
+    and every trial in the order tried."""
+
+    candidate: Any
+    trial: Trial | None
+    trials: tuple[Trial, ...]
+
+    @property
+    def certified(self) -> bool:
+        return self.trial is not None
+
+    @property
+    def monotone(self) -> bool:
+        """Whether the tried risks never decrease as the conditioning bound grows."""
+        ordered = sorted(self.trials, key=lambda t: t.conditioned_delta)
+        return all(a.risk <= b.risk for a, b in zip(ordered, ordered[1:]))
+
+
+def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: float, *,
+                        max_evals: int = DEFAULT_MAX_EVALS) -> SearchResult:
+    """The largest conditioning bound in ``[0, delta]`` whose candidate passes against ``delta``.
+
+    ``evaluate(d) -> (candidate, Trial)`` draws and scores the candidate for conditioning bound ``d``. Tries
+    ``delta`` itself first (kept when it passes), then ``0`` (the most careful plan; when it fails too, there
+    is no certified plan), then bisects between the largest bound that passed and the smallest that failed,
+    ``max_evals`` tries in all (at least 2).
+    """
+    if not (isinstance(max_evals, int) and max_evals >= 2):
+        raise ValueError(f"max_evals must be an integer >= 2, got {max_evals!r}")
+    trials: list[Trial] = []
+
+    def run(d: float) -> tuple[Any, Trial]:
+        candidate, trial = evaluate(d)
+        trials.append(trial)
+        return candidate, trial
+
+    best = run(float(delta))
+    if best[1].passes(delta):
+        return SearchResult(best[0], best[1], tuple(trials))
+    best = run(0.0) if delta > 0.0 else best
+    if not best[1].passes(delta):
+        return SearchResult(None, None, tuple(trials))
+    lo, hi = 0.0, float(delta)
+    while len(trials) < max_evals:
+        mid = 0.5 * (lo + hi)
+        candidate = run(mid)
+        if candidate[1].passes(delta):
+            lo, best = mid, candidate  # every try lies above lo: a pass is the largest passing bound so far
+        else:
+            hi = mid
+    return SearchResult(best[0], best[1], tuple(trials))

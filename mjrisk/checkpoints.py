@@ -1,0 +1,96 @@
+"""mjrisk's ``.pt`` files: the exported policy (``policy.pt``) and the training state (``checkpoint.pt``).
+
+Both are written atomically (:func:`atomic_save`) and read with ``torch.load(weights_only=True)``
+(:func:`safe_load`): tensors and plain containers only, so loading a file never executes code from it. What a
+file says is data, checked before use: a policy's ``env_id`` must be an id that mjrisk registers, since
+gymnasium would import the module named in any other id.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from mjrisk._io import atomic_path
+
+POLICY_FORMAT = "mjrisk-policy-v1"
+STATE_FORMAT = "mjrisk-train-state-v1"
+
+
+class CheckpointError(RuntimeError):
+    """A file that is not a readable mjrisk file of the expected kind, or whose contents fail a check."""
+
+
+class UnsafeCheckpoint(CheckpointError):
+    """A file that would need unpickling arbitrary objects; it is refused, never executed."""
+
+
+def atomic_save(obj: Any, path: Path) -> None:
+    """``torch.save`` atomically (see :mod:`mjrisk._io`), synced to disk before the rename."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        torch.save(obj, f)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def safe_load(path: Path, expected_format: str) -> dict[str, Any]:
+    """Load a ``.pt`` file with ``weights_only=True``: tensors and plain containers only, no code."""
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise
+    except Exception as err:  # torch raises UnpicklingError (or RuntimeError wrapping it) for foreign objects
+        if "weights_only" in str(err) or "Unpickl" in type(err).__name__ or "unpickl" in str(err).lower():
+            raise UnsafeCheckpoint(
+                f"{path}: refusing to load: the file needs unpickling of arbitrary Python objects, which could "
+                "execute code. mjrisk files hold only tensors and plain values."
+            ) from None
+        raise CheckpointError(f"{path}: not a readable torch file: {err}") from None
+    if not isinstance(obj, dict) or obj.get("format") != expected_format:
+        raise CheckpointError(f"{path}: not an mjrisk {expected_format} file")
+    return obj
+
+
+#: The policy metadata every ``policy.pt`` carries, with the type each value must have.
+POLICY_META = {"env_id": str, "risk_noise_std": float, "conditioned": bool, "budget": str, "hidden": list,
+               "obs_dim": int, "act_dim": int, "algo": str, "epoch": int, "obs_center": list, "obs_half": list,
+               "act_low": list, "act_high": list}
+
+
+def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """The weights and the checked metadata of a ``policy.pt``."""
+    import mjrisk
+
+    blob = safe_load(path, POLICY_FORMAT)
+    try:
+        meta = json.loads(blob["meta"])
+        state_dict = blob["state_dict"]
+    except (KeyError, TypeError, ValueError) as err:
+        raise CheckpointError(f"{path}: a policy file without readable metadata and weights ({err})") from None
+    if not isinstance(meta, dict) or not isinstance(state_dict, dict):
+        raise CheckpointError(f"{path}: a policy file without readable metadata and weights")
+    for key, kind in POLICY_META.items():
+        value = meta.get(key)
+        ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
+        if kind is float:
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+        if not ok:
+            raise CheckpointError(f"{path}: policy metadata {key!r} must be a {kind.__name__}, got {value!r}")
+    if meta["env_id"] not in mjrisk.env_ids()[:-2]:  # the shipped mazes (Maze-* ids need a map)
+        raise CheckpointError(f"{path}: policy metadata names env_id {meta['env_id']!r}, which is not an "
+                              "environment mjrisk registers; refusing to make it (another id could import code)")
+    if meta["budget"] not in ("fixed", "remaining"):
+        raise CheckpointError(f"{path}: policy metadata 'budget' must be 'fixed' or 'remaining', got "
+                              f"{meta['budget']!r}")
+    return state_dict, meta
+
+
+def policy_epoch(run_dir: Path) -> int:
+    """The epoch of the run's exported ``policy.pt`` (0 when there is none)."""
+    path = Path(run_dir) / "policy.pt"
+    return int(json.loads(safe_load(path, POLICY_FORMAT)["meta"])["epoch"]) if path.exists() else 0

@@ -1,0 +1,173 @@
+"""The swept disc: what a robot moving from one state to the next actually touches.
+
+The paper's immediate risk ``r_b(s)`` (:mod:`mjrisk.risk`) scores the states a path reaches; a vehicle also
+sweeps the space between them, and a straight step past a wall corner can touch it although both ends are
+clear. This module scores motions instead of states:
+
+- :func:`segments_touch_walls`: the exact test, in numpy, of a disc moving straight from ``p`` to ``q``
+  against the maze's wall boxes and the map boundary.
+- :class:`SweptRisk`: the swept immediate risk ``r(s, a)``, the probability that the step's motion from ``s``
+  to its nominal end ``s + v``, displaced by Gaussian noise ``e ~ N(0, sigma^2 I)`` (the executed end is
+  ``s + v + e``, reached in a straight line), touches a wall on the way. A Monte Carlo estimate of MuJoCo
+  collision queries: each noisy motion is one capsule (the disc swept along the segment) in a probe body
+  beside the walls, as :class:`mjrisk.risk.MonteCarloRisk` does with spheres, and one ``mj_collision`` call
+  tests a block of them. ``engine="numpy"`` runs :func:`segments_touch_walls` on the same samples instead;
+  the two agree sample by sample up to floating point at contact distance (tested).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from mjrisk.maze import Box, Maze
+from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, PROBE_BLOCK, _as_positions, _check_sigma
+from mjrisk.scene import DEFAULT_RADIUS, WALL_HEIGHT, add_walls
+
+ENGINES = ("mujoco", "numpy")
+
+
+def segments_touch_walls(maze: Maze, p: np.ndarray, q: np.ndarray, radius: float) -> np.ndarray:
+    """Whether a disc of ``radius`` moving straight from ``p`` to ``q`` (each ``(R, 2)``) touches a wall or
+    leaves the map on the way: exact segment-to-box distances, ``(R,)`` bool."""
+    h, w = maze.shape
+    lo, hi = radius, np.array([h - radius, w - radius])
+    hit = np.any((p < lo) | (p > hi) | (q < lo) | (q > hi), axis=1)  # the free map box is convex
+    d = q - p
+    for b in maze.wall_boxes():
+        # Does the segment cross the box itself? (slab test)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0x, t1x = (b.x0 - p[:, 0]) / d[:, 0], (b.x1 - p[:, 0]) / d[:, 0]
+            t0y, t1y = (b.y0 - p[:, 1]) / d[:, 1], (b.y1 - p[:, 1]) / d[:, 1]
+        inside_x = (p[:, 0] >= b.x0) & (p[:, 0] <= b.x1)
+        inside_y = (p[:, 1] >= b.y0) & (p[:, 1] <= b.y1)
+        enter = np.maximum(np.where(d[:, 0] == 0, np.where(inside_x, -np.inf, np.inf), np.minimum(t0x, t1x)),
+                           np.where(d[:, 1] == 0, np.where(inside_y, -np.inf, np.inf), np.minimum(t0y, t1y)))
+        leave = np.minimum(np.where(d[:, 0] == 0, np.inf, np.maximum(t0x, t1x)),
+                           np.where(d[:, 1] == 0, np.inf, np.maximum(t0y, t1y)))
+        crosses = (enter <= leave) & (leave >= 0.0) & (enter <= 1.0)
+        # Otherwise the closest pair involves a segment end point or a box corner.
+        best = np.minimum(_point_box(p, b), _point_box(q, b))
+        len2 = np.maximum(np.sum(d * d, axis=1), 1e-300)
+        for cx, cy in ((b.x0, b.y0), (b.x0, b.y1), (b.x1, b.y0), (b.x1, b.y1)):
+            t = np.clip(((cx - p[:, 0]) * d[:, 0] + (cy - p[:, 1]) * d[:, 1]) / len2, 0.0, 1.0)
+            best = np.minimum(best, np.hypot(p[:, 0] + t * d[:, 0] - cx, p[:, 1] + t * d[:, 1] - cy))
+        hit |= crosses | (best <= radius)
+    return hit
+
+
+def _point_box(p: np.ndarray, b: Box) -> np.ndarray:
+    dx = np.maximum(np.maximum(b.x0 - p[:, 0], p[:, 0] - b.x1), 0.0)
+    dy = np.maximum(np.maximum(b.y0 - p[:, 1], p[:, 1] - b.y1), 0.0)
+    return np.hypot(dx, dy)
+
+
+class SweptRisk:
+    """Monte Carlo swept immediate risk ``r(s, a)`` (see the module docstring).
+
+    ``risk(starts (B, 2), ends (B, 2), rng) -> (B,)``: for each motion, the fraction of ``samples`` noisy
+    executions (end displaced by ``N(0, sigma^2 I)``) whose swept disc touches a wall or leaves the map.
+    """
+
+    def __init__(self, maze: Maze, *, radius: float = DEFAULT_RADIUS, sigma: float = DEFAULT_SIGMA,
+                 samples: int = DEFAULT_SAMPLES, engine: str = "mujoco"):
+        if not (isinstance(samples, (int, np.integer)) and samples > 0):
+            raise ValueError(f"risk_samples must be a positive integer, got {samples!r}")
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+        self.maze, self.radius, self.sigma = maze, float(radius), _check_sigma(sigma)
+        self.samples, self.engine = int(samples), engine
+        h, w = maze.shape
+        self._extent = np.array([h, w], dtype=np.float64)
+        if engine == "mujoco":
+            self._build_probes()
+
+    def _build_probes(self) -> None:
+        self._block = min(self.samples, PROBE_BLOCK)
+        spec = mujoco.MjSpec()
+        spec.modelname = f"{self.maze.name}-swept-probes"
+        spec.option.gravity = [0.0, 0.0, 0.0]
+        spec.memory = 16 * 1024 * 1024 + 8 * 1024 * self._block
+        add_walls(spec, self.maze)
+        body = spec.worldbody.add_body(name="probes", pos=[0.0, 0.0, 0.5 * WALL_HEIGHT])
+        body.add_joint(name="probes_z", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
+        for k in range(self._block):
+            body.add_geom(name=f"probe_{k}", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[self.radius, 1.0, 0],
+                          mass=1.0 / self._block, condim=1)
+        self.model = spec.compile()
+        m = self.model
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MIDPHASE  # bounding volumes change with each query
+        self._first = m.geom("probe_0").id
+        probes = slice(self._first, self._first + self._block)
+        m.geom_sameframe[probes] = 0  # the probes move inside their body
+        self._pos, self._quat = m.geom_pos[probes], m.geom_quat[probes]
+        self._half, self._rbound, self._aabb = m.geom_size[probes, 1], m.geom_rbound[probes], m.geom_aabb[probes]
+        self.data = mujoco.MjData(m)
+        thinnest = min([1.0] + [min(b.x1 - b.x0, b.y1 - b.y0) for b in self.maze.wall_boxes()])
+        self._piece = 0.5 * thinnest
+
+    # ------------------------------------------------------------------ one motion per row
+    def touches(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """For motions from ``p`` to ``q`` (each ``(n, 2)``): which touch a wall or leave the map, ``(n,)``."""
+        if self.engine == "numpy":
+            return segments_touch_walls(self.maze, p, q, self.radius)
+        hit = np.any((p < 0.0) | (p > self._extent) | (q < 0.0) | (q > self._extent), axis=1)
+        # MuJoCo's capsule-box collider misses a capsule that passes right through a box with both ends outside
+        # (a deep penetration). Pieces no longer than half the thinnest wall cannot: each motion is tested as
+        # ceil(length / piece) consecutive capsules.
+        d = q - p
+        pieces = np.maximum(np.ceil(np.hypot(d[:, 0], d[:, 1]) / self._piece), 1).astype(np.int64)
+        row = np.repeat(np.arange(len(p)), pieces)
+        j = np.arange(len(row)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+        k = pieces[row]
+        a = p[row] + d[row] * (j / k)[:, None]
+        b = p[row] + d[row] * ((j + 1) / k)[:, None]
+        for start in range(0, len(row), self._block):
+            stop = min(start + self._block, len(row))
+            hit[row[start:stop][self._capsules_touch(a[start:stop], b[start:stop])]] = True
+        return hit
+
+    def _capsules_touch(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """One ``mj_collision`` call for up to one block of capsules from ``a`` to ``b``: which touch a wall."""
+        m, d, r, n = self.model, self.data, self.radius, len(a)
+        diff = b - a
+        length = np.hypot(diff[:, 0], diff[:, 1])
+        u = np.where(length[:, None] > 0.0, diff / np.maximum(length, 1e-300)[:, None], [1.0, 0.0])
+        half = 0.5 * length
+        # Capsules lie along their local z: turn z onto the motion's direction (u, 0), a quarter turn about the
+        # horizontal axis z x u = (-u_y, u_x, 0). Bounding radius and box follow the length.
+        s = math.sqrt(0.5)
+        self._pos[:n, :2], self._pos[:n, 2] = 0.5 * (a + b), 0.0
+        self._quat[:n] = np.column_stack([np.full(n, s), -u[:, 1] * s, u[:, 0] * s, np.zeros(n)])
+        self._half[:n], self._rbound[:n] = half, r + half
+        self._aabb[:n, 3:5], self._aabb[:n, 5] = r, r + half
+        self._pos[n:, :2] = -10.0  # park unused probes beyond the boundary walls, as spheres
+        self._half[n:], self._rbound[n:], self._aabb[n:, 3:] = 0.0, r, r
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        hit = np.zeros(n, dtype=bool)
+        if d.ncon:
+            probe = d.contact.geom[:d.ncon].max(axis=1) - self._first  # walls come first: larger id
+            hit[probe[probe < n]] = True
+        return hit
+
+    # ------------------------------------------------------------------ the risk
+    def __call__(self, starts: np.ndarray, ends: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+        """``r(s, a)`` for each motion from ``starts`` ``(B, 2)`` to nominal ``ends`` ``(B, 2)``: ``(B,)``.
+        ``rng`` defaults to a fresh unseeded generator."""
+        p, q = _as_positions(starts), _as_positions(ends)
+        if p.shape != q.shape:
+            raise ValueError(f"starts and ends must have the same shape, got {p.shape} and {q.shape}")
+        rng = np.random.default_rng() if rng is None else rng
+        noise = rng.standard_normal((len(p), self.samples, 2)) * self.sigma
+        out = np.empty(len(p))
+        for b in range(len(p)):
+            out[b] = self.touches(np.broadcast_to(p[b], (self.samples, 2)), q[b] + noise[b]).mean()
+        return out
+
+    def standard_error(self, risk: np.ndarray) -> np.ndarray:
+        """The Monte Carlo standard error of a risk estimate, ``sqrt(p (1 - p) / n)``."""
+        risk = np.asarray(risk, dtype=np.float64)
+        return np.sqrt(risk * (1.0 - risk) / self.samples)

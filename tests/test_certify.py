@@ -1,0 +1,211 @@
+"""Certified planning (mjrisk.certify, Planner.plan(certify=...)), the fair distance (mjrisk.paths), the swept
+disc (mjrisk.swept) and the refusal of policy files that name foreign environments (mjrisk.checkpoints)."""
+
+import json
+import math
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+import mjrisk
+from mjrisk.certify import (
+    CERTIFIED,
+    NOT_CERTIFIED,
+    UNCERTIFIED,
+    Trial,
+    clopper_pearson_upper,
+    search_conditioning,
+)
+from mjrisk.checkpoints import CheckpointError
+from mjrisk.maze import Maze, get_maze
+from mjrisk.paths import distance_to_goal, goal_entry
+from mjrisk.planner import PRETRAINED_DIR, Planner
+from mjrisk.swept import SweptRisk, segments_touch_walls
+
+
+# ---------------------------------------------------------------------- Clopper-Pearson
+def test_clopper_pearson_upper_bound_by_hand():
+    # k = 0: the bound solves (1 - p)^n = alpha.
+    assert clopper_pearson_upper(0, 100, 0.05) == pytest.approx(1.0 - 0.05 ** (1 / 100), rel=1e-9)
+    # k = n - 1: P(X >= n - 1 | p) ... the bound solves the binomial tail P(X <= k) = alpha.
+    n, k = 20, 3
+    p = clopper_pearson_upper(k, n, 0.05)
+    tail = sum(math.comb(n, i) * p**i * (1 - p) ** (n - i) for i in range(k + 1))
+    assert tail == pytest.approx(0.05, abs=1e-9)
+    assert clopper_pearson_upper(5, 5) == 1.0
+    assert clopper_pearson_upper(10, 500) > 10 / 500
+
+
+@pytest.mark.parametrize("bad", [(-1, 10), (11, 10), (0, 0), (1, 10.0)])
+def test_clopper_pearson_refuses_bad_counts(bad):
+    with pytest.raises(ValueError, match="touches"):
+        clopper_pearson_upper(*bad)
+
+
+# ---------------------------------------------------------------------- the search
+def _fake(risk_of):
+    calls = []
+
+    def evaluate(d):
+        calls.append(d)
+        r = risk_of(d)
+        return f"plan@{d:.4f}", Trial(d, r, r, True)
+
+    return evaluate, calls
+
+
+def test_search_keeps_delta_when_its_plan_passes():
+    evaluate, calls = _fake(lambda d: 0.5 * d)
+    found = search_conditioning(evaluate, 0.2)
+    assert found.certified and calls == [0.2] and found.trial.conditioned_delta == 0.2
+
+
+def test_search_bisects_to_the_largest_passing_bound():
+    evaluate, calls = _fake(lambda d: 2.0 * d)  # passes against 0.2 for d <= 0.1
+    found = search_conditioning(evaluate, 0.2, max_evals=8)
+    assert found.certified and len(calls) == 8 and calls[:2] == [0.2, 0.0]
+    assert found.trial.risk <= 0.2
+    assert 0.1 - 0.2 / 2**6 <= found.trial.conditioned_delta <= 0.1
+    assert found.candidate == f"plan@{found.trial.conditioned_delta:.4f}" and found.monotone
+
+
+def test_search_reports_no_certified_plan_when_zero_fails():
+    evaluate, calls = _fake(lambda d: 0.3 + d)
+    found = search_conditioning(evaluate, 0.2)
+    assert not found.certified and found.candidate is None and calls == [0.2, 0.0]
+
+
+def test_search_keeps_the_best_pass_when_risk_is_not_monotone():
+    risks = {0.2: 0.5, 0.0: 0.05, 0.1: 0.01, 0.15: 0.3, 0.125: 0.02}
+    evaluate, _ = _fake(lambda d: risks.get(round(d, 4), 0.9))
+    found = search_conditioning(evaluate, 0.2, max_evals=5)
+    assert found.trial.conditioned_delta == 0.125 and not found.monotone
+
+
+def test_a_plan_that_misses_the_goal_never_passes():
+    assert not Trial(0.1, 0.0, 0.0, False).passes(0.2)
+    with pytest.raises(ValueError, match="max_evals"):
+        search_conditioning(_fake(lambda d: d)[0], 0.2, max_evals=1)
+
+
+# ---------------------------------------------------------------------- certified plans
+@pytest.fixture(scope="module")
+def planner():
+    return Planner.pretrained("OneObstacle-Point")
+
+
+@pytest.mark.parametrize("delta", [0.05, 0.1, 0.2])
+def test_state_certified_plans_keep_their_bound_or_say_none_does(planner, delta):
+    plan = planner.plan(delta=delta)
+    raw = planner.plan(delta=delta, certify=None)
+    assert raw.status == UNCERTIFIED and not raw.certified
+    assert plan.measure == "state" and plan.status in (CERTIFIED, NOT_CERTIFIED)
+    if plan.certified:
+        assert plan.success and plan.state_risk <= delta and plan.risk == pytest.approx(plan.state_risk)
+        assert 0.0 <= plan.conditioned_delta <= delta
+        if raw.state_risk <= delta and raw.success:  # the raw plan passes: it is returned as is
+            assert plan.conditioned_delta == delta and np.array_equal(plan.positions, raw.positions)
+    else:  # every try failed, and the raw plan is returned marked as such
+        assert all(not t.passes(delta) for t in plan.trials)
+        assert np.array_equal(plan.positions, raw.positions)
+
+
+def test_a_low_bound_the_policy_cannot_keep_is_not_certified(planner):
+    # Measured: this policy's most careful plan (Delta' = 0) has exact risk above 0.02.
+    plan = planner.plan(delta=0.02)
+    assert plan.status == NOT_CERTIFIED and not plan.certified
+    assert min(t.risk for t in plan.trials) > 0.02
+
+
+def test_closed_loop_certificate_is_an_upper_bound_test(planner):
+    plan = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4)
+    assert plan.measure == "closed_loop"
+    for t in plan.trials:
+        assert t.risk_upper >= t.risk
+    if plan.certified:
+        assert plan.risk_upper <= 0.3
+    again = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4)
+    assert again.trials == plan.trials  # seeded: the same tries
+
+
+def test_plan_refuses_bad_arguments(planner):
+    with pytest.raises(ValueError, match="certify"):
+        planner.plan(delta=0.2, certify="closed-loop")
+    with pytest.raises(ValueError, match="delta"):
+        planner.plan(delta=1.5)
+
+
+# ---------------------------------------------------------------------- the fair distance
+def test_distance_ends_where_the_path_crosses_the_goal_circle():
+    positions = np.array([[0.0, 0.0], [3.0, 0.0], [5.0, 0.0]])
+    assert distance_to_goal(positions, (5.0, 0.0), 1.0) == pytest.approx(4.0)
+    end, point = goal_entry(positions, (5.0, 0.0), 1.0)
+    assert end == 2 and point == pytest.approx([4.0, 0.0])
+    # A path that never enters: its whole length. One that starts inside: zero.
+    assert goal_entry(positions, (9.0, 9.0), 1.0) is None
+    assert distance_to_goal(positions, (9.0, 9.0), 1.0) == pytest.approx(5.0)
+    assert distance_to_goal(positions, (0.0, 0.0), 1.0) == 0.0
+
+
+def test_a_step_landing_just_inside_costs_no_extra_distance():
+    goal, radius = (10.0, 0.0), 1.0
+    short = np.array([[0.0, 0.0], [9.0, 0.0]])  # ends exactly on the circle: not inside yet
+    deep = np.array([[0.0, 0.0], [8.5, 0.0], [9.4, 0.0]])
+    assert goal_entry(short, goal, radius) is None
+    assert distance_to_goal(deep, goal, radius) == pytest.approx(9.0)
+
+
+# ---------------------------------------------------------------------- the swept disc
+@pytest.mark.parametrize("name", ["OneObstacle", "TwoRooms", "FlyTrapBig"])
+def test_mujoco_capsules_agree_with_the_exact_segment_test(name, rng):
+    maze = get_maze(name)
+    h, w = maze.shape
+    p = rng.uniform([0.0, 0.0], [h, w], (3000, 2))
+    q = p + rng.normal(0.0, 1.5, p.shape)
+    mj = SweptRisk(maze, radius=0.1).touches(p, q)
+    exact = segments_touch_walls(maze, p, q, 0.1)
+    assert 0.05 < exact.mean() < 0.95
+    assert np.array_equal(mj, exact)
+
+
+def test_a_motion_across_a_corner_touches_although_both_ends_are_clear():
+    maze = Maze.from_ascii("S..\n.#.\n..G")
+    # Cell (1, 1) is the box [1, 2] x [1, 2]; from (0.6, 1.5) to (1.5, 2.4) cuts its corner at (1, 2).
+    p, q = np.array([[0.6, 1.5]]), np.array([[1.5, 2.4]])
+    assert segments_touch_walls(maze, p, q, 0.05).all()
+    assert SweptRisk(maze, radius=0.05).touches(p, q).all()
+    clear_p, clear_q = np.array([[0.3, 2.5]]), np.array([[0.5, 2.6]])
+    assert not segments_touch_walls(maze, clear_p, clear_q, 0.05).any()
+    assert not SweptRisk(maze, radius=0.05).touches(clear_p, clear_q).any()
+
+
+def test_swept_risk_estimates_agree_between_engines_within_mc_error(rng):
+    maze = get_maze("OneObstacle")
+    starts = np.array([[2.0, 2.0], [3.0, 5.0], [5.5, 1.5]])
+    ends = starts + np.array([[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
+    mj = SweptRisk(maze, sigma=0.5, samples=4000)
+    npy = SweptRisk(maze, sigma=0.5, samples=4000, engine="numpy")
+    a = mj(starts, ends, np.random.default_rng(1))
+    b = npy(starts, ends, np.random.default_rng(1))
+    assert np.array_equal(a, b)  # the same samples give the same touches
+    c = npy(starts, ends, np.random.default_rng(2))  # fresh samples: within 4 standard errors
+    se = np.sqrt(mj.standard_error(a) ** 2 + npy.standard_error(c) ** 2)
+    assert np.all(np.abs(a - c) <= 4 * se + 1e-3)
+
+
+# ---------------------------------------------------------------------- policy files are data
+def test_a_policy_file_naming_a_foreign_environment_is_refused(tmp_path, monkeypatch):
+    blob = torch.load(PRETRAINED_DIR / "OneObstacle-Point.pt", weights_only=True)
+    meta = json.loads(blob["meta"])
+    meta["env_id"] = "mjrisk_helpers_evil:Evil"
+    blob["meta"] = json.dumps(meta)
+    (tmp_path / "mjrisk_helpers_evil.py").write_text("import pathlib\npathlib.Path('RAN').write_text('x')\n")
+    torch.save(blob, tmp_path / "policy.pt")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(CheckpointError, match="not an environment mjrisk registers"):
+        Planner.load(tmp_path).plan(delta=0.2)
+    assert "mjrisk_helpers_evil" not in sys.modules and not (tmp_path / "RAN").exists()
+    assert meta["env_id"] not in mjrisk.env_ids()
