@@ -61,6 +61,9 @@ POLICY_META = {"env_id": str, "risk_noise_std": float, "conditioned": bool, "bud
                "obs_dim": int, "act_dim": int, "algo": str, "epoch": int, "obs_center": list, "obs_half": list,
                "act_low": list, "act_high": list}
 
+POLICY_CHOICES = {"budget": ("fixed", "remaining"), "risk_model": ("state", "swept"),
+                  "constraint": ("penalty", "lagrangian"), "algo": ("risk_sac", "sac")}
+
 
 def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """The weights and the checked metadata of a ``policy.pt``."""
@@ -84,9 +87,11 @@ def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     if meta["env_id"] not in mjrisk.env_ids()[:-2]:  # the shipped mazes (Maze-* ids need a map)
         raise CheckpointError(f"{path}: policy metadata names env_id {meta['env_id']!r}, which is not an "
                               "environment mjrisk registers; refusing to make it (another id could import code)")
-    if meta["budget"] not in ("fixed", "remaining"):
-        raise CheckpointError(f"{path}: policy metadata 'budget' must be 'fixed' or 'remaining', got "
-                              f"{meta['budget']!r}")
+    for key, allowed in POLICY_CHOICES.items():
+        if key in meta and meta[key] not in allowed:  # risk_model and constraint: absent in older files
+            raise CheckpointError(f"{path}: policy metadata {key!r} must be one of {allowed}, got {meta[key]!r}")
+    if meta["budget"] not in POLICY_CHOICES["budget"]:
+        raise CheckpointError(f"{path}: policy metadata 'budget' must be one of {POLICY_CHOICES['budget']}")
     return state_dict, meta
 
 

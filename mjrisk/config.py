@@ -34,6 +34,10 @@ class TrainConfig:
     """Per-axis std of the position uncertainty that defines the immediate risk (the paper's code: 0.5)."""
     process_noise_std: float = 0.0
     """Gaussian noise on the executed motion during training (the paper: none)."""
+    risk_model: str = "state"
+    """The immediate risk the critic learns: ``"state"`` (the paper's ``r_b(s')`` of each reached state, exact) or
+    ``"swept"`` (``r(s, a)``: the step's motion under the risk noise touches a wall on the way, Monte Carlo
+    MuJoCo capsules; what closed-loop execution measures, best with ``process_noise_std = risk_noise_std``)."""
     algo: str = "risk_sac"
     """``"risk_sac"``: risk critic and Delta-conditioned policy; ``"sac"``: plain SAC, no Delta, no risk term."""
     epochs: int = 200
@@ -63,6 +67,14 @@ class TrainConfig:
     penalty is soft: it holds the bound only where lambda_er outweighs what the return gains by the extra risk.
     Measured on OneObstacle (``results/lambda_calibration.json``, 3 seeds each): the paper's 10 exceeded Delta
     in 16 of 24 (seed, Delta) pairs, 100 in none, at about 0.7 x Delta."""
+    constraint: str = "penalty"
+    """How the policy holds its bound: ``"penalty"`` (the paper's fixed ``lambda_er * ReLU(Q_er - Delta)``) or
+    ``"lagrangian"`` (a state-wise multiplier ``lambda(s, Delta) * (Q_er - Delta)`` learned by dual ascent,
+    starting at ``lambda_er``; :mod:`mjrisk.sac`)."""
+    lagrange_lr: float = 3e-4
+    """Adam learning rate of the multiplier network (``constraint = "lagrangian"``)."""
+    lagrange_max: float = 100.0
+    """Upper bound of the multiplier (``constraint = "lagrangian"``): the largest exchange rate of risk for return."""
     delta_low: float = 0.05
     """Lower end of the per-episode risk bound distribution U[delta_low, delta_high]."""
     delta_high: float = 0.4
@@ -230,6 +242,13 @@ def _validate(c: TrainConfig) -> None:
     need(c.algo in ("risk_sac", "sac"), "algo", "must be 'risk_sac' or 'sac'")
     need(c.budget in ("fixed", "remaining"), "budget", "must be 'fixed' or 'remaining'")
     need(c.risk_target in ("bootstrap", "mc"), "risk_target", "must be 'bootstrap' or 'mc'")
+    need(c.risk_model in ("state", "swept"), "risk_model", "must be 'state' or 'swept'")
+    need(c.constraint in ("penalty", "lagrangian"), "constraint", "must be 'penalty' or 'lagrangian'")
+    for key in ("lagrange_lr", "lagrange_max"):
+        need(math.isfinite(getattr(c, key)) and getattr(c, key) > 0, key, "must be a finite number > 0")
+    if c.constraint == "lagrangian" and c.conditioned:
+        need(0.0 < c.lambda_er < c.lagrange_max, "lambda_er",
+             f"(the initial multiplier) must be in (0, lagrange_max = {c.lagrange_max}) with constraint='lagrangian'")
     for key in ("epochs", "steps_per_epoch", "batch_size", "buffer_size", "checkpoint_every", "threads"):
         need(getattr(c, key) > 0, key, "must be > 0")
     for key in ("updates_per_epoch", "warmup_steps", "seed"):

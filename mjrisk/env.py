@@ -18,9 +18,11 @@ from mjrisk.maze import Maze, MazeError, get_maze
 from mjrisk.physics import Mover
 from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, make_estimator
 from mjrisk.scene import DEFAULT_RADIUS, Scene
+from mjrisk.swept import SweptRisk
 from mjrisk.vehicles import VEHICLE_TYPES
 
 STEP_DURATION = 1.0  # seconds of simulated time per environment step
+RISK_MODELS = ("state", "swept")
 
 
 def _nonneg(name: str, value: Any) -> float:
@@ -42,7 +44,7 @@ class MazeEnv(gym.Env):
     Truncated               by the registered ``TimeLimit`` (100 steps)
     ======================  ===========================================================================
 
-    ``info`` on every step (and on reset): ``risk`` (immediate risk ``r_b`` of the new position),
+    ``info`` on every step (and on reset): ``risk`` (the immediate risk under ``risk_model``),
     ``collision`` (the vehicle touched a wall during the step), ``distance_to_goal``, ``path_length``
     (cumulative distance travelled), ``is_success``.
 
@@ -52,6 +54,17 @@ class MazeEnv(gym.Env):
     ``risk_noise_std`` is the position uncertainty ``sigma`` that defines the immediate risk. All noise is
     drawn from generators seeded through ``self.np_random``.
 
+    Two risk models (``risk_model``) define ``info["risk"]``:
+
+    - ``"state"`` (the paper's): ``r_b(s')``, the probability that a disc at the new position displaced by
+      ``N(0, risk_noise_std^2 I)`` touches a wall (:mod:`mjrisk.risk`).
+    - ``"swept"``: ``r(s, a)``, the probability that the step's motion from ``s`` to its nominal end (the
+      commanded velocity for one step, before any process noise) displaced by the same noise touches a wall on
+      the way (:class:`mjrisk.swept.SweptRisk`): what a closed-loop execution under that noise hits, including
+      corners cut between states. Monte Carlo only: ``risk_method="mc"`` (MuJoCo capsule queries, the default)
+      or ``"numpy"`` (the exact segment test on the same samples). On reset it is the swept risk of standing
+      still. Train on it with ``process_noise_std = risk_noise_std`` to learn the closed-loop risk.
+
     Args:
         maze: a shipped maze name (``"OneObstacle"``, ...) or a :class:`~mjrisk.maze.Maze`.
         maze_map: an ASCII map instead of ``maze`` (``#`` wall, ``.`` free, ``S`` start, ``G`` goal).
@@ -59,7 +72,9 @@ class MazeEnv(gym.Env):
         radius: the vehicle's collision radius.
         goal_radius: success distance to the goal (``None``: the vehicle's default).
         random_start: draw each episode's start uniformly from the free space (how the paper trains).
-        risk_method: ``"exact"`` (closed form) or ``"mc"`` (Monte Carlo MuJoCo collision queries).
+        risk_model: ``"state"`` or ``"swept"`` (above).
+        risk_method: ``"exact"`` (closed form; state model only, its default) or ``"mc"`` (Monte Carlo MuJoCo
+            collision queries; the swept model's default), or ``"numpy"`` (swept model only).
         risk_samples: Monte Carlo samples per risk query.
         render_mode: ``None`` or ``"rgb_array"`` (offscreen; see :mod:`mjrisk.rendering`).
         width, height: frame size for rendering.
@@ -76,7 +91,8 @@ class MazeEnv(gym.Env):
         radius: float = DEFAULT_RADIUS,
         goal_radius: float | None = None,
         random_start: bool = False,
-        risk_method: str = "exact",
+        risk_model: str = "state",
+        risk_method: str | None = None,
         risk_samples: int = DEFAULT_SAMPLES,
         risk_noise_std: float = DEFAULT_SIGMA,
         process_noise_std: float = 0.0,
@@ -104,12 +120,24 @@ class MazeEnv(gym.Env):
         self.action_noise_std = _nonneg("action_noise_std", action_noise_std)
         self.random_start = random_start
         self.render_mode = render_mode
-        self.risk_method = risk_method
+        if risk_model not in RISK_MODELS:
+            raise ValueError(f"risk_model must be one of {RISK_MODELS}, got {risk_model!r}")
+        methods = ("exact", "mc") if risk_model == "state" else ("mc", "numpy")
+        risk_method = methods[0] if risk_method is None else risk_method
+        if risk_method not in methods:
+            raise ValueError(f"risk_method for risk_model={risk_model!r} must be one of {methods}, got "
+                             f"{risk_method!r}" + (" (the swept risk has no closed form)"
+                                                   if risk_model == "swept" and risk_method == "exact" else ""))
+        self.risk_model, self.risk_method = risk_model, risk_method
         self.scene = Scene.create(maze, vehicle, radius=radius, goal_radius=self.goal_radius)
         self.maze = self.scene.maze
         self.maze.check_point(self.maze.start, what="start", radius=self.scene.radius)
-        self.risk = make_estimator(self.maze, method=risk_method, radius=self.scene.radius,
-                                   sigma=risk_noise_std, samples=risk_samples)
+        # The state estimator (exact closed form for the state model) scores positions in both models.
+        self.risk = make_estimator(self.maze, method=risk_method if risk_model == "state" else "exact",
+                                   radius=self.scene.radius, sigma=risk_noise_std, samples=risk_samples)
+        self.swept = (SweptRisk(self.maze, radius=self.scene.radius, sigma=risk_noise_std, samples=risk_samples,
+                                engine="mujoco" if risk_method == "mc" else "numpy")
+                      if risk_model == "swept" else None)
         self.mover = Mover(self.scene)
         self.model, self.data = self.scene.model, self.mover.data
         self._sites = {name: self.model.site(name).id for name in ("start", "goal", "goal_center")}
@@ -170,7 +198,7 @@ class MazeEnv(gym.Env):
         self._path_length = 0.0
         self._trail = [(self._x, self._y)]
         dist = math.hypot(self._x - self._gx, self._y - self._gy)
-        return self._observation(), self._info(self._risk_at(self._x, self._y), False, dist)
+        return self._observation(), self._info(self._risk_of(self._x, self._y, 0.0, 0.0), False, dist)
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float64)
@@ -185,17 +213,20 @@ class MazeEnv(gym.Env):
             n0, n1 = self._noise_rng.normal(0.0, self.action_noise_std, 2).tolist()
             a0, a1 = min(max(a0 + n0, lo0), hi0), min(max(a1 + n1, lo1), hi1)
         vx, vy = self.vehicle.velocity(a0, a1)
+        x0, y0 = self._x, self._y
+        risk = self._risk_of(x0, y0, vx * STEP_DURATION, vy * STEP_DURATION) if self.swept is not None else None
         if self.process_noise_std > 0.0:
             e0, e1 = self._noise_rng.normal(0.0, self.process_noise_std, 2).tolist()
             vx, vy = vx + e0 / STEP_DURATION, vy + e1 / STEP_DURATION
         if self.vehicle.yaw is not None:
             self.mover.set_yaw(self.vehicle.yaw)
-        x0, y0 = self._x, self._y
         self._x, self._y, collision = self.mover.move_xy(x0, y0, vx, vy, STEP_DURATION)
         self._path_length += math.hypot(self._x - x0, self._y - y0)
         self._trail.append((self._x, self._y))
         dist = math.hypot(self._x - self._gx, self._y - self._gy)
-        info = self._info(self._risk_at(self._x, self._y), collision, dist)
+        if risk is None:
+            risk = self._risk_of(self._x, self._y, 0.0, 0.0)
+        info = self._info(risk, collision, dist)
         return self._observation(), -dist, dist < self.goal_radius, False, info
 
     def render(self):
@@ -265,7 +296,10 @@ class MazeEnv(gym.Env):
             self.mover.set_yaw(self.vehicle.yaw)
         mujoco.mj_kinematics(self.model, self.data)
 
-    def _risk_at(self, x: float, y: float) -> float:
+    def _risk_of(self, x: float, y: float, dx: float, dy: float) -> float:
+        """The state model's ``r_b`` at ``(x, y)``, or the swept model's risk of the motion by ``(dx, dy)``."""
+        if self.swept is not None:
+            return float(self.swept(np.array([[x, y]]), np.array([[x + dx, y + dy]]), self._risk_rng)[0])
         if self.risk_method == "exact":
             return self.risk.at(x, y)
         return float(self.risk(np.array([x, y]), self._risk_rng)[0])

@@ -3,6 +3,15 @@
 Section IV of the paper. Inputs are the normalised observation, the action, and (``conditioned``) the risk
 bound Delta. Twin soft Q critics share one batched ensemble forward; the risk critic ``Q_er(s, a, Delta)`` is a
 separate network (its own learning rate) whose sigmoid output is the execution risk in [0, 1].
+
+The policy holds the bound in one of two ways (``constraint``):
+
+- ``"penalty"`` (the paper's): ``lambda_er * ReLU(Q_er - Delta)`` at a fixed rate ``lambda_er``. Soft: wherever
+  the return gained by more risk exceeds ``lambda_er``, the optimum exceeds the bound.
+- ``"lagrangian"``: ``lambda(s, Delta) * (Q_er - Delta)`` with a state-wise multiplier network (as in feasible
+  actor-critic) trained by dual ascent: raised where the policy's risk exceeds its bound, lowered to 0 where it
+  is slack. A state where no action keeps the bound raises only its own multiplier, not everyone's. The
+  multiplier is ``lagrange_max * sigmoid(.)``, starting at ``lambda_er``.
 """
 
 from __future__ import annotations
@@ -15,6 +24,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+CONSTRAINTS = ("penalty", "lagrangian")
 
 
 class Batch(NamedTuple):
@@ -99,6 +109,27 @@ class Policy(nn.Module):
         return torch.tanh(self(x)[0])
 
 
+class Multiplier(nn.Module):
+    """The state-wise Lagrange multiplier ``lambda(s, Delta) = maximum * sigmoid(net(s, Delta))`` in
+    ``(0, maximum)``, ``(B,)``; it starts at ``initial`` everywhere (the output layer's bias)."""
+
+    def __init__(self, in_dim: int, *, initial: float, maximum: float, hidden: tuple[int, ...] = (64, 64)):
+        super().__init__()
+        if not (maximum > 0.0 and 0.0 < initial < maximum):
+            raise ValueError(f"need 0 < initial multiplier < lagrange_max, got {initial!r} and {maximum!r}")
+        self.maximum = float(maximum)
+        self.net = mlp(in_dim, hidden, 1)
+        with torch.no_grad():
+            self.net[-1].weight.zero_()
+            self.net[-1].bias.fill_(math.log(initial / (maximum - initial)))
+
+    def logit(self, x: Tensor) -> Tensor:
+        return self.net(x).squeeze(-1)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.maximum * torch.sigmoid(self.logit(x))
+
+
 def _polyak(target: nn.Module, source: nn.Module, tau: float) -> None:
     torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
 
@@ -108,10 +139,14 @@ class RiskSAC(nn.Module):
 
     def __init__(self, obs_dim: int, act_dim: int, *, conditioned: bool, hidden: tuple[int, ...] = (256, 256),
                  lr: float = 3e-4, risk_lr: float = 1e-3, gamma: float = 0.99, tau: float = 0.005,
-                 lambda_er: float = 10.0, risk_target: str = "bootstrap", target_entropy: float | None = None):
+                 lambda_er: float = 10.0, risk_target: str = "bootstrap", target_entropy: float | None = None,
+                 constraint: str = "penalty", lagrange_lr: float = 3e-4, lagrange_max: float = 100.0):
         super().__init__()
+        if constraint not in CONSTRAINTS:
+            raise ValueError(f"constraint must be one of {CONSTRAINTS}, got {constraint!r}")
         self.conditioned = conditioned
         self.gamma, self.tau, self.lambda_er, self.risk_target = gamma, tau, lambda_er, risk_target
+        self.constraint = constraint
         self.target_entropy = float(-act_dim if target_entropy is None else target_entropy)
         in_pi = obs_dim + (1 if conditioned else 0)
         in_q = in_pi + act_dim
@@ -130,6 +165,10 @@ class RiskSAC(nn.Module):
         self.q_opt = torch.optim.Adam(self.q.parameters(), lr=lr, fused=True)
         self.er_opt = torch.optim.Adam(self.er.parameters(), lr=risk_lr, fused=True)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=lr, fused=True)
+        self.multiplier: Multiplier | None = None
+        if conditioned and constraint == "lagrangian":
+            self.multiplier = Multiplier(in_pi, initial=lambda_er, maximum=lagrange_max)
+            self.lagrange_opt = torch.optim.Adam(self.multiplier.parameters(), lr=lagrange_lr, fused=True)
 
     # ------------------------------------------------------------------ inputs
     def policy_input(self, obs: Tensor, delta: Tensor) -> Tensor:
@@ -180,13 +219,19 @@ class RiskSAC(nn.Module):
         else:
             loss_er = er_mean = torch.zeros(())
 
-        # Policy: alpha log pi - min Q + lambda_er ReLU(Q_er - Delta), through frozen critics.
+        # Policy: alpha log pi - min Q + the risk term, through frozen critics:
+        # lambda_er ReLU(Q_er - Delta) (penalty) or lambda(s, Delta) (Q_er - Delta) (lagrangian).
         for p in (*self.q.parameters(), *self.er.parameters()):
             p.requires_grad_(False)
         a_pi, logp = self.policy.sample(x, generator)
         xa_pi = torch.cat([x, a_pi], dim=-1)
         loss_pi = alpha * logp - self.q(xa_pi).min(0).values
-        if self.conditioned and self.lambda_er > 0.0:
+        er_pi = lam = None
+        if self.multiplier is not None:
+            er_pi = torch.sigmoid(self.er(xa_pi).squeeze(-1))
+            lam = self.multiplier.logit(x)
+            loss_pi = loss_pi + self.multiplier.maximum * torch.sigmoid(lam.detach()) * (er_pi - b.delta)
+        elif self.conditioned and self.lambda_er > 0.0:
             er_pi = torch.sigmoid(self.er(xa_pi).squeeze(-1))
             loss_pi = loss_pi + self.lambda_er * F.relu(er_pi - b.delta)
         loss_pi = loss_pi.mean()
@@ -195,6 +240,17 @@ class RiskSAC(nn.Module):
         self.pi_opt.step()
         for p in (*self.q.parameters(), *self.er.parameters()):
             p.requires_grad_(True)
+
+        # Multipliers: dual ascent, up where the policy's risk exceeds its bound, down where it is slack. The
+        # ascent runs on the logit, a monotone map of lambda, so that a saturated sigmoid cannot stall it.
+        if lam is not None:
+            loss_lam = -(lam * (er_pi.detach() - b.delta)).mean()
+            self.lagrange_opt.zero_grad(set_to_none=True)
+            loss_lam.backward()
+            self.lagrange_opt.step()
+            lam_mean = (self.multiplier.maximum * torch.sigmoid(lam.detach())).mean()
+        else:
+            lam_mean = torch.tensor(self.lambda_er if self.conditioned else 0.0)
 
         # Temperature, then the target networks.
         loss_alpha = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
@@ -206,7 +262,10 @@ class RiskSAC(nn.Module):
             if self.conditioned:
                 _polyak(self.er_target, self.er, self.tau)
         return {"loss_q": loss_q.detach(), "loss_er": loss_er.detach(), "loss_pi": loss_pi.detach(),
-                "loss_alpha": loss_alpha.detach(), "alpha": alpha, "q_er_mean": er_mean}
+                "loss_alpha": loss_alpha.detach(), "alpha": alpha, "q_er_mean": er_mean, "lambda_mean": lam_mean}
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
-        return {"pi": self.pi_opt, "q": self.q_opt, "er": self.er_opt, "alpha": self.alpha_opt}
+        opts = {"pi": self.pi_opt, "q": self.q_opt, "er": self.er_opt, "alpha": self.alpha_opt}
+        if self.multiplier is not None:
+            opts["lagrange"] = self.lagrange_opt
+        return opts

@@ -33,7 +33,7 @@ from mjrisk.wrappers import RiskBound
 
 PROGRESS_FIELDS = ["epoch", "env_steps", "updates", "wall_time_s", "eval_return", "eval_success",
                    "eval_risk", "eval_distance", "eval_steps", "train_episodes", "train_return",
-                   "loss_q", "loss_er", "loss_pi", "loss_alpha", "alpha", "q_er_mean"]
+                   "loss_q", "loss_er", "loss_pi", "loss_alpha", "alpha", "q_er_mean", "lambda_mean"]
 DETERMINISTIC_FIELDS = [f for f in PROGRESS_FIELDS if f != "wall_time_s"]
 
 
@@ -44,7 +44,7 @@ class TrainingError(RuntimeError):
 # ---------------------------------------------------------------------- environments
 def make_env(config: TrainConfig, *, train: bool) -> RiskBound:
     env = gym.make(config.env_id, random_start=config.random_start if train else False,
-                   risk_noise_std=config.risk_noise_std,
+                   risk_noise_std=config.risk_noise_std, risk_model=config.risk_model,
                    process_noise_std=config.process_noise_std if train else 0.0)
     return RiskBound(env, low=config.delta_low, high=config.delta_high, budget=config.budget)
 
@@ -118,7 +118,9 @@ class Trainer:
         self.agent = RiskSAC(self.obs_dim, self.act_dim, conditioned=config.conditioned, hidden=config.hidden,
                              lr=config.lr, risk_lr=config.risk_lr, gamma=config.gamma, tau=config.tau,
                              lambda_er=config.lambda_er if config.conditioned else 0.0,
-                             risk_target=config.risk_target, target_entropy=config.target_entropy)
+                             risk_target=config.risk_target, target_entropy=config.target_entropy,
+                             constraint=config.constraint, lagrange_lr=config.lagrange_lr,
+                             lagrange_max=config.lagrange_max)
         total = config.warmup_steps + config.epochs * config.steps_per_epoch
         max_episode = _time_limit(self.env)._max_episode_steps
         if config.buffer_size < max_episode:
@@ -243,7 +245,7 @@ class Trainer:
         return self.run_dir
 
     def _update(self, n: int) -> dict[str, float]:
-        keys = ("loss_q", "loss_er", "loss_pi", "loss_alpha", "alpha", "q_er_mean")
+        keys = ("loss_q", "loss_er", "loss_pi", "loss_alpha", "alpha", "q_er_mean", "lambda_mean")
         if self.buffer.size == 0 or n == 0:  # batches are drawn with replacement, so any filled buffer will do
             return {k: float("nan") for k in keys} | {"alpha": float(self.agent.log_alpha.detach().exp())}
         totals = None
@@ -263,7 +265,8 @@ class Trainer:
         meta = {"env_id": self.config.env_id, "risk_noise_std": self.config.risk_noise_std,
                 "conditioned": self.config.conditioned, "budget": self.config.budget,
                 "hidden": list(self.config.hidden), "obs_dim": self.obs_dim, "act_dim": self.act_dim,
-                "algo": self.config.algo, "epoch": self.epoch, **self.norm.to_meta()}
+                "algo": self.config.algo, "epoch": self.epoch, "risk_model": self.config.risk_model,
+                "constraint": self.config.constraint, **self.norm.to_meta()}
         return {"format": POLICY_FORMAT, "state_dict": self.agent.policy.state_dict(), "meta": json.dumps(meta)}
 
     def save_checkpoint(self) -> None:

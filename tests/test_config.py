@@ -24,6 +24,12 @@ def test_every_key_is_documented_in_the_dataclass():
     ("two_rooms_dubins", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "lambda_er": 20.0}),
     ("flytrap_big", {"env_id": "mjrisk/FlyTrapBig-Point-v0", "epochs": 1200, "lambda_er": 20.0}),
     ("one_obstacle_lambda100", {"env_id": "mjrisk/OneObstacle-Point-v0", "epochs": 200, "lambda_er": 100.0}),
+    ("one_obstacle_lagrangian", {"env_id": "mjrisk/OneObstacle-Point-v0", "epochs": 200, "lambda_er": 10.0,
+                                 "constraint": "lagrangian", "risk_model": "state"}),
+    ("one_obstacle_swept", {"env_id": "mjrisk/OneObstacle-Point-v0", "epochs": 200, "constraint": "lagrangian",
+                            "risk_model": "swept", "process_noise_std": 0.5}),
+    ("two_rooms_dubins_lagrangian", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "lambda_er": 20.0,
+                                     "constraint": "lagrangian"}),
 ])
 def test_shipped_configs_follow_the_paper(name, expected):
     c = TrainConfig.load(resolve_config(name))
@@ -39,7 +45,7 @@ def test_shipped_configs_follow_the_paper(name, expected):
 def test_all_shipped_configs_are_tested():
     assert {p.stem for p in configs_dir().glob("*.toml")} == {
         "one_obstacle", "one_obstacle_fixed_delta", "one_obstacle_sac", "two_rooms_dubins", "flytrap_big",
-        "one_obstacle_lambda100"}
+        "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian"}
 
 
 @pytest.mark.parametrize(("override", "key"), [
@@ -48,6 +54,8 @@ def test_all_shipped_configs_are_tested():
     ("hidden=[]", "hidden"), ("batch_size=2.5", "batch_size"), ("random_start=1", "random_start"),
     ("gamma=2", "gamma"), ("eval_deltas=[1.2]", "eval_deltas"), ("budget='some'", "budget"),
     ("risk_target='td'", "risk_target"), ("lr=0", "lr"), ("delta_low=0.5", "delta_high"),
+    ("risk_model='corner'", "risk_model"), ("constraint='hard'", "constraint"), ("lagrange_lr=0", "lagrange_lr"),
+    ("lagrange_max=inf", "lagrange_max"),
 ])
 def test_invalid_values_name_the_key(override, key):
     with pytest.raises(ConfigError, match=key):

@@ -99,6 +99,7 @@ def _rollout(env, seed, steps=60):
     {},
     {"random_start": True, "process_noise_std": 0.3, "action_noise_std": 0.2},
     {"risk_method": "mc", "risk_samples": 100, "random_start": True},
+    {"risk_model": "swept", "risk_samples": 100, "random_start": True},
 ])
 @pytest.mark.parametrize("env_id", ["mjrisk/FourRooms-Point-v0", "mjrisk/TwoRooms-Dubins-v0"])
 def test_same_seed_same_trajectory(env_id, kwargs):
@@ -243,3 +244,48 @@ def test_dubins_unobstructed_motion_follows_the_kinematics():
         theta, v = theta + d_theta, min(max(v + d_v, 0.0), 1.0)
         x, y = x + v * np.cos(theta), y + v * np.sin(theta)
         assert obs[:5] == pytest.approx([x, y, np.cos(theta), np.sin(theta), v], abs=1e-6)
+
+
+def _swept_risks(risk_method, samples, seed=0):
+    env = gym.make("mjrisk/OneObstacle-Point-v0", risk_model="swept", risk_method=risk_method,
+                   risk_samples=samples).unwrapped
+    env.reset(seed=seed, options={"start": (3.5, 4.5)})
+    starts, ends, risks = [], [], []
+    for a in ([1.0, 0.3], [0.4, 1.0], [1.0, 1.0], [-0.2, 1.0]):
+        p = env.position
+        _, _, _, _, info = env.step(np.array(a))
+        starts.append(p)
+        ends.append(p + env.vehicle.velocity(*a))
+        risks.append(info["risk"])
+    return np.array(starts), np.array(ends), np.array(risks), env
+
+
+def test_swept_risk_model_agrees_between_mujoco_and_numpy_and_with_a_fresh_estimate():
+    from mjrisk.swept import segments_touch_walls
+
+    starts, ends, mj, env = _swept_risks("mc", 2000)
+    _, _, npy, _ = _swept_risks("numpy", 2000)
+    assert np.array_equal(mj, npy)  # the same noise samples, the same touches
+    assert np.any((mj > 0.02) & (mj < 0.98))  # some motions pass near the obstacle
+    rng = np.random.default_rng(7)
+    for p, q, r in zip(starts, ends, mj):  # an independent estimate with the exact segment test
+        e = rng.normal(0.0, 0.5, (20000, 2))
+        fresh = segments_touch_walls(env.maze, np.broadcast_to(p, e.shape), q + e, env.scene.radius).mean()
+        se = np.sqrt(r * (1 - r) / 2000 + fresh * (1 - fresh) / 20000)
+        assert abs(r - fresh) <= 4 * se + 1e-3
+
+
+def test_a_swept_step_is_at_least_as_risky_as_the_state_it_reaches():
+    starts, ends, swept, env = _swept_risks("numpy", 4000)
+    state = np.array([env.risk.at(*q) for q in ends])  # the exact r_b of each nominal end
+    assert np.all(swept >= state - 4 * np.sqrt(state * (1 - state) / 4000) - 1e-3)
+    assert np.any(swept > state + 0.02)  # and some motions cut what the states do not see
+
+
+def test_risk_model_arguments_are_checked():
+    with pytest.raises(ValueError, match="no closed form"):
+        gym.make("mjrisk/OneObstacle-Point-v0", risk_model="swept", risk_method="exact")
+    with pytest.raises(ValueError, match="risk_model"):
+        gym.make("mjrisk/OneObstacle-Point-v0", risk_model="corner")
+    with pytest.raises(ValueError, match="risk_method"):
+        gym.make("mjrisk/OneObstacle-Point-v0", risk_method="numpy")

@@ -106,3 +106,40 @@ def test_risk_penalty_pushes_the_policy_toward_safe_actions():
         agent.update(batch, g)
     x = agent.policy_input(batch.obs, batch.delta)
     assert agent.policy.act(x).mean() < -0.2
+
+
+def _fixed_risk_critic(agent, risk: float):
+    """Make the risk critic output ``risk`` everywhere and stop it learning."""
+    with torch.no_grad():
+        for p in agent.er.parameters():
+            p.zero_()
+        agent.er[-1].bias.fill_(math.log(risk / (1.0 - risk)))
+    for group in agent.er_opt.param_groups:
+        group["lr"] = 0.0
+
+
+@pytest.mark.parametrize(("risk", "direction"), [(0.6, 1), (0.01, -1)])
+def test_lagrange_multiplier_rises_while_violated_and_falls_while_slack(risk, direction):
+    torch.manual_seed(0)
+    agent = RiskSAC(4, 2, conditioned=True, hidden=(32, 32), constraint="lagrangian", lambda_er=10.0,
+                    lagrange_max=100.0, lagrange_lr=1e-2)
+    _fixed_risk_critic(agent, risk)
+    batch, g = _random_batch(), torch.Generator().manual_seed(0)  # bounds in [0, 0.4]
+    first = float(agent.update(batch, g)["lambda_mean"])
+    assert first == pytest.approx(10.0, rel=1e-4)  # it starts at lambda_er
+    for _ in range(50):
+        last = float(agent.update(batch, g)["lambda_mean"])
+    assert direction * (last - first) > 5.0 and 0.0 <= last <= 100.0
+    if direction > 0:  # saturated at the maximum, it still comes back down once the bound is slack
+        _fixed_risk_critic(agent, 0.01)
+        for _ in range(200):
+            back = float(agent.update(batch, g)["lambda_mean"])
+        assert back < 50.0
+    assert "lagrange" in agent.optimizers() and any(k.startswith("multiplier.") for k in agent.state_dict())
+
+
+def test_lagrangian_needs_an_initial_multiplier_below_its_maximum():
+    with pytest.raises(ValueError, match="lagrange_max"):
+        RiskSAC(4, 2, conditioned=True, constraint="lagrangian", lambda_er=100.0, lagrange_max=100.0)
+    with pytest.raises(ValueError, match="constraint"):
+        RiskSAC(4, 2, conditioned=True, constraint="hard")
