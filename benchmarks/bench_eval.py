@@ -1,25 +1,29 @@
 """Planning and evaluation speed, measured in one run.
 
-    python benchmarks/bench_eval.py [--run RUN_DIR] [--repeats 20]
+    python benchmarks/bench_eval.py [--run RUN_DIR | --run pretrained:NAME] [--repeats 20] [--threads 1]
 
-1. Planning time of a trained policy (a full deterministic rollout to the goal) against IRA (the whole
-   iterative MILP), at Delta 0.1 / 0.2 / 0.3 on OneObstacle: medians of ``--repeats`` after a warm-up.
-   Target: the policy at least 100x faster.
+1. Planning time of a trained policy against IRA (the whole iterative MILP), at Delta 0.1 / 0.2 / 0.3 on
+   OneObstacle: medians of ``--repeats`` after a warm-up, for the raw plan (one deterministic rollout to the
+   goal) and the certified plans (``certify="state"``: exact state risk checked, conditioning searched where it
+   fails; ``certify="closed_loop"``: 500 noisy closed-loop executions per try). Targets: raw at least 100x
+   faster than IRA; certified state <= 20 ms and at least 10x faster than IRA; certified closed loop faster
+   than IRA (each at every Delta, ratios from the same run).
 2. Closed-loop Monte Carlo evaluation of 500 noisy rollouts (all advancing together), for the policy and for
    IRA's tracker. Target: under 1 s.
-Writes ``results/bench_eval.json``. Without ``--run`` it trains ``one_obstacle`` briefly (an untrained-quality
-policy has the same network, so the same planning cost per step; steps to the goal differ).
+Writes ``results/bench_eval.json``. The default policy is the shipped ``pretrained:OneObstacle-Point`` (the
+paper's config, seed 0): a certified plan's cost depends on how many tries its search needs, so a trained
+policy is measured, not an untrained one.
 """
 
 from __future__ import annotations
 
 import argparse
 import platform
-import tempfile
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import torch
 from _report import finish
 
 import mjrisk  # noqa: F401
@@ -34,24 +38,27 @@ DELTAS = (0.1, 0.2, 0.3)
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--run", type=Path, default=None)
+    parser.add_argument("--run", default="pretrained:OneObstacle-Point")
     parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (set deliberately)")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
-    if args.run is None:
-        from mjrisk.config import TrainConfig, resolve_config
-        from mjrisk.trainer import Trainer
-
-        args.run = Path(tempfile.mkdtemp()) / "run"
-        Trainer(TrainConfig.load(resolve_config("one_obstacle"), ["epochs=20"]), args.run, quiet=True).train()
-    planner = Planner.load(args.run)
+    torch.set_num_threads(args.threads)
+    prefix = "pretrained:"
+    planner = Planner.pretrained(args.run[len(prefix):]) if args.run.startswith(prefix) else Planner.load(args.run)
     env = gym.make("mjrisk/OneObstacle-Point-v0").unwrapped
     rows = []
     for d in DELTAS:
-        policy_s = median_time(lambda d=d: planner.plan(delta=d), args.repeats)
         ira_s = median_time(lambda d=d: plan_ira(env.maze, d), max(3, args.repeats // 4))
-        rows.append({"delta": d, "policy_plan_s": policy_s, "ira_plan_s": ira_s, "speedup": ira_s / policy_s,
-                     "policy_steps": len(planner.plan(delta=d).actions)})
+        row = {"delta": d, "ira_plan_s": ira_s}
+        for name, certify, repeats in (("raw", None, args.repeats), ("certified_state", "state", args.repeats),
+                                       ("certified_closed_loop", "closed_loop", max(3, args.repeats // 4))):
+            plan = planner.plan(delta=d, certify=certify)
+            t = median_time(lambda d=d, c=certify: planner.plan(delta=d, certify=c), repeats)
+            row[name] = {"plan_s": t, "speedup_vs_ira": ira_s / t, "status": plan.status,
+                         "tries": len(plan.trials), "conditioned_delta": plan.conditioned_delta,
+                         "steps": len(plan.actions)}
+        rows.append(row)
     wp = plan_ira(env.maze, 0.2).waypoints
     goal = env.goal
 
@@ -68,19 +75,32 @@ def main() -> None:
         loop[name] = median_time(lambda c=controller, s=steps, r=rng: closed_loop_risk(
             env.maze, c, start=env.maze.start, goal=goal, goal_radius=env.goal_radius, sigma=0.5, rollouts=500,
             max_steps=s, rng=r), 5)
-    min_speedup = min(r["speedup"] for r in rows)
+    def worst(name, key):
+        return min(r[name][key] for r in rows) if key.startswith("speedup") else max(r[name][key] for r in rows)
+
+    raw, state, closed = (worst(n, "speedup_vs_ira") for n in ("raw", "certified_state", "certified_closed_loop"))
+    state_ms = worst("certified_state", "plan_s") * 1e3
     result = {
-        "command": f"python benchmarks/bench_eval.py --repeats {args.repeats}" + (f" --run {args.run}"),
+        "command": f"python benchmarks/bench_eval.py --repeats {args.repeats} --run {args.run} "
+                   f"--threads {args.threads}",
         "machine": {"platform": platform.platform(), "python": platform.python_version()},
         "planning": rows, "closed_loop_500_rollouts_s": loop,
-        "targets": {"policy_vs_ira_planning_speedup": {"target": ">= 100", "measured": round(min_speedup, 1),
-                                                        "met": min_speedup >= 100},
+        "targets": {"raw_vs_ira_planning_speedup": {"target": ">= 100", "measured": round(raw, 1),
+                                                    "met": raw >= 100},
+                    "certified_state_plan_ms": {"target": "<= 20", "measured": round(state_ms, 2),
+                                                "met": state_ms <= 20},
+                    "certified_state_vs_ira_speedup": {"target": ">= 10", "measured": round(state, 1),
+                                                       "met": state >= 10},
+                    "certified_closed_loop_vs_ira_speedup": {"target": "> 1", "measured": round(closed, 2),
+                                                             "met": closed > 1},
                     "closed_loop_500_rollouts_s": {"target": "< 1", "measured": round(max(loop.values()), 3),
                                                    "met": max(loop.values()) < 1.0}},
     }
     for r in rows:
-        print(f"Delta {r['delta']}: policy {r['policy_plan_s'] * 1e3:.2f} ms ({r['policy_steps']} steps), "
-              f"IRA {r['ira_plan_s'] * 1e3:.0f} ms, {r['speedup']:.0f}x")
+        cells = ", ".join(f"{n} {r[n]['plan_s'] * 1e3:.1f} ms ({r[n]['status']}, {r[n]['tries']} tries, "
+                          f"{r[n]['speedup_vs_ira']:.1f}x)" for n in ("raw", "certified_state",
+                                                                      "certified_closed_loop"))
+        print(f"Delta {r['delta']}: IRA {r['ira_plan_s'] * 1e3:.0f} ms; {cells}")
     for k, v in loop.items():
         print(f"closed loop, 500 rollouts, {k}: {v:.3f} s")
     finish(result, args.out)

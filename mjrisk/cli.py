@@ -55,7 +55,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.video:
         return _cmd_render(argparse.Namespace(
             env=None, policy=str(run_dir), delta=args.delta, out=args.video, seed=0, steps=None, fps=4.0,
-            width=480, height=480, maze_map=None))
+            width=480, height=480, maze_map=None, certify="state"))
     return 0
 
 
@@ -84,9 +84,16 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if (args.run is None) == (args.pretrained is None):
         raise ValueError("give a run directory / policy.pt, or --pretrained NAME (one of them)")
     planner = Planner.load(args.run) if args.run is not None else Planner.pretrained(args.pretrained)
-    rows = evaluate_policy(planner, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed)
-    _print_rows(rows, ["delta", "success", "distance", "plan_time_s", "risk", "risk_exact", "risk_closed_loop",
-                       "risk_closed_loop_se"])
+    certify = None if args.certify == "none" else args.certify
+    rows = evaluate_policy(planner, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
+                           certify=certify)
+    for row in rows:  # mark every risk above its bound
+        row["over_bound"] = ",".join(k for k in ("risk_exact", "risk_closed_loop")
+                                     if row.get(k, 0.0) > row["delta"]) or "-"
+    _print_rows(rows, ["delta", "certification", "conditioned_delta", "success", "distance", "plan_time_s",
+                       "risk", "risk_exact", "risk_closed_loop", "risk_closed_loop_se", "over_bound"])
+    print(f"certify={args.certify}: risk_exact is the paper-way state risk (closed form), risk_closed_loop the "
+          "fraction of noisy closed-loop executions touching a wall (swept disc); over_bound names those > Delta")
     if args.json:
         _write_json({"env": planner.env_id, "policy": str(args.run or f"pretrained:{args.pretrained}"),
                      "rows": rows}, args.json)
@@ -132,7 +139,11 @@ def _cmd_render(args: argparse.Namespace) -> int:
     else:
         from mjrisk.policies import TrainedPolicy
 
-        policy = TrainedPolicy(args.policy, args.delta)
+        certify = None if getattr(args, "certify", "state") == "none" else getattr(args, "certify", "state")
+        policy = TrainedPolicy(args.policy, args.delta, certify=certify)
+        print(f"{args.policy} at Delta {args.delta}: {policy.status}"
+              + (f", executing with conditioned Delta' = {policy.delta:.4f}" if policy.status == "certified" else
+                 " (the raw policy is shown, not presented as within the bound)" if certify else ""))
         env_id = policy.planner.env_id if args.env is None else args.env
         env = gym.make(env_id, risk_noise_std=policy.planner.meta["risk_noise_std"], **kwargs)
         args.env = env_id
@@ -171,6 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=20, help="planning-time repeats (median, after a warm-up)")
     p.add_argument("--rollouts", type=int, default=500, help="closed-loop Monte Carlo rollouts")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--certify", choices=["state", "closed_loop", "none"], default="state",
+                   help="plan certification (default state: the plan's exact state risk <= Delta; closed_loop: a "
+                        "95%% Clopper-Pearson bound on closed-loop touches <= Delta; none: the raw policy)")
     p.add_argument("--json", default=None, help="also write the rows here")
     p.set_defaults(func=_cmd_eval)
 
@@ -200,6 +214,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", default="straight",
                    help="random, straight, a trained run directory / policy.pt, or pretrained:NAME")
     p.add_argument("--delta", type=float, default=0.2, help="risk bound for a trained policy")
+    p.add_argument("--certify", choices=["state", "closed_loop", "none"], default="state",
+                   help="a trained policy acts with its certified plan's conditioning bound (default state; "
+                        "none: the raw policy)")
     p.add_argument("--out", default="rollout.mp4", help="output video, .mp4 or .gif")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=None, help="stop after this many steps (default: episode end)")

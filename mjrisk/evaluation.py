@@ -45,17 +45,19 @@ def score_in_env(env, positions: np.ndarray, *, sigma: float, **kwargs) -> dict[
                       radius=env.scene.radius, **kwargs)
 
 
-def calibration(planner, deltas: Sequence[float]) -> list[dict[str, float]]:
-    """For each bound: the raw (uncertified) plan from the scene's fixed start, scored (exact risk): how well
-    the trained policy itself holds its bound."""
+def calibration(planner, deltas: Sequence[float], certify: str | None = None) -> list[dict[str, Any]]:
+    """For each bound: the plan from the scene's fixed start, scored (exact risk). Raw by default (how well
+    the trained policy itself holds its bound); ``certify`` as in :meth:`mjrisk.Planner.plan`, with the plan's
+    ``certification`` status and ``conditioned_delta`` in each row."""
     import gymnasium as gym
 
     env = gym.make(planner.env_id).unwrapped
     rows = []
     for d in deltas:
-        plan = planner.plan(delta=float(d), certify=None)
+        plan = planner.plan(delta=float(d), certify=certify)
         row = score_in_env(env, plan.positions, sigma=planner.meta["risk_noise_std"])
-        rows.append({"delta": float(d), **row, "plan_time_s": plan.wall_time_s})
+        rows.append({"delta": float(d), **row, "plan_time_s": plan.wall_time_s, "certification": plan.status,
+                     "conditioned_delta": plan.conditioned_delta})
     return rows
 
 
@@ -108,17 +110,18 @@ def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
     import gymnasium as gym
     import torch
 
+    from mjrisk.checkpoints import STATE_FORMAT, safe_load
     from mjrisk.config import TrainConfig
     from mjrisk.planner import Planner
     from mjrisk.sac import RiskSAC
-    from mjrisk.trainer import STATE_FORMAT, safe_load
 
     run_dir = Path(run_dir)
     config = TrainConfig.load(run_dir / "config.toml")
     if not config.conditioned:
         raise ValueError(f"{run_dir} is a {config.algo!r} run: it has no risk critic")
     planner = Planner.load(run_dir)
-    agent = RiskSAC(planner.meta["obs_dim"], planner.meta["act_dim"], conditioned=True, hidden=config.hidden)
+    agent = RiskSAC(planner.meta["obs_dim"], planner.meta["act_dim"], conditioned=True, hidden=config.hidden,
+                    constraint=config.constraint, lambda_er=config.lambda_er, lagrange_max=config.lagrange_max)
     agent.load_state_dict(safe_load(run_dir / "checkpoint.pt", STATE_FORMAT)["agent"])
     obs, _ = gym.make(config.env_id).unwrapped.reset(seed=0)
     x = planner.network_input(np.tile(obs, (len(deltas), 1)), np.asarray(deltas))

@@ -59,8 +59,9 @@ def paths_figure(env_id: str, planner, deltas: Sequence[float], path: Path, suff
     fig, ax = plt.subplots(figsize=(5, 5))
     draw_maze(ax, env)
     for d, color in zip(deltas, COLORS):
-        p = planner.plan(delta=d).positions
-        ax.plot(p[:, 0], p[:, 1], "-o", color=color, ms=4, label=f"risk SAC, Delta={d:.1f}")
+        plan = planner.plan(delta=d, certify="state")
+        p, tag = plan.positions, "certified" if plan.certified else "NOT certified"
+        ax.plot(p[:, 0], p[:, 1], "-o", color=color, ms=4, label=f"risk SAC ({tag}), Delta={d:.1f}")
         if ira:
             result = plan_ira(env.maze, d, sigma=planner.meta["risk_noise_std"], goal_radius=env.goal_radius,
                               radius=env.scene.radius)
@@ -80,7 +81,7 @@ def flytrap_figure(planner, path: Path, suffix: str = "", *, starts: int = 20, d
     from mjrisk.evaluation import random_start_plans, random_start_summary
 
     env = gym.make(planner.env_id).unwrapped
-    scored = random_start_plans(planner, delta, starts=starts, seed=0)
+    scored = random_start_plans(planner, delta, starts=starts, seed=0, certify="state")
     summary = random_start_summary(scored, delta)
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
     draw_maze(ax, env)

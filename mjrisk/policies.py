@@ -39,18 +39,29 @@ class StraightPolicy:
 
 
 class TrainedPolicy:
-    """A trained policy (run directory or ``policy.pt``) acting deterministically under the bound ``delta``.
+    """A trained policy (run directory, ``policy.pt`` or ``pretrained:NAME``) acting deterministically under the
+    bound ``delta``.
+
+    ``certify`` (``"state"`` or ``"closed_loop"``; default ``None``, the raw policy): plan from ``start``
+    (default: the scene's) with :meth:`mjrisk.Planner.plan` first and act with the certified plan's
+    ``conditioned_delta``, the bound its certificate is about. ``self.plan`` is that plan and ``self.status``
+    its status; where no plan is certified the policy acts with ``delta`` and says so in ``status``.
 
     A policy trained with ``budget = "remaining"`` sees the remaining budget, updated each step with the exact
     immediate risk of the state reached, as in :meth:`mjrisk.Planner.plan`; :meth:`reset` starts an episode.
     """
 
-    def __init__(self, path: str, delta: float = 0.2):
+    def __init__(self, path: str, delta: float = 0.2, *, certify: str | None = None, start=None):
         from mjrisk.planner import Planner
 
         prefix = "pretrained:"
         self.planner = Planner.pretrained(path[len(prefix):]) if path.startswith(prefix) else Planner.load(path)
-        self.delta = delta
+        self.delta, self.plan, self.status = delta, None, "uncertified"
+        if certify is not None:
+            self.plan = self.planner.plan(start=start, delta=delta, certify=certify)
+            self.status = self.plan.status
+            if self.plan.certified:
+                self.delta = self.plan.conditioned_delta
         self._exact = None
         self.reset()
 

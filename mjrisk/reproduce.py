@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import shutil
 import sys
 import time
@@ -19,9 +18,11 @@ from typing import Any
 import numpy as np
 
 from mjrisk.config import TrainConfig, resolve_config
+from mjrisk.tables import PAPER_TABLE1, PAPER_TABLE2, mean_rows, table_md
 
 TABLE_DELTAS = (0.1, 0.2, 0.3)
 CALIBRATION_DELTAS = tuple(round(0.05 * k, 2) for k in range(1, 9))
+CERTIFY = (None, "state", "closed_loop")  # the tables' policy rows: raw, then certified under each measure
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,66 +118,6 @@ def _run_status(name: str, seed: int, out: Path, budget: Budget,
     return config, run, policy_epoch(run)  # written after the checkpoint: never ahead of it
 
 
-def _mean_rows(per_seed: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
-    """Row by row over seeds: the mean of each figure; the distance's mean and sample std over the seeds whose
-    path reached the goal (a failed path's length is no distance to the goal); the closed-loop risk's
-    standard error of that mean; how many seeds' exact risk exceeds the bound; IRA's solver status."""
-    rows = []
-    for group in zip(*per_seed):
-        delta = group[0]["delta"]
-        row: dict[str, Any] = {"method": group[0]["method"], "delta": delta}
-        for key in ("plan_time_s", "risk", "risk_exact", "risk_closed_loop", "risk_closed_loop_states", "success"):
-            values = [g[key] for g in group if key in g]
-            row[key] = float(np.mean(values)) if values else float("nan")
-        reached = [g["distance"] for g in group if g.get("success") == 1.0]
-        row["distance"] = float(np.mean(reached)) if reached else float("nan")
-        row["distance_std"] = float(np.std(reached, ddof=1)) if len(reached) > 1 else 0.0
-        se = [g["risk_closed_loop_se"] for g in group if "risk_closed_loop_se" in g]
-        row["risk_closed_loop_se"] = float(np.sqrt(np.sum(np.square(se))) / len(se)) if se else float("nan")
-        row["seeds_over_bound"] = int(sum(g["risk_exact"] > delta for g in group if "risk_exact" in g))
-        if "status" in group[0]:
-            row["status"] = ", ".join(sorted({g["status"] for g in group}))
-        row["seeds"] = len(group)
-        rows.append(row)
-    return rows
-
-
-def _table_md(title: str, rows: list[dict[str, Any]], quick: bool, paper: dict | None = None) -> str:
-    lines = [f"# {title}" + (" (QUICK RUN: reduced budgets, not the paper's protocol)" if quick else ""), ""]
-    lines.append("| method | Delta | distance | planning time [s] | risk (paper-way, MC 500) | risk (exact) "
-                 "| seeds with exact risk > Delta | risk (closed loop) ± se | closed loop, states only | success "
-                 "| seeds |")
-    lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        if r.get("status", "optimal") != "optimal":
-            lines.append(f"| {r['method']} | {r['delta']:.2f} | no plan: {r['status']} | | | | | | | "
-                         f"{r['success']:.2f} | {r['seeds']} |")
-            continue
-        distance = "no success" if math.isnan(r["distance"]) else f"{r['distance']:.2f} ± {r['distance_std']:.2f}"
-        lines.append(f"| {r['method']} | {r['delta']:.2f} | {distance} | {r['plan_time_s']:.4f} | "
-                     f"{r['risk']:.3f} | {r['risk_exact']:.3f} | {r['seeds_over_bound']} of {r['seeds']} | "
-                     f"{r['risk_closed_loop']:.3f} ± {r['risk_closed_loop_se']:.3f} | "
-                     f"{r['risk_closed_loop_states']:.3f} | {r['success']:.2f} | "
-                     f"{r['seeds']} |")
-    lines += ["", "Distance: mean ± sample std over the seeds whose path reached the goal region. Closed loop: "
-              "noisy executions touching a wall on the way; states only: executions from the same noise seed, "
-              "tested only at the states reached, as the paper-way risk is."]
-    if paper:
-        lines += ["", "The paper's numbers, for comparison:", "", "| method | Delta | distance | time [s] | risk |",
-                  "|---|---|---|---|---|"]
-        for method, values in paper.items():
-            for d, (dist, t, risk) in values.items():
-                lines.append(f"| {method} | {d:.2f} | {dist:.2f} | {t} | {risk:.3f} |")
-    return "\n".join(lines) + "\n"
-
-
-PAPER_TABLE1 = {"IRA (paper)": {0.1: (8.20, 0.16, 0.024), 0.2: (8.04, 0.15, 0.051), 0.3: (7.93, 0.16, 0.071)},
-                "risk SAC (paper)": {0.1: (8.04, 0.0128, 0.055), 0.2: (7.75, 0.0085, 0.125),
-                                     0.3: (7.52, 0.0075, 0.242)}}
-PAPER_TABLE2 = {"risk SAC (paper)": {0.1: (9.00, 0.0094, 0.076), 0.2: (8.00, 0.0071, 0.142),
-                                     0.3: (8.00, 0.0072, 0.214)}}
-
-
 def _write(out: Path, name: str, text: str) -> None:
     from mjrisk._io import atomic_write_text
 
@@ -237,35 +178,40 @@ class _Null:
         pass
 
 
+def _policy_rows(runs: list[Path], budget: Budget) -> list[dict[str, Any]]:
+    """The runs' rows, raw and certified under each measure (``CERTIFY``), combined over seeds."""
+    from mjrisk.evaluation import evaluate_policy
+    from mjrisk.planner import Planner
+
+    planners = [Planner.load(r) for r in runs]
+    return [row for certify in CERTIFY for row in mean_rows([
+        evaluate_policy(p, TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts, seed=i, certify=certify)
+        for i, p in enumerate(planners)])]
+
+
 def write_table1(out: Path, one_obstacle_runs: list[Path], budget: Budget) -> list[dict[str, Any]]:
     """Table I: IRA vs risk SAC on OneObstacle (mean and std over the runs' seeds)."""
-    from mjrisk.evaluation import evaluate_ira, evaluate_policy
-    from mjrisk.planner import Planner
+    from mjrisk.evaluation import evaluate_ira
 
     sigma = _sigma(one_obstacle_runs)
     ira = evaluate_ira("mjrisk/OneObstacle-Point-v0", TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts,
                        sigma=sigma)
-    sac = [evaluate_policy(Planner.load(r), TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts, seed=i)
-           for i, r in enumerate(one_obstacle_runs)]
-    rows = _mean_rows([ira]) + _mean_rows(sac)
+    rows = mean_rows([ira]) + _policy_rows(one_obstacle_runs, budget)
     table = {"env": "mjrisk/OneObstacle-Point-v0", "setup": _setup(budget, "mjrisk/OneObstacle-Point-v0", sigma),
              "rows": rows}
     _write(out, "table1.json", json.dumps(table, indent=2) + "\n")
-    _write(out, "table1.md", _table_md("Table I: OneObstacle, point mass", rows, budget.quick, PAPER_TABLE1))
+    _write(out, "table1.md", table_md("Table I: OneObstacle, point mass", rows, budget.quick, PAPER_TABLE1))
     return rows
 
 
 def write_table2(out: Path, dubins_runs: list[Path], budget: Budget) -> list[dict[str, Any]]:
     """Table II: risk SAC with the Dubins car on TwoRooms."""
-    from mjrisk.evaluation import evaluate_policy
-    from mjrisk.planner import Planner
 
-    rows = _mean_rows([evaluate_policy(Planner.load(r), TABLE_DELTAS, repeats=budget.repeats,
-                                       rollouts=budget.rollouts, seed=i) for i, r in enumerate(dubins_runs)])
+    rows = _policy_rows(dubins_runs, budget)
     table = {"env": "mjrisk/TwoRooms-Dubins-v0", "setup": _setup(budget, "mjrisk/TwoRooms-Dubins-v0",
                                                                   _sigma(dubins_runs)), "rows": rows}
     _write(out, "table2.json", json.dumps(table, indent=2) + "\n")
-    _write(out, "table2.md", _table_md("Table II: TwoRooms, Dubins car", rows, budget.quick, PAPER_TABLE2))
+    _write(out, "table2.md", table_md("Table II: TwoRooms, Dubins car", rows, budget.quick, PAPER_TABLE2))
     return rows
 
 
@@ -279,9 +225,17 @@ def write_calibration(out: Path, runs_by_env: dict[str, list[Path]], budget: Bud
     for env_id, runs in runs_by_env.items():
         risk = np.array([[row["risk"] for row in calibration(Planner.load(r), CALIBRATION_DELTAS)] for r in runs])
         critic = np.array([critic_risk(r, CALIBRATION_DELTAS) for r in runs])
+        certified = [calibration(Planner.load(r), CALIBRATION_DELTAS, certify="state") for r in runs]
         cal["envs"][env_id] = {
             "risk_mean": risk.mean(0).tolist(), "risk_std": risk.std(0).tolist(), "seeds": len(runs),
-            "critic_risk_mean": critic.mean(0).tolist(), **bound_summary(risk, CALIBRATION_DELTAS)}
+            "critic_risk_mean": critic.mean(0).tolist(), **bound_summary(risk, CALIBRATION_DELTAS),
+            "certified_state": {  # per seed and Delta: the certified plan's exact risk, or None where none is
+                "risk": [[row["risk"] if row["certification"] == "certified" else None for row in rows]
+                         for rows in certified],
+                "conditioned_delta": [[row["conditioned_delta"] if row["certification"] == "certified" else None
+                                       for row in rows] for rows in certified],
+                "certified": [sum(rows[k]["certification"] == "certified" for rows in certified)
+                              for k in range(len(CALIBRATION_DELTAS))]}}
     _write(out, "calibration.json", json.dumps(cal, indent=2) + "\n")
     figures.calibration_plot(cal, out / "calibration.png", budget.suffix)
     return cal
@@ -296,12 +250,12 @@ def write_flytrap(out: Path, runs: list[Path], budget: Budget, delta: float = 0.
 
     per_seed = [figures.flytrap_figure(Planner.load(runs[0]), out / "fig5_flytrap_big_paths.png", budget.suffix,
                                        starts=budget.flytrap_starts, delta=delta)]
-    per_seed += [random_start_summary(random_start_plans(Planner.load(r), delta, starts=budget.flytrap_starts), delta)
-                 for r in runs[1:]]
-    result = {"env": "mjrisk/FlyTrapBig-Point-v0", "quick": budget.quick, "delta": delta,
+    per_seed += [random_start_summary(random_start_plans(Planner.load(r), delta, starts=budget.flytrap_starts,
+                                                         certify="state"), delta) for r in runs[1:]]
+    result = {"env": "mjrisk/FlyTrapBig-Point-v0", "quick": budget.quick, "delta": delta, "certify": "state",
               "starts": budget.flytrap_starts, "seeds": len(runs), "per_seed": per_seed,
               **{k: float(np.mean([p[k] for p in per_seed]))  # means over seeds
-                 for k in ("success", "risk_exact_mean", "within_bound", "distance_mean")},
+                 for k in ("success", "risk_exact_mean", "within_bound", "certified", "distance_mean")},
               "risk_exact_max": float(max(p["risk_exact_max"] for p in per_seed))}
     _write(out, "fig5_flytrap_big.json", json.dumps(result, indent=2) + "\n")
     return result
@@ -349,7 +303,7 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
     from mjrisk.rendering import record_rollout, write_video
 
     for key in ("one_obstacle", "two_rooms_dubins", "flytrap_big"):
-        policy = TrainedPolicy(str(runs[key][0]), 0.2)
+        policy = TrainedPolicy(str(runs[key][0]), 0.2, certify="state")
         env = gym.make(policy.planner.env_id, render_mode="rgb_array", width=320, height=320)
         frames, *_ = record_rollout(env, policy, seed=0)
         env.close()

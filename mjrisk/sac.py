@@ -123,11 +123,8 @@ class Multiplier(nn.Module):
             self.net[-1].weight.zero_()
             self.net[-1].bias.fill_(math.log(initial / (maximum - initial)))
 
-    def logit(self, x: Tensor) -> Tensor:
-        return self.net(x).squeeze(-1)
-
     def forward(self, x: Tensor) -> Tensor:
-        return self.maximum * torch.sigmoid(self.logit(x))
+        return self.maximum * torch.sigmoid(self.net(x).squeeze(-1))
 
 
 def _polyak(target: nn.Module, source: nn.Module, tau: float) -> None:
@@ -229,8 +226,8 @@ class RiskSAC(nn.Module):
         er_pi = lam = None
         if self.multiplier is not None:
             er_pi = torch.sigmoid(self.er(xa_pi).squeeze(-1))
-            lam = self.multiplier.logit(x)
-            loss_pi = loss_pi + self.multiplier.maximum * torch.sigmoid(lam.detach()) * (er_pi - b.delta)
+            lam = self.multiplier(x)
+            loss_pi = loss_pi + lam.detach() * (er_pi - b.delta)
         elif self.conditioned and self.lambda_er > 0.0:
             er_pi = torch.sigmoid(self.er(xa_pi).squeeze(-1))
             loss_pi = loss_pi + self.lambda_er * F.relu(er_pi - b.delta)
@@ -242,13 +239,16 @@ class RiskSAC(nn.Module):
             p.requires_grad_(True)
 
         # Multipliers: dual ascent, up where the policy's risk exceeds its bound, down where it is slack. The
-        # ascent runs on the logit, a monotone map of lambda, so that a saturated sigmoid cannot stall it.
+        # gradient runs through the sigmoid, which fades at both ends, so the slack majority of states cannot
+        # wind the multiplier far below 0 (measured: an ascent on the logit instead drove it to 0 everywhere
+        # within 80 epochs on OneObstacle, and the policy then ignored the bound). The price: a multiplier held
+        # at its maximum for long is slow to come down.
         if lam is not None:
             loss_lam = -(lam * (er_pi.detach() - b.delta)).mean()
             self.lagrange_opt.zero_grad(set_to_none=True)
             loss_lam.backward()
             self.lagrange_opt.step()
-            lam_mean = (self.multiplier.maximum * torch.sigmoid(lam.detach())).mean()
+            lam_mean = lam.detach().mean()
         else:
             lam_mean = torch.tensor(self.lambda_er if self.conditioned else 0.0)
 

@@ -29,13 +29,11 @@ from mjrisk.scene import DEFAULT_RADIUS, WALL_HEIGHT, add_walls
 ENGINES = ("mujoco", "numpy")
 
 
-def segments_touch_walls(maze: Maze, p: np.ndarray, q: np.ndarray, radius: float) -> np.ndarray:
-    """Whether a disc of ``radius`` moving straight from ``p`` to ``q`` (each ``(R, 2)``) touches a wall or
-    leaves the map on the way: exact segment-to-box distances, ``(R,)`` bool."""
-    h, w = maze.shape
-    lo, hi = radius, np.array([h - radius, w - radius])
-    hit = np.any((p < lo) | (p > hi) | (q < lo) | (q > hi), axis=1)  # the free map box is convex
+def segment_wall_distance(maze: Maze, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The distance from each straight segment ``p -> q`` (each ``(R, 2)``) to the nearest wall box, 0 where
+    the segment enters one: ``(R,)``. The map boundary is not a wall box (see :func:`segments_touch_walls`)."""
     d = q - p
+    out = np.full(len(p), np.inf)
     for b in maze.wall_boxes():
         # Does the segment cross the box itself? (slab test)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -54,8 +52,17 @@ def segments_touch_walls(maze: Maze, p: np.ndarray, q: np.ndarray, radius: float
         for cx, cy in ((b.x0, b.y0), (b.x0, b.y1), (b.x1, b.y0), (b.x1, b.y1)):
             t = np.clip(((cx - p[:, 0]) * d[:, 0] + (cy - p[:, 1]) * d[:, 1]) / len2, 0.0, 1.0)
             best = np.minimum(best, np.hypot(p[:, 0] + t * d[:, 0] - cx, p[:, 1] + t * d[:, 1] - cy))
-        hit |= crosses | (best <= radius)
-    return hit
+        out = np.minimum(out, np.where(crosses, 0.0, best))
+    return out
+
+
+def segments_touch_walls(maze: Maze, p: np.ndarray, q: np.ndarray, radius: float) -> np.ndarray:
+    """Whether a disc of ``radius`` moving straight from ``p`` to ``q`` (each ``(R, 2)``) touches a wall or
+    leaves the map on the way: exact segment-to-box distances, ``(R,)`` bool."""
+    h, w = maze.shape
+    lo, hi = radius, np.array([h - radius, w - radius])
+    hit = np.any((p < lo) | (p > hi) | (q < lo) | (q > hi), axis=1)  # the free map box is convex
+    return hit | (segment_wall_distance(maze, p, q) <= radius)
 
 
 def _point_box(p: np.ndarray, b: Box) -> np.ndarray:

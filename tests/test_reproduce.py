@@ -4,6 +4,7 @@ import imageio.v3 as iio
 import pytest
 
 from mjrisk import reproduce as repro
+from mjrisk.tables import mean_rows, table_md
 
 TINY = repro.Budget(True, 1, 1, {"one_obstacle": 2, "two_rooms_dubins": 2, "flytrap_big": 1,
                                  "one_obstacle_fixed_delta": 1, "one_obstacle_sac": 1}, 1, 20, 2)
@@ -37,12 +38,18 @@ def test_quick_reproduction_writes_every_output(out):
 def test_tables_follow_the_schema_and_say_quick(out):
     t1 = json.loads((out / "table1.json").read_text())
     assert t1["env"] == "mjrisk/OneObstacle-Point-v0" and t1["setup"]["quick"] is True
-    assert {r["method"] for r in t1["rows"]} == {"ira", "risk_sac"}
+    assert {r["method"] for r in t1["rows"]} == {"ira", "risk_sac", "risk_sac_certified_state",
+                                                 "risk_sac_certified_closed_loop"}
     assert all(SCHEMA <= set(r) for r in t1["rows"])
     assert all(0.0 <= r["risk_closed_loop_states"] <= 1.0 for r in t1["rows"] if r["success"] > 0)
     assert [r["delta"] for r in t1["rows"] if r["method"] == "ira"] == [0.1, 0.2, 0.3]
     t2 = json.loads((out / "table2.json").read_text())
-    assert {r["method"] for r in t2["rows"]} == {"risk_sac"} and all(SCHEMA <= set(r) for r in t2["rows"])
+    assert {r["method"] for r in t2["rows"]} == {"risk_sac", "risk_sac_certified_state",
+                                                 "risk_sac_certified_closed_loop"}
+    assert all(SCHEMA <= set(r) for r in t2["rows"])
+    for r in t1["rows"] + t2["rows"]:  # a certified state plan keeps its bound on the exact state risk
+        if r["method"] == "risk_sac_certified_state" and r["certified"] == r["seeds"]:
+            assert r["risk_exact"] <= r["delta"] and r["within_state"] == r["seeds"]
     assert "QUICK RUN" in (out / "table1.md").read_text() and "QUICK RUN" in (out / "table2.md").read_text()
     fly = json.loads((out / "fig5_flytrap_big.json").read_text())
     assert fly["quick"] is True and fly["seeds"] == 1 and fly["per_seed"][0]["starts"] == TINY.flytrap_starts
@@ -51,6 +58,9 @@ def test_tables_follow_the_schema_and_say_quick(out):
     assert cal["quick"] is True and len(cal["deltas"]) == 8 and len(cal["envs"]) == 2
     for entry in cal["envs"].values():
         assert len(entry["critic_risk_mean"]) == 8 and all(0.0 < r < 1.0 for r in entry["critic_risk_mean"])
+        cert = entry["certified_state"]
+        for seed_risks in cert["risk"]:
+            assert all(r is None or r <= d for r, d in zip(seed_risks, cal["deltas"]))
 
 
 def test_critic_risk_needs_a_risk_critic(out):
@@ -122,17 +132,22 @@ def test_mean_rows_by_hand():
          "risk_exact": 0.12, "risk_closed_loop": 0.2, "risk_closed_loop_se": 0.03}
     b = a | {"distance": 7.0, "risk_exact": 0.08, "risk_closed_loop": 0.1, "risk_closed_loop_se": 0.04}
     c = a | {"distance": 30.0, "success": 0.0}  # never reached the goal: its length is not a distance
-    row = repro._mean_rows([[a], [b], [c]])[0]
+    row = mean_rows([[a], [b], [c]])[0]
     assert row["distance"] == pytest.approx(7.5) and row["distance_std"] == pytest.approx(0.5 ** 0.5)
     assert row["success"] == pytest.approx(2 / 3) and row["seeds"] == 3 and row["seeds_over_bound"] == 2
     assert row["risk_closed_loop_se"] == pytest.approx((0.03 ** 2 * 2 + 0.04 ** 2) ** 0.5 / 3)
     assert "status" not in row
+    # Within the bound: only b, on either measure (a exceeds both, c never arrived; b's closed loop 0.1 is not
+    # above its 0.1).
+    assert row["within_state"] == 1 and row["distance_within_state"] == pytest.approx(7.0)
+    assert row["within_closed_loop"] == 1 and row["distance_within_closed_loop"] == pytest.approx(7.0)
+    assert "7.00 (1 of 3)" in table_md("t", [row], quick=False)
 
 
 def test_an_ira_failure_is_shown_as_such():
-    rows = repro._mean_rows([[{"method": "ira", "delta": 0.01, "status": "infeasible", "success": 0.0}]])
+    rows = mean_rows([[{"method": "ira", "delta": 0.01, "status": "infeasible", "success": 0.0}]])
     assert rows[0]["status"] == "infeasible" and rows[0]["success"] == 0.0
-    assert "| ira | 0.01 | no plan: infeasible |" in repro._table_md("t", rows, quick=False)
+    assert "| ira | 0.01 | | no plan: infeasible |" in table_md("t", rows, quick=False)
 
 
 def test_a_run_stopped_before_its_first_checkpoint_starts_again(tmp_path, capsys):

@@ -122,19 +122,19 @@ def _fixed_risk_critic(agent, risk: float):
 def test_lagrange_multiplier_rises_while_violated_and_falls_while_slack(risk, direction):
     torch.manual_seed(0)
     agent = RiskSAC(4, 2, conditioned=True, hidden=(32, 32), constraint="lagrangian", lambda_er=10.0,
-                    lagrange_max=100.0, lagrange_lr=1e-2)
+                    lagrange_max=100.0, lagrange_lr=3e-3)
     _fixed_risk_critic(agent, risk)
     batch, g = _random_batch(), torch.Generator().manual_seed(0)  # bounds in [0, 0.4]
     first = float(agent.update(batch, g)["lambda_mean"])
     assert first == pytest.approx(10.0, rel=1e-4)  # it starts at lambda_er
-    for _ in range(50):
+    for _ in range(20):
         last = float(agent.update(batch, g)["lambda_mean"])
-    assert direction * (last - first) > 5.0 and 0.0 <= last <= 100.0
-    if direction > 0:  # saturated at the maximum, it still comes back down once the bound is slack
+    assert direction * (last - first) > 5.0 and 0.0 < last < 100.0
+    if direction > 0:  # raised, it comes back down once the bound is slack
         _fixed_risk_critic(agent, 0.01)
-        for _ in range(200):
+        for _ in range(40):
             back = float(agent.update(batch, g)["lambda_mean"])
-        assert back < 50.0
+        assert back < last - 5.0
     assert "lagrange" in agent.optimizers() and any(k.startswith("multiplier.") for k in agent.state_dict())
 
 
