@@ -89,3 +89,14 @@ def policy_controller(planner, delta: float, *, goal: Sequence[float], vehicle: 
         obs = np.concatenate(parts + [np.tile(g, (len(pos), 1))], axis=1)
         return planner.act(obs, remaining[idx])
     return controller
+
+
+def waypoint_tracker(waypoints: np.ndarray):
+    """A :func:`closed_loop_risk` controller for the point mass that steers to the next waypoint each step
+    (``waypoints`` ``(T + 1, 2)`` from the start), at most the action box: how a planned path (IRA's, the
+    reference planner's) is executed in closed loop."""
+    wp = np.asarray(waypoints, dtype=np.float64)
+
+    def tracker(idx, pos, theta, speed, step):
+        return np.clip(wp[min(step + 1, len(wp) - 1)] - pos, -1.0, 1.0)
+    return tracker

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from mjrisk.closed_loop import closed_loop_risk, policy_controller
+from mjrisk.closed_loop import closed_loop_risk, policy_controller, waypoint_tracker
 from mjrisk.maze import Maze
 from mjrisk.paths import distance_to_goal
 from mjrisk.risk import ExactRisk, execution_risk, immediate_risk
@@ -146,7 +146,7 @@ def _rng(seed: int, delta: float, stream: int = 0) -> np.random.Generator:
     return np.random.default_rng([seed, round(float(delta) * 1_000_000), stream])
 
 
-def _closed_loop(env, make_controller, start, sigma: float, rollouts: int, seed: int, delta: float):
+def closed_loop_scores(env, make_controller, start, sigma: float, rollouts: int, seed: int, delta: float):
     """The closed-loop risk (swept, the figure reported) and, from the same noise seed, rollouts tested at the
     reached states only (``risk_closed_loop_states``, what the paper-way risk measures): their gap is the
     touches between states. ``make_controller()`` gives a fresh controller for each."""
@@ -178,6 +178,8 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
     sigma = float(planner.meta["risk_noise_std"])
     exact = ExactRisk(env.maze, radius=env.scene.radius, sigma=sigma)
     method = "risk_sac" if planner.conditioned else "sac"
+    if planner.meta.get("constraint", "penalty") != "penalty":
+        method += f"_{planner.meta['constraint']}"
     rows = []
     for d in deltas:
         rng = _rng(seed, d)
@@ -191,7 +193,7 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
             return policy_controller(planner, dc, goal=env.goal, vehicle=env.vehicle.name, rollouts=rollouts,
                                      exact=exact)
 
-        row.update(_closed_loop(env, make_controller, env.maze.start, sigma, rollouts, seed, d))
+        row.update(closed_loop_scores(env, make_controller, env.maze.start, sigma, rollouts, seed, d))
         rows.append(row)
     return rows
 
@@ -223,9 +225,6 @@ def evaluate_ira(env_id: str, deltas: Sequence[float], *, repeats: int = 20, rol
         row["segments_clear"] = float(not env.maze.disc_collides(dense, env.scene.radius).any())
         row["plan_time_s"] = median_time(lambda d=d, kw=kwargs: plan_ira(env.maze, float(d), **kw), repeats)
 
-        def tracker(idx, pos, theta, speed, step, wp=wp):
-            return np.clip(wp[min(step + 1, len(wp) - 1)] - pos, -1.0, 1.0)
-
-        row.update(_closed_loop(env, lambda tracker=tracker: tracker, wp[0], sigma, rollouts, seed, d))
+        row.update(closed_loop_scores(env, lambda wp=wp: waypoint_tracker(wp), wp[0], sigma, rollouts, seed, d))
         rows.append(row)
     return rows

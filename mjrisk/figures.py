@@ -143,3 +143,30 @@ def calibration_plot(cal: dict, path: Path, suffix: str = "") -> None:
     ax.legend(fontsize=7)
     ax.set_title(f"Calibration{suffix}")
     _save(fig, path)
+
+
+def tradeoff_plot(summaries: dict[str, list[dict]], path: Path, suffix: str = "") -> None:
+    """Distance against risk, one row of panels per environment (state risk, closed-loop risk), one line per
+    planner over the bounds (:func:`mjrisk.tradeoff.summarise`). Hollow markers: the mean risk exceeds Delta."""
+    envs = list(summaries)
+    fig, axes = plt.subplots(len(envs), 2, figsize=(10, 4.2 * len(envs)), squeeze=False)
+    markers = "osD^v<>px*h"
+    for row, env_id in enumerate(envs):
+        planners = sorted({s["planner"] for s in summaries[env_id]})
+        for col, (key, label) in enumerate((("risk_state", "exact state risk (paper-way)"),
+                                            ("risk_closed_loop", "closed-loop risk (swept, noisy)"))):
+            ax = axes[row, col]
+            for k, name in enumerate(planners):
+                pts = sorted((s for s in summaries[env_id] if s["planner"] == name), key=lambda s: s["delta"])
+                x, y = np.array([s[key] for s in pts]), np.array([s["distance"] for s in pts])
+                over = np.array([s[key] > s["delta"] for s in pts])
+                color = plt.cm.tab10(k % 10)
+                line, = ax.plot(x, y, "-", color=color, lw=1, label=name)
+                ax.plot(x[~over], y[~over], markers[k % len(markers)], color=color, ms=5)
+                ax.plot(x[over], y[over], markers[k % len(markers)], color=color, ms=5, mfc="none")
+            ax.set_xlabel(label)
+            ax.set_ylabel("distance to the goal region")
+            ax.set_title(f"{env_id.split('/')[1]}: {label.split(' (')[0]}{suffix}", fontsize=9)
+            if col == 1:
+                ax.legend(fontsize=6, loc="upper right")
+    _save(fig, path)

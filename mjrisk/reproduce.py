@@ -12,6 +12,7 @@ import json
 import shutil
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +37,8 @@ class Budget:
     repeats: int  # planning-time repeats
     rollouts: int  # closed-loop Monte Carlo rollouts
     flytrap_starts: int
+    tradeoff_deltas: tuple[float, ...] = CALIBRATION_DELTAS  # the distance-vs-risk figure's bounds
+    reference: bool = True  # the reference planner in that figure (tens of seconds per bound)
 
     @property
     def suffix(self) -> str:
@@ -45,7 +48,8 @@ class Budget:
 
 FULL = Budget(False, 3, 5, {}, 20, 500, 20)
 QUICK = Budget(True, 1, 2, {"one_obstacle": 15, "two_rooms_dubins": 15, "flytrap_big": 8,
-                            "one_obstacle_fixed_delta": 8, "one_obstacle_sac": 8}, 3, 200, 6)
+                            "one_obstacle_fixed_delta": 8, "one_obstacle_sac": 8, "one_obstacle_lagrangian": 15,
+                            "two_rooms_dubins_lagrangian": 15}, 3, 200, 6, (0.1, 0.3))
 
 
 class Stages:
@@ -189,14 +193,18 @@ def _policy_rows(runs: list[Path], budget: Budget) -> list[dict[str, Any]]:
         for i, p in enumerate(planners)])]
 
 
-def write_table1(out: Path, one_obstacle_runs: list[Path], budget: Budget) -> list[dict[str, Any]]:
-    """Table I: IRA vs risk SAC on OneObstacle (mean and std over the runs' seeds)."""
+def write_table1(out: Path, one_obstacle_runs: list[Path], budget: Budget,
+                 constrained_runs: Sequence[Path] = ()) -> list[dict[str, Any]]:
+    """Table I: IRA vs risk SAC on OneObstacle (mean and std over the runs' seeds), and the constrained runs'
+    rows where given."""
     from mjrisk.evaluation import evaluate_ira
 
     sigma = _sigma(one_obstacle_runs)
     ira = evaluate_ira("mjrisk/OneObstacle-Point-v0", TABLE_DELTAS, repeats=budget.repeats, rollouts=budget.rollouts,
                        sigma=sigma)
     rows = mean_rows([ira]) + _policy_rows(one_obstacle_runs, budget)
+    if constrained_runs:
+        rows += _policy_rows(list(constrained_runs), budget)
     table = {"env": "mjrisk/OneObstacle-Point-v0", "setup": _setup(budget, "mjrisk/OneObstacle-Point-v0", sigma),
              "rows": rows}
     _write(out, "table1.json", json.dumps(table, indent=2) + "\n")
@@ -204,15 +212,36 @@ def write_table1(out: Path, one_obstacle_runs: list[Path], budget: Budget) -> li
     return rows
 
 
-def write_table2(out: Path, dubins_runs: list[Path], budget: Budget) -> list[dict[str, Any]]:
-    """Table II: risk SAC with the Dubins car on TwoRooms."""
-
+def write_table2(out: Path, dubins_runs: list[Path], budget: Budget,
+                 constrained_runs: Sequence[Path] = ()) -> list[dict[str, Any]]:
+    """Table II: risk SAC with the Dubins car on TwoRooms, and the constrained runs' rows where given."""
     rows = _policy_rows(dubins_runs, budget)
+    if constrained_runs:
+        rows += _policy_rows(list(constrained_runs), budget)
     table = {"env": "mjrisk/TwoRooms-Dubins-v0", "setup": _setup(budget, "mjrisk/TwoRooms-Dubins-v0",
                                                                   _sigma(dubins_runs)), "rows": rows}
     _write(out, "table2.json", json.dumps(table, indent=2) + "\n")
     _write(out, "table2.md", table_md("Table II: TwoRooms, Dubins car", rows, budget.quick, PAPER_TABLE2))
     return rows
+
+
+def write_tradeoff(out: Path, groups_by_env: dict[str, dict[str, list[Path]]], budget: Budget) -> dict[str, Any]:
+    """``tradeoff.json`` and ``tradeoff.png``: distance against state and closed-loop risk for every planner over
+    ``budget.tradeoff_deltas`` (:mod:`mjrisk.tradeoff`)."""
+    from mjrisk import figures
+    from mjrisk.planner import Planner
+    from mjrisk.tradeoff import summarise, tradeoff_rows
+
+    result: dict[str, Any] = {"quick": budget.quick, "deltas": list(budget.tradeoff_deltas),
+                              "rollouts": budget.rollouts, "envs": {}}
+    for env_id, groups in groups_by_env.items():
+        planners = {name: [Planner.load(r) for r in runs] for name, runs in groups.items()}
+        rows = tradeoff_rows(env_id, planners, budget.tradeoff_deltas, rollouts=budget.rollouts,
+                             reference=budget.reference)
+        result["envs"][env_id] = {"rows": rows, "summary": summarise(rows)}
+    _write(out, "tradeoff.json", json.dumps(result, indent=2) + "\n")
+    figures.tradeoff_plot({e: v["summary"] for e, v in result["envs"].items()}, out / "tradeoff.png", budget.suffix)
+    return result
 
 
 def write_calibration(out: Path, runs_by_env: dict[str, list[Path]], budget: Budget) -> dict[str, Any]:
@@ -270,6 +299,8 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
     budget = QUICK if quick else FULL
     groups = {"one_obstacle": ("one_obstacle", budget.seeds), "two_rooms_dubins": ("two_rooms_dubins", budget.seeds),
               "flytrap_big": ("flytrap_big", budget.seeds),
+              "one_obstacle_lagrangian": ("one_obstacle_lagrangian", budget.seeds),
+              "two_rooms_dubins_lagrangian": ("two_rooms_dubins_lagrangian", budget.seeds),
               "fig2_risk": ("one_obstacle_fixed_delta", budget.fig2_seeds),
               "fig2_sac": ("one_obstacle_sac", budget.fig2_seeds)}
     tasks = [(name, seed) for name, count in groups.values() for seed in range(count)]
@@ -279,9 +310,14 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
     runs = {key: [next(trained) for _ in range(count)] for key, (_, count) in groups.items()}
 
     stages.log("table 1: OneObstacle, IRA vs risk SAC")
-    write_table1(out, runs["one_obstacle"], budget)
+    write_table1(out, runs["one_obstacle"], budget, runs["one_obstacle_lagrangian"])
     stages.log("table 2: TwoRooms, Dubins car", units * 0.03)
-    write_table2(out, runs["two_rooms_dubins"], budget)
+    write_table2(out, runs["two_rooms_dubins"], budget, runs["two_rooms_dubins_lagrangian"])
+    stages.log("distance against risk", units * 0.03)
+    write_tradeoff(out, {"mjrisk/OneObstacle-Point-v0": {"paper": runs["one_obstacle"],
+                                                          "lagrangian": runs["one_obstacle_lagrangian"]},
+                         "mjrisk/TwoRooms-Dubins-v0": {"paper": runs["two_rooms_dubins"],
+                                                        "lagrangian": runs["two_rooms_dubins_lagrangian"]}}, budget)
     stages.log("calibration", units * 0.03)
     write_calibration(out, {"mjrisk/OneObstacle-Point-v0": runs["one_obstacle"],
                             "mjrisk/TwoRooms-Dubins-v0": runs["two_rooms_dubins"]}, budget)

@@ -7,7 +7,8 @@ from mjrisk import reproduce as repro
 from mjrisk.tables import mean_rows, table_md
 
 TINY = repro.Budget(True, 1, 1, {"one_obstacle": 2, "two_rooms_dubins": 2, "flytrap_big": 1,
-                                 "one_obstacle_fixed_delta": 1, "one_obstacle_sac": 1}, 1, 20, 2)
+                                 "one_obstacle_fixed_delta": 1, "one_obstacle_sac": 1, "one_obstacle_lagrangian": 2,
+                                 "two_rooms_dubins_lagrangian": 2}, 1, 20, 2, (0.2,), False)
 
 SCHEMA = {"method", "delta", "distance", "distance_std", "plan_time_s", "risk", "risk_exact", "risk_closed_loop",
           "success", "seeds"}
@@ -29,7 +30,8 @@ def test_quick_reproduction_writes_every_output(out):
     for name in ("table1.md", "table1.json", "table2.md", "table2.json", "calibration.json", "calibration.png",
                  "fig2_training_curves.png", "fig3_one_obstacle_paths.png", "fig4_two_rooms_dubins_paths.png",
                  "fig5_flytrap_big_paths.png", "fig5_flytrap_big.json", "one_obstacle_rollout_quick.mp4",
-                 "two_rooms_dubins_rollout_quick.mp4", "flytrap_big_rollout_quick.mp4"):
+                 "two_rooms_dubins_rollout_quick.mp4", "flytrap_big_rollout_quick.mp4", "tradeoff.json",
+                 "tradeoff.png"):
         assert name in names
     assert not [n for n in names if n.startswith(".")]
     assert iio.imread(out / "fig3_one_obstacle_paths.png").shape[-1] in (3, 4)
@@ -38,14 +40,14 @@ def test_quick_reproduction_writes_every_output(out):
 def test_tables_follow_the_schema_and_say_quick(out):
     t1 = json.loads((out / "table1.json").read_text())
     assert t1["env"] == "mjrisk/OneObstacle-Point-v0" and t1["setup"]["quick"] is True
-    assert {r["method"] for r in t1["rows"]} == {"ira", "risk_sac", "risk_sac_certified_state",
-                                                 "risk_sac_certified_closed_loop"}
+    variants = ("", "_certified_state", "_certified_closed_loop")
+    assert {r["method"] for r in t1["rows"]} == {"ira"} | {f"risk_sac{c}{v}" for c in ("", "_lagrangian")
+                                                         for v in variants}
     assert all(SCHEMA <= set(r) for r in t1["rows"])
     assert all(0.0 <= r["risk_closed_loop_states"] <= 1.0 for r in t1["rows"] if r["success"] > 0)
     assert [r["delta"] for r in t1["rows"] if r["method"] == "ira"] == [0.1, 0.2, 0.3]
     t2 = json.loads((out / "table2.json").read_text())
-    assert {r["method"] for r in t2["rows"]} == {"risk_sac", "risk_sac_certified_state",
-                                                 "risk_sac_certified_closed_loop"}
+    assert {r["method"] for r in t2["rows"]} == {f"risk_sac{c}{v}" for c in ("", "_lagrangian") for v in variants}
     assert all(SCHEMA <= set(r) for r in t2["rows"])
     for r in t1["rows"] + t2["rows"]:  # a certified state plan keeps its bound on the exact state risk
         if r["method"] == "risk_sac_certified_state" and r["certified"] == r["seeds"]:
@@ -61,6 +63,21 @@ def test_tables_follow_the_schema_and_say_quick(out):
         cert = entry["certified_state"]
         for seed_risks in cert["risk"]:
             assert all(r is None or r <= d for r, d in zip(seed_risks, cal["deltas"]))
+
+
+def test_the_tradeoff_scores_every_planner_with_one_scorer(out):
+    trade = json.loads((out / "tradeoff.json").read_text())
+    assert trade["quick"] is True and trade["deltas"] == [0.2]
+    one = trade["envs"]["mjrisk/OneObstacle-Point-v0"]
+    planners = {r["planner"] for r in one["rows"]}
+    assert "IRA" in planners and {f"{g}, {v}" for g in ("paper", "lagrangian")
+                                   for v in ("raw", "certified (state)", "certified (closed loop)")} <= planners
+    assert "IRA" not in {r["planner"] for r in trade["envs"]["mjrisk/TwoRooms-Dubins-v0"]["rows"]}  # point only
+    for r in one["rows"]:
+        assert 0.0 <= r["risk_state"] <= 1.0 and 0.0 <= r["risk_closed_loop"] <= 1.0
+        if r["status"] == "certified" and "(state)" in r["planner"]:
+            assert r["risk_state"] <= r["delta"]
+    assert {s["planner"] for s in one["summary"]} == planners
 
 
 def test_critic_risk_needs_a_risk_critic(out):

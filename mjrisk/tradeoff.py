@@ -1,0 +1,106 @@
+"""Distance against risk for every planner, over a range of bounds: the data of the frontier figure.
+
+For each bound Delta, each planner's plan from the scene's fixed start is scored with one scorer: the fair
+distance (:func:`mjrisk.paths.distance_to_goal`), the exact paper-way state risk, and the closed-loop risk
+(the policy conditioned on the plan's Delta' in the loop, or a waypoint tracker for IRA's and the reference
+planner's paths; noise from the evaluator's streams). The planners:
+
+- each group of trained runs (one :class:`mjrisk.Planner` per seed): raw, certified ``"state"`` and
+  certified ``"closed_loop"``;
+- IRA and the reference planner (:mod:`mjrisk.frontier`, warm-started from the certified state plans of every
+  group and from IRA's waypoints), on point-mass scenes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from mjrisk.closed_loop import policy_controller, waypoint_tracker
+from mjrisk.evaluation import closed_loop_scores, score_in_env
+from mjrisk.risk import ExactRisk
+
+CERTIFY = {"raw": None, "certified (state)": "state", "certified (closed loop)": "closed_loop"}
+
+
+def _row(env, positions, sigma, make_controller, start, *, rollouts, seed, delta, **fields) -> dict[str, Any]:
+    score = score_in_env(env, positions, sigma=sigma)
+    loop = closed_loop_scores(env, make_controller, start, sigma, rollouts, seed, delta)
+    return {**fields, "delta": float(delta), "distance": score["distance"], "success": score["success"],
+            "risk_state": score["risk"], "risk_closed_loop": loop["risk_closed_loop"],
+            "risk_closed_loop_se": loop["risk_closed_loop_se"]}
+
+
+def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float], *, rollouts: int = 500,
+                  ira: bool = True, reference: bool = True) -> list[dict[str, Any]]:
+    """One row per (planner, seed, Delta): ``planner``, ``seed``, ``delta``, ``status``, ``conditioned_delta``,
+    ``distance``, ``success``, ``risk_state``, ``risk_closed_loop`` (± ``risk_closed_loop_se``).
+
+    ``groups`` maps a name to its runs' planners (one per seed). IRA and the reference planner run only where
+    the vehicle is the point mass (and ``ira`` / ``reference`` are set).
+    """
+    import gymnasium as gym
+
+    env = gym.make(env_id).unwrapped
+    first = next(iter(groups.values()))[0]
+    sigma = float(first.meta["risk_noise_std"])
+    exact = ExactRisk(env.maze, radius=env.scene.radius, sigma=sigma)
+    point = env.vehicle.name == "point"
+    rows: list[dict[str, Any]] = []
+    for d in deltas:
+        warm = []
+        for name, planners in groups.items():
+            for seed, planner in enumerate(planners):
+                for variant, certify in CERTIFY.items():
+                    plan = planner.plan(delta=float(d), certify=certify)
+                    if certify == "state" and plan.certified:
+                        warm.append(plan.positions)
+
+                    def make(dc=plan.conditioned_delta, p=planner):
+                        return policy_controller(p, dc, goal=env.goal, vehicle=env.vehicle.name,
+                                                 rollouts=rollouts, exact=exact)
+
+                    rows.append(_row(env, plan.positions, sigma, make, env.maze.start, rollouts=rollouts, seed=seed,
+                                     delta=d, planner=f"{name}, {variant}", status=plan.status,
+                                     conditioned_delta=plan.conditioned_delta))
+        if not point:
+            continue
+        if ira:
+            from mjrisk.ira import plan_ira
+
+            result = plan_ira(env.maze, float(d), sigma=sigma, radius=env.scene.radius, goal_radius=env.goal_radius)
+            if result.success:
+                warm.append(result.waypoints)
+                rows.append(_row(env, result.waypoints, sigma, lambda wp=result.waypoints: waypoint_tracker(wp),
+                                 env.maze.start, rollouts=rollouts, seed=0, delta=d, planner="IRA",
+                                 status=result.status, conditioned_delta=float("nan")))
+        if reference and warm:
+            from mjrisk.frontier import plan_reference
+
+            ref = plan_reference(env.maze, float(d), warm, goal=env.goal, goal_radius=env.goal_radius, sigma=sigma,
+                                 radius=env.scene.radius)
+            if ref.success:
+                rows.append(_row(env, ref.positions, sigma, lambda wp=ref.positions: waypoint_tracker(wp),
+                                 env.maze.start, rollouts=rollouts, seed=0, delta=d, planner="reference (state)",
+                                 status="checked", conditioned_delta=float("nan")))
+    return rows
+
+
+def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (planner, Delta): mean risks over seeds, the mean distance over the seeds that reached the goal, and
+    how many seeds' plans keep the bound under each measure (state risk, closed-loop point estimate)."""
+    out = []
+    keys = sorted({(r["planner"], r["delta"]) for r in rows}, key=lambda k: (k[0], k[1]))
+    for planner, d in keys:
+        group = [r for r in rows if r["planner"] == planner and r["delta"] == d]
+        reached = [r["distance"] for r in group if r["success"] == 1.0]
+        out.append({
+            "planner": planner, "delta": d, "seeds": len(group),
+            "distance": float(np.mean(reached)) if reached else float("nan"),
+            "risk_state": float(np.mean([r["risk_state"] for r in group])),
+            "risk_closed_loop": float(np.mean([r["risk_closed_loop"] for r in group])),
+            "within_state": sum(r["success"] == 1.0 and r["risk_state"] <= d for r in group),
+            "within_closed_loop": sum(r["success"] == 1.0 and r["risk_closed_loop"] <= d for r in group)})
+    return out
