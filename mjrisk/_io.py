@@ -1,5 +1,9 @@
 """Atomic file writes: a temporary file in the target's folder, renamed over the target only when complete,
-so a failure or a kill at any moment leaves the previous file intact."""
+so a failure or a kill at any moment leaves the previous file intact; and the lock that makes one process the
+only writer of a run folder.
+
+A write goes through a symlink to its target (the link stays), and never replaces what is not a regular file
+(a FIFO, a device, a folder): that is refused with :class:`NotRegularFile`."""
 
 from __future__ import annotations
 
@@ -16,10 +20,27 @@ def _usual_permissions(path: str) -> None:
     os.chmod(path, 0o666 & ~umask)  # mkstemp makes 0600
 
 
+class NotRegularFile(OSError):
+    """The output path names something that is not a regular file; mjrisk does not replace it."""
+
+
+class FolderInUse(RuntimeError):
+    """Another process holds the run folder's lock."""
+
+
+def _target(path: Path) -> Path:
+    """Where a write to ``path`` lands: through symlinks to their target; refused where that is not a regular file."""
+    real = Path(os.path.realpath(path))
+    if real.exists() and not real.is_file():
+        raise NotRegularFile(f"refusing to write {path}: it is not a regular file"
+                             + (f" (a link to {real})" if real != path.absolute() else ""))
+    return real
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[str]:
     """Yields a temporary path (same folder, same suffix) to write; it replaces ``path`` on success."""
-    path = Path(path)
+    path = _target(Path(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix or ".tmp")
     os.close(fd)
@@ -34,3 +55,34 @@ def atomic_path(path: str | os.PathLike) -> Iterator[str]:
 def atomic_write_text(text: str, path: str | os.PathLike) -> None:
     with atomic_path(path) as tmp, open(tmp, "w") as f:
         f.write(text)
+
+
+class FolderLock:
+    """An exclusive OS lock (``flock``) on ``folder/.lock``, held while one process writes the folder; it dies with
+    its process, so a killed writer leaves no stale lock. A second holder is refused with :class:`FolderInUse`
+    naming the process that holds it."""
+
+    def __init__(self, folder: str | os.PathLike):
+        import fcntl
+
+        self.path = Path(folder) / ".lock"
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fd: int | None = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(self._fd, 64, 0).decode(errors="replace").strip() or "unknown"
+            os.close(self._fd)
+            self._fd = None
+            raise FolderInUse(f"{self.path.parent} is in use by another process (pid {holder}); one writer per run "
+                              "folder: wait for it to finish or stop it") from None
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing the descriptor releases the flock
+            self._fd = None
+
+    def __del__(self) -> None:
+        self.release()

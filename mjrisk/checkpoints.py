@@ -8,9 +8,12 @@ gymnasium would import the module named in any other id.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
+import warnings
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -30,8 +33,37 @@ class UnsafeCheckpoint(CheckpointError):
     """A file that would need unpickling arbitrary objects; it is refused, never executed."""
 
 
-def atomic_save(obj: Any, path: Path) -> None:
-    """``torch.save`` atomically (see :mod:`mjrisk._io`), synced to disk before the rename."""
+def content_digest(obj: Any) -> str:
+    """A SHA-256 of everything in ``obj`` (nested dicts, lists, tensors and plain values), independent of how
+    torch lays the file out: tensors count by dtype, shape and raw bytes, dicts in sorted key order."""
+    h = hashlib.sha256()
+
+    def feed(x: Any) -> None:
+        if isinstance(x, torch.Tensor):
+            t = x.detach().cpu().contiguous()
+            h.update(f"T{t.dtype}{tuple(t.shape)}".encode())
+            h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+        elif isinstance(x, dict):
+            h.update(f"D{len(x)}".encode())
+            for key in sorted(x, key=repr):
+                feed(key)
+                feed(x[key])
+        elif isinstance(x, (list, tuple)):
+            h.update(f"L{len(x)}".encode())
+            for item in x:
+                feed(item)
+        else:
+            h.update(f"V{type(x).__name__}:{x!r};".encode())
+
+    feed(obj)
+    return h.hexdigest()
+
+
+def atomic_save(obj: dict[str, Any], path: Path) -> None:
+    """``torch.save`` atomically (see :mod:`mjrisk._io`) with the content hash stored beside the contents
+    (``sha256``, checked by :func:`safe_load`), synced to disk before the rename."""
+    obj = {k: v for k, v in obj.items() if k != "sha256"}
+    obj["sha256"] = content_digest(obj)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         torch.save(obj, f)
         f.flush()
@@ -39,20 +71,35 @@ def atomic_save(obj: Any, path: Path) -> None:
 
 
 def safe_load(path: Path, expected_format: str) -> dict[str, Any]:
-    """Load a ``.pt`` file with ``weights_only=True``: tensors and plain containers only, no code."""
+    """Load a ``.pt`` file with ``weights_only=True`` (tensors and plain containers only, no code) and verify its
+    content hash. A file from before content hashes loads with a warning."""
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except FileNotFoundError:
         raise
-    except Exception as err:  # torch raises UnpicklingError (or RuntimeError wrapping it) for foreign objects
-        if "weights_only" in str(err) or "Unpickl" in type(err).__name__ or "unpickl" in str(err).lower():
+    except Exception as err:
+        text = str(err)
+        if not zipfile.is_zipfile(path):
             raise UnsafeCheckpoint(
-                f"{path}: refusing to load: the file needs unpickling of arbitrary Python objects, which could "
-                "execute code. mjrisk files hold only tensors and plain values."
+                f"{path}: refusing to load: not a complete torch archive (truncated, or a plain pickle, which mjrisk "
+                "never unpickles because it could execute code)") from None
+        if "Unsupported global" in text:  # the file names a Python object to build: refused, never run
+            raise UnsafeCheckpoint(
+                f"{path}: refusing to load: the file asks for arbitrary Python objects, which could execute "
+                "code. mjrisk files hold only tensors and plain values."
             ) from None
-        raise CheckpointError(f"{path}: not a readable torch file: {err}") from None
+        detail = text.split("WeightsUnpickler error:")[-1].split("Check the documentation")[0].strip()
+        raise CheckpointError(f"{path}: damaged or not a torch file (its contents cannot be read: "
+                              f"{detail[:200] or type(err).__name__}); nothing in it was executed") from None
     if not isinstance(obj, dict) or obj.get("format") != expected_format:
         raise CheckpointError(f"{path}: not an mjrisk {expected_format} file")
+    stored = obj.pop("sha256", None)
+    if stored is None:
+        warnings.warn(f"{path} has no content hash (written by an older mjrisk): its integrity cannot be "
+                      "checked; saving it again adds one", stacklevel=2)
+    elif stored != content_digest(obj):
+        raise CheckpointError(f"{path}: damaged: its contents do not match the content hash stored with them "
+                              "(changed bytes); refusing to use it")
     return obj
 
 

@@ -131,6 +131,11 @@ class MazeEnv(gym.Env):
         self.risk_model, self.risk_method = risk_model, risk_method
         self.scene = Scene.create(maze, vehicle, radius=radius, goal_radius=self.goal_radius)
         self.maze = self.scene.maze
+        extent = float(max(self.maze.shape))
+        for name, value in (("process_noise_std", self.process_noise_std), ("action_noise_std", self.action_noise_std)):
+            if value > extent:  # sub-stepping a motion many maps long would not end in useful time
+                raise ValueError(f"{name} must be at most the map's extent ({extent:g} units): a step's noise larger "
+                                 f"than the map has no physical meaning, got {value!r}")
         self.maze.check_point(self.maze.start, what="start", radius=self.scene.radius)
         # The state estimator (exact closed form for the state model) scores positions in both models.
         self.risk = make_estimator(self.maze, method=risk_method if risk_model == "state" else "exact",

@@ -181,6 +181,28 @@ class _Problem:
         return out
 
 
+def _check_arguments(**kw) -> None:
+    """Every argument of :func:`plan_ira` in its range, or a ``ValueError`` naming it."""
+    def number(name: str, low: float, high: float = math.inf, *, open_low: bool = True, integer: bool = False):
+        v = kw[name]
+        ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
+        ok = ok and (v > low if open_low else v >= low) and v < high and (not integer or float(v).is_integer())
+        if not ok:
+            kind = "an integer" if integer else "a finite number"
+            bounds = f"{'>' if open_low else '>='} {low:g}" + (f" and < {high:g}" if high < math.inf else "")
+            raise ValueError(f"{name} must be {kind} {bounds}, got {v!r}")
+
+    number("delta", 0.0, 1.0)
+    number("alpha", 0.0, 1.0)
+    for name in ("sigma", "v_max", "goal_radius", "tol", "time_limit"):
+        number(name, 0.0)
+    for name in ("radius", "active_slack"):
+        number(name, 0.0, open_low=False)
+    number("n_polygon", 3, open_low=False, integer=True)  # fewer facets do not bound the goal region
+    number("n_waypoints", 1, open_low=False, integer=True)
+    number("max_iter", 1, open_low=False, integer=True)
+
+
 def plan_ira(maze: Maze | str, delta: float, *, start=None, goal=None, n_waypoints: int = 10, sigma: float = 0.5,
              radius: float = 0.1, v_max: float = 1.0, goal_radius: float = 1.2, n_polygon: int = 16,
              alpha: float = 0.5, tol: float = 1e-3, max_iter: int = 30, time_limit: float = 10.0,
@@ -193,12 +215,13 @@ def plan_ira(maze: Maze | str, delta: float, *, start=None, goal=None, n_waypoin
     """
     if isinstance(maze, str):
         maze = get_maze(maze)
-    if not (0.0 < delta < 1.0):
-        raise ValueError(f"delta must be in (0, 1), got {delta!r}")
-    if not (0.0 < alpha < 1.0) or n_waypoints < 1 or max_iter < 1:
-        raise ValueError("alpha must be in (0, 1); n_waypoints and max_iter must be >= 1")
+    _check_arguments(delta=delta, sigma=sigma, radius=radius, v_max=v_max, goal_radius=goal_radius,
+                     n_polygon=n_polygon, alpha=alpha, tol=tol, max_iter=max_iter, time_limit=time_limit,
+                     active_slack=active_slack, n_waypoints=n_waypoints)
     start = maze.start if start is None else start
     goal = maze.goal if goal is None else goal
+    maze.check_point(start, what="start", radius=radius)
+    maze.check_point(goal, what="goal")
     prob = _Problem(maze, start, goal, n_waypoints=n_waypoints, radius=radius, v_max=v_max,
                     goal_radius=goal_radius, n_polygon=n_polygon)
     t0 = time.perf_counter()

@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from mjrisk._io import atomic_write_text
+from mjrisk._io import FolderLock, atomic_write_text
 from mjrisk.buffer import ReplayBuffer
 from mjrisk.checkpoints import POLICY_FORMAT, STATE_FORMAT, atomic_save, policy_epoch, safe_load
 from mjrisk.config import TrainConfig
@@ -134,6 +134,10 @@ class Trainer:
         self.wall_time = 0.0
         self.train_returns: list[float] = []
         self._episode: dict[str, Any] = {}
+        if resume and not (self.run_dir / "checkpoint.pt").exists():
+            raise TrainingError(f"cannot resume {self.run_dir}: it holds no training state (checkpoint.pt)")
+        self._lock: FolderLock | None = FolderLock(self.run_dir)  # one writer per run folder
+        _remove_stale_temporaries(self.run_dir)
         if resume:
             self._load_checkpoint()
         else:
@@ -203,6 +207,15 @@ class Trainer:
     # ------------------------------------------------------------------ the loop
     def train(self, stop_after: int | None = None) -> Path:
         """Train to ``config.epochs`` (or only until epoch ``stop_after``); returns the run directory."""
+        if self._lock is None:
+            self._lock = FolderLock(self.run_dir)
+        try:
+            return self._train(stop_after)
+        finally:
+            self._lock.release()  # the folder is free for the next writer (a resume) once training returns
+            self._lock = None
+
+    def _train(self, stop_after: int | None) -> Path:
         c = self.config
         last = c.epochs if stop_after is None else min(stop_after, c.epochs)
         progress = None if self.quiet else Progress(c.epochs, start=self.epoch)
@@ -335,6 +348,16 @@ def evaluate_episode(agent: RiskSAC, norm: Normalizer, env: RiskBound, delta: fl
         done = terminated or truncated
     return {"eval_return": ret, "eval_success": float(info["is_success"]), "eval_risk": info["execution_risk"],
             "eval_distance": info["path_length"], "eval_steps": float(steps)}
+
+
+def _remove_stale_temporaries(run_dir: Path) -> None:
+    """Temporary files of atomic writes that a killed process left behind (``.checkpoint.*.pt``, ...); called
+    with the folder's lock held, so no other writer owns them."""
+    for name in ("checkpoint.pt", "policy.pt", "progress.csv", "config.toml"):
+        stem, suffix = name.rsplit(".", 1)
+        for tmp in run_dir.glob(f".{stem}.*.{suffix}"):
+            if tmp.is_file():
+                tmp.unlink()
 
 
 def _fmt(value: Any) -> str:

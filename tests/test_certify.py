@@ -7,7 +7,6 @@ import sys
 
 import numpy as np
 import pytest
-import torch
 
 import mjrisk
 from mjrisk.certify import (
@@ -18,7 +17,7 @@ from mjrisk.certify import (
     clopper_pearson_upper,
     search_conditioning,
 )
-from mjrisk.checkpoints import CheckpointError
+from mjrisk.checkpoints import POLICY_FORMAT, CheckpointError, atomic_save, safe_load
 from mjrisk.maze import Maze, get_maze
 from mjrisk.paths import distance_to_goal, goal_entry
 from mjrisk.planner import PRETRAINED_DIR, Planner
@@ -197,12 +196,12 @@ def test_swept_risk_estimates_agree_between_engines_within_mc_error(rng):
 
 # ---------------------------------------------------------------------- policy files are data
 def test_a_policy_file_naming_a_foreign_environment_is_refused(tmp_path, monkeypatch):
-    blob = torch.load(PRETRAINED_DIR / "OneObstacle-Point.pt", weights_only=True)
+    blob = safe_load(PRETRAINED_DIR / "OneObstacle-Point.pt", POLICY_FORMAT)
     meta = json.loads(blob["meta"])
     meta["env_id"] = "mjrisk_helpers_evil:Evil"
     blob["meta"] = json.dumps(meta)
     (tmp_path / "mjrisk_helpers_evil.py").write_text("import pathlib\npathlib.Path('RAN').write_text('x')\n")
-    torch.save(blob, tmp_path / "policy.pt")
+    atomic_save(blob, tmp_path / "policy.pt")  # a well-formed file (a content hash proves integrity, not origin)
     monkeypatch.chdir(tmp_path)
     monkeypatch.syspath_prepend(str(tmp_path))
     with pytest.raises(CheckpointError, match="not an environment mjrisk registers"):

@@ -29,7 +29,7 @@ def rows(run_dir, fields=DETERMINISTIC_FIELDS):
 def test_tiny_run_writes_its_outputs(tmp_path):
     run = Trainer(tiny(), tmp_path / "run", quiet=True).train()
     assert sorted(p.name for p in run.iterdir() if not p.name.startswith("tb")) == [
-        "checkpoint.pt", "config.toml", "policy.pt", "progress.csv"]
+        ".lock", "checkpoint.pt", "config.toml", "policy.pt", "progress.csv"]  # .lock: the writer's lock file
     assert TrainConfig.load(run / "config.toml") == tiny()
     table = rows(run, PROGRESS_FIELDS)
     assert [int(r["epoch"]) for r in table] == [1, 2, 3, 4]
@@ -40,7 +40,7 @@ def test_tiny_run_writes_its_outputs(tmp_path):
         assert 0.0 <= float(r["eval_risk"]) <= 1.0 and 0.0 <= float(r["q_er_mean"]) <= 1.0
     blob = torch.load(run / "policy.pt", weights_only=True)
     assert blob["format"] == "mjrisk-policy-v1" and json.loads(blob["meta"])["env_id"] == tiny().env_id
-    assert not [p for p in run.iterdir() if p.name.startswith(".")]
+    assert not [p for p in run.iterdir() if p.name.startswith(".") and p.name != ".lock"]  # no temporaries
 
 
 def test_same_seed_same_progress(tmp_path):
@@ -111,7 +111,7 @@ def test_a_crash_while_saving_leaves_the_previous_checkpoint(tmp_path, monkeypat
     with pytest.raises(KeyboardInterrupt):
         trainer.train()
     assert (tmp_path / "run" / "checkpoint.pt").read_bytes() == good
-    assert not [p for p in (tmp_path / "run").iterdir() if p.name.startswith(".")]
+    assert not [p for p in (tmp_path / "run").iterdir() if p.name.startswith(".") and p.name != ".lock"]
 
 
 class _Evil:

@@ -1,0 +1,143 @@
+"""Do the bounds hold? Issue 8's targets, measured on trained runs: raw, certified and constrained planners,
+IRA and the reference planner, over Delta = 0.05, 0.10, ..., 0.40 from each scene's fixed start.
+
+    python benchmarks/bounds_study.py --group paper=runs/one_obstacle-seed{0,1,2} \\
+        --group lagrangian=runs/one_obstacle_lagrangian-seed{0,1,2} \\
+        --group swept=runs/one_obstacle_swept-seed{0,1,2} [--rollouts 500] [--threads 1]
+
+Every group's runs must share one environment; a study may mix environments (each gets its own rows). A run
+may be ``pretrained:NAME``. Rows come from :func:`mjrisk.tradeoff.tradeoff_rows` (one scorer for every
+planner: the fair distance, the exact state risk, the closed-loop risk with fresh noise). Writes
+``results/bounds_study.json`` and ``results/bounds_tradeoff.png``, and prints each target, met or not:
+
+- certified "state": a certified plan exists for every (seed, Delta), and its exact risk is <= Delta;
+- certified "closed_loop": closed-loop risk on fresh rollouts <= Delta + 2 standard errors for every
+  (seed, Delta) where a plan was certified, and how many were;
+- each constrained group raw: (seed, Delta) pairs over Delta on the state risk (target 0), mean risk/Delta
+  (target >= 0.85); a swept-trained group: closed loop <= Delta + 2 se at every Delta, mean ratio >= 0.7;
+- distance: at every Delta, each group's certified state plans (mean over the seeds that have one) against
+  IRA's and the reference planner's (target: no longer than IRA, within 5 % of the reference).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import torch
+from _report import finish
+
+from mjrisk import figures
+from mjrisk.planner import Planner
+from mjrisk.reproduce import CALIBRATION_DELTAS as DELTAS
+from mjrisk.tradeoff import summarise, tradeoff_rows
+
+RESULTS = Path(__file__).resolve().parent.parent / "results"
+
+
+def _load(spec: str) -> Planner:
+    prefix = "pretrained:"
+    return Planner.pretrained(spec[len(prefix):]) if spec.startswith(prefix) else Planner.load(spec)
+
+
+def _targets(rows: list[dict], groups: dict[str, list[Planner]]) -> dict[str, dict]:
+    out: dict[str, dict] = {}
+    by = defaultdict(list)
+    for r in rows:
+        by[r["planner"]].append(r)
+    for name, planners in groups.items():
+        cert = by[f"{name}, certified (state)"]
+        ok = [r["status"] == "certified" and r["risk_state"] <= r["delta"] for r in cert]
+        out[f"{name}: certified state plan exists and keeps Delta"] = {
+            "target": f"{len(cert)} of {len(cert)}", "measured": f"{sum(ok)} of {len(cert)}", "met": all(ok)}
+        loop = [r for r in by[f"{name}, certified (closed loop)"] if r["status"] == "certified"]
+        held = [r["risk_closed_loop"] <= r["delta"] + 2 * r["risk_closed_loop_se"] for r in loop]
+        n_all = len(by[f"{name}, certified (closed loop)"])
+        out[f"{name}: certified closed loop <= Delta + 2 se on fresh rollouts"] = {
+            "target": f"{n_all} of {n_all}", "measured": f"{sum(held)} of {len(loop)} certified, of {n_all}",
+            "met": len(loop) == n_all and all(held)}
+        raw = by[f"{name}, raw"]
+        over = sum(r["risk_state"] > r["delta"] for r in raw)
+        ratio = float(np.mean([r["risk_state"] / r["delta"] for r in raw]))
+        out[f"{name}: raw (seed, Delta) pairs over Delta, state risk"] = {
+            "target": "0", "measured": f"{over} of {len(raw)}", "met": over == 0}
+        out[f"{name}: raw mean state risk / Delta"] = {"target": ">= 0.85", "measured": round(ratio, 3),
+                                                      "met": ratio >= 0.85}
+        if planners[0].meta.get("risk_model") == "swept":
+            cl_over = sum(r["risk_closed_loop"] > r["delta"] + 2 * r["risk_closed_loop_se"] for r in raw)
+            cl_ratio = float(np.mean([r["risk_closed_loop"] / r["delta"] for r in raw]))
+            out[f"{name}: raw closed loop > Delta + 2 se"] = {"target": "0", "measured": f"{cl_over} of {len(raw)}",
+                                                              "met": cl_over == 0}
+            out[f"{name}: raw mean closed-loop risk / Delta"] = {"target": ">= 0.7", "measured": round(cl_ratio, 3),
+                                                                 "met": cl_ratio >= 0.7}
+    return out
+
+
+def _distance_targets(rows: list[dict], env_id: str, groups: dict[str, list[Planner]]) -> dict[str, dict]:
+    """Per group and Delta: the mean distance of its certified state plans (bound-respecting by construction)
+    over the seeds that have one, against IRA's and the reference planner's; the worst Delta is reported."""
+    out = {}
+    for name in groups:
+        vs_ira, vs_ref = [], []
+        for d in DELTAS:
+            mine = [r["distance"] for r in rows if r["planner"] == f"{name}, certified (state)" and r["delta"] == d
+                    and r["status"] == "certified"]
+            ira = [r["distance"] for r in rows if r["planner"] == "IRA" and r["delta"] == d]
+            ref = [r["distance"] for r in rows if r["planner"] == "reference (state)" and r["delta"] == d]
+            if mine and ira:
+                vs_ira.append(float(np.mean(mine)) - ira[0])
+            if mine and ref:
+                vs_ref.append(float(np.mean(mine)) / ref[0] - 1.0)
+        if vs_ira:
+            out[f"{env_id} {name}: certified state distance minus IRA's, worst Delta"] = {
+                "target": "<= 0", "measured": round(max(vs_ira), 3), "met": max(vs_ira) <= 0.0}
+        if vs_ref:
+            out[f"{env_id} {name}: certified state distance over the reference, worst Delta"] = {
+                "target": "<= 5 %", "measured": f"{100 * max(vs_ref):.1f} %", "met": max(vs_ref) <= 0.05}
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--group", action="append", required=True, metavar="NAME=RUN[,RUN...]",
+                        help="a named group of runs (one per seed), repeatable")
+    parser.add_argument("--rollouts", type=int, default=500)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--no-reference", action="store_true", help="skip the reference planner")
+    parser.add_argument("--out", type=Path, default=RESULTS / "bounds_study.json")
+    parser.add_argument("--figure", type=Path, default=RESULTS / "bounds_tradeoff.png")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    by_env: dict[str, dict[str, list[Planner]]] = defaultdict(dict)
+    specs = {}
+    for item in args.group:
+        name, _, runs = item.partition("=")
+        planners = [_load(r) for r in runs.split(",") if r]
+        envs = {p.env_id for p in planners}
+        if not name or len(envs) != 1:
+            raise SystemExit(f"--group {item!r}: give NAME=RUN,... with runs of one environment")
+        by_env[envs.pop()][name] = planners
+        specs[name] = runs.split(",")
+    t0 = time.perf_counter()
+    result = {"command": "python benchmarks/bounds_study.py " + " ".join(f"--group {g}" for g in args.group)
+              + f" --rollouts {args.rollouts} --threads {args.threads}" + (" --no-reference" if args.no_reference
+                                                                           else ""),
+              "machine": {"platform": platform.platform(), "python": platform.python_version()},
+              "deltas": list(DELTAS), "groups": specs, "envs": {}, "targets": {}}
+    for env_id, groups in by_env.items():
+        rows = tradeoff_rows(env_id, groups, DELTAS, rollouts=args.rollouts, reference=not args.no_reference)
+        result["envs"][env_id] = {"rows": rows, "summary": summarise(rows)}
+        result["targets"].update({f"{env_id.split('/')[1]} {k}": v for k, v in _targets(rows, groups).items()})
+        result["targets"].update(_distance_targets(rows, env_id.split("/")[1], groups))
+        print(f"{env_id}: {len(rows)} rows, {time.perf_counter() - t0:.0f} s so far")
+    result["wall_time_s"] = time.perf_counter() - t0
+    figures.tradeoff_plot({e: v["summary"] for e, v in result["envs"].items()}, args.figure)
+    finish(result, args.out)
+
+
+if __name__ == "__main__":
+    main()
