@@ -62,5 +62,11 @@ class ReplayBuffer:
     def load_state_dict(self, state: dict) -> None:
         if int(state["capacity"]) != self.capacity or state["data"].shape[1] != self.width:
             raise ValueError("replay buffer checkpoint does not match this configuration")
-        self.size, self.ptr = int(state["size"]), int(state["ptr"])
+        size, ptr = state["size"], state["ptr"]
+        if not (isinstance(size, int) and isinstance(ptr, int) and 0 <= size <= self.capacity
+                and 0 <= ptr < self.capacity and (size == self.capacity or ptr == size)
+                and state["data"].shape[0] == size):
+            raise ValueError(f"replay buffer checkpoint is inconsistent (size={size!r}, ptr={ptr!r}, "
+                             f"{state['data'].shape[0]} rows, capacity {self.capacity})")
+        self.size, self.ptr = size, ptr
         self.data[: self.size] = state["data"]

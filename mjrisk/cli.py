@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -27,6 +28,63 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
     for env_id in mjrisk.env_ids():
         print(f"  {env_id}")
     return 0
+
+
+# ---------------------------------------------------------------------- argument types (usage errors exit 2)
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def _bound(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a risk bound in [0, 1], got {text!r}") from None
+    if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+        raise argparse.ArgumentTypeError(f"must be a risk bound in [0, 1], got {text!r}")
+    return value
+
+
+def _open_bound(text: str) -> float:
+    value = _bound(text)
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1), got {text!r}")
+    return value
+
+
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+
+def _video_path(text: str) -> str:
+    if Path(text).suffix.lower() not in VIDEO_SUFFIXES:
+        raise argparse.ArgumentTypeError(f"must end in {' or '.join(VIDEO_SUFFIXES)}, got {text!r}")
+    return text
+
+
+def _check_env_id(env_id: str, flag: str = "--env") -> None:
+    """Only ids that mjrisk registers: gymnasium would import the module named in any other."""
+    import mjrisk
+
+    if env_id not in mjrisk.env_ids():
+        hint = f" (did you mean mjrisk/{env_id}-v0?)" if f"mjrisk/{env_id}-v0" in mjrisk.env_ids() else \
+            f" (did you mean mjrisk/{env_id}?)" if f"mjrisk/{env_id}" in mjrisk.env_ids() else ""
+        raise ValueError(f"{flag} {env_id!r} is not an mjrisk environment{hint}; see `mjrisk scenes`")
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -103,6 +161,11 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_ira(args: argparse.Namespace) -> int:
     from mjrisk.evaluation import evaluate_ira
 
+    _check_env_id(args.env)
+    if "/Maze-" in args.env:
+        raise ValueError(f"--env {args.env}: ira plans on the shipped mazes; for an ASCII map call "
+                         "mjrisk.ira.plan_ira(mjrisk.maze.Maze.from_ascii(text), delta) from Python")
+    print(f"IRA on {args.env}: solving MILPs (iterative risk allocation) for Delta {args.delta} ...", file=sys.stderr)
     rows = evaluate_ira(args.env, args.delta, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
                         n_waypoints=args.waypoints, alpha=args.alpha, max_iter=args.max_iter,
                         time_limit=args.time_limit)
@@ -130,6 +193,13 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from mjrisk.risk import execution_risk
 
     kwargs = {"render_mode": "rgb_array", "width": args.width, "height": args.height}
+    if args.env is not None:
+        _check_env_id(args.env)
+        custom = "/Maze-" in args.env
+        if custom and args.maze_map is None:
+            raise ValueError(f"--maze-map FILE is required for {args.env} (a custom ASCII maze)")
+        if not custom and args.maze_map is not None:
+            raise ValueError(f"--maze-map applies to mjrisk/Maze-*-v0 only; {args.env} is a shipped maze")
     if args.maze_map is not None:
         kwargs["maze_map"] = Path(args.maze_map).read_text()
     if args.policy in POLICIES:
@@ -145,6 +215,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
               + (f", executing with conditioned Delta' = {policy.delta:.4f}" if policy.status == "certified" else
                  " (the raw policy is shown, not presented as within the bound)" if certify else ""))
         env_id = policy.planner.env_id if args.env is None else args.env
+        if env_id != policy.planner.env_id:
+            raise ValueError(f"the policy {args.policy} was trained on {policy.planner.env_id}; --env asks for "
+                             f"{env_id} (drop --env to use the policy's)")
         env = gym.make(env_id, risk_noise_std=policy.planner.meta["risk_noise_std"], **kwargs)
         args.env = env_id
     frames, info, steps, risks = record_rollout(env, policy, seed=args.seed, max_steps=args.steps)
@@ -171,16 +244,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key (TOML syntax), repeatable")
     p.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue the run in RUN_DIR exactly")
-    p.add_argument("--video", default=None, help="after training, write the policy's rollout video here")
-    p.add_argument("--delta", type=float, default=0.2, help="risk bound of the video's rollout")
+    p.add_argument("--video", type=_video_path, default=None,
+                   help="after training, write the policy's rollout video here (.mp4 or .gif)")
+    p.add_argument("--delta", type=_bound, default=0.2, help="risk bound of the video's rollout")
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("eval", help="score a trained policy: distance, planning time, paper-way and closed-loop risk")
     p.add_argument("run", nargs="?", default=None, help="run directory or policy.pt")
     p.add_argument("--pretrained", default=None, help="a policy shipped with mjrisk, e.g. OneObstacle-Point")
-    p.add_argument("--deltas", type=float, nargs="+", default=[0.1, 0.2, 0.3])
-    p.add_argument("--repeats", type=int, default=20, help="planning-time repeats (median, after a warm-up)")
-    p.add_argument("--rollouts", type=int, default=500, help="closed-loop Monte Carlo rollouts")
+    p.add_argument("--deltas", type=_bound, nargs="+", default=[0.1, 0.2, 0.3], help="risk bounds in [0, 1]")
+    p.add_argument("--repeats", type=_positive_int, default=20, help="planning-time repeats (median, after a warm-up)")
+    p.add_argument("--rollouts", type=_positive_int, default=500, help="closed-loop Monte Carlo rollouts")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--certify", choices=["state", "closed_loop", "none"], default="state",
                    help="plan certification (default state: the plan's exact state risk <= Delta; closed_loop: a "
@@ -190,13 +264,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("ira", help="plan with the IRA chance-constrained MILP baseline (point mass)")
     p.add_argument("--env", default="mjrisk/OneObstacle-Point-v0")
-    p.add_argument("--delta", type=float, nargs="+", default=[0.2])
-    p.add_argument("--waypoints", type=int, default=10)
-    p.add_argument("--alpha", type=float, default=0.5)
-    p.add_argument("--max-iter", type=int, default=30)
-    p.add_argument("--time-limit", type=float, default=10.0, help="seconds per MILP")
-    p.add_argument("--repeats", type=int, default=20)
-    p.add_argument("--rollouts", type=int, default=500)
+    p.add_argument("--delta", type=_open_bound, nargs="+", default=[0.2], help="risk bounds in (0, 1)")
+    p.add_argument("--waypoints", type=_positive_int, default=10, help="waypoints (steps) of the path")
+    p.add_argument("--alpha", type=_open_bound, default=0.5, help="IRA's risk reallocation rate, in (0, 1)")
+    p.add_argument("--max-iter", type=_positive_int, default=30, help="IRA iterations at most")
+    p.add_argument("--time-limit", type=_positive_float, default=10.0, help="seconds per MILP")
+    p.add_argument("--repeats", type=_positive_int, default=20, help="planning-time repeats (median)")
+    p.add_argument("--rollouts", type=_positive_int, default=500, help="closed-loop Monte Carlo rollouts")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None)
     p.set_defaults(func=_cmd_ira)
@@ -204,7 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="train (or reuse runs) and write the paper's tables, figures and videos")
     p.add_argument("--out", required=True, help="output folder (its runs/ are reused or resumed)")
     p.add_argument("--quick", action="store_true", help="reduced budgets: minutes, and every output says so")
-    p.add_argument("--jobs", type=int, default=1,
+    p.add_argument("--jobs", type=_positive_int, default=1,
                    help="train this many runs at once (one torch thread each; 2 on a 2-core machine)")
     p.set_defaults(func=_cmd_reproduce)
 
@@ -213,16 +287,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="environment id (see `mjrisk scenes`); default: the policy's, or OneObstacle-Point")
     p.add_argument("--policy", default="straight",
                    help="random, straight, a trained run directory / policy.pt, or pretrained:NAME")
-    p.add_argument("--delta", type=float, default=0.2, help="risk bound for a trained policy")
+    p.add_argument("--delta", type=_bound, default=0.2, help="risk bound for a trained policy")
     p.add_argument("--certify", choices=["state", "closed_loop", "none"], default="state",
                    help="a trained policy acts with its certified plan's conditioning bound (default state; "
                         "none: the raw policy)")
     p.add_argument("--out", default="rollout.mp4", help="output video, .mp4 or .gif")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=None, help="stop after this many steps (default: episode end)")
-    p.add_argument("--fps", type=float, default=4.0)
-    p.add_argument("--width", type=int, default=480)
-    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--steps", type=_positive_int, default=None,
+                   help="stop after this many steps (default: episode end)")
+    p.add_argument("--fps", type=_positive_float, default=4.0, help="frames per second")
+    p.add_argument("--width", type=_positive_int, default=480)
+    p.add_argument("--height", type=_positive_int, default=480)
     p.add_argument("--maze-map", default=None, help="ASCII map file, for mjrisk/Maze-*-v0")
     p.set_defaults(func=_cmd_render)
     return parser
@@ -237,8 +312,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"mjrisk {args.command}: interrupted", file=sys.stderr)
         return 130
-    except (ValueError, KeyError, OSError, RuntimeError, gym.error.Error) as err:
-        print(f"mjrisk {args.command}: error: {err}", file=sys.stderr)
+    except (ValueError, KeyError, OSError, RuntimeError, ImportError, gym.error.Error) as err:
+        message = err.args[0] if isinstance(err, KeyError) and err.args else err  # KeyError quotes its text
+        print(f"mjrisk {args.command}: error: {message}", file=sys.stderr)
         return 2
 
 

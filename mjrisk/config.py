@@ -253,6 +253,7 @@ def _validate(c: TrainConfig) -> None:
         need(getattr(c, key) > 0, key, "must be > 0")
     for key in ("updates_per_epoch", "warmup_steps", "seed"):
         need(getattr(c, key) >= 0, key, "must be >= 0")
+    need(c.seed < 2**63, "seed", "must be < 2**63 (torch's generators take 64-bit seeds)")
     need(len(c.hidden) > 0 and all(h > 0 for h in c.hidden), "hidden", "must be a non-empty list of sizes > 0")
     for key in ("lr", "risk_lr", "tau", "risk_noise_std"):
         need(math.isfinite(getattr(c, key)) and getattr(c, key) > 0, key, "must be a finite number > 0")

@@ -116,6 +116,11 @@ class MazeEnv(gym.Env):
         self.vehicle = VEHICLE_TYPES[vehicle]()
         self.goal_radius = (self.vehicle.default_goal_radius if goal_radius is None
                             else _nonneg("goal_radius", goal_radius))
+        if self.goal_radius <= 0.0:
+            raise ValueError(f"goal_radius must be > 0 (a goal region of no size is never reached), "
+                             f"got {goal_radius!r}")
+        if isinstance(risk_samples, bool) or not isinstance(risk_samples, (int, np.integer)) or risk_samples < 1:
+            raise ValueError(f"risk_samples must be a positive integer, got {risk_samples!r}")
         self.process_noise_std = _nonneg("process_noise_std", process_noise_std)
         self.action_noise_std = _nonneg("action_noise_std", action_noise_std)
         self.random_start = random_start
@@ -206,6 +211,8 @@ class MazeEnv(gym.Env):
         return self._observation(), self._info(self._risk_of(self._x, self._y, 0.0, 0.0), False, dist)
 
     def step(self, action):
+        if np.iscomplexobj(action):
+            raise ValueError(f"action must be real, got {action!r}")
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self._act_shape:
             raise ValueError(f"action must have shape {self._act_shape}, got {a.shape}")
@@ -328,4 +335,6 @@ class CustomMazeEnv(MazeEnv):
     def __init__(self, maze_map: str, **kwargs: Any):
         if "maze" in kwargs:
             raise TypeError("mjrisk/Maze-*-v0 takes maze_map= (an ASCII map), not maze=")
+        if not isinstance(maze_map, str):
+            raise ValueError(f"mjrisk/Maze-*-v0 needs maze_map= (an ASCII map string), got {maze_map!r}")
         super().__init__(maze_map=maze_map, **kwargs)

@@ -16,6 +16,11 @@ WALL, FREE, START, GOAL = "#", ".", "S", "G"
 _ALLOWED = {WALL, FREE, START, GOAL}
 
 
+#: Half-size of the square that seals a corner where two wall cells meet only at a point (:meth:`Maze.seal_boxes`):
+#: at least the simulator's longest sub-step (0.2), so that no sub-step can carry a disc past the pinch.
+CORNER_SEAL = 0.2
+
+
 class MazeError(ValueError):
     """A malformed ASCII map, or a position that is not free in it."""
 
@@ -128,11 +133,25 @@ class Maze:
         return Box(0.0, 0.0, float(self.shape[0]), float(self.shape[1]))
 
     def wall_boxes(self) -> list[Box]:
-        """Wall cells merged into few boxes: runs along each row, then equal runs stacked across rows.
+        """The solid geometry every consumer shares (physics, risk, IRA, the renderer): the wall cells merged
+        into few boxes (runs along each row, then equal runs stacked across rows; disjoint, covering exactly
+        the wall cells), then the corner seals (:meth:`seal_boxes`). The map boundary is not included (see
+        :meth:`boundary_boxes`)."""
+        return self.cell_boxes() + self.seal_boxes()
 
-        The boxes are disjoint and cover exactly the wall cells; the map boundary is not included
-        (see :meth:`boundary_boxes`).
-        """
+    def seal_boxes(self) -> list[Box]:
+        """A square of half-size :data:`CORNER_SEAL` on each corner where two wall cells meet only at that
+        corner (the other two cells free). The gap there has zero width, so no disc passes; the square makes
+        that hold for the simulator too, whose sub-steps could otherwise hop the pinch (a disc pushed out of
+        two walls at once goes to the nearer side)."""
+        w = self.walls
+        a, b, c, d = w[:-1, :-1], w[:-1, 1:], w[1:, :-1], w[1:, 1:]
+        pinch = (a & d & ~b & ~c) | (b & c & ~a & ~d)
+        s = CORNER_SEAL
+        return [Box(i + 1 - s, j + 1 - s, i + 1 + s, j + 1 + s) for i, j in zip(*np.nonzero(pinch))]
+
+    def cell_boxes(self) -> list[Box]:
+        """The wall cells merged into few disjoint boxes that cover exactly the wall cells."""
         n_rows, _ = self.shape
         runs_by_row: list[list[tuple[int, int]]] = []
         for i in range(n_rows):

@@ -25,6 +25,7 @@ import math
 import mujoco
 import numpy as np
 
+from mjrisk.maze import CORNER_SEAL
 from mjrisk.scene import Scene
 
 #: The longest distance one sub-step may travel (well under half a cell, so no wall can be tunnelled).
@@ -53,7 +54,12 @@ class Mover:
         self._geom_margin = self.model.geom_margin
         self._body_margin = self.model.body_margin
         self._blocked = _BlockedCells(scene.maze.walls)
+        self._boxes = [(b.x0, b.y0, b.x1, b.y1)
+                       for b in scene.maze.wall_boxes() + list(scene.maze.boundary_boxes().values())]
         self._radius = scene.radius
+        # Corner seals reach into free cells, which the cell table does not know: widen its test by their size.
+        self._reach = scene.radius + 1e-9 + (CORNER_SEAL if scene.maze.seal_boxes() else 0.0)
+        assert MAX_SUBSTEP_LENGTH <= CORNER_SEAL, "a sub-step must not outrun the corner seals"
 
     # ------------------------------------------------------------------ MuJoCo queries
     def _contacts(self, x: float, y: float, margin: float) -> list[tuple[float, float, float]]:
@@ -100,13 +106,14 @@ class Mover:
         if travel == 0.0:
             return self._finish(x, y, self.touching((x, y)))
         x1, y1 = x + vx * duration, y + vy * duration
-        reach = self._radius + 1e-9
+        reach = self._reach
         if self._blocked.box_is_free(min(x, x1) - reach, min(y, y1) - reach, max(x, x1) + reach, max(y, y1) + reach):
             return self._finish(x1, y1, False)  # no wall cell anywhere near the sweep
         t_free = self._time_to_contact(x, y, vx, vy, travel)
-        if t_free >= duration:
-            return self._finish(x1, y1, False)
+        if t_free >= duration:  # no contact ahead; a disc resting against a wall as it leaves still touches it
+            return self._finish(x1, y1, self._segment_touches(x, y, x1, y1))
         # Exact free flight up to the earliest possible contact, then sub-steps for the rest.
+        x_start, y_start = x, y
         x, y = x + vx * t_free, y + vy * t_free
         rest = duration - t_free
         n_sub = max(1, math.ceil(rest * travel / duration / MAX_SUBSTEP_LENGTH - 1e-9))
@@ -116,7 +123,21 @@ class Mover:
             x, y = x + sx, y + sy
             x, y, hit = self._push_out(x, y)
             touched = touched or hit
+        if not touched:  # the motion was one straight line: did the disc graze a corner between sub-steps?
+            touched = self._segment_touches(x_start, y_start, x, y)
         return self._finish(x, y, touched)
+
+    def _segment_touches(self, px: float, py: float, qx: float, qy: float) -> bool:
+        """Whether the disc moving straight from ``p`` to ``q`` comes within its radius of a wall box: the
+        exact swept test (:func:`mjrisk.swept.segments_touch_walls`), on the boxes near the motion only."""
+        r = self._radius
+        lo_x, hi_x, lo_y, hi_y = min(px, qx) - r, max(px, qx) + r, min(py, qy) - r, max(py, qy) + r
+        for x0, y0, x1, y1 in self._boxes:
+            if x1 < lo_x or x0 > hi_x or y1 < lo_y or y0 > hi_y:
+                continue
+            if _segment_box_distance(px, py, qx, qy, x0, y0, x1, y1) <= r:
+                return True
+        return False
 
     def _push_out(self, x: float, y: float) -> tuple[float, float, bool]:
         """Move ``(x, y)`` out of every wall it penetrates, along the contact normals; report whether it touched.
@@ -178,6 +199,34 @@ class Mover:
 
     def set_yaw(self, yaw: float) -> None:
         self._qpos[self._adr + 2] = yaw
+
+
+def _segment_box_distance(px: float, py: float, qx: float, qy: float, x0: float, y0: float, x1: float,
+                          y1: float) -> float:
+    """The distance between the segment ``p -> q`` and the box ``[x0, x1] x [y0, y1]`` (0 where they meet)."""
+    dx, dy = qx - px, qy - py
+    t_lo, t_hi = 0.0, 1.0  # clip the segment to the box (Liang-Barsky): any part left means they meet
+    for d, p, lo, hi in ((dx, px, x0, x1), (dy, py, y0, y1)):
+        if d == 0.0:
+            if p < lo or p > hi:
+                t_lo, t_hi = 1.0, 0.0
+                break
+        else:
+            a, b = (lo - p) / d, (hi - p) / d
+            t_lo, t_hi = max(t_lo, min(a, b)), min(t_hi, max(a, b))
+    if t_lo <= t_hi:
+        return 0.0
+
+    def point_box(x: float, y: float) -> float:
+        return math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1))
+
+    best = min(point_box(px, py), point_box(qx, qy))
+    length2 = dx * dx + dy * dy
+    if length2 > 0.0:
+        for cx, cy in ((x0, y0), (x0, y1), (x1, y0), (x1, y1)):
+            t = min(max(((cx - px) * dx + (cy - py) * dy) / length2, 0.0), 1.0)
+            best = min(best, math.hypot(px + t * dx - cx, py + t * dy - cy))
+    return best
 
 
 class _BlockedCells:

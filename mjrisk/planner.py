@@ -178,8 +178,11 @@ class Planner:
         policy when the plan for ``delta`` fails (see :mod:`mjrisk.certify`). ``None``: the raw plan for
         ``delta``, scored with the exact state risk but not checked. ``plan.status`` says which it is.
         """
-        if not (0.0 <= float(delta) <= 1.0):
+        if isinstance(delta, (bool, str)) or not (0.0 <= float(delta) <= 1.0):
             raise ValueError(f"delta must be in [0, 1], got {delta!r}")
+        for name, value in (("max_steps", max_steps), ("rollouts", rollouts)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if certify is not None and certify not in MEASURES:
             raise ValueError(f"certify must be one of {MEASURES} or None, got {certify!r}")
         delta = float(delta)

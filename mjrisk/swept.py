@@ -60,8 +60,11 @@ def segments_touch_walls(maze: Maze, p: np.ndarray, q: np.ndarray, radius: float
     """Whether a disc of ``radius`` moving straight from ``p`` to ``q`` (each ``(R, 2)``) touches a wall or
     leaves the map on the way: exact segment-to-box distances, ``(R,)`` bool."""
     h, w = maze.shape
-    lo, hi = radius, np.array([h - radius, w - radius])
-    hit = np.any((p < lo) | (p > hi) | (q < lo) | (q > hi), axis=1)  # the free map box is convex
+    # The free map box is convex: its end points decide. Touching (distance <= radius) counts, as for the walls,
+    # with distances computed as the simulator computes them (so a disc resting against the boundary agrees).
+    hit = np.zeros(len(p), dtype=bool)
+    for e in (p, q):
+        hit |= np.minimum.reduce([e[:, 0], h - e[:, 0], e[:, 1], w - e[:, 1]]) <= radius
     return hit | (segment_wall_distance(maze, p, q) <= radius)
 
 

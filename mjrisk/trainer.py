@@ -134,6 +134,7 @@ class Trainer:
         self.wall_time = 0.0
         self.train_returns: list[float] = []
         self._episode: dict[str, Any] = {}
+        self._last_losses = "none yet"
         if resume and not (self.run_dir / "checkpoint.pt").exists():
             raise TrainingError(f"cannot resume {self.run_dir}: it holds no training state (checkpoint.pt)")
         self._lock: FolderLock | None = FolderLock(self.run_dir)  # one writer per run folder
@@ -165,7 +166,13 @@ class Trainer:
             x = self.agent.policy_input(torch.tensor([self._episode["obs"]], dtype=torch.float32),
                                         torch.tensor([self._episode["delta"]], dtype=torch.float32))
             a, _ = self.agent.policy.sample(x, self.torch_gen)
-        return a[0].double().numpy()
+        a = a[0].double().numpy()
+        if not np.all(np.isfinite(a)):
+            raise TrainingError(
+                f"the policy's action became {a.tolist()} at env step {self.env_steps} (epoch {self.epoch + 1}): "
+                f"its weights diverged (last losses: {self._last_losses}); training stopped. The last good "
+                f"checkpoint ({self.run_dir / 'checkpoint.pt'}) is kept; lower the learning rates.")
+        return a
 
     def _collect(self, steps: int) -> None:
         ep = self._episode
@@ -227,18 +234,20 @@ class Trainer:
                 self._collect(c.warmup_steps)
             self._collect(c.steps_per_epoch)
             stats = self._update(c.updates_per_epoch)
+            # Divergence is named before the evaluation would trip over the policy's non-finite actions.
+            bad = [k for k in ("loss_q", "loss_er", "loss_pi", "loss_alpha", "alpha")
+                   if c.updates_per_epoch and not math.isfinite(stats[k])]
+            if bad:
+                raise TrainingError(
+                    f"{bad[0]} became {stats[bad[0]]} at epoch {self.epoch + 1}; training stopped. The last good "
+                    f"checkpoint ({self.run_dir / 'checkpoint.pt'}) is kept; lower the learning rates or "
+                    "check the environment's rewards.")
+            self._last_losses = ", ".join(f"{k} {stats[k]:.4g}" for k in ("loss_q", "loss_er", "loss_pi"))
             row = {"epoch": self.epoch + 1, "env_steps": self.env_steps, "updates": self.updates}
             row.update(self.evaluate())
             row["train_episodes"] = len(self.train_returns)
             row["train_return"] = float(np.mean(self.train_returns)) if self.train_returns else float("nan")
             row.update(stats)
-            bad = [k for k in ("loss_q", "loss_er", "loss_pi", "loss_alpha", "alpha")
-                   if c.updates_per_epoch and not math.isfinite(row[k])]
-            if bad:
-                raise TrainingError(
-                    f"{bad[0]} became {row[bad[0]]} at epoch {self.epoch + 1}; training stopped. The last good "
-                    f"checkpoint ({self.run_dir / 'checkpoint.pt'}) is kept; lower the learning rates or "
-                    "check the environment's rewards.")
             self.epoch += 1
             self.wall_time += time.perf_counter() - t0
             row["wall_time_s"] = self.wall_time
@@ -308,6 +317,12 @@ class Trainer:
         for key, opt in self.agent.optimizers().items():
             opt.load_state_dict(state["optimizers"][key])
         self.buffer.load_state_dict(state["buffer"])
+        epoch, env_steps = state["epoch"], state["env_steps"]
+        c = self.config
+        if not (isinstance(epoch, int) and 0 <= epoch <= c.epochs and isinstance(env_steps, int)
+                and env_steps == (c.warmup_steps if epoch > 0 else 0) + epoch * c.steps_per_epoch):
+            raise TrainingError(f"cannot resume {self.run_dir}: its checkpoint's counters are inconsistent with "
+                                f"its config (epoch={epoch!r}, env_steps={env_steps!r}, {c.epochs} epochs)")
         self.torch_gen.set_state(state["torch_rng"])
         self.np_rng.bit_generator.state = json.loads(state["numpy_rng"])
         self.epoch, self.env_steps = int(state["epoch"]), int(state["env_steps"])

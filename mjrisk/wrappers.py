@@ -21,10 +21,9 @@ def remaining_budget(delta, risk):
 
 
 def _check_bound(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in [0, 1], got {value!r}") from None
+    if isinstance(value, (bool, str, bytes)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number in [0, 1], got {value!r}")
+    v = float(value)
     if not (math.isfinite(v) and 0.0 <= v <= 1.0):
         raise ValueError(f"{name} must be a number in [0, 1], got {value!r}")
     return v

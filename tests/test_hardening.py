@@ -159,3 +159,156 @@ def test_policy_metadata_values_are_checked(tmp_path):
     atomic_save(blob | {"meta": json.dumps(meta)}, tmp_path / "policy.pt")
     with pytest.raises(CheckpointError, match="risk_model"):
         Planner.load(tmp_path)
+
+
+# ---------------------------------------------------------------------- walls that meet at a corner seal
+PINCHED = "S#..\n#...\n..#.\n.#.G"
+
+
+def _regions(walls: np.ndarray) -> np.ndarray:
+    """Free cells labelled by edge-connected region."""
+    lab = -np.ones(walls.shape, int)
+    k = 0
+    for start in zip(*np.nonzero(~walls)):
+        if lab[start] >= 0:
+            continue
+        stack, lab[start] = [start], k
+        while stack:
+            a, b = stack.pop()
+            for x, y in ((a + 1, b), (a - 1, b), (a, b + 1), (a, b - 1)):
+                if 0 <= x < walls.shape[0] and 0 <= y < walls.shape[1] and not walls[x, y] and lab[x, y] < 0:
+                    lab[x, y] = k
+                    stack.append((x, y))
+        k += 1
+    return lab
+
+
+@pytest.mark.parametrize("vehicle", ["Point", "Dubins"])
+def test_no_vehicle_passes_between_walls_that_meet_at_a_corner(vehicle):
+    env = gym.make(f"mjrisk/Maze-{vehicle}-v0", maze_map=PINCHED, process_noise_std=0.5, random_start=True).unwrapped
+    lab = _regions(env.maze.walls)
+    assert lab.max() >= 1  # the map has sealed regions
+    crossings = 0
+    for episode in range(60):
+        env.reset(seed=episode)
+        region = lab[tuple(int(v) for v in env.position)]
+        for _ in range(50):
+            env.step(env.action_space.sample())
+            cell = tuple(min(int(v), n - 1) for v, n in zip(env.position, env.maze.shape))
+            if lab[cell] >= 0:
+                crossings += lab[cell] != region
+                region = lab[cell]
+    assert crossings == 0  # 128-198 in 10k steps before the corner seals
+
+
+def test_every_consumer_sees_the_corner_seal():
+    from mjrisk.maze import Maze
+    from mjrisk.risk import ExactRisk
+    from mjrisk.swept import segments_touch_walls
+
+    maze = Maze.from_ascii("S#\n#G")
+    env = gym.make("mjrisk/Maze-Point-v0", maze_map="S#\n#G").unwrapped
+    env.reset(seed=0)
+    env.step(np.ones(2))
+    assert np.all(env.position < 1.0)  # it stops short of the pinch (was [1.58, 1.58])
+    assert len(maze.seal_boxes()) == 1 and len(env.scene.wall_geoms) == len(maze.wall_boxes()) + 4
+    assert segments_touch_walls(maze, np.array([[0.5, 0.5]]), np.array([[1.5, 1.5]]), 0.1).all()
+    assert ExactRisk(maze, radius=0.1, sigma=0.05).at(1.0, 1.0) == pytest.approx(1.0)
+    assert plan_ira(maze, 0.3, goal_radius=0.3, n_waypoints=4).status != "optimal"
+
+
+# ---------------------------------------------------------------------- one-line errors, nothing silently accepted
+@pytest.mark.parametrize("argv", [
+    ["render", "--fps", "0"], ["render", "--fps", "nan"], ["render", "--steps", "-5"], ["render", "--width", "0"],
+    ["render", "--delta", "-1"], ["eval", "--pretrained", "OneObstacle-Point", "--rollouts", "0"],
+    ["eval", "--pretrained", "OneObstacle-Point", "--repeats", "0"], ["ira", "--rollouts", "0"],
+    ["reproduce", "--out", "x", "--jobs", "0"], ["train", "one_obstacle", "--video", "x.avi"],
+])
+def test_usage_errors_exit_2_naming_the_argument(argv, capsys):
+    from mjrisk.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "argument --" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["render", "--env", "mjrisk/Maze-Point-v0"], "--maze-map FILE is required"),
+    (["render", "--env", "evil_module:Env"], "not an mjrisk environment"),
+    (["render", "--env", "OneObstacle-Point"], "did you mean mjrisk/OneObstacle-Point-v0"),
+    (["ira", "--env", "mjrisk/Maze-Point-v0"], "ira plans on the shipped mazes"),
+    (["render", "--policy", "pretrained:OneObstacle-Point", "--env", "mjrisk/TwoRooms-Dubins-v0"],
+     "was trained on mjrisk/OneObstacle-Point-v0"),
+    (["eval", "--pretrained", "OneObstacle-Pont"], "no pretrained policy 'OneObstacle-Pont'"),
+])
+def test_bad_inputs_get_one_line_errors(argv, message, capsys, tmp_path):
+    from mjrisk.cli import main
+
+    assert main(argv + (["--out", str(tmp_path / "v.mp4")] if argv[0] == "render" else [])) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and not err[0].endswith("'\"")
+
+
+@pytest.mark.parametrize(("kwargs", "name"), [
+    ({"risk_samples": 2.5}, "risk_samples"), ({"risk_samples": True}, "risk_samples"),
+    ({"goal_radius": 0.0}, "goal_radius"),
+])
+def test_env_arguments_are_checked(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        gym.make("mjrisk/OneObstacle-Point-v0", **kwargs)
+
+
+def test_more_silent_acceptances_are_refused():
+    from mjrisk.buffer import ReplayBuffer
+    from mjrisk.config import ConfigError, TrainConfig
+
+    env = gym.make("mjrisk/OneObstacle-Point-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="real"):
+        env.step(np.array([1.0 + 1.0j, 0.0]))
+    with pytest.raises(ValueError, match="maze_map"):
+        gym.make("mjrisk/Maze-Point-v0", maze_map=None)
+    bounded = mjrisk.RiskBound(gym.make("mjrisk/OneObstacle-Point-v0"))
+    with pytest.raises(ValueError, match="risk_bound"):
+        bounded.reset(options={"risk_bound": "0.3"})
+    with pytest.raises(ConfigError, match="seed"):
+        TrainConfig(seed=2**70)
+    buf = ReplayBuffer(10, 4, 2)
+    state = buf.state_dict() | {"ptr": 10**9}
+    with pytest.raises(ValueError, match="inconsistent"):
+        buf.load_state_dict(state)
+    planner = Planner.pretrained("OneObstacle-Point")
+    with pytest.raises(ValueError, match="max_steps"):
+        planner.plan(delta=0.2, max_steps=0)
+
+
+def test_divergence_is_reported_as_divergence(tmp_path):
+    from mjrisk.config import TrainConfig
+    from mjrisk.trainer import Trainer, TrainingError
+
+    config = TrainConfig(epochs=3, steps_per_epoch=20, updates_per_epoch=5, warmup_steps=20, batch_size=8,
+                         hidden=(8,), lr=1e30, risk_lr=1e30, threads=1)
+    with pytest.raises(TrainingError, match="became nan|became inf|diverged"):
+        Trainer(config, tmp_path / "run", quiet=True).train()
+
+
+@pytest.mark.parametrize("env_id", ["mjrisk/OneObstacle-Point-v0", "mjrisk/FlyTrapBig-Point-v0"])
+def test_the_collision_flag_sees_every_touch_the_exact_swept_test_sees(env_id):
+    from mjrisk.swept import segments_touch_walls
+
+    env = gym.make(env_id, process_noise_std=0.5, random_start=True).unwrapped
+    misses = steps = 0
+    for episode in range(30):
+        env.reset(seed=episode)
+        env.action_space.seed(episode)
+        for _ in range(100):
+            p = env.position
+            _, _, terminated, _, info = env.step(env.action_space.sample())
+            touch = segments_touch_walls(env.maze, p[None], env.position[None], env.scene.radius)[0]
+            misses += bool(touch) and not info["collision"]  # a motion that slid is not straight: only misses count
+            steps += 1
+            if terminated:
+                break
+    assert misses == 0, f"{misses} of {steps} steps touched a wall unflagged"

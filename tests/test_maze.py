@@ -28,9 +28,10 @@ def test_random_maps_are_covered_exactly(rng):
         text = "\n".join("".join("#" if w else "." for w in row) for row in walls)
         maze = Maze.from_ascii(text, start=(0.5, 0.5), goal=(0.5, 0.5))
         cover = np.zeros(walls.shape, dtype=int)
-        for b in maze.wall_boxes():
+        for b in maze.cell_boxes():
             cover[int(b.x0):int(b.x1), int(b.y0):int(b.y1)] += 1
         assert np.array_equal(cover, walls.astype(int))
+        assert maze.wall_boxes() == maze.cell_boxes() + maze.seal_boxes()  # the solid geometry: cells and seals
 
 
 def test_paper_maps():
