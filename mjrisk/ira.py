@@ -25,6 +25,7 @@ import math
 import time
 
 import numpy as np
+from scipy import sparse
 from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.stats import norm
 
@@ -37,7 +38,7 @@ TIE_BREAK = 1e-4
 class IRAResult:
     """The outcome of :func:`plan_ira`. ``waypoints`` is ``None`` unless ``status == "optimal"``."""
 
-    status: str  # "optimal", "infeasible", "time_limit", or "error: ..."
+    status: str  # "optimal", "infeasible: <why>", "time_limit", or "error: ..."
     waypoints: np.ndarray | None  # (N + 1, 2), from the start
     allocation: np.ndarray | None  # (N, J) risk allocated to each waypoint (1..N) and constraint
     constraint_names: list[str]
@@ -89,13 +90,16 @@ class _Problem:
     def build(self, margins: np.ndarray) -> tuple[np.ndarray, list[LinearConstraint], Bounds, np.ndarray]:
         """The MILP for per-waypoint margins ``(N, n_con)`` (rows: waypoints 1..N)."""
         n, nv = self.n, self.nvar
-        rows, lo, hi = [], [], []
+        # The matrix is sparse (a few entries per row), so it is built from triplets: memory grows with the
+        # number of rows, not with rows x variables.
+        r_idx, c_idx, vals, lo, hi = [], [], [], [], []
 
         def add(coeffs: dict[int, float], lower: float, upper: float) -> None:
-            row = np.zeros(nv)
+            row = len(lo)
             for i, c in coeffs.items():
-                row[i] += c
-            rows.append(row)
+                r_idx.append(row)
+                c_idx.append(i)
+                vals.append(c)
             lo.append(lower)
             hi.append(upper)
 
@@ -166,7 +170,8 @@ class _Problem:
         # The polygonal length is flat across each facet, so sideways wiggles can cost nothing; a 1e-4 weight on
         # the L1 length picks the straightest of the equally short paths without changing which is shortest.
         cost[self.ia:self.ia + 2 * n] = TIE_BREAK
-        return cost, [LinearConstraint(np.array(rows), np.array(lo), np.array(hi))], Bounds(lb, ub), integrality
+        matrix = sparse.csr_array((vals, (r_idx, c_idx)), shape=(len(lo), nv))  # duplicates are summed
+        return cost, [LinearConstraint(matrix, np.array(lo), np.array(hi))], Bounds(lb, ub), integrality
 
     def slacks(self, x: np.ndarray) -> np.ndarray:
         """For waypoints 1..N ``(N, 2)``: the clearance ``(N, n_con)`` of each constraint (best face per box)."""
@@ -179,6 +184,34 @@ class _Problem:
         out[:, nb + 2] = x[:, 1] - self.r
         out[:, nb + 3] = self.w - self.r - x[:, 1]
         return out
+
+
+def _why_infeasible(prob: _Problem) -> str:
+    """A reason HiGHS's 'infeasible' can be given where it is plain from the problem, else the usual one."""
+    maze = prob.maze
+    # Free cells connected by edges (walls meeting at a corner seal it): are start and goal in one region?
+    free = ~maze.walls
+    h, w = free.shape
+    cell = (min(int(prob.start[0]), h - 1), min(int(prob.start[1]), w - 1))
+    seen, stack = {cell}, [cell]
+    while stack:
+        a, b = stack.pop()
+        for c in ((a + 1, b), (a - 1, b), (a, b + 1), (a, b - 1)):
+            if 0 <= c[0] < h and 0 <= c[1] < w and free[c] and c not in seen:
+                seen.add(c)
+                stack.append(c)
+    goal_cells = {(i, j) for i in range(h) for j in range(w) if free[i, j]
+                  and math.hypot(min(max(prob.goal[0], i), i + 1) - prob.goal[0],
+                                 min(max(prob.goal[1], j), j + 1) - prob.goal[1]) < prob.goal_radius}
+    if not goal_cells & seen:
+        return "the goal region cannot be reached from the start: walls enclose one of them"
+    reach = prob.n * prob.v_max  # per axis
+    gap = np.abs(prob.goal - prob.start).max() - prob.goal_radius
+    if gap > reach:
+        return (f"the goal region is {gap:.2f} units away per axis, more than {prob.n} waypoints of at most "
+                f"{prob.v_max:g} per axis can cover: raise n_waypoints")
+    return ("no path of these waypoints meets the margins of the first risk allocation: Delta is too small for "
+            "this map and noise, or the waypoints too few for a detour")
 
 
 def _check_arguments(**kw) -> None:
@@ -236,7 +269,7 @@ def plan_ira(maze: Maze | str, delta: float, *, start=None, goal=None, n_waypoin
                    options={"time_limit": time_limit, "disp": False})
         solve_time += time.perf_counter() - s0
         if res.status == 2:
-            status = "infeasible"
+            status = "infeasible" + (f": {_why_infeasible(prob)}" if best is None else "")
             break
         if res.status == 1:
             status = "time_limit"

@@ -312,3 +312,18 @@ def test_the_collision_flag_sees_every_touch_the_exact_swept_test_sees(env_id):
             if terminated:
                 break
     assert misses == 0, f"{misses} of {steps} steps touched a wall unflagged"
+
+
+def test_ira_builds_its_milp_sparse_and_says_why_it_is_infeasible():
+    from scipy import sparse
+
+    from mjrisk.ira import _Problem
+    from mjrisk.maze import Maze, get_maze
+
+    maze = get_maze("FlyTrapBig")
+    prob = _Problem(maze, maze.start, maze.goal, n_waypoints=50, radius=0.1, v_max=1.0, goal_radius=1.2, n_polygon=16)
+    _, (cons,), _, _ = prob.build(np.zeros((50, prob.n_con)))
+    assert sparse.issparse(cons.A) and cons.A.nnz < 0.01 * cons.A.shape[0] * cons.A.shape[1]
+    enclosed = plan_ira(Maze.from_ascii("S#.\n#..\n..G"), 0.3, goal_radius=0.3)
+    assert enclosed.status.startswith("infeasible") and "enclose" in enclosed.status
+    assert "raise n_waypoints" in plan_ira("OneObstacle", 0.2, n_waypoints=3).status

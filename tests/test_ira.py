@@ -46,7 +46,7 @@ def test_lower_bounds_give_longer_paths():
 def test_infeasible_inputs_report_infeasible(kwargs):
     delta = kwargs.pop("delta", 0.2)
     result = plan_ira("OneObstacle", delta, **kwargs)
-    assert result.status == "infeasible" and result.waypoints is None and not result.success
+    assert result.status.startswith("infeasible: ") and result.waypoints is None and not result.success
 
 
 def test_bad_arguments():
