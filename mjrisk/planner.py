@@ -144,7 +144,10 @@ class Planner:
         if self.conditioned:
             if delta is None:
                 raise ValueError("this policy is risk-conditioned: pass delta")
-            d = torch.as_tensor(np.broadcast_to(np.asarray(delta, dtype=np.float32), (x.shape[0],)).copy())
+            d_np = np.asarray(delta, dtype=np.float32)
+            if not np.all((d_np >= 0.0) & (d_np <= 1.0)):  # NaN fails too
+                raise ValueError(f"delta must be in [0, 1], got {delta!r}")
+            d = torch.as_tensor(np.broadcast_to(d_np, (x.shape[0],)).copy())
             x = torch.cat([x, d[:, None]], dim=-1)
         return x
 

@@ -56,7 +56,9 @@ class TrainedPolicy:
 
         prefix = "pretrained:"
         self.planner = Planner.pretrained(path[len(prefix):]) if path.startswith(prefix) else Planner.load(path)
-        self.delta, self.plan, self.status = delta, None, "uncertified"
+        if isinstance(delta, (bool, str)) or not (0.0 <= float(delta) <= 1.0):
+            raise ValueError(f"delta must be a risk bound in [0, 1], got {delta!r}")
+        self.delta, self.plan, self.status = float(delta), None, "uncertified"
         if certify is not None:
             self.plan = self.planner.plan(start=start, delta=delta, certify=certify)
             self.status = self.plan.status

@@ -282,6 +282,12 @@ def test_more_silent_acceptances_are_refused():
     planner = Planner.pretrained("OneObstacle-Point")
     with pytest.raises(ValueError, match="max_steps"):
         planner.plan(delta=0.2, max_steps=0)
+    with pytest.raises(ValueError, match="delta"):
+        planner.act(np.zeros((1, 4)), 5.0)
+    from mjrisk.policies import TrainedPolicy
+
+    with pytest.raises(ValueError, match="delta"):
+        TrainedPolicy("pretrained:OneObstacle-Point", 5)
 
 
 def test_divergence_is_reported_as_divergence(tmp_path):
