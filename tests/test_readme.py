@@ -14,6 +14,15 @@ def test_the_python_example_runs():
     exec(compile(block, "README.md", "exec"), {})
 
 
+def test_the_certification_example_runs_and_says_what_it_prints():
+    block = next(b for b in re.findall(r"```python\n(.*?)```", README, re.S) if "certify=" in b)
+    scope = {"mjrisk": __import__("mjrisk")}
+    exec(compile(block, "README.md", "exec"), scope)
+    plan = scope["planner"].plan(delta=0.1)
+    assert (plan.status, round(plan.risk, 3), plan.conditioned_delta) == ("certified", 0.085, 0.1)
+    assert scope["plan"].measure == "closed_loop" and callable(scope["controller"])
+
+
 def test_stated_env_defaults_match_the_code():
     defaults = {k: p.default for k, p in inspect.signature(MazeEnv.__init__).parameters.items()}
     stated = dict(re.findall(r"`(\w+)` \(`?([\w.\"]+)`?", README))
