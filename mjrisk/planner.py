@@ -127,8 +127,10 @@ class Planner:
     def pretrained(cls, name: str) -> Planner:
         """A policy shipped with the package, by environment name (``"OneObstacle-Point"``); see
         :func:`pretrained_names`. Each is the seed-0 run of the paper's full config for that environment;
-        a name with a suffix is another shipped config's (``OneObstacle-Point-lambda100``:
-        ``training/one_obstacle_lambda100.toml``, which holds low bounds that the paper's config exceeds)."""
+        a name with a suffix is another shipped config's seed-0 run: ``OneObstacle-Point-lambda100``
+        (``training/one_obstacle_lambda100.toml``, which holds low bounds that the paper's config exceeds) and
+        ``OneObstacle-Point-swept`` (``training/one_obstacle_swept.toml``: trained on the swept risk with process
+        noise, it keeps closed-loop bounds from 0.1 up; ``results/bounds_study_one_obstacle.json``)."""
         path = PRETRAINED_DIR / f"{name}.pt"
         if not path.is_file():
             raise KeyError(f"no pretrained policy {name!r}; shipped: {', '.join(pretrained_names()) or 'none'}")

@@ -28,7 +28,7 @@ CERTIFY = {"raw": None, "certified (state)": "state", "certified (closed loop)":
 def _row(env, positions, sigma, make_controller, start, *, rollouts, seed, delta, **fields) -> dict[str, Any]:
     score = score_in_env(env, positions, sigma=sigma)
     loop = closed_loop_scores(env, make_controller, start, sigma, rollouts, seed, delta)
-    return {**fields, "delta": float(delta), "distance": score["distance"], "success": score["success"],
+    return {**fields, "seed": seed, "delta": float(delta), "distance": score["distance"], "success": score["success"],
             "risk_state": score["risk"], "risk_closed_loop": loop["risk_closed_loop"],
             "risk_closed_loop_se": loop["risk_closed_loop_se"]}
 

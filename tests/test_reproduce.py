@@ -74,7 +74,7 @@ def test_the_tradeoff_scores_every_planner_with_one_scorer(out):
                                    for v in ("raw", "certified (state)", "certified (closed loop)")} <= planners
     assert "IRA" not in {r["planner"] for r in trade["envs"]["mjrisk/TwoRooms-Dubins-v0"]["rows"]}  # point only
     for r in one["rows"]:
-        assert 0.0 <= r["risk_state"] <= 1.0 and 0.0 <= r["risk_closed_loop"] <= 1.0
+        assert 0.0 <= r["risk_state"] <= 1.0 and 0.0 <= r["risk_closed_loop"] <= 1.0 and r["seed"] == 0
         if r["status"] == "certified" and "(state)" in r["planner"]:
             assert r["risk_state"] <= r["delta"]
     assert {s["planner"] for s in one["summary"]} == planners
