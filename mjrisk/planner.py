@@ -106,6 +106,12 @@ class Planner:
         self._act_high = torch.tensor(meta["act_high"], dtype=torch.float32)
         self._env: gym.Env | None = None
 
+    def __repr__(self) -> str:
+        m = self.meta
+        return (f"Planner({self.env_id!r}, algo={m['algo']!r}, conditioned={self.conditioned}, "
+                f"budget={m['budget']!r}, risk_model={m.get('risk_model', 'state')!r}, "
+                f"constraint={m.get('constraint', 'penalty')!r}, epoch={m['epoch']})")
+
     @classmethod
     def load(cls, path: str | Path) -> Planner:
         """From a run directory (its ``policy.pt``) or a policy file."""
@@ -156,7 +162,10 @@ class Planner:
     @torch.no_grad()
     def act(self, obs: np.ndarray, delta: np.ndarray | float | None = None) -> np.ndarray:
         """Deterministic actions ``(B, act_dim)`` for observations ``(B, obs_dim)`` (the environment's, without
-        Delta) and bounds ``(B,)`` (ignored by plain SAC policies)."""
+        Delta) and bounds ``(B,)`` (ignored by plain SAC policies).
+
+        The observation layout is the environment's: point mass ``(x, y, goal_x, goal_y)``; Dubins car ``(x, y,
+        cos theta, sin theta, v, goal_x, goal_y)``; actions come back in the environment's units."""
         a = self.policy.act(self.network_input(obs, delta))
         return (self._act_low + (a + 1.0) * 0.5 * (self._act_high - self._act_low)).double().numpy()
 

@@ -208,3 +208,9 @@ def test_a_policy_file_naming_a_foreign_environment_is_refused(tmp_path, monkeyp
         Planner.load(tmp_path).plan(delta=0.2)
     assert "mjrisk_helpers_evil" not in sys.modules and not (tmp_path / "RAN").exists()
     assert meta["env_id"] not in mjrisk.env_ids()
+
+
+def test_a_planner_says_what_it_is(planner):
+    text = repr(planner)
+    assert "mjrisk/OneObstacle-Point-v0" in text and "risk_model='state'" in text and "epoch=200" in text
+    assert "cos theta" in type(planner).act.__doc__  # the observation layout is documented
