@@ -209,6 +209,11 @@ def _cmd_render(args: argparse.Namespace) -> int:
     else:
         from mjrisk.policies import TrainedPolicy
 
+        if not args.policy.startswith("pretrained:") and not Path(args.policy).exists():
+            from mjrisk.planner import pretrained_names
+
+            raise ValueError(f"--policy {args.policy!r}: not {', '.join(POLICIES)}, pretrained:NAME ("
+                             f"{', '.join(pretrained_names())}) or a run folder / policy.pt that exists")
         certify = None if getattr(args, "certify", "state") == "none" else getattr(args, "certify", "state")
         policy = TrainedPolicy(args.policy, args.delta, certify=certify)
         print(f"{args.policy} at Delta {args.delta}: {policy.status}"

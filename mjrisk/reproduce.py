@@ -294,6 +294,10 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
     """Run the whole reproduction into ``out``; returns it. ``jobs`` trains that many runs at once."""
     from mjrisk.planner import Planner
 
+    try:  # the figures need it: say so before hours of training, not after
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise ImportError("mjrisk reproduce writes figures with matplotlib: pip install 'mjrisk[repro]'") from None
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     budget = QUICK if quick else FULL

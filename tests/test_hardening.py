@@ -333,3 +333,20 @@ def test_ira_builds_its_milp_sparse_and_says_why_it_is_infeasible():
     enclosed = plan_ira(Maze.from_ascii("S#.\n#..\n..G"), 0.3, goal_radius=0.3)
     assert enclosed.status.startswith("infeasible") and "enclose" in enclosed.status
     assert "raise n_waypoints" in plan_ira("OneObstacle", 0.2, n_waypoints=3).status
+
+
+def test_a_misspelt_policy_lists_what_is_accepted(capsys, tmp_path):
+    from mjrisk.cli import main
+
+    assert main(["render", "--policy", "rando", "--out", str(tmp_path / "v.mp4")]) == 2
+    err = capsys.readouterr().err
+    assert "random, straight, pretrained:NAME" in err and "OneObstacle-Point" in err
+
+
+def test_reproduce_checks_for_matplotlib_before_any_work(tmp_path, monkeypatch):
+    from mjrisk import reproduce as repro
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib now raises ImportError
+    with pytest.raises(ImportError, match=r"mjrisk\[repro\]"):
+        repro.reproduce(tmp_path / "out", quick=True)
+    assert not (tmp_path / "out").exists()  # nothing trained, nothing written
