@@ -147,7 +147,8 @@ def calibration_plot(cal: dict, path: Path, suffix: str = "") -> None:
 
 def tradeoff_plot(summaries: dict[str, list[dict]], path: Path, suffix: str = "") -> None:
     """Distance against risk, one row of panels per environment (state risk, closed-loop risk), one line per
-    planner over the bounds (:func:`mjrisk.tradeoff.summarise`). Hollow markers: the mean risk exceeds Delta."""
+    planner over the bounds (:func:`mjrisk.tradeoff.summarise`; certified planners over their certified plans).
+    Hollow markers: the mean risk exceeds Delta."""
     envs = list(summaries)
     fig, axes = plt.subplots(len(envs), 2, figsize=(10, 4.2 * len(envs)), squeeze=False)
     markers = "osD^v<>px*h"
@@ -158,9 +159,10 @@ def tradeoff_plot(summaries: dict[str, list[dict]], path: Path, suffix: str = ""
             ax = axes[row, col]
             for k, name in enumerate(planners):
                 pts = sorted((s for s in summaries[env_id] if s["planner"] == name), key=lambda s: s["delta"])
+                pts = [s for s in pts if np.isfinite(s["distance"]) and np.isfinite(s[key])]
                 x, y = np.array([s[key] for s in pts]), np.array([s["distance"] for s in pts])
-                over = np.array([s[key] > s["delta"] for s in pts])
-                color = plt.cm.tab10(k % 10)
+                over = np.array([s[key] > s["delta"] for s in pts], dtype=bool)
+                color = plt.cm.tab20(k % 20)
                 line, = ax.plot(x, y, "-", color=color, lw=1, label=name)
                 ax.plot(x[~over], y[~over], markers[k % len(markers)], color=color, ms=5)
                 ax.plot(x[over], y[over], markers[k % len(markers)], color=color, ms=5, mfc="none")

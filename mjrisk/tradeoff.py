@@ -90,17 +90,22 @@ def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float],
 
 def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per (planner, Delta): mean risks over seeds, the mean distance over the seeds that reached the goal, and
-    how many seeds' plans keep the bound under each measure (state risk, closed-loop point estimate)."""
+    how many seeds' plans keep the bound under each measure (state risk, closed-loop point estimate). A
+    certified planner is summarised over its certified plans only (``certified`` of ``seeds``); where none is,
+    its figures are NaN: a plan that says "no certified plan" is not that planner's answer."""
     out = []
     keys = sorted({(r["planner"], r["delta"]) for r in rows}, key=lambda k: (k[0], k[1]))
     for planner, d in keys:
-        group = [r for r in rows if r["planner"] == planner and r["delta"] == d]
+        everyone = [r for r in rows if r["planner"] == planner and r["delta"] == d]
+        certifying = "certified (" in planner
+        group = [r for r in everyone if r["status"] == "certified"] if certifying else everyone
         reached = [r["distance"] for r in group if r["success"] == 1.0]
+        nan = float("nan")
         out.append({
-            "planner": planner, "delta": d, "seeds": len(group),
+            "planner": planner, "delta": d, "seeds": len(everyone), "certified": len(group) if certifying else None,
             "distance": float(np.mean(reached)) if reached else float("nan"),
-            "risk_state": float(np.mean([r["risk_state"] for r in group])),
-            "risk_closed_loop": float(np.mean([r["risk_closed_loop"] for r in group])),
+            "risk_state": float(np.mean([r["risk_state"] for r in group])) if group else nan,
+            "risk_closed_loop": float(np.mean([r["risk_closed_loop"] for r in group])) if group else nan,
             "within_state": sum(r["success"] == 1.0 and r["risk_state"] <= d for r in group),
             "within_closed_loop": sum(r["success"] == 1.0 and r["risk_closed_loop"] <= d for r in group)})
     return out
