@@ -37,23 +37,6 @@ def _rss_mb() -> float:
         return int(f.read().split()[1]) * resource.getpagesize() / 2**20
 
 
-def _regions(walls: np.ndarray) -> np.ndarray:
-    lab = -np.ones(walls.shape, int)
-    k = 0
-    for start in zip(*np.nonzero(~walls)):
-        if lab[start] >= 0:
-            continue
-        stack, lab[start] = [start], k
-        while stack:
-            a, b = stack.pop()
-            for x, y in ((a + 1, b), (a - 1, b), (a, b + 1), (a, b - 1)):
-                if 0 <= x < walls.shape[0] and 0 <= y < walls.shape[1] and not walls[x, y] and lab[x, y] < 0:
-                    lab[x, y] = k
-                    stack.append((x, y))
-        k += 1
-    return lab
-
-
 def soak(env_id: str, steps: int, seed: int = 0) -> dict:
     kwargs = {"process_noise_std": 0.5, "random_start": True}
     if "/Maze-" in env_id:
@@ -61,7 +44,7 @@ def soak(env_id: str, steps: int, seed: int = 0) -> dict:
     env = gym.make(env_id, **kwargs).unwrapped
     env.action_space.seed(seed)
     maze = env.maze
-    lab = _regions(maze.walls)
+    lab = maze.regions()
     h, w = maze.shape
     boxes = maze.wall_boxes()
     nan = escapes = crossings = 0

@@ -188,22 +188,14 @@ class _Problem:
 
 def _why_infeasible(prob: _Problem) -> str:
     """A reason HiGHS's 'infeasible' can be given where it is plain from the problem, else the usual one."""
-    maze = prob.maze
-    # Free cells connected by edges (walls meeting at a corner seal it): are start and goal in one region?
-    free = ~maze.walls
-    h, w = free.shape
-    cell = (min(int(prob.start[0]), h - 1), min(int(prob.start[1]), w - 1))
-    seen, stack = {cell}, [cell]
-    while stack:
-        a, b = stack.pop()
-        for c in ((a + 1, b), (a - 1, b), (a, b + 1), (a, b - 1)):
-            if 0 <= c[0] < h and 0 <= c[1] < w and free[c] and c not in seen:
-                seen.add(c)
-                stack.append(c)
-    goal_cells = {(i, j) for i in range(h) for j in range(w) if free[i, j]
-                  and math.hypot(min(max(prob.goal[0], i), i + 1) - prob.goal[0],
-                                 min(max(prob.goal[1], j), j + 1) - prob.goal[1]) < prob.goal_radius}
-    if not goal_cells & seen:
+    # Are start and goal region in one free region (cells sharing edges; corners seal)?
+    regions = prob.maze.regions()
+    h, w = regions.shape
+    mine = regions[min(int(prob.start[0]), h - 1), min(int(prob.start[1]), w - 1)]
+    goal_regions = {regions[i, j] for i in range(h) for j in range(w) if regions[i, j] >= 0
+                    and math.hypot(min(max(prob.goal[0], i), i + 1) - prob.goal[0],
+                                   min(max(prob.goal[1], j), j + 1) - prob.goal[1]) < prob.goal_radius}
+    if mine not in goal_regions:
         return "the goal region cannot be reached from the start: walls enclose one of them"
     reach = prob.n * prob.v_max  # per axis
     gap = np.abs(prob.goal - prob.start).max() - prob.goal_radius

@@ -139,6 +139,25 @@ class Maze:
         :meth:`boundary_boxes`)."""
         return self.cell_boxes() + self.seal_boxes()
 
+    def regions(self) -> np.ndarray:
+        """The free cells labelled ``0, 1, ...`` by region (cells that share an edge; walls meeting at a corner
+        seal it, :meth:`seal_boxes`), ``-1`` on wall cells: ``(h, w)`` int."""
+        lab = -np.ones(self.walls.shape, dtype=int)
+        h, w = self.walls.shape
+        k = 0
+        for start in zip(*np.nonzero(~self.walls)):
+            if lab[start] >= 0:
+                continue
+            stack, lab[start] = [start], k
+            while stack:
+                a, b = stack.pop()
+                for x, y in ((a + 1, b), (a - 1, b), (a, b + 1), (a, b - 1)):
+                    if 0 <= x < h and 0 <= y < w and not self.walls[x, y] and lab[x, y] < 0:
+                        lab[x, y] = k
+                        stack.append((x, y))
+            k += 1
+        return lab
+
     def seal_boxes(self) -> list[Box]:
         """A square of half-size :data:`CORNER_SEAL` on each corner where two wall cells meet only at that
         corner (the other two cells free). The gap there has zero width, so no disc passes; the square makes

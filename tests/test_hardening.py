@@ -165,28 +165,10 @@ def test_policy_metadata_values_are_checked(tmp_path):
 PINCHED = "S#..\n#...\n..#.\n.#.G"
 
 
-def _regions(walls: np.ndarray) -> np.ndarray:
-    """Free cells labelled by edge-connected region."""
-    lab = -np.ones(walls.shape, int)
-    k = 0
-    for start in zip(*np.nonzero(~walls)):
-        if lab[start] >= 0:
-            continue
-        stack, lab[start] = [start], k
-        while stack:
-            a, b = stack.pop()
-            for x, y in ((a + 1, b), (a - 1, b), (a, b + 1), (a, b - 1)):
-                if 0 <= x < walls.shape[0] and 0 <= y < walls.shape[1] and not walls[x, y] and lab[x, y] < 0:
-                    lab[x, y] = k
-                    stack.append((x, y))
-        k += 1
-    return lab
-
-
 @pytest.mark.parametrize("vehicle", ["Point", "Dubins"])
 def test_no_vehicle_passes_between_walls_that_meet_at_a_corner(vehicle):
     env = gym.make(f"mjrisk/Maze-{vehicle}-v0", maze_map=PINCHED, process_noise_std=0.5, random_start=True).unwrapped
-    lab = _regions(env.maze.walls)
+    lab = env.maze.regions()
     assert lab.max() >= 1  # the map has sealed regions
     crossings = 0
     for episode in range(60):
