@@ -50,6 +50,27 @@ def _as_positions(positions: np.ndarray) -> np.ndarray:
     return p
 
 
+def probe_model(maze: Maze, name: str, block: int, geom: mujoco.mjtGeom, size: list[float]) -> tuple[
+        mujoco.MjModel, slice]:
+    """The maze's walls and one body of ``block`` probe geoms (``geom`` of ``size``) that move inside it, for
+    batched Monte Carlo collision queries; returns the compiled model and the probes' geom ids (a slice)."""
+    spec = mujoco.MjSpec()
+    spec.modelname = f"{maze.name}-{name}"
+    spec.option.gravity = [0.0, 0.0, 0.0]
+    spec.memory = 16 * 1024 * 1024 + 8 * 1024 * block  # contacts: a few per probe
+    add_walls(spec, maze)
+    body = spec.worldbody.add_body(name="probes", pos=[0.0, 0.0, 0.5 * WALL_HEIGHT])
+    body.add_joint(name="probes_z", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
+    for k in range(block):
+        body.add_geom(name=f"probe_{k}", type=geom, size=size, mass=1.0 / block, condim=1)
+    model = spec.compile()
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MIDPHASE  # bounding volumes change with each query
+    first = model.geom("probe_0").id
+    probes = slice(first, first + block)
+    model.geom_sameframe[probes] = 0  # the probes move inside their body: recompute their frames
+    return model, probes
+
+
 def _check_sigma(sigma: float) -> float:
     if not (isinstance(sigma, (int, float)) and math.isfinite(sigma) and sigma > 0.0):
         raise ValueError(f"risk noise std (sigma) must be a positive number, got {sigma!r}")
@@ -144,21 +165,9 @@ class MonteCarloRisk:
             raise ValueError(f"risk_samples must be a positive integer, got {samples!r}")
         self.maze, self.radius, self.sigma, self.samples = maze, float(radius), _check_sigma(sigma), int(samples)
         self._block = min(self.samples, PROBE_BLOCK)
-        spec = mujoco.MjSpec()
-        spec.modelname = f"{maze.name}-risk-probes"
-        spec.option.gravity = [0.0, 0.0, 0.0]
-        spec.memory = 16 * 1024 * 1024 + 8 * 1024 * self._block  # contacts: a few per probe
-        add_walls(spec, maze)
-        body = spec.worldbody.add_body(name="probes", pos=[0.0, 0.0, 0.5 * WALL_HEIGHT])
-        body.add_joint(name="probes_z", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
-        for k in range(self._block):
-            body.add_geom(name=f"probe_{k}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[self.radius, 0, 0],
-                          mass=1.0 / self._block, condim=1)
-        self.model = spec.compile()
-        self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MIDPHASE
-        self._first_probe = self.model.geom("probe_0").id
-        probes = slice(self._first_probe, self._first_probe + self._block)
-        self.model.geom_sameframe[probes] = 0  # the probes move inside their body: recompute their frames
+        self.model, probes = probe_model(maze, "risk-probes", self._block, mujoco.mjtGeom.mjGEOM_SPHERE,
+                                         [self.radius, 0, 0])
+        self._first_probe = probes.start
         self._probe_xy = self.model.geom_pos[probes, :2]
         self.data = mujoco.MjData(self.model)
         h, w = maze.shape

@@ -23,8 +23,8 @@ import mujoco
 import numpy as np
 
 from mjrisk.maze import Box, Maze
-from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, PROBE_BLOCK, _as_positions, _check_sigma
-from mjrisk.scene import DEFAULT_RADIUS, WALL_HEIGHT, add_walls
+from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, PROBE_BLOCK, _as_positions, _check_sigma, probe_model
+from mjrisk.scene import DEFAULT_RADIUS
 
 ENGINES = ("mujoco", "numpy")
 
@@ -96,22 +96,10 @@ class SweptRisk:
 
     def _build_probes(self) -> None:
         self._block = min(self.samples, PROBE_BLOCK)
-        spec = mujoco.MjSpec()
-        spec.modelname = f"{self.maze.name}-swept-probes"
-        spec.option.gravity = [0.0, 0.0, 0.0]
-        spec.memory = 16 * 1024 * 1024 + 8 * 1024 * self._block
-        add_walls(spec, self.maze)
-        body = spec.worldbody.add_body(name="probes", pos=[0.0, 0.0, 0.5 * WALL_HEIGHT])
-        body.add_joint(name="probes_z", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
-        for k in range(self._block):
-            body.add_geom(name=f"probe_{k}", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[self.radius, 1.0, 0],
-                          mass=1.0 / self._block, condim=1)
-        self.model = spec.compile()
+        self.model, probes = probe_model(self.maze, "swept-probes", self._block, mujoco.mjtGeom.mjGEOM_CAPSULE,
+                                         [self.radius, 1.0, 0])
         m = self.model
-        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_MIDPHASE  # bounding volumes change with each query
-        self._first = m.geom("probe_0").id
-        probes = slice(self._first, self._first + self._block)
-        m.geom_sameframe[probes] = 0  # the probes move inside their body
+        self._first = probes.start
         self._pos, self._quat = m.geom_pos[probes], m.geom_quat[probes]
         self._half, self._rbound, self._aabb = m.geom_size[probes, 1], m.geom_rbound[probes], m.geom_aabb[probes]
         self.data = mujoco.MjData(m)
