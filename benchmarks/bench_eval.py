@@ -44,8 +44,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    prefix = "pretrained:"
-    planner = Planner.pretrained(args.run[len(prefix):]) if args.run.startswith(prefix) else Planner.load(args.run)
+    planner = Planner.from_spec(args.run)
     env = gym.make("mjrisk/OneObstacle-Point-v0").unwrapped
     rows = []
     for d in DELTAS:

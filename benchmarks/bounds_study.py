@@ -39,11 +39,6 @@ from mjrisk.tradeoff import summarise, tradeoff_rows
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 
 
-def _load(spec: str) -> Planner:
-    prefix = "pretrained:"
-    return Planner.pretrained(spec[len(prefix):]) if spec.startswith(prefix) else Planner.load(spec)
-
-
 def _targets(rows: list[dict], groups: dict[str, list[Planner]]) -> dict[str, dict]:
     out: dict[str, dict] = {}
     by = defaultdict(list)
@@ -116,7 +111,7 @@ def main() -> None:
     specs = {}
     for item in args.group:
         name, _, runs = item.partition("=")
-        planners = [_load(r) for r in runs.split(",") if r]
+        planners = [Planner.from_spec(r) for r in runs.split(",") if r]
         envs = {p.env_id for p in planners}
         if not name or len(envs) != 1:
             raise SystemExit(f"--group {item!r}: give NAME=RUN,... with runs of one environment")

@@ -137,8 +137,6 @@ def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     for key, allowed in POLICY_CHOICES.items():
         if key in meta and meta[key] not in allowed:  # risk_model and constraint: absent in older files
             raise CheckpointError(f"{path}: policy metadata {key!r} must be one of {allowed}, got {meta[key]!r}")
-    if meta["budget"] not in POLICY_CHOICES["budget"]:
-        raise CheckpointError(f"{path}: policy metadata 'budget' must be one of {POLICY_CHOICES['budget']}")
     return state_dict, meta
 
 

@@ -31,41 +31,31 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- argument types (usage errors exit 2)
-def _positive_int(text: str) -> int:
+def _parsed(text: str, kind, ok, what: str):
+    """``kind(text)`` where ``ok`` accepts it, else the usage error ``must be WHAT``."""
     try:
-        value = int(text)
+        value = kind(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+        value = None
+    if value is None or not ok(value):
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
     return value
+
+
+def _positive_int(text: str) -> int:
+    return _parsed(text, int, lambda v: v >= 1, "a positive integer")
 
 
 def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
+    return _parsed(text, float, lambda v: math.isfinite(v) and v > 0.0, "a finite number > 0")
 
 
 def _bound(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a risk bound in [0, 1], got {text!r}") from None
-    if not (math.isfinite(value) and 0.0 <= value <= 1.0):
-        raise argparse.ArgumentTypeError(f"must be a risk bound in [0, 1], got {text!r}")
-    return value
+    return _parsed(text, float, lambda v: math.isfinite(v) and 0.0 <= v <= 1.0, "a risk bound in [0, 1]")
 
 
 def _open_bound(text: str) -> float:
-    value = _bound(text)
-    if not 0.0 < value < 1.0:
-        raise argparse.ArgumentTypeError(f"must be in (0, 1), got {text!r}")
-    return value
+    return _parsed(text, float, lambda v: 0.0 < v < 1.0, "in (0, 1)")  # NaN fails the comparison
 
 
 VIDEO_SUFFIXES = (".mp4", ".gif")

@@ -130,6 +130,13 @@ class Planner:
         return cls(policy, meta)
 
     @classmethod
+    def from_spec(cls, spec: str | Path) -> Planner:
+        """``pretrained:NAME`` (:meth:`pretrained`) or a run directory / policy file (:meth:`load`)."""
+        prefix = "pretrained:"
+        text = str(spec)
+        return cls.pretrained(text[len(prefix):]) if text.startswith(prefix) else cls.load(spec)
+
+    @classmethod
     def pretrained(cls, name: str) -> Planner:
         """A policy shipped with the package, by environment name (``"OneObstacle-Point"``); see
         :func:`pretrained_names`. Each is the seed-0 run of the paper's full config for that environment;
@@ -206,8 +213,10 @@ class Planner:
             return self._plan(path, delta, t0, measure="state", risk=path["state_risk"],
                               risk_upper=path["state_risk"], conditioned_delta=delta, status=UNCERTIFIED)
 
+        paths: dict[float, dict] = {}  # by conditioning bound: the raw plan for delta is the first try
+
         def evaluate(d: float):
-            path = self._rollout(start, goal, d, max_steps)
+            path = paths[d] = self._rollout(start, goal, d, max_steps)
             if certify == "state":
                 return path, Trial(d, path["state_risk"], path["state_risk"], path["success"])
             k = self._closed_loop_touches(path, d, rollouts, max_steps, seed)
@@ -217,7 +226,7 @@ class Planner:
         if found.certified:
             path, trial, status = found.candidate, found.trial, CERTIFIED
         else:  # the raw plan, never presented as certified
-            path, trial, status = evaluate(delta)[0], found.trials[0], NOT_CERTIFIED
+            path, trial, status = paths[delta], found.trials[0], NOT_CERTIFIED
         return self._plan(path, delta, t0, measure=certify, risk=trial.risk, risk_upper=trial.risk_upper,
                           conditioned_delta=trial.conditioned_delta, status=status, trials=found.trials,
                           monotone=found.monotone)

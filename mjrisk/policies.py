@@ -54,8 +54,7 @@ class TrainedPolicy:
     def __init__(self, path: str, delta: float = 0.2, *, certify: str | None = None, start=None):
         from mjrisk.planner import Planner
 
-        prefix = "pretrained:"
-        self.planner = Planner.pretrained(path[len(prefix):]) if path.startswith(prefix) else Planner.load(path)
+        self.planner = Planner.from_spec(path)
         if isinstance(delta, (bool, str)) or not (0.0 <= float(delta) <= 1.0):
             raise ValueError(f"delta must be a risk bound in [0, 1], got {delta!r}")
         self.delta, self.plan, self.status = float(delta), None, "uncertified"

@@ -307,9 +307,7 @@ class Trainer:
         atomic_save(self.export_policy(), self.run_dir / "policy.pt")
 
     def _load_checkpoint(self) -> None:
-        path = self.run_dir / "checkpoint.pt"
-        if not path.exists():
-            raise TrainingError(f"cannot resume {self.run_dir}: it holds no training state (checkpoint.pt)")
+        path = self.run_dir / "checkpoint.pt"  # its existence is checked before the folder is locked
         state = safe_load(path, STATE_FORMAT)
         if not TrainConfig.from_dict(_toml_dict(state["config"])).same_run(self.config):
             raise TrainingError(f"cannot resume {self.run_dir}: its checkpoint was made with another config")
