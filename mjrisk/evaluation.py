@@ -16,7 +16,7 @@ import numpy as np
 
 from mjrisk.closed_loop import closed_loop_risk, policy_controller, waypoint_tracker
 from mjrisk.maze import Maze
-from mjrisk.paths import distance_to_goal
+from mjrisk.paths import distance_to_goal, goal_entry
 from mjrisk.risk import ExactRisk, execution_risk, immediate_risk
 
 
@@ -30,12 +30,12 @@ def score_path(maze: Maze | str, positions: np.ndarray, *, goal: Sequence[float]
     counted in the risk; the risk counts the states up to the first one inside the goal region.
     """
     p = np.asarray(positions, dtype=np.float64)
-    inside = np.hypot(p[:, 0] - goal[0], p[:, 1] - goal[1]) < goal_radius
-    end = int(np.argmax(inside)) if inside.any() else len(p) - 1
+    entry = goal_entry(p, goal, goal_radius)
+    end = entry[0] if entry is not None else len(p) - 1
     path = p[: end + 1]
     risks = immediate_risk(maze, path[1:], method=method, sigma=sigma, radius=radius, samples=samples, rng=rng) \
         if len(path) > 1 else np.zeros(0)
-    return {"distance": distance_to_goal(p, goal, goal_radius), "success": float(inside.any()),
+    return {"distance": distance_to_goal(p, goal, goal_radius), "success": float(entry is not None),
             "steps": float(end), "risk": execution_risk(risks)}
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from mjrisk.maze import Maze, get_maze
-from mjrisk.paths import distance_to_goal
+from mjrisk.paths import distance_to_goal, goal_entry
 from mjrisk.risk import ExactRisk, execution_risk
 from mjrisk.swept import segment_wall_distance, segments_touch_walls
 
@@ -163,11 +163,10 @@ def _signed_clearance(maze: Maze, p: np.ndarray, q: np.ndarray, samples: int = 9
 
 def _checked(maze, exact, path, delta, goal, goal_radius, radius, v_max):
     """``(distance, path, risk)`` where the path passes every constraint recomputed from scratch, else ``None``."""
-    inside = np.hypot(*(path - goal).T) < goal_radius
-    if not inside.any():
+    entry = goal_entry(path, goal, goal_radius)
+    if entry is None:
         return None
-    end = int(np.argmax(inside))
-    path = path[: end + 1]
+    path = path[: entry[0] + 1]
     risk = execution_risk(exact(path[1:]))
     steps_ok = np.all(np.abs(np.diff(path, axis=0)) <= v_max + 1e-9)
     clear = not segments_touch_walls(maze, path[:-1], path[1:], radius).any()
