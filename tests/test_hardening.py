@@ -212,8 +212,8 @@ def test_usage_errors_exit_2_naming_the_argument(argv, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(argv)
     assert exit_.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "argument --" in err and "Traceback" not in err
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "argument --" in err[0]
 
 
 @pytest.mark.parametrize(("argv", "message"), [
