@@ -75,6 +75,11 @@ class TrainConfig:
     """Adam learning rate of the multiplier network (``constraint = "lagrangian"``)."""
     lagrange_max: float = 100.0
     """Upper bound of the multiplier (``constraint = "lagrangian"``): the largest exchange rate of risk for return."""
+    risk_ensemble: int = 1
+    """Risk critics trained side by side (independent initialisations, one batched forward); 1 is the paper's."""
+    risk_pessimism: float = 0.0
+    """``k`` of the pessimistic risk estimate ``mean + k * std`` over the ``risk_ensemble`` members that the
+    policy sees (needs ``risk_ensemble >= 2`` when > 0)."""
     delta_low: float = 0.05
     """Lower end of the per-episode risk bound distribution U[delta_low, delta_high]."""
     delta_high: float = 0.4
@@ -249,6 +254,10 @@ def _validate(c: TrainConfig) -> None:
     if c.constraint == "lagrangian" and c.conditioned:
         need(0.0 < c.lambda_er < c.lagrange_max, "lambda_er",
              f"(the initial multiplier) must be in (0, lagrange_max = {c.lagrange_max}) with constraint='lagrangian'")
+    need(c.risk_ensemble >= 1, "risk_ensemble", "must be an integer >= 1")
+    need(math.isfinite(c.risk_pessimism) and c.risk_pessimism >= 0.0, "risk_pessimism", "must be a finite number >= 0")
+    need(c.risk_pessimism == 0.0 or c.risk_ensemble >= 2, "risk_pessimism",
+         "needs risk_ensemble >= 2 (a spread over members)")
     for key in ("epochs", "steps_per_epoch", "batch_size", "buffer_size", "checkpoint_every", "threads"):
         need(getattr(c, key) > 0, key, "must be > 0")
     for key in ("updates_per_epoch", "warmup_steps", "seed"):

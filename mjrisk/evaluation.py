@@ -121,7 +121,8 @@ def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
         raise ValueError(f"{run_dir} is a {config.algo!r} run: it has no risk critic")
     planner = Planner.load(run_dir)
     agent = RiskSAC(planner.meta["obs_dim"], planner.meta["act_dim"], conditioned=True, hidden=config.hidden,
-                    constraint=config.constraint, lambda_er=config.lambda_er, lagrange_max=config.lagrange_max)
+                    constraint=config.constraint, lambda_er=config.lambda_er, lagrange_max=config.lagrange_max,
+                    risk_ensemble=config.risk_ensemble, risk_pessimism=config.risk_pessimism)
     agent.load_state_dict(safe_load(run_dir / "checkpoint.pt", STATE_FORMAT)["agent"])
     obs, _ = gym.make(config.env_id).unwrapped.reset(seed=0)
     x = planner.network_input(np.tile(obs, (len(deltas), 1)), np.asarray(deltas))

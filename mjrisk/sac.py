@@ -12,6 +12,11 @@ The policy holds the bound in one of two ways (``constraint``):
   actor-critic) trained by dual ascent: raised where the policy's risk exceeds its bound, lowered to 0 where it
   is slack. A state where no action keeps the bound raises only its own multiplier, not everyone's. The
   multiplier is ``lagrange_max * sigmoid(.)``, starting at ``lambda_er``.
+
+Either way the policy sees the risk critic's estimate, and a critic that underestimates a risky action's risk
+lets the policy take it. ``risk_ensemble = E > 1`` trains ``E`` risk critics (independent initialisations, one
+batched forward) on the same target and gives the policy the pessimistic ``mean + risk_pessimism * std`` over
+members (clamped to [0, 1]); the bootstrap target uses the members' mean.
 """
 
 from __future__ import annotations
@@ -64,20 +69,39 @@ def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def ensemble_mlp(members: int, in_dim: int, hidden: tuple[int, ...], out_dim: int) -> nn.Sequential:
+    """``members`` independent MLPs in one batched forward: input ``(E, B, in)``, output ``(E, B, out)``."""
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [EnsembleLinear(members, in_dim, h), nn.ReLU(inplace=True)]
+        in_dim = h
+    layers.append(EnsembleLinear(members, in_dim, out_dim))
+    return nn.Sequential(*layers)
+
+
 class TwinQ(nn.Module):
     """Two soft Q critics in one ensemble: ``forward(x) -> (2, B)``."""
 
     def __init__(self, in_dim: int, hidden: tuple[int, ...]):
         super().__init__()
-        layers: list[nn.Module] = []
-        for h in hidden:
-            layers += [EnsembleLinear(2, in_dim, h), nn.ReLU(inplace=True)]
-            in_dim = h
-        layers.append(EnsembleLinear(2, in_dim, 1))
-        self.net = nn.Sequential(*layers)
+        self.net = ensemble_mlp(2, in_dim, hidden, 1)
 
     def forward(self, x: Tensor) -> Tensor:
         return self.net(x.unsqueeze(0).expand(2, -1, -1)).squeeze(-1)
+
+
+class RiskCritic(nn.Sequential):
+    """``members`` risk critics ``Q_er(s, a, Delta)``: ``forward(x) -> (E, B)`` logits. Its layers are its own
+    (a plain MLP's for one member: the paper's critic, in the layout of checkpoints written before ensembles)."""
+
+    def __init__(self, in_dim: int, hidden: tuple[int, ...], members: int = 1):
+        super().__init__(*(mlp(in_dim, hidden, 1) if members == 1 else ensemble_mlp(members, in_dim, hidden, 1)))
+        self.members = members
+
+    def forward(self, x: Tensor) -> Tensor:
+        if self.members == 1:
+            return super().forward(x).squeeze(-1).unsqueeze(0)
+        return super().forward(x.unsqueeze(0).expand(self.members, -1, -1)).squeeze(-1)
 
 
 class Policy(nn.Module):
@@ -137,10 +161,16 @@ class RiskSAC(nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, *, conditioned: bool, hidden: tuple[int, ...] = (256, 256),
                  lr: float = 3e-4, risk_lr: float = 1e-3, gamma: float = 0.99, tau: float = 0.005,
                  lambda_er: float = 10.0, risk_target: str = "bootstrap", target_entropy: float | None = None,
-                 constraint: str = "penalty", lagrange_lr: float = 3e-4, lagrange_max: float = 100.0):
+                 constraint: str = "penalty", lagrange_lr: float = 3e-4, lagrange_max: float = 100.0,
+                 risk_ensemble: int = 1, risk_pessimism: float = 0.0):
         super().__init__()
         if constraint not in CONSTRAINTS:
             raise ValueError(f"constraint must be one of {CONSTRAINTS}, got {constraint!r}")
+        if not (isinstance(risk_ensemble, int) and risk_ensemble >= 1):
+            raise ValueError(f"risk_ensemble must be an integer >= 1, got {risk_ensemble!r}")
+        if not (math.isfinite(risk_pessimism) and risk_pessimism >= 0.0):
+            raise ValueError(f"risk_pessimism must be a finite number >= 0, got {risk_pessimism!r}")
+        self.risk_pessimism = float(risk_pessimism)
         self.conditioned = conditioned
         self.gamma, self.tau, self.lambda_er, self.risk_target = gamma, tau, lambda_er, risk_target
         self.constraint = constraint
@@ -151,8 +181,8 @@ class RiskSAC(nn.Module):
         self.q = TwinQ(in_q, hidden)
         self.q_target = TwinQ(in_q, hidden)
         self.q_target.load_state_dict(self.q.state_dict())
-        self.er = mlp(in_q, hidden, 1)
-        self.er_target = mlp(in_q, hidden, 1)
+        self.er = RiskCritic(in_q, hidden, risk_ensemble)
+        self.er_target = RiskCritic(in_q, hidden, risk_ensemble)
         self.er_target.load_state_dict(self.er.state_dict())
         for p in (*self.q_target.parameters(), *self.er_target.parameters()):
             p.requires_grad_(False)
@@ -171,10 +201,19 @@ class RiskSAC(nn.Module):
     def policy_input(self, obs: Tensor, delta: Tensor) -> Tensor:
         return torch.cat([obs, delta.unsqueeze(-1)], dim=-1) if self.conditioned else obs
 
-    def risk(self, x_pi: Tensor, act: Tensor, target: bool = False) -> Tensor:
-        """``Q_er`` in [0, 1] for policy inputs ``x_pi`` and actions: ``(B,)``."""
-        net = self.er_target if target else self.er
-        return torch.sigmoid(net(torch.cat([x_pi, act], dim=-1)).squeeze(-1))
+    def risk(self, x_pi: Tensor, act: Tensor) -> Tensor:
+        """The estimate of ``Q_er`` in [0, 1] that the policy sees, for policy inputs ``x_pi`` and actions:
+        ``(B,)`` (pessimistic over an ensemble)."""
+        return self._pessimistic(torch.sigmoid(self.er(torch.cat([x_pi, act], dim=-1))))
+
+    def _pessimistic(self, p: Tensor) -> Tensor:
+        """``(E, B)`` member risks to the policy's estimate ``(B,)``: ``mean + risk_pessimism * std``."""
+        if p.shape[0] == 1:
+            return p[0]
+        estimate = p.mean(0)
+        if self.risk_pessimism > 0.0:
+            estimate = (estimate + self.risk_pessimism * p.std(0, correction=0)).clamp(max=1.0)
+        return estimate
 
     # ------------------------------------------------------------------ the update
     def update(self, b: Batch, generator: torch.Generator | None = None) -> dict[str, Tensor]:
@@ -190,7 +229,7 @@ class RiskSAC(nn.Module):
             soft_next = self.q_target(xa_next).min(0).values - alpha * logp_next
             y_q = b.rew + self.gamma * (1.0 - b.terminated) * soft_next
             if self.risk_target == "bootstrap":
-                er_next = torch.sigmoid(self.er_target(xa_next).squeeze(-1))
+                er_next = torch.sigmoid(self.er_target(xa_next)).mean(0)
                 y_er = b.risk + (1.0 - b.risk) * (1.0 - b.terminated) * er_next
                 er_weight = torch.ones_like(y_er)
             else:
@@ -206,9 +245,9 @@ class RiskSAC(nn.Module):
 
         # Risk critic (skipped for plain SAC: it has no risk term).
         if self.conditioned:
-            er_logit = self.er(xa).squeeze(-1)
-            loss_er = (F.binary_cross_entropy_with_logits(er_logit, y_er, reduction="none") * er_weight).sum()
-            loss_er = loss_er / er_weight.sum().clamp_min(1.0)
+            er_logit = self.er(xa)  # (E, B); each member fits the same target
+            bce = F.binary_cross_entropy_with_logits(er_logit, y_er.expand_as(er_logit), reduction="none")
+            loss_er = (bce * er_weight).sum() / er_weight.sum().clamp_min(1.0)
             self.er_opt.zero_grad(set_to_none=True)
             loss_er.backward()
             self.er_opt.step()
@@ -225,11 +264,11 @@ class RiskSAC(nn.Module):
         loss_pi = alpha * logp - self.q(xa_pi).min(0).values
         er_pi = lam = None
         if self.multiplier is not None:
-            er_pi = torch.sigmoid(self.er(xa_pi).squeeze(-1))
+            er_pi = self._pessimistic(torch.sigmoid(self.er(xa_pi)))
             lam = self.multiplier(x)
             loss_pi = loss_pi + lam.detach() * (er_pi - b.delta)
         elif self.conditioned and self.lambda_er > 0.0:
-            er_pi = torch.sigmoid(self.er(xa_pi).squeeze(-1))
+            er_pi = self._pessimistic(torch.sigmoid(self.er(xa_pi)))
             loss_pi = loss_pi + self.lambda_er * F.relu(er_pi - b.delta)
         loss_pi = loss_pi.mean()
         self.pi_opt.zero_grad(set_to_none=True)

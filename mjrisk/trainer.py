@@ -120,7 +120,8 @@ class Trainer:
                              lambda_er=config.lambda_er if config.conditioned else 0.0,
                              risk_target=config.risk_target, target_entropy=config.target_entropy,
                              constraint=config.constraint, lagrange_lr=config.lagrange_lr,
-                             lagrange_max=config.lagrange_max)
+                             lagrange_max=config.lagrange_max, risk_ensemble=config.risk_ensemble,
+                             risk_pessimism=config.risk_pessimism)
         total = config.warmup_steps + config.epochs * config.steps_per_epoch
         max_episode = _time_limit(self.env)._max_episode_steps
         if config.buffer_size < max_episode:

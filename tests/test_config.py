@@ -45,7 +45,8 @@ def test_shipped_configs_follow_the_paper(name, expected):
 def test_all_shipped_configs_are_tested():
     assert {p.stem for p in configs_dir().glob("*.toml")} == {
         "one_obstacle", "one_obstacle_fixed_delta", "one_obstacle_sac", "two_rooms_dubins", "flytrap_big",
-        "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian"}
+        "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian",
+        "one_obstacle_pessimistic"}
 
 
 @pytest.mark.parametrize(("override", "key"), [
@@ -55,7 +56,9 @@ def test_all_shipped_configs_are_tested():
     ("gamma=2", "gamma"), ("eval_deltas=[1.2]", "eval_deltas"), ("budget='some'", "budget"),
     ("risk_target='td'", "risk_target"), ("lr=0", "lr"), ("delta_low=0.5", "delta_high"),
     ("risk_model='corner'", "risk_model"), ("constraint='hard'", "constraint"), ("lagrange_lr=0", "lagrange_lr"),
-    ("lagrange_max=inf", "lagrange_max"),
+    ("lagrange_max=inf", "lagrange_max"), ("risk_ensemble=0", "risk_ensemble"),
+    ("risk_ensemble=2.5", "risk_ensemble"), ("risk_pessimism=-1", "risk_pessimism"),
+    ("risk_pessimism=1", "risk_pessimism"),  # a spread needs risk_ensemble >= 2
 ])
 def test_invalid_values_name_the_key(override, key):
     with pytest.raises(ConfigError, match=key):

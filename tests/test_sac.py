@@ -143,3 +143,35 @@ def test_lagrangian_needs_an_initial_multiplier_below_its_maximum():
         RiskSAC(4, 2, conditioned=True, constraint="lagrangian", lambda_er=100.0, lagrange_max=100.0)
     with pytest.raises(ValueError, match="constraint"):
         RiskSAC(4, 2, conditioned=True, constraint="hard")
+
+
+def test_risk_ensemble_members_learn_the_chain_risk_and_the_policy_sees_mean_plus_k_std():
+    torch.manual_seed(0)
+    risks = [0.05, 0.0, 0.2, 0.1, 0.3]
+    buf, to_go = _chain_buffer(risks)
+    agent = RiskSAC(1, 1, conditioned=True, hidden=(32, 32), lambda_er=0.0, risk_lr=3e-3, tau=0.05,
+                    risk_ensemble=3, risk_pessimism=2.0)
+    g = torch.Generator().manual_seed(0)
+    for _ in range(800):
+        agent.update(buf.sample(64, g), g)
+    with torch.no_grad():
+        x = agent.policy_input(torch.tensor([[t / len(risks) * 2 - 1] for t in range(len(risks))]),
+                               torch.full((len(risks),), 0.5))
+        a = torch.zeros(len(risks), 1)
+        members = torch.sigmoid(agent.er(torch.cat([x, a], dim=-1)))  # (3, 5)
+        assert members.shape == (3, len(risks))
+        for m in members:
+            assert m.tolist() == pytest.approx(to_go, abs=0.04)
+        expected = (members.mean(0) + 2.0 * members.std(0, correction=0)).clamp(max=1.0)
+        assert torch.allclose(agent.risk(x, a), expected)
+        assert bool((agent.risk(x, a) >= members.mean(0)).all())
+    assert not torch.equal(agent.er[0].weight[0], agent.er[0].weight[1])  # independent initialisations
+
+
+def test_one_risk_critic_keeps_the_paper_layout_and_refuses_bad_ensembles():
+    keys = set(RiskSAC(4, 2, conditioned=True, hidden=(8, 8)).er.state_dict())
+    assert keys == {"0.weight", "0.bias", "2.weight", "2.bias", "4.weight", "4.bias"}  # an nn.Sequential MLP
+    for bad in ({"risk_ensemble": 0}, {"risk_ensemble": 2.0}, {"risk_pessimism": -1.0},
+                {"risk_pessimism": math.inf}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            RiskSAC(4, 2, conditioned=True, hidden=(8, 8), **bad)
