@@ -16,6 +16,10 @@ Delta, with a bounded number of tries, and :class:`mjrisk.Planner` returns that 
 
 Either test also requires the nominal plan to reach the goal. Risk need not be monotone in Delta'; the search
 keeps the best certified plan seen, not the last one tried, and reports whether the tries were monotone.
+
+For the ``"state"`` measure the planner also draws plans from the policy's own action distribution
+(:meth:`mjrisk.Planner.plan`'s ``samples``) and keeps the shortest that passes the same test: the state
+certificate is about a path's states, whichever way the path was drawn.
 """
 
 from __future__ import annotations

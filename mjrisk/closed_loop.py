@@ -1,13 +1,15 @@
 """Closed loop: the policy (or any controller) executed under noise, all rollouts at once.
 
 The paper-way risk scores the states of a planned path; a robot executes the plan with noise and sweeps the
-space between states. :func:`closed_loop_risk` measures that: the fraction of noisy executions whose swept disc
+space between states. :func:`simulate` executes a controller many times at once with the vehicles' kinematics
+(numpy, no MuJoCo), and :func:`closed_loop_risk` measures the fraction of noisy executions whose swept disc
 touches a wall (:func:`mjrisk.swept.segments_touch_walls`), or, with ``swept=False``, that reach a state in
 collision (what the paper-way risk measures). :func:`policy_controller` puts a trained planner in the loop.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
@@ -19,19 +21,27 @@ from mjrisk.vehicles import DubinsCar, PointMass
 from mjrisk.wrappers import remaining_budget
 
 
-def closed_loop_risk(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[float], goal_radius: float,
-                     sigma: float, vehicle: str = "point", radius: float = 0.1, rollouts: int = 500,
-                     max_steps: int = 100, swept: bool = True,
-                     rng: np.random.Generator | None = None) -> dict[str, float]:
-    """The fraction of ``rollouts`` noisy executions that touch a wall, with its standard error.
+@dataclasses.dataclass(frozen=True)
+class Rollouts:
+    """What :func:`simulate` executed: ``R`` rollouts of at most ``T`` steps, all starting together."""
 
-    All rollouts advance together. Each step the ``controller(indices (L,), positions (L, 2), headings (L,),
-    speeds (L,), step) -> actions (L, A)`` acts on the ``L`` live rollouts; the vehicle moves by its kinematics
-    plus a Gaussian displacement of std ``sigma`` per axis and step (as an environment's ``process_noise_std``;
-    the evaluators pass the risk model's sigma, so the noise executed is the noise the risk bounds). A rollout
-    ends at its first wall touch (exact swept-disc test), on reaching the goal region, or after ``max_steps``.
-    ``swept=False`` tests the reached states only, which is what the paper-way risk measures; touches between
-    states make the swept figure the larger one.
+    positions: np.ndarray  # (R, T + 1, 2); a rollout's positions stay where it ended
+    actions: np.ndarray  # (R, T, A) the controller's actions (0 after the rollout ended)
+    steps: np.ndarray  # (R,) steps each rollout took
+    touched: np.ndarray  # (R,) it touched a wall (and ended there)
+    reached: np.ndarray  # (R,) it reached the goal region without touching
+
+
+def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[float], goal_radius: float,
+             sigma: float, vehicle: str = "point", radius: float = 0.1, rollouts: int = 500, max_steps: int = 100,
+             swept: bool = True, rng: np.random.Generator | None = None) -> Rollouts:
+    """Execute ``controller`` ``rollouts`` times from ``start``, all rollouts advancing together.
+
+    Each step the ``controller(indices (L,), positions (L, 2), headings (L,), speeds (L,), step) -> actions (L, A)``
+    acts on the ``L`` live rollouts; the vehicle moves by its kinematics plus a Gaussian displacement of std
+    ``sigma`` per axis and step (as an environment's ``process_noise_std``; 0 for noise-free rollouts). A rollout
+    ends at its first wall touch (exact swept-disc test; ``swept=False``: a reached state in collision), on
+    reaching the goal region, or after ``max_steps``.
     """
     if vehicle not in ("point", "dubins"):
         raise ValueError(f"vehicle must be 'point' or 'dubins', got {vehicle!r}")
@@ -42,14 +52,19 @@ def closed_loop_risk(maze: Maze, controller, *, start: Sequence[float], goal: Se
     live = np.ones(rollouts, dtype=bool)
     touched = np.zeros(rollouts, dtype=bool)
     reached = np.zeros(rollouts, dtype=bool)
+    steps = np.zeros(rollouts, dtype=np.int64)
+    path = np.empty((rollouts, max_steps + 1, 2))
+    path[:, 0] = pos
+    actions = np.zeros((rollouts, max_steps, 2))
     g = np.asarray(goal, dtype=np.float64)
     for step in range(max_steps):
         idx = np.nonzero(live)[0]
         if len(idx) == 0:
+            path[:, step + 1:] = pos[:, None]
             break
         a = np.asarray(controller(idx, pos[idx], theta[idx], speed[idx], step), dtype=np.float64)
         if vehicle == "point":
-            v = np.clip(a, PointMass.action_low, PointMass.action_high)
+            a = v = np.clip(a, PointMass.action_low, PointMass.action_high)
         else:
             a = np.clip(a, car.action_low, car.action_high)
             th = theta[idx] + a[:, 0]
@@ -60,22 +75,36 @@ def closed_loop_risk(maze: Maze, controller, *, start: Sequence[float], goal: Se
         hit = (segments_touch_walls(maze, pos[idx], new, radius) if swept
                else maze.disc_collides(new, radius))
         pos[idx] = new
+        path[:, step + 1] = pos
+        actions[idx, step] = a
+        steps[idx] += 1
         touched[idx[hit]] = True
         done = ~hit & (np.hypot(new[:, 0] - g[0], new[:, 1] - g[1]) < goal_radius)
         reached[idx[done]] = True
         live[idx[hit | done]] = False
-    p = float(touched.mean())
+    return Rollouts(path, actions, steps, touched, reached)
+
+
+def closed_loop_risk(maze: Maze, controller, *, rollouts: int = 500, **kw) -> dict[str, float]:
+    """The fraction of ``rollouts`` noisy executions (:func:`simulate`, same arguments) that touch a wall, with
+    its standard error. The evaluators pass the risk model's sigma, so the noise executed is the noise the risk
+    bounds. ``swept=False`` tests the reached states only, which is what the paper-way risk measures; touches
+    between states make the swept figure the larger one."""
+    out = simulate(maze, controller, rollouts=rollouts, **kw)
+    p = float(out.touched.mean())
     return {"risk_closed_loop": p, "risk_closed_loop_se": float(np.sqrt(p * (1 - p) / rollouts)),
-            "touches": float(touched.sum()),
-            "closed_loop_success": float(reached.mean()), "rollouts": float(rollouts)}
+            "touches": float(out.touched.sum()),
+            "closed_loop_success": float(out.reached.mean()), "rollouts": float(rollouts)}
 
 
-def policy_controller(planner, delta: float, *, goal: Sequence[float], vehicle: str, rollouts: int,
-                      exact: ExactRisk | None = None):
-    """A :func:`closed_loop_risk` controller that runs ``planner`` (a :class:`mjrisk.Planner`) conditioned on
-    ``delta`` for ``rollouts`` rollouts. A policy trained with ``budget = "remaining"`` sees each rollout's
-    remaining budget, updated with the exact immediate risk ``exact`` of each state reached."""
-    remaining = np.full(rollouts, float(delta))
+def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, rollouts: int,
+                      exact: ExactRisk | None = None, generator=None):
+    """A :func:`simulate` controller that runs ``planner`` (a :class:`mjrisk.Planner`) conditioned on ``delta``
+    (one bound, or one per rollout ``(R,)``) for ``rollouts`` rollouts: its deterministic actions, or with a
+    ``torch.Generator`` actions sampled from the policy's distribution. A policy trained with ``budget =
+    "remaining"`` sees each rollout's remaining budget, updated with the exact immediate risk ``exact`` of each
+    state reached."""
+    remaining = np.broadcast_to(np.asarray(delta, dtype=np.float64), (rollouts,)).copy()
     g = np.asarray(goal, dtype=np.float64)
     follows_budget = planner.meta.get("budget") == "remaining"
     if follows_budget and exact is None:
@@ -87,16 +116,28 @@ def policy_controller(planner, delta: float, *, goal: Sequence[float], vehicle: 
         parts = [pos] if vehicle == "point" else [pos, np.cos(theta)[:, None], np.sin(theta)[:, None],
                                                   speed[:, None]]
         obs = np.concatenate(parts + [np.tile(g, (len(pos), 1))], axis=1)
-        return planner.act(obs, remaining[idx])
+        if generator is None:
+            return planner.act(obs, remaining[idx])
+        return planner.sample(obs, remaining[idx], generator)
     return controller
 
 
-def waypoint_tracker(waypoints: np.ndarray):
-    """A :func:`closed_loop_risk` controller for the point mass that steers to the next waypoint each step
-    (``waypoints`` ``(T + 1, 2)`` from the start), at most the action box: how a planned path (IRA's, the
-    reference planner's) is executed in closed loop."""
+def waypoint_tracker(waypoints: np.ndarray, vehicle: str = "point"):
+    """A :func:`simulate` controller that steers to the next waypoint each step, within the action box: how a
+    planned path (IRA's, the reference planner's, a sampled plan's) is executed in closed loop. ``waypoints``
+    ``(T + 1, 2)`` from the start. The point mass moves by the difference; the car turns toward the waypoint and
+    sets its speed to the distance, as far as one step's turn and acceleration allow. Noise-free, a path the
+    vehicle can drive is followed exactly."""
     wp = np.asarray(waypoints, dtype=np.float64)
+    if vehicle not in ("point", "dubins"):
+        raise ValueError(f"vehicle must be 'point' or 'dubins', got {vehicle!r}")
 
     def tracker(idx, pos, theta, speed, step):
-        return np.clip(wp[min(step + 1, len(wp) - 1)] - pos, -1.0, 1.0)
+        d = wp[min(step + 1, len(wp) - 1)] - pos
+        if vehicle == "point":
+            return np.clip(d, -1.0, 1.0)
+        turn = np.arctan2(d[:, 1], d[:, 0]) - theta
+        turn = np.arctan2(np.sin(turn), np.cos(turn))
+        accel = np.hypot(d[:, 0], d[:, 1]) - speed
+        return np.clip(np.stack([turn, accel], axis=1), DubinsCar.action_low, DubinsCar.action_high)
     return tracker

@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from mjrisk.closed_loop import closed_loop_risk, policy_controller, waypoint_tracker
+from mjrisk.closed_loop import closed_loop_risk, waypoint_tracker
 from mjrisk.maze import Maze
 from mjrisk.paths import distance_to_goal, goal_entry
-from mjrisk.risk import ExactRisk, execution_risk, immediate_risk
+from mjrisk.risk import execution_risk, immediate_risk
 
 
 def score_path(maze: Maze | str, positions: np.ndarray, *, goal: Sequence[float], goal_radius: float,
@@ -170,14 +170,14 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
     """Score a trained policy at each bound: path, planning time, paper-way and closed-loop risk.
 
     ``certify`` (``None``: the raw plans; ``"state"``, ``"closed_loop"``) as in :meth:`mjrisk.Planner.plan`. The
-    closed loop executes the policy conditioned on the plan's ``conditioned_delta``, with noise from other
-    streams than the certification's, so a certified plan is scored on fresh rollouts.
+    closed loop executes the plan as its certificate speaks of it (:meth:`mjrisk.Planner.executor`: the policy
+    conditioned on the plan's ``conditioned_delta``, or a tracker of a sampled plan's path), with noise from
+    other streams than the certification's, so a certified plan is scored on fresh rollouts.
     """
     import gymnasium as gym
 
     env = gym.make(planner.env_id).unwrapped
     sigma = float(planner.meta["risk_noise_std"])
-    exact = ExactRisk(env.maze, radius=env.scene.radius, sigma=sigma)
     method = "risk_sac" if planner.conditioned else "sac"
     if planner.meta.get("constraint", "penalty") != "penalty":
         method += f"_{planner.meta['constraint']}"
@@ -190,9 +190,8 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
         row.update(_paper_way(env, plan.positions, sigma, rng))
         row["plan_time_s"] = median_time(lambda d=d: planner.plan(delta=float(d), certify=certify), repeats)
 
-        def make_controller(dc=plan.conditioned_delta):
-            return policy_controller(planner, dc, goal=env.goal, vehicle=env.vehicle.name, rollouts=rollouts,
-                                     exact=exact)
+        def make_controller(plan=plan):
+            return planner.executor(plan, rollouts=rollouts)
 
         row.update(closed_loop_scores(env, make_controller, env.maze.start, sigma, rollouts, seed, d))
         rows.append(row)

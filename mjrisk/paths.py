@@ -41,3 +41,29 @@ def distance_to_goal(positions: np.ndarray, goal: Sequence[float], goal_radius: 
         end, point = entry
         p = np.concatenate([p[:end], point[None]]) if end > 0 else p[:1]
     return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+
+
+def distances_to_goal(paths: np.ndarray, steps: np.ndarray, goal: Sequence[float], goal_radius: float) -> np.ndarray:
+    """:func:`distance_to_goal` of many paths at once: ``paths`` ``(R, T + 1, 2)``, of which path ``r`` is its
+    first ``steps[r] + 1`` states; ``(R,)``."""
+    p = np.asarray(paths, dtype=np.float64)
+    steps = np.asarray(steps, dtype=np.int64)
+    g = np.asarray(goal, dtype=np.float64)
+    n = np.arange(p.shape[1])[None]
+    valid = n <= steps[:, None]
+    inside = (np.hypot(p[..., 0] - g[0], p[..., 1] - g[1]) < goal_radius) & valid
+    enters = inside.any(axis=1)
+    end = np.where(enters, np.argmax(inside, axis=1), steps + 1)  # the first state not counted whole
+    seg = np.linalg.norm(np.diff(p, axis=1), axis=2)  # (R, T)
+    before = np.where(n[:, 1:] < end[:, None], seg, 0.0).sum(axis=1)  # whole segments before the entering one
+    rows = np.nonzero(enters & (end > 0))[0]
+    if len(rows):
+        e = end[rows]
+        a, d = p[rows, e - 1] - g, p[rows, e] - p[rows, e - 1]
+        qa, qb = np.einsum("ij,ij->i", d, d), 2.0 * np.einsum("ij,ij->i", a, d)
+        qc = np.einsum("ij,ij->i", a, a) - goal_radius**2
+        root = np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))
+        t = np.where(qa > 0.0, (-qb - root) / (2.0 * np.where(qa > 0.0, qa, 1.0)), 0.0)
+        before[rows] += np.clip(t, 0.0, 1.0) * np.sqrt(qa)
+    before[np.nonzero(enters & (end == 0))[0]] = 0.0
+    return before

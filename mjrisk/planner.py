@@ -7,11 +7,18 @@ Delta exceeds it, the planner conditions the policy on a lower bound Delta' unti
 that no plan does. Only the exported policy (``policy.pt``: weights and metadata, loaded with
 ``torch.load(weights_only=True)``, :mod:`mjrisk.checkpoints`) is needed.
 
-Executing a plan: the certificate is about the policy conditioned on ``plan.conditioned_delta``, not on the
-Delta asked for. Replay ``plan.actions`` open loop, or act in the loop with ``planner.act(obs,
-plan.conditioned_delta)`` (a remaining-budget policy: :class:`mjrisk.policies.TrainedPolicy` with that bound),
-or simulate with :meth:`Planner.controller` in :func:`mjrisk.closed_loop.closed_loop_risk`. A
-``"closed_loop"`` certificate holds for the closed-loop execution.
+A ``"state"`` certificate also looks beyond the policy's mean: it samples ``samples`` plans from the policy's
+own action distribution (conditioned on bounds spread over ``[0, Delta]``, all at once with the vehicles'
+kinematics, :func:`mjrisk.closed_loop.simulate`), and returns the shortest plan that keeps the bound, its
+states re-checked in the environment itself. One forward pass per step serves every sample, and a sample finds
+certified plans where the mean's plan for Delta' = 0 is still over the bound.
+
+Executing a plan: a ``"state"`` certificate is about the plan's states: replay ``plan.actions`` open loop, or
+track ``plan.positions``. A ``"closed_loop"`` certificate is about the policy conditioned on
+``plan.conditioned_delta`` (not the Delta asked for) in the loop: ``planner.act(obs, plan.conditioned_delta)``
+(a remaining-budget policy: :class:`mjrisk.policies.TrainedPolicy` with that bound). :meth:`Planner.executor`
+gives the controller that executes a plan the way its certificate speaks of, for
+:func:`mjrisk.closed_loop.closed_loop_risk`.
 """
 
 from __future__ import annotations
@@ -36,7 +43,7 @@ from mjrisk.certify import (
     search_conditioning,
 )
 from mjrisk.checkpoints import CheckpointError, read_policy
-from mjrisk.paths import distance_to_goal
+from mjrisk.paths import distance_to_goal, distances_to_goal
 from mjrisk.risk import execution_risk
 from mjrisk.sac import Policy
 from mjrisk.wrappers import remaining_budget
@@ -44,6 +51,10 @@ from mjrisk.wrappers import remaining_budget
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: Closed-loop executions per certification try, by default.
 DEFAULT_ROLLOUTS = 500
+#: Plans sampled from the policy's distribution for a ``"state"`` certificate, by default.
+DEFAULT_SAMPLES = 128
+#: Conditioning bounds the samples are spread over: ``linspace(0, Delta, SAMPLE_LEVELS)``.
+SAMPLE_LEVELS = 4
 
 
 def pretrained_names() -> list[str]:
@@ -70,6 +81,7 @@ class Plan:
     status: str = UNCERTIFIED  # "certified", "no certified plan" or "uncertified" (certify=None)
     trials: tuple[Trial, ...] = ()  # the certification search's tries, in order
     monotone: bool = True  # whether the tried risks never fell as the conditioning bound grew
+    sampled: bool = False  # drawn from the policy's distribution (not its mean): execute it by tracking its path
 
     @property
     def certified(self) -> bool:
@@ -111,6 +123,11 @@ class Planner:
         return (f"Planner({self.env_id!r}, algo={m['algo']!r}, conditioned={self.conditioned}, "
                 f"budget={m['budget']!r}, risk_model={m.get('risk_model', 'state')!r}, "
                 f"constraint={m.get('constraint', 'penalty')!r}, epoch={m['epoch']})")
+
+    @property
+    def vehicle(self) -> str:
+        """The environment's vehicle: ``"point"`` or ``"dubins"``."""
+        return self._planning_env().vehicle.name
 
     @classmethod
     def load(cls, path: str | Path) -> Planner:
@@ -167,6 +184,12 @@ class Planner:
         return x
 
     @torch.no_grad()
+    def sample(self, obs: np.ndarray, delta: np.ndarray | float | None, generator: torch.Generator) -> np.ndarray:
+        """Actions ``(B, act_dim)`` drawn from the policy's distribution (as :meth:`act`, which takes its mean)."""
+        a, _ = self.policy.sample(self.network_input(obs, delta), generator)
+        return (self._act_low + (a + 1.0) * 0.5 * (self._act_high - self._act_low)).double().numpy()
+
+    @torch.no_grad()
     def act(self, obs: np.ndarray, delta: np.ndarray | float | None = None) -> np.ndarray:
         """Deterministic actions ``(B, act_dim)`` for observations ``(B, obs_dim)`` (the environment's, without
         Delta) and bounds ``(B,)`` (ignored by plain SAC policies).
@@ -185,25 +208,37 @@ class Planner:
         return policy_controller(self, delta, goal=env.maze.goal if goal is None else goal,
                                  vehicle=env.vehicle.name, rollouts=rollouts, exact=env.risk)
 
+    def executor(self, plan: Plan, *, rollouts: int = DEFAULT_ROLLOUTS):
+        """The batched controller that executes ``plan`` in closed loop: the policy conditioned on
+        ``plan.conditioned_delta`` for a plan drawn from the policy's mean (what a ``"closed_loop"`` certificate
+        is about), a waypoint tracker of ``plan.positions`` for a sampled plan (a path, as IRA's is executed)."""
+        from mjrisk.closed_loop import waypoint_tracker
+
+        if plan.sampled:
+            return waypoint_tracker(plan.positions, self.vehicle)
+        return self.controller(plan.conditioned_delta, goal=plan.goal, rollouts=rollouts)
+
     # ------------------------------------------------------------------ one path
     def plan(self, start: tuple[float, float] | None = None, goal: tuple[float, float] | None = None,
              delta: float = 0.2, *, certify: str | None = "state", max_steps: int = 100,
              rollouts: int = DEFAULT_ROLLOUTS, alpha: float = DEFAULT_ALPHA, max_evals: int = DEFAULT_MAX_EVALS,
-             seed: int = 0) -> Plan:
+             samples: int = DEFAULT_SAMPLES, seed: int = 0) -> Plan:
         """Roll the policy out from ``start`` (default: the scene's) to ``goal`` under bound ``delta``.
 
         ``certify``: ``"state"`` (default) checks the plan's exact paper-way risk against ``delta``;
         ``"closed_loop"`` checks a ``1 - alpha`` Clopper-Pearson upper bound on the closed-loop touch
         probability over ``rollouts`` noisy executions (noise seeded by ``seed``, the risk model's sigma);
         either searches the conditioning bound in ``[0, delta]`` with at most ``max_evals`` rollouts of the
-        policy when the plan for ``delta`` fails (see :mod:`mjrisk.certify`). ``None``: the raw plan for
-        ``delta``, scored with the exact state risk but not checked. ``plan.status`` says which it is.
+        policy when the plan for ``delta`` fails (see :mod:`mjrisk.certify`). ``"state"`` also samples
+        ``samples`` plans from the policy's distribution (``seed`` seeds them; 0 turns sampling off) and returns
+        the shortest certified plan of all. ``None``: the raw plan for ``delta``, scored with the exact state
+        risk but not checked. ``plan.status`` says which it is.
         """
         if isinstance(delta, (bool, str)) or not (0.0 <= float(delta) <= 1.0):
             raise ValueError(f"delta must be in [0, 1], got {delta!r}")
-        for name, value in (("max_steps", max_steps), ("rollouts", rollouts)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        for name, value, least in (("max_steps", max_steps, 1), ("rollouts", rollouts, 1), ("samples", samples, 0)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+                raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
         if certify is not None and certify not in MEASURES:
             raise ValueError(f"certify must be one of {MEASURES} or None, got {certify!r}")
         delta = float(delta)
@@ -227,9 +262,16 @@ class Planner:
             path, trial, status = found.candidate, found.trial, CERTIFIED
         else:  # the raw plan, never presented as certified
             path, trial, status = paths[delta], found.trials[0], NOT_CERTIFIED
+        sampled = False
+        if certify == "state" and samples:
+            shortest = distance_to_goal(path["positions"], path["goal"], path["goal_radius"]) if found.certified \
+                else np.inf
+            better = self._sampled_plan(paths[delta], delta, samples, max_steps, seed, shorter_than=shortest)
+            if better is not None:
+                (path, trial), status, sampled = better, CERTIFIED, True
         return self._plan(path, delta, t0, measure=certify, risk=trial.risk, risk_upper=trial.risk_upper,
                           conditioned_delta=trial.conditioned_delta, status=status, trials=found.trials,
-                          monotone=found.monotone)
+                          monotone=found.monotone, sampled=sampled)
 
     def _planning_env(self):
         if self._env is None:
@@ -238,6 +280,24 @@ class Planner:
 
     def _rollout(self, start, goal, delta: float, max_steps: int) -> dict:
         """The deterministic policy conditioned on ``delta``, from ``start`` until it reaches the goal."""
+        remaining = delta
+        follows_budget = self.meta.get("budget") == "remaining"
+
+        def policy(obs, last_risk):
+            nonlocal remaining
+            if follows_budget and last_risk is not None:
+                remaining = remaining_budget(remaining, last_risk)
+            return self.act(obs[None], remaining)[0]
+        return self._drive(start, goal, policy, max_steps)
+
+    def _replay(self, start, goal, actions: np.ndarray) -> dict:
+        """``actions`` executed open loop in the planning environment, until the goal is reached."""
+        remaining = iter(actions)
+        return self._drive(start, goal, lambda obs, last_risk: next(remaining), len(actions))
+
+    def _drive(self, start, goal, next_action, max_steps: int) -> dict:
+        """A path in the noise-free planning environment: ``next_action(obs, risk of the last state or None)``
+        each step, until the goal is reached or ``max_steps``; the exact risk of each state reached."""
         env = self._planning_env()
         options = {}
         if start is not None:
@@ -246,22 +306,62 @@ class Planner:
             options["goal"] = goal
         obs, info = env.reset(seed=0, options=options)
         positions, actions, risks = [env.position], [], []
-        remaining = delta
         success = False
         for _ in range(max_steps):
-            a = self.act(obs[None], remaining)[0]
+            a = next_action(obs, risks[-1] if risks else None)
             obs, _, terminated, _, info = env.step(a)
             positions.append(env.position)
             actions.append(a)
             risks.append(info["risk"])
-            if self.meta.get("budget") == "remaining":
-                remaining = remaining_budget(remaining, info["risk"])
             if terminated:
                 success = True
                 break
         return {"positions": np.array(positions), "actions": np.array(actions).reshape(len(actions), -1),
                 "risks": np.array(risks), "success": success, "state_risk": execution_risk(risks),
                 "goal": tuple(env.goal.tolist()), "goal_radius": env.goal_radius}
+
+    def _sampled_plan(self, first: dict, delta: float, samples: int, max_steps: int, seed: int, *,
+                      shorter_than: float, checks: int = 4) -> tuple[dict, Trial] | None:
+        """The shortest of ``samples`` plans drawn from the policy's distribution that keeps ``delta`` (exact
+        state risk) and is shorter than ``shorter_than``, or ``None``.
+
+        All samples advance together with the vehicle's kinematics (:func:`mjrisk.closed_loop.simulate`,
+        noise-free); a sample whose swept disc touches a wall is dropped (the environment would stop the vehicle
+        there). Samples run for at most twice the steps of ``first`` (the raw plan for ``delta``): a longer one
+        would not be the shortest. The ``checks`` shortest candidates are replayed in the environment, and the
+        first whose replayed states keep the bound is returned: the certificate rests on the environment's
+        states and the closed-form risk, never on the batched kinematics alone.
+        """
+        from mjrisk.closed_loop import policy_controller, simulate
+
+        env = self._planning_env()
+        start, goal = first["positions"][0], first["goal"]
+        levels = np.linspace(0.0, delta, SAMPLE_LEVELS)
+        conditioning = np.resize(levels, samples)
+        generator = torch.Generator().manual_seed(int(seed))
+        controller = policy_controller(self, conditioning, goal=goal, vehicle=env.vehicle.name, rollouts=samples,
+                                       exact=env.risk, generator=generator)
+        steps = min(max_steps, 2 * len(first["actions"])) if first["success"] else max_steps
+        out = simulate(env.maze, controller, start=start, goal=goal, goal_radius=first["goal_radius"], sigma=0.0,
+                       vehicle=env.vehicle.name, radius=env.scene.radius, rollouts=samples, max_steps=steps,
+                       rng=np.random.default_rng(0))
+        ok = out.reached & ~out.touched
+        if not ok.any():
+            return None
+        idx = np.nonzero(ok)[0]
+        r = env.risk(out.positions[idx, 1:].reshape(-1, 2)).reshape(len(idx), -1)
+        r = np.where(np.arange(r.shape[1])[None] < out.steps[idx, None], r, 0.0)
+        risk = 1.0 - np.prod(1.0 - r, axis=1)
+        length = distances_to_goal(out.positions[idx], out.steps[idx], goal, first["goal_radius"])
+        keep = (risk <= delta) & (length < shorter_than)
+        for j in np.nonzero(keep)[0][np.argsort(length[keep])][:checks]:
+            i = idx[j]
+            path = self._replay(start, goal, out.actions[i, :out.steps[i]])
+            replayed = distance_to_goal(path["positions"], goal, path["goal_radius"])
+            if path["success"] and path["state_risk"] <= delta and replayed < shorter_than:
+                d = float(conditioning[i])
+                return path, Trial(d, path["state_risk"], path["state_risk"], True)
+        return None
 
     def _closed_loop_touches(self, path: dict, d: float, rollouts: int, max_steps: int, seed: int) -> int:
         """How many of ``rollouts`` noisy executions of the policy conditioned on ``d`` touch a wall. Fresh noise

@@ -43,9 +43,11 @@ class TrainedPolicy:
     bound ``delta``.
 
     ``certify`` (``"state"`` or ``"closed_loop"``; default ``None``, the raw policy): plan from ``start``
-    (default: the scene's) with :meth:`mjrisk.Planner.plan` first and act with the certified plan's
-    ``conditioned_delta``, the bound its certificate is about. ``self.plan`` is that plan and ``self.status``
-    its status; where no plan is certified the policy acts with ``delta`` and says so in ``status``.
+    (default: the scene's) with :meth:`mjrisk.Planner.plan` first and execute the certified plan as its
+    certificate speaks of it: act with its ``conditioned_delta``, or, for a plan sampled from the policy's
+    distribution, track its path (:func:`mjrisk.closed_loop.waypoint_tracker`). ``self.plan`` is that plan and
+    ``self.status`` its status; where no plan is certified the policy acts with ``delta`` and says so in
+    ``status``.
 
     A policy trained with ``budget = "remaining"`` sees the remaining budget, updated each step with the exact
     immediate risk of the state reached, as in :meth:`mjrisk.Planner.plan`; :meth:`reset` starts an episode.
@@ -64,12 +66,23 @@ class TrainedPolicy:
             if self.plan.certified:
                 self.delta = self.plan.conditioned_delta
         self._exact = None
+        self._tracker = None
+        if self.plan is not None and self.plan.certified and self.plan.sampled:
+            from mjrisk.closed_loop import waypoint_tracker
+
+            self._tracker = waypoint_tracker(self.plan.positions, self.planner.vehicle)
         self.reset()
 
     def reset(self) -> None:
-        self._remaining, self._started = float(self.delta), False
+        self._remaining, self._started, self._step = float(self.delta), False, 0
 
     def __call__(self, env: MazeEnv, obs: np.ndarray) -> np.ndarray:
+        if self._tracker is not None:
+            yaw = env.vehicle.yaw
+            heading, speed = (0.0, 0.0) if yaw is None else (yaw, env.vehicle.speed)
+            self._step += 1
+            return self._tracker(np.zeros(1, dtype=int), env.position[None], np.array([heading]),
+                                 np.array([speed]), self._step - 1)[0]
         if self.planner.meta.get("budget") == "remaining":
             if self._started:
                 if self._exact is None:

@@ -2,8 +2,9 @@
 
 For each bound Delta, each planner's plan from the scene's fixed start is scored with one scorer: the fair
 distance (:func:`mjrisk.paths.distance_to_goal`), the exact paper-way state risk, and the closed-loop risk
-(the policy conditioned on the plan's Delta' in the loop, or a waypoint tracker for IRA's and the reference
-planner's paths; noise from the evaluator's streams). The planners:
+(:meth:`mjrisk.Planner.executor`: the policy conditioned on the plan's Delta' in the loop, or a waypoint tracker
+for sampled plans and for IRA's and the reference planner's paths; noise from the evaluator's streams). The
+planners:
 
 - each group of trained runs (one :class:`mjrisk.Planner` per seed): raw, certified ``"state"`` and
   certified ``"closed_loop"``;
@@ -18,9 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from mjrisk.closed_loop import policy_controller, waypoint_tracker
+from mjrisk.closed_loop import waypoint_tracker
 from mjrisk.evaluation import closed_loop_scores, score_in_env
-from mjrisk.risk import ExactRisk
 
 CERTIFY = {"raw": None, "certified (state)": "state", "certified (closed loop)": "closed_loop"}
 
@@ -46,7 +46,6 @@ def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float],
     env = gym.make(env_id).unwrapped
     first = next(iter(groups.values()))[0]
     sigma = float(first.meta["risk_noise_std"])
-    exact = ExactRisk(env.maze, radius=env.scene.radius, sigma=sigma)
     point = env.vehicle.name == "point"
     rows: list[dict[str, Any]] = []
     for d in deltas:
@@ -58,9 +57,8 @@ def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float],
                     if certify == "state" and plan.certified:
                         warm.append(plan.positions)
 
-                    def make(dc=plan.conditioned_delta, p=planner):
-                        return policy_controller(p, dc, goal=env.goal, vehicle=env.vehicle.name,
-                                                 rollouts=rollouts, exact=exact)
+                    def make(plan=plan, p=planner):
+                        return p.executor(plan, rollouts=rollouts)
 
                     rows.append(_row(env, plan.positions, sigma, make, env.maze.start, rollouts=rollouts, seed=seed,
                                      delta=d, planner=f"{name}, {variant}", status=plan.status,

@@ -19,7 +19,7 @@ from mjrisk.certify import (
 )
 from mjrisk.checkpoints import POLICY_FORMAT, CheckpointError, atomic_save, safe_load
 from mjrisk.maze import Maze, get_maze
-from mjrisk.paths import distance_to_goal, goal_entry
+from mjrisk.paths import distance_to_goal, distances_to_goal, goal_entry
 from mjrisk.planner import PRETRAINED_DIR, Planner
 from mjrisk.swept import SweptRisk, segments_touch_walls
 
@@ -95,6 +95,20 @@ def planner():
     return Planner.pretrained("OneObstacle-Point")
 
 
+def _replayed(env_id, actions):
+    """A plan's actions executed open loop in a fresh environment: its positions and exact execution risk."""
+    import gymnasium as gym
+
+    env = gym.make(env_id).unwrapped
+    env.reset(seed=0)
+    positions, risks = [env.position], []
+    for a in actions:
+        _, _, terminated, _, info = env.step(a)
+        positions.append(env.position)
+        risks.append(info["risk"])
+    return np.array(positions), 1.0 - np.prod(1.0 - np.array(risks)), terminated
+
+
 @pytest.mark.parametrize("delta", [0.05, 0.1, 0.2])
 def test_state_certified_plans_keep_their_bound_or_say_none_does(planner, delta):
     plan = planner.plan(delta=delta)
@@ -104,18 +118,61 @@ def test_state_certified_plans_keep_their_bound_or_say_none_does(planner, delta)
     if plan.certified:
         assert plan.success and plan.state_risk <= delta and plan.risk == pytest.approx(plan.state_risk)
         assert 0.0 <= plan.conditioned_delta <= delta
-        if raw.state_risk <= delta and raw.success:  # the raw plan passes: it is returned as is
-            assert plan.conditioned_delta == delta and np.array_equal(plan.positions, raw.positions)
+        positions, risk, reached = _replayed(planner.env_id, plan.actions)  # checked apart from the planner
+        assert reached and risk <= delta and np.allclose(positions, plan.positions)
+        if raw.state_risk <= delta and raw.success:  # the raw plan passes: nothing longer is returned
+            assert plan.distance <= raw.distance
     else:  # every try failed, and the raw plan is returned marked as such
         assert all(not t.passes(delta) for t in plan.trials)
         assert np.array_equal(plan.positions, raw.positions)
 
 
-def test_a_low_bound_the_policy_cannot_keep_is_not_certified(planner):
-    # Measured: this policy's most careful plan (Delta' = 0) has exact risk above 0.02.
-    plan = planner.plan(delta=0.02)
-    assert plan.status == NOT_CERTIFIED and not plan.certified
-    assert min(t.risk for t in plan.trials) > 0.02
+def test_sampled_plans_certify_a_bound_that_the_policys_mean_cannot_keep(planner):
+    # Measured: the mean's most careful plan (Delta' = 0) has exact risk 0.052 > 0.05; samples of the policy's
+    # own distribution find plans within 0.05 (and 0.02), and none within 0.01.
+    mean_only = planner.plan(delta=0.05, samples=0)
+    assert mean_only.status == NOT_CERTIFIED and not mean_only.sampled
+    assert min(t.risk for t in mean_only.trials) > 0.05
+    plan = planner.plan(delta=0.05)
+    assert plan.certified and plan.sampled and plan.state_risk <= 0.05
+    assert np.array_equal(plan.actions, planner.plan(delta=0.05).actions)  # seeded: the same plan
+    assert planner.plan(delta=0.02).certified
+    assert planner.plan(delta=0.01).status == NOT_CERTIFIED
+
+
+def test_a_sampled_plan_is_executed_by_tracking_its_path(planner):
+    from mjrisk.closed_loop import simulate
+
+    plan = planner.plan(delta=0.2)
+    assert plan.sampled
+    env = planner._planning_env()
+    out = simulate(env.maze, planner.executor(plan), start=plan.positions[0], goal=plan.goal,
+                   goal_radius=plan.goal_radius, sigma=0.0, rollouts=3, max_steps=len(plan.actions))
+    assert out.reached.all() and np.allclose(out.positions[0, :len(plan.positions)], plan.positions)
+
+
+def test_the_car_tracker_follows_a_path_the_car_can_drive():
+    from mjrisk.closed_loop import simulate, waypoint_tracker
+
+    maze = get_maze("TwoRooms")
+    rng = np.random.default_rng(0)
+    turns = rng.uniform(-0.5, 0.5, (6, 1)), rng.uniform(-0.3, 0.3, (6, 1))
+    actions = np.concatenate(turns, axis=1)
+    start = maze.start
+    driven = simulate(maze, lambda idx, pos, th, sp, step: np.tile(actions[step], (len(idx), 1)), start=start,
+                      goal=(99.0, 99.0), goal_radius=0.1, sigma=0.0, vehicle="dubins", rollouts=1, max_steps=6,
+                      swept=False)
+    path = driven.positions[0]
+    tracked = simulate(maze, waypoint_tracker(path, "dubins"), start=start, goal=(99.0, 99.0), goal_radius=0.1,
+                       sigma=0.0, vehicle="dubins", rollouts=1, max_steps=6, swept=False)
+    assert np.allclose(tracked.positions[0], path)  # (its accelerations may differ where the speed saturates)
+
+
+def test_sampling_is_seeded_and_its_count_checked(planner):
+    assert np.array_equal(planner.plan(delta=0.3, seed=3).actions, planner.plan(delta=0.3, seed=3).actions)
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ValueError, match="samples"):
+            planner.plan(delta=0.2, samples=bad)
 
 
 def test_closed_loop_certificate_is_an_upper_bound_test(planner):
@@ -146,6 +203,15 @@ def test_distance_ends_where_the_path_crosses_the_goal_circle():
     assert goal_entry(positions, (9.0, 9.0), 1.0) is None
     assert distance_to_goal(positions, (9.0, 9.0), 1.0) == pytest.approx(5.0)
     assert distance_to_goal(positions, (0.0, 0.0), 1.0) == 0.0
+
+
+def test_batched_distances_equal_one_path_at_a_time():
+    rng = np.random.default_rng(0)
+    paths = np.cumsum(rng.normal(0.0, 1.0, (300, 12, 2)), axis=1)
+    steps = rng.integers(0, 12, 300)
+    for goal, radius in (((1.0, 1.0), 2.0), ((0.0, 0.0), 3.0), ((50.0, 50.0), 1.0)):
+        one = [distance_to_goal(paths[i, :steps[i] + 1], goal, radius) for i in range(300)]
+        assert distances_to_goal(paths, steps, goal, radius) == pytest.approx(one, abs=1e-12)
 
 
 def test_a_step_landing_just_inside_costs_no_extra_distance():
@@ -214,3 +280,20 @@ def test_a_planner_says_what_it_is(planner):
     text = repr(planner)
     assert "mjrisk/OneObstacle-Point-v0" in text and "risk_model='state'" in text and "epoch=200" in text
     assert "cos theta" in type(planner).act.__doc__  # the observation layout is documented
+
+
+@pytest.mark.parametrize("name", ["OneObstacle-Point", "TwoRooms-Dubins"])
+def test_a_trained_policy_executes_its_sampled_certified_plan(name):
+    import gymnasium as gym
+
+    from mjrisk.policies import TrainedPolicy
+
+    policy = TrainedPolicy(f"pretrained:{name}", 0.3, certify="state")
+    assert policy.plan.certified and policy.plan.sampled  # measured: a sample is shorter than the mean's plan
+    env = gym.make(f"mjrisk/{name}-v0").unwrapped
+    obs, _ = env.reset(seed=0)
+    positions = [env.position]
+    for _ in range(len(policy.plan.actions)):
+        obs, _, terminated, _, _ = env.step(policy(env, obs))
+        positions.append(env.position)
+    assert terminated and np.allclose(positions, policy.plan.positions)
