@@ -62,9 +62,18 @@ VIDEO_SUFFIXES = (".mp4", ".gif")
 
 
 def _video_path(text: str) -> str:
-    if Path(text).suffix.lower() not in VIDEO_SUFFIXES:
+    path = Path(text)
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
         raise argparse.ArgumentTypeError(f"must end in {' or '.join(VIDEO_SUFFIXES)}, got {text!r}")
     return text
+
+
+def _check_video_folder(video: str, flag: str, *, made_here: Path | None = None) -> None:
+    """Before any work: the video's folder exists (or is ``made_here``, the run folder); a mistyped folder is
+    not created."""
+    folder = Path(video).parent
+    if not folder.is_dir() and (made_here is None or folder.resolve() != made_here.resolve()):
+        raise ValueError(f"{flag} {video}: the folder {str(folder)!r} does not exist")
 
 
 def _check_env_id(env_id: str, flag: str = "--env") -> None:
@@ -88,6 +97,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         config = TrainConfig.load(run_dir / "config.toml")
         if args.config is not None or args.set or args.seed is not None:
             raise ConfigError("--resume continues a run with its own config: drop CONFIG, --seed and --set")
+        if args.video:
+            _check_video_folder(args.video, "--video")
         trainer = Trainer(config, run_dir, resume=True)
     else:
         if args.config is None:
@@ -96,6 +107,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         overrides = list(args.set) + ([f"seed={args.seed}"] if args.seed is not None else [])
         config = TrainConfig.load(path, overrides)
         run_dir = Path(args.out) if args.out else Path("runs") / f"{path.stem}-seed{config.seed}"
+        if args.video:
+            _check_video_folder(args.video, "--video", made_here=run_dir)
         trainer = Trainer(config, run_dir)
     print(f"training {config.env_id} ({config.algo}, {config.epochs} epochs) into {run_dir}", file=sys.stderr)
     trainer.train()
@@ -155,8 +168,8 @@ def _cmd_ira(args: argparse.Namespace) -> int:
     if "/Maze-" in args.env:
         raise ValueError(f"--env {args.env}: ira plans on the shipped mazes; for an ASCII map call "
                          "mjrisk.ira.plan_ira(mjrisk.maze.Maze.from_ascii(text), delta) from Python")
-    print(f"IRA on {args.env}: solving MILPs (iterative risk allocation) for Delta {args.delta} ...", file=sys.stderr)
-    rows = evaluate_ira(args.env, args.delta, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
+    print(f"IRA on {args.env}: solving MILPs (iterative risk allocation) for Delta {args.deltas} ...", file=sys.stderr)
+    rows = evaluate_ira(args.env, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
                         n_waypoints=args.waypoints, alpha=args.alpha, max_iter=args.max_iter,
                         time_limit=args.time_limit)
     _print_rows(rows, ["delta", "status", "iterations", "distance", "plan_time_s", "risk", "risk_exact",
@@ -182,6 +195,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from mjrisk.rendering import record_rollout, write_video
     from mjrisk.risk import execution_risk
 
+    _check_video_folder(args.out, "--out")
     kwargs = {"render_mode": "rgb_array", "width": args.width, "height": args.height}
     if args.env is not None:
         _check_env_id(args.env)
@@ -215,7 +229,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
                              f"{env_id} (drop --env to use the policy's)")
         env = gym.make(env_id, risk_noise_std=policy.planner.meta["risk_noise_std"], **kwargs)
         args.env = env_id
-    frames, info, steps, risks = record_rollout(env, policy, seed=args.seed, max_steps=args.steps)
+    frames, info, steps, risks = record_rollout(env, policy, seed=args.seed, max_steps=args.steps,
+                                                delta=None if args.policy in POLICIES else args.delta)
     env.close()
     out = write_video(frames, args.out, fps=args.fps)
     print(f"{args.env}: {steps} steps, success={info['is_success']}, path length {info['path_length']:.2f}, "
@@ -257,24 +272,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--deltas", type=_bound, nargs="+", default=[0.1, 0.2, 0.3], help="risk bounds in [0, 1]")
     p.add_argument("--repeats", type=_positive_int, default=20, help="planning-time repeats (median, after a warm-up)")
     p.add_argument("--rollouts", type=_positive_int, default=500, help="closed-loop Monte Carlo rollouts")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo risk and closed-loop noise")
     p.add_argument("--certify", choices=["state", "closed_loop", "none"], default="state",
                    help="plan certification (default state: the plan's exact state risk <= Delta; closed_loop: a "
                         "95%% Clopper-Pearson bound on closed-loop touches <= Delta; none: the raw policy)")
-    p.add_argument("--json", default=None, help="also write the rows here")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the rows here (JSON)")
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("ira", help="plan with the IRA chance-constrained MILP baseline (point mass)")
-    p.add_argument("--env", default="mjrisk/OneObstacle-Point-v0")
-    p.add_argument("--delta", type=_open_bound, nargs="+", default=[0.2], help="risk bounds in (0, 1)")
+    p.add_argument("--env", default="mjrisk/OneObstacle-Point-v0",
+                   help="a point-mass environment id with a shipped maze (see `mjrisk scenes`)")
+    p.add_argument("--deltas", "--delta", dest="deltas", type=_open_bound, nargs="+", default=[0.2],
+                   help="risk bounds in (0, 1), as eval's --deltas")
     p.add_argument("--waypoints", type=_positive_int, default=10, help="waypoints (steps) of the path")
     p.add_argument("--alpha", type=_open_bound, default=0.5, help="IRA's risk reallocation rate, in (0, 1)")
     p.add_argument("--max-iter", type=_positive_int, default=30, help="IRA iterations at most")
     p.add_argument("--time-limit", type=_positive_float, default=10.0, help="seconds per MILP")
     p.add_argument("--repeats", type=_positive_int, default=20, help="planning-time repeats (median)")
     p.add_argument("--rollouts", type=_positive_int, default=500, help="closed-loop Monte Carlo rollouts")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", default=None)
+    p.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo risk and closed-loop noise")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the rows here (JSON)")
     p.set_defaults(func=_cmd_ira)
 
     p = sub.add_parser("reproduce", help="train (or reuse runs) and write the paper's tables, figures and videos")
@@ -293,13 +310,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--certify", choices=["state", "closed_loop", "none"], default="state",
                    help="a trained policy acts with its certified plan's conditioning bound (default state; "
                         "none: the raw policy)")
-    p.add_argument("--out", default="rollout.mp4", help="output video, .mp4 or .gif")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=_video_path, default="rollout.mp4",
+                   help="output video, .mp4 or .gif, in a folder that exists")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episode (and of a random policy)")
     p.add_argument("--steps", type=_positive_int, default=None,
                    help="stop after this many steps (default: episode end)")
     p.add_argument("--fps", type=_positive_float, default=4.0, help="frames per second")
-    p.add_argument("--width", type=_positive_int, default=480)
-    p.add_argument("--height", type=_positive_int, default=480)
+    p.add_argument("--width", type=_positive_int, default=480,
+                   help="frame width in pixels (at most 1024, the offscreen buffer)")
+    p.add_argument("--height", type=_positive_int, default=480,
+                   help="frame height in pixels (at most 1024, the offscreen buffer)")
     p.add_argument("--maze-map", default=None, help="ASCII map file, for mjrisk/Maze-*-v0")
     p.set_defaults(func=_cmd_render)
     return parser

@@ -68,6 +68,8 @@ class MazeEnv(gym.Env):
     Args:
         maze: a shipped maze name (``"OneObstacle"``, ...) or a :class:`~mjrisk.maze.Maze`.
         maze_map: an ASCII map instead of ``maze`` (``#`` wall, ``.`` free, ``S`` start, ``G`` goal).
+        start, goal: the map's start and goal ``(x, y)``, in place of its ``S`` / ``G`` cells (``maze_map``
+            only; a shipped maze has its own, and ``reset(options={"start": ..., "goal": ...})`` moves them).
         vehicle: ``"point"`` or ``"dubins"``.
         radius: the vehicle's collision radius.
         goal_radius: success distance to the goal (``None``: the vehicle's default).
@@ -87,6 +89,8 @@ class MazeEnv(gym.Env):
         maze: str | Maze = "OneObstacle",
         *,
         maze_map: str | None = None,
+        start: tuple[float, float] | None = None,
+        goal: tuple[float, float] | None = None,
         vehicle: str = "point",
         radius: float = DEFAULT_RADIUS,
         goal_radius: float | None = None,
@@ -102,7 +106,10 @@ class MazeEnv(gym.Env):
         height: int = 480,
     ):
         if maze_map is not None:
-            maze = Maze.from_ascii(maze_map, name="Maze")
+            maze = Maze.from_ascii(maze_map, name="Maze", start=start, goal=goal)
+        elif start is not None or goal is not None:
+            raise ValueError("start= and goal= place the start and goal of a maze_map; a shipped maze has its "
+                             "own (move them per episode with reset(options={'start': ..., 'goal': ...}))")
         elif isinstance(maze, str):
             maze = get_maze(maze)
         elif not isinstance(maze, Maze):
@@ -248,7 +255,7 @@ class MazeEnv(gym.Env):
 
         if self._renderer is None:
             self._renderer = OffscreenRenderer(self.model, width=self._width, height=self._height)
-        return self._renderer.render(self.data, trail=self._trail)
+        return self._renderer.render(self.data, trail=self._trail, vehicle=(self._x, self._y, self.vehicle.yaw))
 
     def close(self):
         if self._renderer is not None:

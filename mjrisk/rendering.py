@@ -1,8 +1,13 @@
 """Offscreen rendering (EGL, OSMesa fallback) of a scene from its top-down camera, with the vehicle's
-trail, and rollout videos written atomically to mp4 or gif."""
+trail, and rollout videos written atomically to mp4 or gif.
+
+A frame is drawn for a person to read: the vehicle is a marker at least :data:`MARKER_PX` pixels across
+(a white-rimmed blue disc, with a heading bar for the car), drawn over its collision sphere, which at 480x480
+is a few pixels; :func:`caption` writes Delta, the step and the running risk into the frame's top band."""
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -13,6 +18,11 @@ import numpy as np
 from mjrisk._io import atomic_path
 
 TRAIL_RGBA = np.array([0.95, 0.3, 0.1, 0.9], dtype=np.float32)
+VEHICLE_RGBA = np.array([0.1, 0.35, 0.95, 1.0], dtype=np.float32)
+RIM_RGBA = np.array([1.0, 1.0, 1.0, 1.0], dtype=np.float32)
+HEADING_RGBA = np.array([1.0, 0.85, 0.1, 1.0], dtype=np.float32)
+#: The vehicle marker's smallest diameter on screen, in pixels.
+MARKER_PX = 18
 
 
 class RenderingUnavailable(RuntimeError):
@@ -42,9 +52,14 @@ class OffscreenRenderer:
             raise _context_error(err) from err
         self.camera = camera
         self._model = model
+        cam = model.camera(camera)
+        # World units per pixel on the floor, seen from the top camera (its height and vertical field of view).
+        self._unit_per_px = 2.0 * float(cam.pos[2]) * math.tan(math.radians(float(cam.fovy[0]) / 2)) / height
 
-    def render(self, data: mujoco.MjData, *, trail: Sequence[tuple[float, float]] = ()) -> np.ndarray:
-        """A frame ``(height, width, 3)`` uint8 of ``data``, with ``trail`` (past positions) drawn as a line."""
+    def render(self, data: mujoco.MjData, *, trail: Sequence[tuple[float, float]] = (),
+               vehicle: tuple[float, float, float | None] | None = None) -> np.ndarray:
+        """A frame ``(height, width, 3)`` uint8 of ``data``, with ``trail`` (past positions) drawn as a line and
+        the ``vehicle`` ``(x, y, heading or None)`` as a marker."""
         r = self._renderer
         mujoco.mj_forward(self._model, data)  # cameras and lights are placed by the forward pass
         r.update_scene(data, camera=self.camera)
@@ -60,7 +75,29 @@ class OffscreenRenderer:
             mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.035, np.array([a[0], a[1], z]),
                                  np.array([b[0], b[1], z]))
             scene.ngeom += 1
+        if vehicle is not None:
+            self._vehicle_marker(scene, *vehicle)
         return r.render()
+
+    def _vehicle_marker(self, scene, x: float, y: float, heading: float | None) -> None:
+        """A white-rimmed disc over the vehicle, above its collision sphere and below the walls' tops, and for
+        the car a bar from its centre along its heading."""
+        radius = 0.5 * MARKER_PX * self._unit_per_px
+        rim = radius + 2.0 * self._unit_per_px
+        eye = np.eye(3).ravel()
+        shapes = [(mujoco.mjtGeom.mjGEOM_CYLINDER, [rim, 0.002, 0.0], 0.62, RIM_RGBA),
+                  (mujoco.mjtGeom.mjGEOM_CYLINDER, [radius, 0.002, 0.0], 0.625, VEHICLE_RGBA)]
+        for kind, size, z, rgba in shapes:
+            if scene.ngeom >= scene.maxgeom:
+                return
+            mujoco.mjv_initGeom(scene.geoms[scene.ngeom], kind, np.array(size), np.array([x, y, z]), eye, rgba)
+            scene.ngeom += 1
+        if heading is not None and scene.ngeom < scene.maxgeom:
+            geom = scene.geoms[scene.ngeom]
+            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), eye, HEADING_RGBA)
+            tip = np.array([x + 1.3 * rim * math.cos(heading), y + 1.3 * rim * math.sin(heading), 0.63])
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.3 * radius, np.array([x, y, 0.63]), tip)
+            scene.ngeom += 1
 
     def close(self) -> None:
         self._renderer.close()
@@ -92,19 +129,43 @@ def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, *, fps: f
     return path
 
 
-def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = None):
+def caption(frame: np.ndarray, text: str) -> np.ndarray:
+    """``frame`` with ``text`` written in white on a dark strip across its top (the maze's outer wall)."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    image = Image.fromarray(np.ascontiguousarray(frame))
+    size = max(10, frame.shape[0] // 30)
+    try:
+        font = ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1 has one bitmap size
+        font = ImageFont.load_default()
+    draw = ImageDraw.Draw(image)
+    left, top, right, bottom = draw.textbbox((0, 0), text, font=font)
+    pad = max(2, size // 4)
+    draw.rectangle([0, 0, frame.shape[1], bottom - top + 2 * pad], fill=(20, 22, 28))
+    draw.text((pad - left, pad - top), text, fill=(255, 255, 255), font=font)
+    return np.asarray(image)
+
+
+def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = None, delta: float | None = None):
     """Run one episode of ``policy(env.unwrapped, obs) -> action`` (its ``reset()`` first, if it has one);
-    return (frames, last info, steps, risks)."""
+    return (frames, last info, steps, risks). Each frame is captioned with the step and the running execution
+    risk ``1 - prod(1 - r_b)`` of the states so far (and the bound ``delta``, where given)."""
     obs, info = env.reset(seed=seed)
     if hasattr(policy, "reset"):
         policy.reset()
-    frames = [env.render()]
+    bound = "" if delta is None else f"Delta {delta:.2f}   "
+
+    def captioned(step: int, risk: float) -> np.ndarray:
+        return caption(env.render(), f"{bound}step {step}   risk {risk:.3f}")
+
+    frames = [captioned(0, 0.0)]
     steps, done = 0, False
     risks = []
     while not done and (max_steps is None or steps < max_steps):
         obs, _, terminated, truncated, info = env.step(policy(env.unwrapped, obs))
         risks.append(info["risk"])
-        frames.append(env.render())
         steps += 1
+        frames.append(captioned(steps, 1.0 - float(np.prod(1.0 - np.array(risks)))))
         done = terminated or truncated
     return frames, info, steps, np.array(risks)

@@ -345,7 +345,7 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
     for key in ("one_obstacle", "two_rooms_dubins", "flytrap_big"):
         policy = TrainedPolicy(str(runs[key][0]), 0.2, certify="state")
         env = gym.make(policy.planner.env_id, render_mode="rgb_array", width=320, height=320)
-        frames, *_ = record_rollout(env, policy, seed=0)
+        frames, *_ = record_rollout(env, policy, seed=0, delta=0.2)
         env.close()
         write_video(frames, out / f"{key}_rollout{'_quick' if quick else ''}.mp4", fps=4)
     stages.log(f"done: {out}", units * 0.03)

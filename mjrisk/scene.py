@@ -110,7 +110,7 @@ def build_spec(maze: Maze | str, vehicle: str = "point", *, radius: float = DEFA
     dist = (0.5 * max(h, w) + 1.2) / math.tan(math.radians(fovy / 2)) + WALL_HEIGHT
     world.add_camera(name="top", pos=[h / 2, w / 2, dist], xyaxes=[0, 1, 0, -1, 0, 0], fovy=fovy)
     world.add_site(name="start", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.18, 0.005, 0],
-                   pos=[*maze.start, 0.005], rgba=[0.85, 0.2, 0.2, 0.9])
+                   pos=[*maze.start, 0.005], rgba=[0.55, 0.55, 0.6, 0.9])
     world.add_site(name="goal", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[goal_radius, 0.004, 0],
                    pos=[*maze.goal, 0.004], rgba=[0.2, 0.75, 0.3, 0.45])
     world.add_site(name="goal_center", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.08, 0, 0],

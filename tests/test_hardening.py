@@ -332,3 +332,37 @@ def test_reproduce_checks_for_matplotlib_before_any_work(tmp_path, monkeypatch):
     with pytest.raises(ImportError, match=r"mjrisk\[repro\]"):
         repro.reproduce(tmp_path / "out", quick=True)
     assert not (tmp_path / "out").exists()  # nothing trained, nothing written
+
+
+# ---------------------------------------------------------------------- first use (issue 12)
+def test_a_video_into_a_missing_folder_is_refused_before_any_work(tmp_path, capsys):
+    from mjrisk.cli import main
+
+    missing = tmp_path / "nonexistent_dir"
+    assert main(["render", "--out", str(missing / "x.mp4")]) == 2
+    assert "does not exist" in capsys.readouterr().err and not missing.exists()
+    run = tmp_path / "run"
+    assert main(["train", "one_obstacle", "--set", "epochs=1", "--out", str(run), "--video",
+                 str(missing / "x.mp4")]) == 2
+    assert not run.exists() and not missing.exists()  # refused before training
+
+
+def test_ira_takes_deltas_like_eval():
+    from mjrisk.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["ira", "--deltas", "0.1", "0.2"]).deltas == [0.1, 0.2]
+    assert parser.parse_args(["ira", "--delta", "0.3"]).deltas == [0.3]  # the old spelling still works
+
+
+def test_a_custom_maze_takes_the_start_and_goal_its_advice_names():
+    text = "#####\n#...#\n#...#\n#####"
+    with pytest.raises(ValueError, match="no start= was given"):
+        gym.make("mjrisk/Maze-Point-v0", maze_map=text)
+    env = gym.make("mjrisk/Maze-Point-v0", maze_map=text, start=(1.5, 1.5), goal=(2.5, 3.5)).unwrapped
+    obs, _ = env.reset(seed=0)
+    assert (env.maze.start, env.maze.goal) == ((1.5, 1.5), (2.5, 3.5)) and obs.tolist() == [1.5, 1.5, 2.5, 3.5]
+    with pytest.raises(ValueError, match="inside wall cell"):
+        gym.make("mjrisk/Maze-Point-v0", maze_map=text, start=(0.5, 0.5), goal=(2.5, 3.5))
+    with pytest.raises(ValueError, match="a shipped maze has its own"):
+        gym.make("mjrisk/OneObstacle-Point-v0", start=(2.5, 2.5))

@@ -105,7 +105,7 @@ def test_swept_disc_test_against_dense_sampling(rng):
 
 
 def test_cli_ira_and_eval(tmp_path, capsys):
-    assert cli.main(["ira", "--delta", "0.2", "--repeats", "1", "--rollouts", "100",
+    assert cli.main(["ira", "--deltas", "0.2", "--repeats", "1", "--rollouts", "100",
                      "--json", str(tmp_path / "ira.json")]) == 0
     assert "optimal" in capsys.readouterr().out and (tmp_path / "ira.json").exists()
     assert cli.main(["ira", "--env", "mjrisk/TwoRooms-Dubins-v0", "--delta", "0.2"]) == 2

@@ -53,10 +53,14 @@ def test_maze_start_and_goal_are_drawn():
     wall = frame[_project(model, (5.5, 5.5), z=1.0)]
     floor = frame[_project(model, (7.5, 2.5), z=0.0)]
     goal = frame[_project(model, (9.0, 6.0), z=0.0)]
-    start = frame[_project(model, (2.0, 5.16), z=0.0)]  # the marker's rim, beside the vehicle on it
     assert np.abs(wall - floor).sum() > 60
     assert goal[1] > goal[0] + 40 and goal[1] > goal[2] + 40  # green goal region
-    assert start[0] > start[1] + 60  # red start marker
+    for _ in range(2):  # drive off the start: its marker is grey, not the vehicle's blue nor the trail's red
+        env.step(np.array([0.0, 1.0]))
+    frame = env.render().astype(int)
+    start = frame[_project(model, (2.0, 4.88), z=0.0)]  # beside the trail, which leaves along +y
+    near = frame[_project(model, (2.4, 5.0), z=0.0)]  # the floor beside the marker
+    assert start.max() - start.min() < 30 and start.max() < near.min() - 40
 
 
 def test_trail_is_drawn():
@@ -158,3 +162,49 @@ def test_the_frame_marks_this_episodes_start_and_goal():
     old_goal = frame[_project(model, (9.0, 6.0), z=0.0)]
     assert goal[1] > goal[0] + 40  # green where the goal now is
     assert not old_goal[1] > old_goal[0] + 40  # and no longer at the scene's default goal
+
+
+@pytest.mark.parametrize(("env_id", "size"), [("mjrisk/OneObstacle-Point-v0", 480), ("mjrisk/FlyTrapBig-Point-v0", 480),
+                                              ("mjrisk/OneObstacle-Point-v0", 240)])
+def test_the_vehicle_is_the_frames_blue_marker_at_least_its_size_across(env_id, size):
+    env = gym.make(env_id, render_mode="rgb_array", width=size, height=size)
+    env.reset(seed=0)
+    frame = env.render().astype(int)
+    blue = (frame[..., 2] > frame[..., 0] + 100) & (frame[..., 2] > frame[..., 1] + 60)
+    rows, cols = np.nonzero(blue)
+    r, c = _project(env.unwrapped.model, env.unwrapped.position, z=0.63, size=size)
+    assert np.hypot(rows - r, cols - c).max() < rendering.MARKER_PX  # all the blue is the vehicle's marker
+    across = min(rows.max() - rows.min(), cols.max() - cols.min()) + 1
+    assert across >= rendering.MARKER_PX - 2  # (rounding at the disc's edge)
+    env.close()
+
+
+def test_the_car_marker_shows_its_heading():
+    env = gym.make("mjrisk/TwoRooms-Dubins-v0", render_mode="rgb_array", width=480, height=480)
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.array([math.pi / 4, 0.0]))  # turns: heading 3 pi / 4
+    inner = env.unwrapped
+    frame = env.render().astype(int)
+    yellow = (frame[..., 0] > 200) & (frame[..., 1] > 170) & (frame[..., 2] < 90)
+    rows, cols = np.nonzero(yellow)
+    centre = np.array(_project(inner.model, inner.position, z=0.63, size=480))
+    offset = np.array([rows.mean(), cols.mean()]) - centre  # image down = +x, right = +y
+    heading = math.atan2(offset[1], offset[0])
+    assert abs(math.atan2(math.sin(heading - inner.vehicle.theta), math.cos(heading - inner.vehicle.theta))) < 0.3
+    env.close()
+
+
+def test_rollout_frames_are_captioned_with_delta_step_and_risk():
+    from mjrisk.policies import StraightPolicy
+    from mjrisk.rendering import record_rollout
+
+    env = gym.make("mjrisk/OneObstacle-Point-v0", render_mode="rgb_array", width=480, height=480)
+    frames, _, steps, _ = record_rollout(env, StraightPolicy(env.unwrapped), seed=0, max_steps=3, delta=0.2)
+    band = [np.asarray(f)[:20].astype(int) for f in frames]
+    text = [(b.min(axis=2) > 200).sum() for b in band]  # white text on the dark strip
+    assert len(frames) == steps + 1 == 4 and min(text) > 100
+    assert all(np.abs(a - b).sum() > 0 for a, b in zip(band, band[1:]))  # the step counter changes
+    plain = rendering.caption(np.zeros((480, 480, 3), np.uint8), "")
+    assert (plain[:20].min(axis=2) > 200).sum() == 0  # an empty caption writes no text
+    env.close()

@@ -25,7 +25,7 @@
     <geom name="boundary_xhi" size="0.5 6.5 0.5" pos="11.5 5.5 0.5" type="box" condim="1" material="wall"/>
     <geom name="boundary_ylo" size="5.5 0.5 0.5" pos="5.5 -0.5 0.5" type="box" condim="1" material="wall"/>
     <geom name="boundary_yhi" size="5.5 0.5 0.5" pos="5.5 11.5 0.5" type="box" condim="1" material="wall"/>
-    <site name="start" size="0.18 0.005" pos="2 5 0.005" type="cylinder" rgba="0.85 0.2 0.2 0.9"/>
+    <site name="start" size="0.18 0.005" pos="2 5 0.005" type="cylinder" rgba="0.55 0.55 0.6 0.9"/>
     <site name="goal" size="1.2 0.004" pos="9 5 0.004" type="cylinder" rgba="0.2 0.75 0.3 0.45"/>
     <site name="goal_center" size="0.08" pos="9 5 0.08" rgba="0.1 0.6 0.2 1"/>
     <camera name="top" quat="0.707107 0 0 0.707107" pos="5.5 5.5 17.1752"/>
