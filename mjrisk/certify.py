@@ -10,9 +10,11 @@ Delta, with a bounded number of tries, and :class:`mjrisk.Planner` returns that 
   form, :class:`mjrisk.risk.ExactRisk`, which never underestimates a disc's risk) is at most Delta.
 - ``"closed_loop"``: the policy, conditioned on Delta', is executed ``N`` times under the risk model's noise
   (:func:`mjrisk.closed_loop.closed_loop_risk`, swept disc); with ``k`` executions touching a wall, the
-  one-sided Clopper-Pearson upper confidence bound on the touch probability (:func:`clopper_pearson_upper`,
-  level ``1 - alpha``) is at most Delta. It is a statement about executing the *policy* with Delta' in the
-  loop, not about replaying the nominal path.
+  one-sided Clopper-Pearson upper confidence bound on the touch probability (:func:`clopper_pearson_upper`)
+  is at most Delta. A search tests several candidates, so each try is tested at level ``1 - alpha / tries``
+  (Bonferroni over the most tries the search may take): the chance that the search presents a plan whose
+  touch probability exceeds Delta is at most ``alpha`` (5 %), not ``alpha`` per try. It is a statement about
+  executing the *policy* with Delta' in the loop, not about replaying the nominal path.
 
 Either test also requires the nominal plan to reach the goal. Risk need not be monotone in Delta'; the search
 keeps the best certified plan seen, not the last one tried, and reports whether the tries were monotone.

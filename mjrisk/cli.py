@@ -275,7 +275,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo risk and closed-loop noise")
     p.add_argument("--certify", choices=["state", "closed_loop", "none"], default="state",
                    help="plan certification (default state: the plan's exact state risk <= Delta; closed_loop: a "
-                        "95%% Clopper-Pearson bound on closed-loop touches <= Delta; none: the raw policy)")
+                        "Clopper-Pearson bound on closed-loop touches <= Delta, 95%% for the whole search; none: "
+                        "the raw policy)")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the rows here (JSON)")
     p.set_defaults(func=_cmd_eval)
 

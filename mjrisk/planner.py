@@ -226,10 +226,12 @@ class Planner:
         """Roll the policy out from ``start`` (default: the scene's) to ``goal`` under bound ``delta``.
 
         ``certify``: ``"state"`` (default) checks the plan's exact paper-way risk against ``delta``;
-        ``"closed_loop"`` checks a ``1 - alpha`` Clopper-Pearson upper bound on the closed-loop touch
-        probability over ``rollouts`` noisy executions (noise seeded by ``seed``, the risk model's sigma);
-        either searches the conditioning bound in ``[0, delta]`` with at most ``max_evals`` rollouts of the
-        policy when the plan for ``delta`` fails (see :mod:`mjrisk.certify`). ``"state"`` also samples
+        ``"closed_loop"`` checks a Clopper-Pearson upper bound on the closed-loop touch probability over
+        ``rollouts`` noisy executions (noise seeded by ``seed``, the risk model's sigma), each try at level
+        ``1 - alpha / max_evals`` (Bonferroni: the search as a whole presents a plan whose touch probability
+        exceeds ``delta`` with probability at most ``alpha``, however many tries it took); either searches
+        the conditioning bound in ``[0, delta]`` with at most ``max_evals`` rollouts of the policy when the plan
+        for ``delta`` fails (see :mod:`mjrisk.certify`). ``"state"`` also samples
         ``samples`` plans from the policy's distribution (``seed`` seeds them; 0 turns sampling off) and returns
         the shortest certified plan of all. ``None``: the raw plan for ``delta``, scored with the exact state
         risk but not checked. ``plan.status`` says which it is.
@@ -255,7 +257,8 @@ class Planner:
             if certify == "state":
                 return path, Trial(d, path["state_risk"], path["state_risk"], path["success"])
             k = self._closed_loop_touches(path, d, rollouts, max_steps, seed)
-            return path, Trial(d, k / rollouts, clopper_pearson_upper(k, rollouts, alpha), path["success"])
+            upper = clopper_pearson_upper(k, rollouts, alpha / max_evals)
+            return path, Trial(d, k / rollouts, upper, path["success"])
 
         found = search_conditioning(evaluate, delta, max_evals=max_evals)
         if found.certified:

@@ -184,6 +184,10 @@ def test_closed_loop_certificate_is_an_upper_bound_test(planner):
         assert plan.risk_upper <= 0.3
     again = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4)
     assert again.trials == plan.trials  # seeded: the same tries
+    for t in plan.trials:  # each try at level 1 - alpha / max_evals: 5 % for the whole search
+        touches = round(t.risk * 200)
+        assert t.risk_upper == pytest.approx(clopper_pearson_upper(touches, 200, 0.05 / 4))
+        assert t.risk_upper > clopper_pearson_upper(touches, 200, 0.05)
 
 
 def test_plan_refuses_bad_arguments(planner):
