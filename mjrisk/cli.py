@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 from pathlib import Path
 
@@ -187,6 +188,22 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from mjrisk.sweep import parse_grid, parse_seeds, sweep
+
+    grid, seeds = parse_grid(args.grid), parse_seeds(args.seeds)
+
+    def stop(signum, frame):  # a SIGTERM unwinds like Ctrl-C: locks released, the Ray started here stopped
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
+    out = sweep(args.config, grid, seeds, args.out, address=args.address, max_concurrent=args.max_concurrent,
+                resume=args.resume, cpus_per_trial=args.cpus_per_trial)
+    print(json.loads((out / "sweep.json").read_text())["table"], end="")
+    print(f"wrote {out / 'sweep.csv'} and {out / 'sweep.json'}")
+    return 0
+
+
 def _cmd_render(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
@@ -301,6 +318,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=_positive_int, default=1,
                    help="train this many runs at once (one torch thread each; 2 on a 2-core machine)")
     p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("sweep", help="train a grid of config values x seeds as Ray Tune trials (mjrisk[ray])")
+    p.add_argument("config", help="a .toml file, or a shipped config name (one_obstacle, ...)")
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="a config key and its values (TOML syntax), repeatable: the trials are every combination")
+    p.add_argument("--seeds", default="0", help="seeds of each grid point: a range 0-2 or a list 0,3,5 (default 0)")
+    p.add_argument("--out", required=True, help="the sweep's folder: trials/NAME run folders, sweep.csv, sweep.json")
+    p.add_argument("--address", default=None,
+                   help="join this Ray cluster (HEAD:6379); default: start Ray here with this machine's CPUs")
+    p.add_argument("--max-concurrent", type=_positive_int, default=None, help="trials running at once, at most")
+    p.add_argument("--cpus-per-trial", type=_positive_int, default=1, help="CPUs (and torch threads) of a trial")
+    p.add_argument("--resume", action="store_true", help="continue the sweep in --out: finished trials are kept")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("render", help="write a rollout video, rendered offscreen")
     p.add_argument("--env", default=None,

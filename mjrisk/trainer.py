@@ -17,6 +17,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -213,17 +214,19 @@ class Trainer:
         return {key: float(np.mean([r[key] for r in rows])) for key in rows[0]}
 
     # ------------------------------------------------------------------ the loop
-    def train(self, stop_after: int | None = None) -> Path:
-        """Train to ``config.epochs`` (or only until epoch ``stop_after``); returns the run directory."""
+    def train(self, stop_after: int | None = None, on_epoch: Callable[[dict[str, Any]], None] | None = None) -> Path:
+        """Train to ``config.epochs`` (or only until epoch ``stop_after``); returns the run directory.
+        ``on_epoch(row)`` is called with each epoch's ``progress.csv`` row once it is written (and, on a
+        checkpoint epoch, checkpointed): a sweep reports it to its scheduler."""
         if self._lock is None:
             self._lock = FolderLock(self.run_dir)
         try:
-            return self._train(stop_after)
+            return self._train(stop_after, on_epoch)
         finally:
             self._lock.release()  # the folder is free for the next writer (a resume) once training returns
             self._lock = None
 
-    def _train(self, stop_after: int | None) -> Path:
+    def _train(self, stop_after: int | None, on_epoch) -> Path:
         c = self.config
         last = c.epochs if stop_after is None else min(stop_after, c.epochs)
         progress = None if self.quiet else Progress(c.epochs, start=self.epoch)
@@ -261,6 +264,8 @@ class Trainer:
                 self.save_checkpoint()
             if progress is not None:
                 progress.update(self.epoch, row)
+            if on_epoch is not None:
+                on_epoch(row)
         if writer is not None:
             writer.close()
         if self.epoch == c.epochs and policy_epoch(self.run_dir) != c.epochs:

@@ -1,0 +1,159 @@
+"""Sweeps (mjrisk.sweep): the grid, one trial as an ordinary run, and trials on a local Ray instance, with a
+worker killed mid-run."""
+
+import csv
+import json
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+from mjrisk.config import TrainConfig
+from mjrisk.sweep import SweepError, TrialSpec, parse_grid, parse_seeds, plan_trials, run_trial
+from mjrisk.trainer import DETERMINISTIC_FIELDS, Trainer
+
+TINY = """env_id = "mjrisk/OneObstacle-Point-v0"
+algo = "risk_sac"
+epochs = {epochs}
+steps_per_epoch = 40
+updates_per_epoch = 10
+warmup_steps = 40
+batch_size = 32
+hidden = [16, 16]
+checkpoint_every = 1
+eval_deltas = [0.2]
+"""
+
+
+@pytest.fixture
+def tiny(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY.format(epochs=2))
+    return path
+
+
+def _progress(run_dir):
+    with open(run_dir / "progress.csv", newline="") as f:
+        return [{k: r[k] for k in DETERMINISTIC_FIELDS} for r in csv.DictReader(f)]
+
+
+def _train_alone(config, overrides, run_dir):
+    """What `mjrisk train CONFIG --set ...` writes, with one thread (a trial's)."""
+    Trainer(TrainConfig.load(config, overrides + ["threads=1"]), run_dir, quiet=True).train()
+    return _progress(run_dir)
+
+
+# ---------------------------------------------------------------------- the grid
+def test_grid_and_seeds_parse_and_refuse_what_they_cannot_run(tiny):
+    assert parse_grid(["lambda_er=10,30", "hidden=[8, 8],[16, 16]", "constraint=penalty,lagrangian"]) == {
+        "lambda_er": [10, 30], "hidden": [[8, 8], [16, 16]], "constraint": ["penalty", "lagrangian"]}
+    assert parse_seeds("0-2") == [0, 1, 2] and parse_seeds("0,3,5") == [0, 3, 5] and parse_seeds("4") == [4]
+    for bad, match in ((["lambda=1,2"], "not a config key"), (["seed=1,2"], "--seeds"), (["lambda_er"], "KEY="),
+                       (["lambda_er=1,1"], "distinct"), (["lambda_er=1", "lambda_er=2"], "twice")):
+        with pytest.raises(SweepError, match=match):
+            parse_grid(bad)
+    for bad in ("2-0", "x", "-1", "0,0"):
+        with pytest.raises(SweepError, match="--seeds"):
+            parse_seeds(bad)
+    trials = plan_trials(tiny, parse_grid(["lambda_er=10,30"]), [0, 1])
+    assert [t.name for t in trials] == ["lambda_er=10-seed0", "lambda_er=10-seed1", "lambda_er=30-seed0",
+                                        "lambda_er=30-seed1"]
+    assert trials[2].overrides == ["lambda_er=30", "seed=0"]
+    with pytest.raises(SweepError, match="trial lambda_er=-1-seed0: .*lambda_er"):  # checked before any run
+        plan_trials(tiny, parse_grid(["lambda_er=-1"]), [0])
+
+
+def test_a_trial_is_an_ordinary_run_and_resumes_from_where_it_was_killed(tiny, tmp_path):
+    trial = TrialSpec("lambda_er=30-seed1", {"lambda_er": 30, "seed": 1})
+    alone = _train_alone(tiny, trial.overrides, tmp_path / "alone")
+    reported = []
+    cal = run_trial(tiny, trial, tmp_path / "trial", report=reported.append)
+    assert _progress(tmp_path / "trial") == alone and [r["epoch"] for r in reported] == [1, 2]
+    assert len(cal["rows"]) == 8 and 0 <= cal["pairs_over"] <= 8
+    assert json.loads((tmp_path / "trial" / "calibration.json").read_text()) == cal
+    # Killed after its first epoch's checkpoint, the trial resumes and ends as the uninterrupted run.
+    cfg = TrainConfig.load(tiny, trial.overrides + ["threads=1"])
+    Trainer(cfg, tmp_path / "killed", quiet=True).train(stop_after=1)
+    run_trial(tiny, trial, tmp_path / "killed")
+    assert _progress(tmp_path / "killed") == alone
+    # Killed before any checkpoint: nothing to resume from, so it starts again.
+    (tmp_path / "early").mkdir()
+    (tmp_path / "early" / "config.toml").write_text(cfg.to_toml())
+    (tmp_path / "early" / "progress.csv").write_text(",".join(DETERMINISTIC_FIELDS) + "\n")
+    run_trial(tiny, trial, tmp_path / "early")
+    assert _progress(tmp_path / "early") == alone
+    # Finished: kept as it is.
+    before = (tmp_path / "trial" / "progress.csv").stat().st_mtime_ns
+    run_trial(tiny, trial, tmp_path / "trial")
+    assert (tmp_path / "trial" / "progress.csv").stat().st_mtime_ns == before
+
+
+# ---------------------------------------------------------------------- on Ray
+@pytest.fixture(scope="module")
+def local_ray():
+    ray = pytest.importorskip("ray")
+    pytest.importorskip("ray.tune")
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_a_sweep_on_local_ray_writes_the_rows_of_ordinary_runs(local_ray, tiny, tmp_path):
+    from mjrisk.sweep import sweep
+
+    grid, out = parse_grid(["lambda_er=10,30"]), tmp_path / "sweep"
+    sweep(tiny, grid, [0, 1], out, quiet=True)
+    rows = list(csv.DictReader(open(out / "sweep.csv", newline="")))
+    assert [(r["lambda_er"], r["seed"]) for r in rows] == [("10", "0"), ("10", "1"), ("30", "0"), ("30", "1")]
+    for row in rows:
+        trial = TrialSpec(row["trial"], {"lambda_er": int(row["lambda_er"]), "seed": int(row["seed"])})
+        alone = _train_alone(tiny, trial.overrides, tmp_path / "alone" / trial.name)
+        assert _progress(out / "trials" / trial.name) == alone  # every deterministic column
+        assert float(row["final_return"]) == float(alone[-1]["eval_return"])
+        for key in ("risk_0.05", "risk_0.40", "pairs_over", "certified_state"):
+            assert row[key] != ""
+    summary = json.loads((out / "sweep.json").read_text())
+    assert [s["lambda_er"] for s in summary["summary"]] == [10, 30] and summary["summary"][0]["seeds"] == 2
+    assert "| lambda_er | seeds |" in summary["table"]
+    with pytest.raises(SweepError, match="--resume"):  # the folder holds a sweep: one writer, no overwrite
+        sweep(tiny, grid, [0, 1], out, quiet=True)
+    with pytest.raises(SweepError, match="another config, grid or seeds"):
+        sweep(tiny, grid, [0, 1, 2], out, resume=True, quiet=True)
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "trials").glob("*/progress.csv")}
+    sweep(tiny, grid, [0, 1], out, resume=True, quiet=True)  # finished trials are kept
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+
+
+def test_a_trial_whose_worker_is_killed_restarts_and_ends_as_an_uninterrupted_run(local_ray, tmp_path):
+    from mjrisk.sweep import sweep
+
+    config = tmp_path / "six.toml"
+    config.write_text(TINY.format(epochs=6))
+    out = tmp_path / "sweep"
+    run_dir = out / "trials" / "lambda_er=10-seed3"
+    killed = []
+
+    def kill_mid_run():
+        deadline = time.time() + 300
+        while time.time() < deadline:
+            try:
+                rows = len(_progress(run_dir))
+                pid = json.loads((run_dir / "attempts.json").read_text())[0]["pid"]
+            except (OSError, ValueError, KeyError, IndexError):
+                rows = 0
+            if 2 <= rows < 6:
+                os.kill(pid, signal.SIGKILL)
+                killed.append(rows)
+                return
+            time.sleep(0.05)
+
+    watcher = threading.Thread(target=kill_mid_run)
+    watcher.start()
+    sweep(config, parse_grid(["lambda_er=10"]), [3], out, quiet=True)
+    watcher.join()
+    assert killed, "the worker was not killed mid-run"
+    attempts = json.loads((run_dir / "attempts.json").read_text())
+    assert len(attempts) == 2 and attempts[0]["pid"] != attempts[1]["pid"]  # restarted in a new worker
+    assert _progress(run_dir) == _train_alone(config, ["lambda_er=10", "seed=3"], tmp_path / "alone")
