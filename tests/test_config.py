@@ -45,8 +45,7 @@ def test_shipped_configs_follow_the_paper(name, expected):
 def test_all_shipped_configs_are_tested():
     assert {p.stem for p in configs_dir().glob("*.toml")} == {
         "one_obstacle", "one_obstacle_fixed_delta", "one_obstacle_sac", "two_rooms_dubins", "flytrap_big",
-        "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian",
-        "one_obstacle_pessimistic"}
+        "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian"}
 
 
 @pytest.mark.parametrize(("override", "key"), [
