@@ -183,7 +183,8 @@ def _cmd_ira(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from mjrisk.reproduce import reproduce
 
-    out = reproduce(args.out, quick=args.quick, jobs=args.jobs)
+    ray = args.address if args.address else "local" if args.ray else None
+    out = reproduce(args.out, quick=args.quick, jobs=args.jobs, ray=ray)
     print(f"wrote the tables, calibration, figures and videos into {out}")
     return 0
 
@@ -237,8 +238,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
                              f"{', '.join(pretrained_names())}) or a run folder / policy.pt that exists")
         certify = None if getattr(args, "certify", "state") == "none" else getattr(args, "certify", "state")
         policy = TrainedPolicy(args.policy, args.delta, certify=certify)
+        sampled = policy.plan is not None and policy.plan.certified and policy.plan.sampled
         print(f"{args.policy} at Delta {args.delta}: {policy.status}"
-              + (f", executing with conditioned Delta' = {policy.delta:.4f}" if policy.status == "certified" else
+              + (" (a plan sampled from the policy, executed by tracking its path)" if sampled else
+                 f", executing with conditioned Delta' = {policy.delta:.4f}" if policy.status == "certified" else
                  " (the raw policy is shown, not presented as within the bound)" if certify else ""))
         env_id = policy.planner.env_id if args.env is None else args.env
         if env_id != policy.planner.env_id:
@@ -317,6 +320,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="reduced budgets: minutes, and every output says so")
     p.add_argument("--jobs", type=_positive_int, default=1,
                    help="train this many runs at once (one torch thread each; 2 on a 2-core machine)")
+    p.add_argument("--ray", action="store_true", help="train the runs as Ray tasks on this machine (mjrisk[ray])")
+    p.add_argument("--address", default=None,
+                   help="train the runs as Ray tasks on this Ray cluster (HEAD:6379; mjrisk[ray])")
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("sweep", help="train a grid of config values x seeds as Ray Tune trials (mjrisk[ray])")

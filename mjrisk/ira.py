@@ -171,6 +171,8 @@ class _Problem:
         # the L1 length picks the straightest of the equally short paths without changing which is shortest.
         cost[self.ia:self.ia + 2 * n] = TIE_BREAK
         matrix = sparse.csr_array((vals, (r_idx, c_idx)), shape=(len(lo), nv))  # duplicates are summed
+        matrix.indices = matrix.indices.astype(np.int32)  # scipy < 1.15 milp: HiGHS wrapper takes int32 only
+        matrix.indptr = matrix.indptr.astype(np.int32)
         return cost, [LinearConstraint(matrix, np.array(lo), np.array(hi))], Bounds(lb, ub), integrality
 
     def slacks(self, x: np.ndarray) -> np.ndarray:

@@ -7,8 +7,10 @@ is a few pixels; :func:`caption` writes Delta, the step and the running risk int
 
 from __future__ import annotations
 
+import atexit
 import math
 import os
+import weakref
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -39,6 +41,21 @@ def _context_error(err: Exception) -> RenderingUnavailable:
     )
 
 
+#: Renderers not yet closed; :func:`_close_open_renderers` frees them at interpreter exit.
+_OPEN: weakref.WeakSet[OffscreenRenderer] = weakref.WeakSet()
+_exit_hook_registered = False
+
+
+def _close_open_renderers() -> None:
+    """Free every renderer still open, at interpreter exit. mujoco's EGL backend registers ``eglTerminate`` with
+    :mod:`atexit` when it makes its first context, and a ``mujoco.Renderer`` left to ``__del__`` is freed later
+    still, at module teardown: against a terminated display (``EGLError``) or after ``mujoco.egl``'s globals are
+    gone (``AttributeError``), which Python prints as ``Exception ignored in ... Renderer.__del__``. This hook is
+    registered after mujoco's (after our first context exists), so it runs before it: atexit is last in, first out."""
+    for renderer in list(_OPEN):
+        renderer.close()
+
+
 class OffscreenRenderer:
     """Renders ``rgb_array`` frames of a model from its ``top`` camera; use as a context manager."""
 
@@ -50,6 +67,11 @@ class OffscreenRenderer:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
         except Exception as err:  # the GL context failed to start
             raise _context_error(err) from err
+        global _exit_hook_registered
+        _OPEN.add(self)
+        if not _exit_hook_registered:  # only now: mujoco's own atexit eglTerminate must be registered before ours
+            atexit.register(_close_open_renderers)
+            _exit_hook_registered = True
         self.camera = camera
         self._model = model
         cam = model.camera(camera)
@@ -100,6 +122,8 @@ class OffscreenRenderer:
             scene.ngeom += 1
 
     def close(self) -> None:
+        """Free the GL context now (idempotent); an unclosed renderer is freed at interpreter exit."""
+        _OPEN.discard(self)
         self._renderer.close()
 
     def __enter__(self) -> OffscreenRenderer:

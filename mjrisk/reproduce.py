@@ -144,9 +144,11 @@ def _setup(budget: Budget, env_id: str, sigma: float) -> dict[str, Any]:
             "risk_paper_way": "1 - prod(1 - r_b) over the path's states after the start, r_b by 500-sample MC"}
 
 
-def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: Stages, jobs: int) -> list[Path]:
-    """Train every ``(config, seed)``; with ``jobs > 1``, that many at once, one torch thread each."""
-    if jobs <= 1:
+def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: Stages, jobs: int,
+               ray: str | None = None) -> list[Path]:
+    """Train every ``(config, seed)``; with ``jobs > 1``, that many at once, one torch thread each; with ``ray``
+    (``"local"`` or a cluster's address), as Ray tasks of one CPU each (:func:`mjrisk.sweep.run_tasks`)."""
+    if jobs <= 1 and ray is None:
         return [_train(name, seed, out, budget, stages) for name, seed in tasks]
     import concurrent.futures as cf
     import multiprocessing as mp
@@ -160,6 +162,15 @@ def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: 
         else:
             todo.append((name, seed, config.epochs - done))
     if not todo:
+        return [out / "runs" / f"{name}-seed{seed}" for name, seed in tasks]
+    if ray is not None:
+        from mjrisk.sweep import run_tasks
+
+        stages.log(f"training {len(todo)} runs as Ray tasks ({'this machine' if ray == 'local' else ray})")
+        run_tasks(_train, [(name, seed, out.resolve(), budget, None, 1) for name, seed, _ in todo],
+                  address=None if ray == "local" else ray,
+                  on_done=lambda args, run: stages.log(f"trained {run.name}",
+                                                       next(left for n, s, left in todo if (n, s) == args[:2])))
         return [out / "runs" / f"{name}-seed{seed}" for name, seed in tasks]
     stages.log(f"training {len(todo)} runs, {jobs} at a time")
     with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
@@ -290,8 +301,9 @@ def write_flytrap(out: Path, runs: list[Path], budget: Budget, delta: float = 0.
     return result
 
 
-def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
-    """Run the whole reproduction into ``out``; returns it. ``jobs`` trains that many runs at once."""
+def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1, ray: str | None = None) -> Path:
+    """Run the whole reproduction into ``out``; returns it. ``jobs`` trains that many runs at once; ``ray``
+    (``"local"`` or a Ray cluster's address) trains them as Ray tasks instead. The outputs are the same."""
     from mjrisk.planner import Planner
 
     try:  # the figures need it: say so before hours of training, not after
@@ -310,7 +322,7 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1) -> Path:
     tasks = [(name, seed) for name, count in groups.values() for seed in range(count)]
     units = sum(_config(name, seed, budget, None).epochs for name, seed in tasks)
     stages = Stages(units * 1.15)  # ~15 % for evaluation and figures
-    trained = iter(_train_all(tasks, out, budget, stages, jobs))
+    trained = iter(_train_all(tasks, out, budget, stages, jobs, ray))
     runs = {key: [next(trained) for _ in range(count)] for key, (_, count) in groups.items()}
 
     stages.log("table 1: OneObstacle, IRA vs risk SAC")

@@ -421,6 +421,36 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
     return out
 
 
+def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], *, address: str | None = None, cpus_per_task: int = 1,
+              max_retries: int = 3, on_done: Callable[[tuple, Any], None] | None = None) -> list[Any]:
+    """``fn(*args)`` for every ``args`` in ``tasks`` as Ray tasks of ``cpus_per_task`` CPUs, on the local Ray
+    (started here with this process's CPUs and stopped at the end) or the cluster at ``address``; returns the
+    results in the order of ``tasks``. A task whose worker dies is retried ``max_retries`` times, so ``fn`` must
+    be resumable (training is: it resumes from its checkpoint). ``on_done(args, result)`` as each finishes."""
+    try:
+        import ray
+    except ImportError:
+        raise ImportError("running on Ray needs it: pip install 'mjrisk[ray]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        kw = {"address": address} if address else {"num_cpus": available_cpus(), "include_dashboard": False}
+        ray.init(logging_level="ERROR", log_to_driver=False, **kw)
+    try:
+        remote = ray.remote(num_cpus=cpus_per_task, max_retries=max_retries)(fn)
+        pending = {remote.remote(*args): i for i, args in enumerate(tasks)}
+        results: list[Any] = [None] * len(tasks)
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            i = pending.pop(done[0])
+            results[i] = ray.get(done[0])
+            if on_done is not None:
+                on_done(tasks[i], results[i])
+        return results
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
 def _next_attempt(out: Path) -> int:
     folder = out / "ray"
     return 1 + sum(1 for p in folder.glob("tune-*") if p.is_dir()) if folder.is_dir() else 1

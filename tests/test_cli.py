@@ -2,6 +2,7 @@ import subprocess
 import sys
 
 import imageio.v3 as iio
+import pytest
 
 from mjrisk import cli, env_ids
 
@@ -33,8 +34,9 @@ def test_render_custom_maze_gif(tmp_path):
 def test_errors_are_reported_not_raised(tmp_path, capsys):
     assert cli.main(["render", "--env", "mjrisk/Nope-v0", "--out", str(tmp_path / "x.mp4")]) == 2
     assert "Nope" in capsys.readouterr().err
-    assert cli.main(["render", "--out", str(tmp_path / "x.avi"), "--steps", "1"]) == 2
-    assert ".mp4 or .gif" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:  # a usage error: one line, exit status 2, before any work
+        cli.main(["render", "--out", str(tmp_path / "x.avi"), "--steps", "1"])
+    assert exit_.value.code == 2 and ".mp4 or .gif" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
 
 

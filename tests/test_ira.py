@@ -77,19 +77,25 @@ def test_exact_risk_of_a_hand_made_path_equals_a_hand_computation():
 
 def test_closed_loop_of_an_open_loop_path_agrees_with_the_paper_way():
     maze = get_maze("OneObstacle")
-    wp = plan_ira(maze, 0.3).waypoints
+    ira = plan_ira(maze, 0.3).waypoints
+    # Every step cut in three and a smaller noise, so the tracker's correction (at most the action box) seldom
+    # saturates: each state is then its waypoint plus one step's noise, independent of the others, whichever
+    # of several equally short paths the MILP solver returned.
+    wp = np.concatenate([a + np.arange(3)[:, None] / 3 * (b - a) for a, b in zip(ira[:-1], ira[1:])] + [ira[-1:]])
+    sigma = 0.35
 
     def tracker(idx, pos, theta, speed, step):
-        return np.clip(wp[min(step + 1, len(wp) - 1)] - pos, -1.0, 1.0)
+        return wp[min(step + 1, len(wp) - 1)] - pos
 
     n = 4000
-    out = closed_loop_risk(maze, tracker, start=wp[0], goal=(99.0, 99.0), goal_radius=0.0, sigma=0.5,
-                           rollouts=n, max_steps=len(wp) - 1, swept=False, rng=np.random.default_rng(0))
-    exact = ExactRisk(maze)
+    kw = {"start": wp[0], "goal": (99.0, 99.0), "goal_radius": 0.0, "sigma": sigma, "rollouts": n,
+          "max_steps": len(wp) - 1}
+    out = closed_loop_risk(maze, tracker, swept=False, rng=np.random.default_rng(0), **kw)
+    exact = ExactRisk(maze, sigma=sigma)
     paper_way = 1.0 - np.prod(1.0 - (exact(wp[1:]) - exact.error_bound(wp[1:]) / 2))
+    assert 0.02 < paper_way < 0.5  # a test with something to measure
     assert out["risk_closed_loop"] == pytest.approx(paper_way, abs=3 * out["risk_closed_loop_se"] + 0.005)
-    swept = closed_loop_risk(maze, tracker, start=wp[0], goal=(99.0, 99.0), goal_radius=0.0, sigma=0.5,
-                             rollouts=n, max_steps=len(wp) - 1, rng=np.random.default_rng(0))
+    swept = closed_loop_risk(maze, tracker, rng=np.random.default_rng(0), **kw)
     assert swept["risk_closed_loop"] >= out["risk_closed_loop"]  # touches between states count too
 
 

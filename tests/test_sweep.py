@@ -157,3 +157,15 @@ def test_a_trial_whose_worker_is_killed_restarts_and_ends_as_an_uninterrupted_ru
     attempts = json.loads((run_dir / "attempts.json").read_text())
     assert len(attempts) == 2 and attempts[0]["pid"] != attempts[1]["pid"]  # restarted in a new worker
     assert _progress(run_dir) == _train_alone(config, ["lambda_er=10", "seed=3"], tmp_path / "alone")
+
+
+def test_the_reproductions_training_on_ray_writes_what_the_process_pool_writes(local_ray, tmp_path):
+    import mjrisk.reproduce as repro
+    from tests.test_reproduce import TINY as BUDGET
+
+    tasks = [("one_obstacle", 0), ("one_obstacle_sac", 1)]
+    on_ray = repro._train_all(tasks, tmp_path / "ray", BUDGET, repro.Stages(2), 1, ray="local")
+    pooled = repro._train_all(tasks, tmp_path / "pool", BUDGET, repro.Stages(2), 2)
+    assert [r.name for r in on_ray] == [r.name for r in pooled] == ["one_obstacle-seed0", "one_obstacle_sac-seed1"]
+    for a, b in zip(on_ray, pooled):
+        assert _progress(a) == _progress(b) and TrainConfig.load(a / "config.toml").threads == 1
