@@ -7,9 +7,12 @@
     python benchmarks/calibrate_runs.py --key risk_target runs/rt-bootstrap runs/rt-mc \\
         --out results/risk_target_calibration.json
 
-    # the risk penalty's weight (results/lambda_calibration.json)
-    mjrisk train one_obstacle --seed S --set lambda_er=L --out runs/l{L}-s{S}     # for each L and seed S
-    python benchmarks/calibrate_runs.py --key lambda_er runs/l*-s* --out results/lambda_calibration.json
+    # the risk penalty's weight (results/lambda_calibration.json): a sweep's trials, with closed-loop figures
+    mjrisk sweep one_obstacle --grid lambda_er=10,30,100 --seeds 0-2 --out sweeps/lambda
+    python benchmarks/calibrate_runs.py --key lambda_er sweeps/lambda --out results/lambda_calibration.json
+
+A sweep folder (``mjrisk sweep``) stands for its trials' run folders; its own ``sweep.json`` already has the
+exact-risk calibration per trial, and this adds the closed-loop and critic figures.
 
 For each run, at Delta in {0.05, 0.10, ..., 0.40} from the scene's fixed start (mjrisk.evaluation):
 the exact execution risk of the planned path, its distance, the closed-loop Monte Carlo risk (500 noisy
@@ -34,6 +37,7 @@ from mjrisk.config import TrainConfig
 from mjrisk.evaluation import bound_summary, critic_risk, evaluate_policy
 from mjrisk.planner import Planner
 from mjrisk.reproduce import CALIBRATION_DELTAS as DELTAS
+from mjrisk.sweep import SPEC_FILE
 
 FIELDS = ("risk_exact", "risk", "risk_closed_loop", "risk_closed_loop_states", "distance", "success")
 
@@ -57,7 +61,11 @@ def main() -> None:
     if args.key not in TrainConfig.__dataclass_fields__:
         parser.error(f"--key {args.key!r} is not a config key")
     groups: dict[tuple[str, object], list[tuple[Path, int, dict]]] = defaultdict(list)
-    for run in args.runs:
+    runs = []
+    for path in args.runs:  # a sweep folder (mjrisk sweep) stands for its trials' run folders
+        runs += sorted(p for p in (path / "trials").iterdir() if p.is_dir()) if (path / SPEC_FILE).is_file() \
+            else [path]
+    for run in runs:
         config = TrainConfig.load(run / "config.toml")
         groups[(config.env_id, getattr(config, args.key))].append((run, config.seed,
                                                                     measure(run, config, args.rollouts)))

@@ -320,7 +320,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="reduced budgets: minutes, and every output says so")
     p.add_argument("--jobs", type=_positive_int, default=1,
                    help="train this many runs at once (one torch thread each; 2 on a 2-core machine)")
-    p.add_argument("--ray", action="store_true", help="train the runs as Ray tasks on this machine (mjrisk[ray])")
+    p.add_argument("--ray", action="store_true",
+                   help="train the runs as Ray tasks on this machine, one CPU each (mjrisk[ray]; --jobs is unused)")
     p.add_argument("--address", default=None,
                    help="train the runs as Ray tasks on this Ray cluster (HEAD:6379; mjrisk[ray])")
     p.set_defaults(func=_cmd_reproduce)

@@ -136,8 +136,9 @@ def waypoint_tracker(waypoints: np.ndarray, vehicle: str = "point"):
         d = wp[min(step + 1, len(wp) - 1)] - pos
         if vehicle == "point":
             return np.clip(d, -1.0, 1.0)
+        dist = np.hypot(d[:, 0], d[:, 1])
         turn = np.arctan2(d[:, 1], d[:, 0]) - theta
-        turn = np.arctan2(np.sin(turn), np.cos(turn))
-        accel = np.hypot(d[:, 0], d[:, 1]) - speed
+        turn = np.where(dist > 1e-9, np.arctan2(np.sin(turn), np.cos(turn)), 0.0)  # standing still: keep heading
+        accel = dist - speed
         return np.clip(np.stack([turn, accel], axis=1), DubinsCar.action_low, DubinsCar.action_high)
     return tracker

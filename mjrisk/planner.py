@@ -232,9 +232,11 @@ class Planner:
         exceeds ``delta`` with probability at most ``alpha``, however many tries it took); either searches
         the conditioning bound in ``[0, delta]`` with at most ``max_evals`` rollouts of the policy when the plan
         for ``delta`` fails (see :mod:`mjrisk.certify`). ``"state"`` also samples
-        ``samples`` plans from the policy's distribution (``seed`` seeds them; 0 turns sampling off) and returns
-        the shortest certified plan of all. ``None``: the raw plan for ``delta``, scored with the exact state
-        risk but not checked. ``plan.status`` says which it is.
+        ``samples`` plans from the policy's distribution (seeded by ``seed``; ``samples=0`` turns sampling off)
+        and returns the shortest plan that passes, of the search's and the samples' (the 4 shortest samples
+        that pass the batched test are replayed in the environment, and the first that passes there counts).
+        ``None``: the raw plan for ``delta``, scored with the exact state risk but not checked. ``plan.status``
+        says which it is.
         """
         if isinstance(delta, (bool, str)) or not (0.0 <= float(delta) <= 1.0):
             raise ValueError(f"delta must be in [0, 1], got {delta!r}")

@@ -178,7 +178,7 @@ def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = Non
     obs, info = env.reset(seed=seed)
     if hasattr(policy, "reset"):
         policy.reset()
-    bound = "" if delta is None else f"Delta {delta:.2f}   "
+    bound = "" if delta is None else f"Delta {delta:.3g}   "
 
     def captioned(step: int, risk: float) -> np.ndarray:
         return caption(env.render(), f"{bound}step {step}   risk {risk:.3f}")

@@ -247,7 +247,7 @@ class RiskSAC(nn.Module):
         if self.conditioned:
             er_logit = self.er(xa)  # (E, B); each member fits the same target
             bce = F.binary_cross_entropy_with_logits(er_logit, y_er.expand_as(er_logit), reduction="none")
-            loss_er = (bce * er_weight).sum() / er_weight.sum().clamp_min(1.0)
+            loss_er = (bce * er_weight).sum() / (er_weight.sum().clamp_min(1.0) * er_logit.shape[0])  # per member
             self.er_opt.zero_grad(set_to_none=True)
             loss_er.backward()
             self.er_opt.step()

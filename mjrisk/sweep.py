@@ -40,6 +40,8 @@ from mjrisk.config import ConfigError, TrainConfig, parse_value, resolve_config
 #: The bounds at which a trial's policy is calibrated (the reproduction's).
 CALIBRATION_DELTAS = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)
 SPEC_FILE = "sweep_spec.json"
+#: The sweep's config, copied into its folder: trials on any node read it there, not from the driver's disk.
+CONFIG_FILE = "sweep_config.toml"
 #: Keys a grid may not vary: the seed has ``--seeds``; threads follow the CPUs Ray gives a trial.
 RESERVED = ("seed", "threads")
 
@@ -169,33 +171,30 @@ def run_trial(config: str | Path, trial: TrialSpec, run_dir: Path, *, threads: i
     calibrate its policy. Returns the calibration. ``report(row)`` gets each epoch's progress row."""
     from mjrisk.trainer import Trainer
 
-    cfg = TrainConfig.load(resolve_config(config), trial.overrides + [f"threads={threads}"])
+    cfg = _trial_config(config, trial, threads)
     run_dir = Path(run_dir)
     if _finished(run_dir, cfg):
         pass
     elif (run_dir / "checkpoint.pt").is_file():
         Trainer(cfg, run_dir, resume=True, quiet=True).train(on_epoch=report)
-    else:
-        _clear_unstarted(run_dir)
-        Trainer(cfg, run_dir, quiet=True).train(on_epoch=report)
+    else:  # fresh, or killed before its first checkpoint: starts (again)
+        Trainer(cfg, run_dir, quiet=True, restart_unstarted=True).train(on_epoch=report)
     return calibration(run_dir)
 
 
+def _trial_config(config: str | Path, trial: TrialSpec, threads: int = 1) -> TrainConfig:
+    return TrainConfig.load(resolve_config(config), trial.overrides + [f"threads={threads}"])
+
+
 def _finished(run_dir: Path, config: TrainConfig) -> bool:
+    """Whether ``run_dir`` holds this trial's run, trained to the end (a run of another config is an error)."""
     from mjrisk.checkpoints import policy_epoch
 
-    return (run_dir / "policy.pt").is_file() and policy_epoch(run_dir) == config.epochs
-
-
-def _clear_unstarted(run_dir: Path) -> None:
-    """A trial killed before its first checkpoint left its ``config.toml`` and ``progress.csv`` and nothing to
-    resume from: it starts again. Only those two regular files are removed, never anything else."""
-    for name in ("progress.csv", "config.toml"):
-        path = run_dir / name
-        if path.is_symlink() or (path.exists() and not path.is_file()):
-            raise SweepError(f"{path} is not a regular file written by a trial; not touching it")
-        if path.is_file():
-            path.unlink()
+    if not (run_dir / "policy.pt").is_file() or policy_epoch(run_dir) != config.epochs:
+        return False
+    if not TrainConfig.load(run_dir / "config.toml").same_run(config):
+        raise SweepError(f"{run_dir} holds a run of another config; remove it or sweep into another --out")
+    return True
 
 
 def calibrate(run_dir: str | Path, deltas: Sequence[float] = CALIBRATION_DELTAS) -> dict[str, Any]:
@@ -388,6 +387,14 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
                 raise SweepError(f"cannot resume {out}: it holds a sweep of another config, grid or seeds")
         else:
             atomic_write_text(json.dumps(spec, indent=2) + "\n", spec_file)
+        config_copy = out / CONFIG_FILE  # what every node's trials read
+        if not config_copy.is_file():
+            atomic_write_text(spec["config_text"], config_copy)
+        elif config_copy.read_text() != spec["config_text"]:
+            raise SweepError(f"{config_copy} differs from the sweep's config; restore it or sweep into another --out")
+        # Ctrl-C (and SIGTERM, which the CLI turns into it) stops the sweep here, not inside Tune, which would
+        # otherwise return as if done and suggest its own way to resume.
+        os.environ.setdefault("TUNE_DISABLE_SIGINT_HANDLER", "1")
         started_here = not ray.is_initialized()
         if started_here:
             if address is None:
@@ -397,7 +404,7 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
                 ray.init(address=address, logging_level="ERROR", log_to_driver=False)
         try:
             params = {"trial": tune.grid_search([{"name": t.name, "values": t.values} for t in trials]),
-                      "out": str(out), "config": str(path.resolve()), "threads": cpus_per_trial}
+                      "out": str(out), "config": str(out / CONFIG_FILE), "threads": cpus_per_trial}
             tuner = tune.Tuner(
                 tune.with_resources(_trainable, {"cpu": cpus_per_trial}),
                 param_space=params,
@@ -414,6 +421,11 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
         finally:
             if started_here:
                 ray.shutdown()
+        unfinished = [t.name for t in trials
+                      if not _finished(out / "trials" / t.name, _trial_config(out / CONFIG_FILE, t))]
+        if unfinished:  # Tune returns normally when interrupted (Ctrl-C, SIGTERM)
+            raise SweepError(f"{len(unfinished)} of {len(trials)} trials did not finish (interrupted?), the first "
+                             f"{unfinished[0]}; continue with: mjrisk sweep ... --resume")
         rows, summary = collect(out, trials, list(grid))
         _write_results(out, spec, rows, summary)
     finally:

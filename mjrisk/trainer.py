@@ -107,7 +107,8 @@ class Progress:
 class Trainer:
     """Trains one agent for ``config`` into ``run_dir``; ``resume=True`` continues from its checkpoint."""
 
-    def __init__(self, config: TrainConfig, run_dir: str | Path, *, resume: bool = False, quiet: bool = False):
+    def __init__(self, config: TrainConfig, run_dir: str | Path, *, resume: bool = False, quiet: bool = False,
+                 restart_unstarted: bool = False):
         self.config, self.run_dir, self.quiet = config, Path(run_dir), quiet
         torch.set_num_threads(config.threads)
         self.env = make_env(config, train=True)
@@ -141,6 +142,8 @@ class Trainer:
             raise TrainingError(f"cannot resume {self.run_dir}: it holds no training state (checkpoint.pt)")
         self._lock: FolderLock | None = FolderLock(self.run_dir)  # one writer per run folder
         _remove_stale_temporaries(self.run_dir)
+        if restart_unstarted and not resume and not (self.run_dir / "checkpoint.pt").exists():
+            _clear_unstarted(self.run_dir)  # under the lock: no live writer owns these files
         if resume:
             self._load_checkpoint()
         else:
@@ -377,6 +380,18 @@ def _remove_stale_temporaries(run_dir: Path) -> None:
         for tmp in run_dir.glob(f".{stem}.*.{suffix}"):
             if tmp.is_file():
                 tmp.unlink()
+
+
+def _clear_unstarted(run_dir: Path) -> None:
+    """A run killed before its first checkpoint left its ``config.toml`` and ``progress.csv`` and nothing to
+    resume from: it starts again. Only those two regular files are removed (``tb/`` keeps the killed attempt's
+    events), never anything else; called with the folder's lock held."""
+    for name in ("progress.csv", "config.toml"):
+        path = run_dir / name
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            raise TrainingError(f"{path} is not a regular file written by a run; not touching it")
+        if path.is_file():
+            path.unlink()
 
 
 def _fmt(value: Any) -> str:

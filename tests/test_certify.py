@@ -166,6 +166,9 @@ def test_the_car_tracker_follows_a_path_the_car_can_drive():
     tracked = simulate(maze, waypoint_tracker(path, "dubins"), start=start, goal=(99.0, 99.0), goal_radius=0.1,
                        sigma=0.0, vehicle="dubins", rollouts=1, max_steps=6, swept=False)
     assert np.allclose(tracked.positions[0], path)  # (its accelerations may differ where the speed saturates)
+    standing = waypoint_tracker(np.array([[1.0, 5.0], [1.0, 5.0]]), "dubins")
+    turn, accel = standing(np.zeros(1, int), np.array([[1.0, 5.0]]), np.array([2.0]), np.array([0.0]), 0)[0]
+    assert turn == 0.0 and accel == 0.0  # a stop keeps the heading: the car does not turn toward heading 0
 
 
 def test_sampling_is_seeded_and_its_count_checked(planner):

@@ -84,9 +84,17 @@ def test_a_trial_is_an_ordinary_run_and_resumes_from_where_it_was_killed(tiny, t
     (tmp_path / "early" / "progress.csv").write_text(",".join(DETERMINISTIC_FIELDS) + "\n")
     run_trial(tiny, trial, tmp_path / "early")
     assert _progress(tmp_path / "early") == alone
-    # Finished: kept as it is.
+    # Finished: kept as it is; a finished run of another config is not taken for this trial's.
     before = (tmp_path / "trial" / "progress.csv").stat().st_mtime_ns
     run_trial(tiny, trial, tmp_path / "trial")
+    assert (tmp_path / "trial" / "progress.csv").stat().st_mtime_ns == before
+    with pytest.raises(SweepError, match="another config"):
+        run_trial(tiny, TrialSpec("lambda_er=10-seed1", {"lambda_er": 10, "seed": 1}), tmp_path / "trial")
+    # What is not a regular file of ours is never removed to start again.
+    (tmp_path / "odd").mkdir()
+    (tmp_path / "odd" / "progress.csv").symlink_to(tmp_path / "trial" / "progress.csv")
+    with pytest.raises(RuntimeError, match="not a regular file"):
+        run_trial(tiny, trial, tmp_path / "odd")
     assert (tmp_path / "trial" / "progress.csv").stat().st_mtime_ns == before
 
 
@@ -114,6 +122,7 @@ def test_a_sweep_on_local_ray_writes_the_rows_of_ordinary_runs(local_ray, tiny, 
         assert float(row["final_return"]) == float(alone[-1]["eval_return"])
         for key in ("risk_0.05", "risk_0.40", "pairs_over", "certified_state"):
             assert row[key] != ""
+    assert (out / "sweep_config.toml").read_text() == tiny.read_text()  # what the trials read, on any node
     summary = json.loads((out / "sweep.json").read_text())
     assert [s["lambda_er"] for s in summary["summary"]] == [10, 30] and summary["summary"][0]["seeds"] == 2
     assert "| lambda_er | seeds |" in summary["table"]
