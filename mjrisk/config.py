@@ -7,6 +7,7 @@ errors that name the key. ``mjrisk train CONFIG --set key=value`` overrides sing
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import sys
 from pathlib import Path
@@ -142,7 +143,7 @@ class TrainConfig:
         for key, value in self.to_dict().items():
             if value is None:
                 continue  # TOML has no null: an absent key means the default (None)
-            lines.append(f"{key} = {_toml_value(value)}")
+            lines.append(f"{key} = {toml_value(value)}")
         return "\n".join(lines) + "\n"
 
     def replace(self, **changes: Any) -> TrainConfig:
@@ -183,13 +184,14 @@ def parse_value(raw: str) -> Any:
         return raw
 
 
-def _toml_value(value: Any) -> str:
+def toml_value(value: Any) -> str:
+    """``value`` (a config value) in TOML syntax, as ``--set KEY=VALUE`` and ``config.toml`` take it."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return json.dumps(value, ensure_ascii=False)  # a TOML basic string: quotes, backslashes, controls escaped
     if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     if isinstance(value, float):
         return repr(value)
     return str(value)

@@ -44,7 +44,7 @@ from mjrisk.certify import (
 )
 from mjrisk.checkpoints import CheckpointError, read_policy
 from mjrisk.paths import distance_to_goal, distances_to_goal
-from mjrisk.risk import execution_risk
+from mjrisk.risk import execution_risk, execution_risks
 from mjrisk.sac import Policy
 from mjrisk.wrappers import remaining_budget
 
@@ -187,7 +187,7 @@ class Planner:
     def sample(self, obs: np.ndarray, delta: np.ndarray | float | None, generator: torch.Generator) -> np.ndarray:
         """Actions ``(B, act_dim)`` drawn from the policy's distribution (as :meth:`act`, which takes its mean)."""
         a, _ = self.policy.sample(self.network_input(obs, delta), generator)
-        return (self._act_low + (a + 1.0) * 0.5 * (self._act_high - self._act_low)).double().numpy()
+        return self._env_units(a)
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, delta: np.ndarray | float | None = None) -> np.ndarray:
@@ -196,7 +196,10 @@ class Planner:
 
         The observation layout is the environment's: point mass ``(x, y, goal_x, goal_y)``; Dubins car ``(x, y,
         cos theta, sin theta, v, goal_x, goal_y)``; actions come back in the environment's units."""
-        a = self.policy.act(self.network_input(obs, delta))
+        return self._env_units(self.policy.act(self.network_input(obs, delta)))
+
+    def _env_units(self, a: torch.Tensor) -> np.ndarray:
+        """Policy actions in ``[-1, 1]`` to the environment's action box."""
         return (self._act_low + (a + 1.0) * 0.5 * (self._act_high - self._act_low)).double().numpy()
 
     def controller(self, delta: float, *, goal=None, rollouts: int = DEFAULT_ROLLOUTS):
@@ -355,8 +358,7 @@ class Planner:
             return None
         idx = np.nonzero(ok)[0]
         r = env.risk(out.positions[idx, 1:].reshape(-1, 2)).reshape(len(idx), -1)
-        r = np.where(np.arange(r.shape[1])[None] < out.steps[idx, None], r, 0.0)
-        risk = 1.0 - np.prod(1.0 - r, axis=1)
+        risk = execution_risks(np.where(np.arange(r.shape[1])[None] < out.steps[idx, None], r, 0.0))
         length = distances_to_goal(out.positions[idx], out.steps[idx], goal, first["goal_radius"])
         keep = (risk <= delta) & (length < shorter_than)
         for j in np.nonzero(keep)[0][np.argsort(length[keep])][:checks]:

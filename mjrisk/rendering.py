@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from mjrisk._io import atomic_path
+from mjrisk.risk import execution_risk
 
 TRAIL_RGBA = np.array([0.95, 0.3, 0.1, 0.9], dtype=np.float32)
 VEHICLE_RGBA = np.array([0.1, 0.35, 0.95, 1.0], dtype=np.float32)
@@ -89,14 +90,8 @@ class OffscreenRenderer:
         z = 0.02
         points = list(trail)
         for a, b in zip(points[:-1], points[1:]):
-            if scene.ngeom >= scene.maxgeom:
+            if not _add_segment(scene, (a[0], a[1], z), (b[0], b[1], z), 0.035, TRAIL_RGBA):
                 break
-            geom = scene.geoms[scene.ngeom]
-            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
-                                TRAIL_RGBA)
-            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.035, np.array([a[0], a[1], z]),
-                                 np.array([b[0], b[1], z]))
-            scene.ngeom += 1
         if vehicle is not None:
             self._vehicle_marker(scene, *vehicle)
         return r.render()
@@ -114,12 +109,9 @@ class OffscreenRenderer:
                 return
             mujoco.mjv_initGeom(scene.geoms[scene.ngeom], kind, np.array(size), np.array([x, y, z]), eye, rgba)
             scene.ngeom += 1
-        if heading is not None and scene.ngeom < scene.maxgeom:
-            geom = scene.geoms[scene.ngeom]
-            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), eye, HEADING_RGBA)
-            tip = np.array([x + 1.3 * rim * math.cos(heading), y + 1.3 * rim * math.sin(heading), 0.63])
-            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.3 * radius, np.array([x, y, 0.63]), tip)
-            scene.ngeom += 1
+        if heading is not None:
+            tip = (x + 1.3 * rim * math.cos(heading), y + 1.3 * rim * math.sin(heading), 0.63)
+            _add_segment(scene, (x, y, 0.63), tip, 0.3 * radius, HEADING_RGBA)
 
     def close(self) -> None:
         """Free the GL context now (idempotent); an unclosed renderer is freed at interpreter exit."""
@@ -151,6 +143,18 @@ def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, *, fps: f
         else:
             iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
     return path
+
+
+def _add_segment(scene, a, b, width: float, rgba: np.ndarray) -> bool:
+    """A capsule of ``width`` from ``a`` to ``b`` (3-D points) added to ``scene``; ``False`` where it is full."""
+    if scene.ngeom >= scene.maxgeom:
+        return False
+    geom = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba)
+    mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, width, np.array(a, dtype=np.float64),
+                         np.array(b, dtype=np.float64))
+    scene.ngeom += 1
+    return True
 
 
 def caption(frame: np.ndarray, text: str) -> np.ndarray:
@@ -190,6 +194,6 @@ def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = Non
         obs, _, terminated, truncated, info = env.step(policy(env.unwrapped, obs))
         risks.append(info["risk"])
         steps += 1
-        frames.append(captioned(steps, 1.0 - float(np.prod(1.0 - np.array(risks)))))
+        frames.append(captioned(steps, execution_risk(risks)))
         done = terminated or truncated
     return frames, info, steps, np.array(risks)

@@ -167,10 +167,10 @@ def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: 
         from mjrisk.sweep import run_tasks
 
         stages.log(f"training {len(todo)} runs as Ray tasks ({'this machine' if ray == 'local' else ray})")
+        left = {(name, seed): epochs for name, seed, epochs in todo}
         run_tasks(_train, [(name, seed, out.resolve(), budget, None, 1) for name, seed, _ in todo],
                   address=None if ray == "local" else ray,
-                  on_done=lambda args, run: stages.log(f"trained {run.name}",
-                                                       next(left for n, s, left in todo if (n, s) == args[:2])))
+                  on_done=lambda args, run: stages.log(f"trained {run.name}", left[args[:2]]))
         return [out / "runs" / f"{name}-seed{seed}" for name, seed in tasks]
     stages.log(f"training {len(todo)} runs, {jobs} at a time")
     with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:

@@ -236,7 +236,12 @@ def immediate_risk(maze: Maze | str, positions: np.ndarray, *, method: str = "ex
 
 def execution_risk(risks: np.ndarray) -> float:
     """The execution risk of a path from its states' immediate risks: ``1 - prod_t (1 - r_b(s_t))``."""
+    return float(execution_risks(risks))
+
+
+def execution_risks(risks: np.ndarray) -> np.ndarray:
+    """:func:`execution_risk` of many paths at once: immediate risks ``(..., T)`` -> ``(...)`` (pad a shorter
+    path with zeros). A state of risk 1 makes its path's risk exactly 1."""
     r = np.clip(np.asarray(risks, dtype=np.float64), 0.0, 1.0)
-    if np.any(r >= 1.0):
-        return 1.0
-    return float(-np.expm1(np.sum(np.log1p(-r))))
+    with np.errstate(divide="ignore"):  # log1p(-1) = -inf, and -expm1(-inf) = 1
+        return -np.expm1(np.sum(np.log1p(-r), axis=-1))

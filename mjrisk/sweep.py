@@ -22,6 +22,7 @@ writer: ``DIR/.lock``, as a run folder's.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
@@ -35,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from mjrisk._io import FolderLock, atomic_write_text
-from mjrisk.config import ConfigError, TrainConfig, parse_value, resolve_config
+from mjrisk.config import ConfigError, TrainConfig, parse_value, resolve_config, toml_value
 
 #: The bounds at which a trial's policy is calibrated (the reproduction's).
 CALIBRATION_DELTAS = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)
@@ -60,7 +61,7 @@ class TrialSpec:
 
     @property
     def overrides(self) -> list[str]:
-        return [f"{k}={_toml(v)}" for k, v in self.values.items()]
+        return [f"{k}={toml_value(v)}" for k, v in self.values.items()]
 
 
 def _split_top_level(text: str) -> list[str]:
@@ -154,16 +155,6 @@ def _slug(value: Any) -> str:
     return "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in text)
 
 
-def _toml(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml(v) for v in value) + "]"
-    return repr(value) if isinstance(value, float) else str(value)
-
-
 # ---------------------------------------------------------------------- one trial (no Ray here)
 def run_trial(config: str | Path, trial: TrialSpec, run_dir: Path, *, threads: int = 1,
               report: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
@@ -249,14 +240,15 @@ def collect(out: Path, trials: Sequence[TrialSpec], grid_keys: Sequence[str]) ->
             row[f"risk_{r['delta']:.2f}"] = r["risk"]
         at = next((r for r in cal["rows"] if abs(r["delta"] - 0.2) < 1e-9), None)
         row["distance_0.20"] = float("nan") if at is None or at["distance"] is None else at["distance"]
-        row["pairs_over"] = sum(r["risk"] > r["delta"] for r in cal["rows"])
-        row["mean_risk_over_delta"] = float(np.mean([r["risk"] / r["delta"] for r in cal["rows"]]))
+        row["pairs_over"] = cal["pairs_over"]
+        row["mean_risk_over_delta"] = cal["mean_risk_over_delta"]
         row["certified_state"] = int(sum(r["certified_state"] for r in cal["rows"]))
         rows.append(row)
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for row in rows:
         groups[tuple(json.dumps(row[k]) for k in grid_keys)].append(row)
-    measured = [k for k in rows[0] if k not in ("trial", "seed", "epochs", *grid_keys)] if rows else []
+    counted = ("trial", "seed", "epochs", "pairs_over", *grid_keys)  # pairs over is a count: summed, not averaged
+    measured = [k for k in rows[0] if k not in counted] if rows else []
     summary = []
     for key, members in groups.items():
         entry: dict[str, Any] = {k: json.loads(v) for k, v in zip(grid_keys, key)}
@@ -266,8 +258,7 @@ def collect(out: Path, trials: Sequence[TrialSpec], grid_keys: Sequence[str]) ->
             values = values[np.isfinite(values)]  # a distance only where the plan reached the goal
             entry[m] = float(values.mean()) if len(values) else float("nan")
             entry[f"{m}_std"] = float(values.std(ddof=1)) if len(values) > 1 else 0.0
-        entry["pairs_over"] = int(sum(r["pairs_over"] for r in members))  # a count: summed over seeds
-        entry.pop("pairs_over_std", None)
+        entry["pairs_over"] = int(sum(r["pairs_over"] for r in members))
         summary.append(entry)
     return rows, summary
 
@@ -395,14 +386,7 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
         # Ctrl-C (and SIGTERM, which the CLI turns into it) stops the sweep here, not inside Tune, which would
         # otherwise return as if done and suggest its own way to resume.
         os.environ.setdefault("TUNE_DISABLE_SIGINT_HANDLER", "1")
-        started_here = not ray.is_initialized()
-        if started_here:
-            if address is None:
-                ray.init(num_cpus=available_cpus(), include_dashboard=False, logging_level="ERROR",
-                         log_to_driver=False)
-            else:
-                ray.init(address=address, logging_level="ERROR", log_to_driver=False)
-        try:
+        with _ray_session(ray, address):
             params = {"trial": tune.grid_search([{"name": t.name, "values": t.values} for t in trials]),
                       "out": str(out), "config": str(out / CONFIG_FILE), "threads": cpus_per_trial}
             tuner = tune.Tuner(
@@ -418,9 +402,6 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
             if failed:
                 raise SweepError(f"{len(failed)} of {len(trials)} trials failed after {max_failures} restarts; "
                                  f"the first: {failed[0].error}; continue with --resume")
-        finally:
-            if started_here:
-                ray.shutdown()
         unfinished = [t.name for t in trials
                       if not _finished(out / "trials" / t.name, _trial_config(out / CONFIG_FILE, t))]
         if unfinished:  # Tune returns normally when interrupted (Ctrl-C, SIGTERM)
@@ -443,11 +424,7 @@ def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], *, address: str | 
         import ray
     except ImportError:
         raise ImportError("running on Ray needs it: pip install 'mjrisk[ray]'") from None
-    started_here = not ray.is_initialized()
-    if started_here:
-        kw = {"address": address} if address else {"num_cpus": available_cpus(), "include_dashboard": False}
-        ray.init(logging_level="ERROR", log_to_driver=False, **kw)
-    try:
+    with _ray_session(ray, address):
         remote = ray.remote(num_cpus=cpus_per_task, max_retries=max_retries)(fn)
         pending = {remote.remote(*args): i for i, args in enumerate(tasks)}
         results: list[Any] = [None] * len(tasks)
@@ -458,9 +435,21 @@ def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], *, address: str | 
             if on_done is not None:
                 on_done(tasks[i], results[i])
         return results
+
+
+@contextlib.contextmanager
+def _ray_session(ray, address: str | None):
+    """Ray for the block: this process's session if it has one; else the cluster at ``address``, joined and left
+    running; else a local Ray with this process's CPUs, stopped at the end."""
+    if ray.is_initialized():
+        yield
+        return
+    kw = {"address": address} if address else {"num_cpus": available_cpus(), "include_dashboard": False}
+    ray.init(logging_level="ERROR", log_to_driver=False, **kw)
+    try:
+        yield
     finally:
-        if started_here:
-            ray.shutdown()
+        ray.shutdown()
 
 
 def _next_attempt(out: Path) -> int:

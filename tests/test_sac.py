@@ -46,22 +46,29 @@ def _chain_buffer(risks, act_dim=1, mc=False):
     return buf, to_go
 
 
-@pytest.mark.parametrize("risk_target", ["bootstrap", "mc"])
-def test_risk_critic_learns_the_exact_execution_risk(risk_target):
-    """On a deterministic chain the execution risk from each state is known exactly: 1 - prod(1 - r_b)."""
+def _fit_on_chain(mc=False, **agent_kwargs):
+    """A risk critic trained 800 updates on the chain of ``_chain_buffer``: (agent, the chain's policy inputs at
+    Delta 0.5, the exact risk-to-go of each state)."""
     torch.manual_seed(0)
     risks = [0.05, 0.0, 0.2, 0.1, 0.3]
-    buf, to_go = _chain_buffer(risks, mc=risk_target == "mc")
-    agent = RiskSAC(1, 1, conditioned=True, hidden=(32, 32), lambda_er=0.0, risk_target=risk_target, risk_lr=3e-3,
-                    tau=0.05)  # a fast target: the test checks what the recursion converges to, not how fast
+    buf, to_go = _chain_buffer(risks, mc=mc)
+    agent = RiskSAC(1, 1, conditioned=True, hidden=(32, 32), lambda_er=0.0, risk_lr=3e-3,
+                    tau=0.05, **agent_kwargs)  # a fast target: the tests check what the recursion converges to
     g = torch.Generator().manual_seed(0)
     for _ in range(800):
         agent.update(buf.sample(64, g), g)
+    x = agent.policy_input(torch.tensor([[t / len(risks) * 2 - 1] for t in range(len(risks))]),
+                           torch.full((len(risks),), 0.5))
+    return agent, x, to_go
+
+
+@pytest.mark.parametrize("risk_target", ["bootstrap", "mc"])
+def test_risk_critic_learns_the_exact_execution_risk(risk_target):
+    """On a deterministic chain the execution risk from each state is known exactly: 1 - prod(1 - r_b)."""
+    agent, x, to_go = _fit_on_chain(risk_target=risk_target, mc=risk_target == "mc")
     with torch.no_grad():
-        x = agent.policy_input(torch.tensor([[t / len(risks) * 2 - 1] for t in range(len(risks))]),
-                               torch.full((len(risks),), 0.5))
         for a in (-0.7, 0.0, 0.9):
-            q_er = agent.risk(x, torch.full((len(risks), 1), a))
+            q_er = agent.risk(x, torch.full((len(to_go), 1), a))
             assert q_er.tolist() == pytest.approx(to_go, abs=0.03)  # tolerance: 0.03 absolute
 
 
@@ -146,20 +153,11 @@ def test_lagrangian_needs_an_initial_multiplier_below_its_maximum():
 
 
 def test_risk_ensemble_members_learn_the_chain_risk_and_the_policy_sees_mean_plus_k_std():
-    torch.manual_seed(0)
-    risks = [0.05, 0.0, 0.2, 0.1, 0.3]
-    buf, to_go = _chain_buffer(risks)
-    agent = RiskSAC(1, 1, conditioned=True, hidden=(32, 32), lambda_er=0.0, risk_lr=3e-3, tau=0.05,
-                    risk_ensemble=3, risk_pessimism=2.0)
-    g = torch.Generator().manual_seed(0)
-    for _ in range(800):
-        agent.update(buf.sample(64, g), g)
+    agent, x, to_go = _fit_on_chain(risk_ensemble=3, risk_pessimism=2.0)
     with torch.no_grad():
-        x = agent.policy_input(torch.tensor([[t / len(risks) * 2 - 1] for t in range(len(risks))]),
-                               torch.full((len(risks),), 0.5))
-        a = torch.zeros(len(risks), 1)
+        a = torch.zeros(len(to_go), 1)
         members = torch.sigmoid(agent.er(torch.cat([x, a], dim=-1)))  # (3, 5)
-        assert members.shape == (3, len(risks))
+        assert members.shape == (3, len(to_go))
         for m in members:
             assert m.tolist() == pytest.approx(to_go, abs=0.04)
         expected = (members.mean(0) + 2.0 * members.std(0, correction=0)).clamp(max=1.0)
