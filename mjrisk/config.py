@@ -101,10 +101,12 @@ class TrainConfig:
     """Epochs between checkpoints (the last epoch always writes one)."""
     seed: int = 0
     """Seed of every random number generator (environment, buffer, networks, exploration)."""
-    threads: int = 2
-    """torch intra-op threads, set deliberately: on the 2-core reference machine 2 threads make an update 1.5x
-    faster than 1 (measured 8.5 vs 12.9 ms); results are reproducible for a given thread count. A performance
-    setting, not part of a run's identity: a run may be resumed or reused with another count (:meth:`same_run`)."""
+    threads: int = 0
+    """torch intra-op threads. 0 (the default): before every epoch, the CPUs this process may use less those other
+    processes kept busy during the last one (:mod:`mjrisk.cpu`), so a busy machine slows training in proportion
+    rather than stalling it; N >= 1: always N. Results do not depend on the count where MKL's strict
+    reproducible mode is on (checked at start; otherwise auto keeps one count). A performance setting, not part
+    of a run's identity: a run may be resumed or reused with another count (:meth:`same_run`)."""
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -260,9 +262,9 @@ def _validate(c: TrainConfig) -> None:
     need(math.isfinite(c.risk_pessimism) and c.risk_pessimism >= 0.0, "risk_pessimism", "must be a finite number >= 0")
     need(c.risk_pessimism == 0.0 or c.risk_ensemble >= 2, "risk_pessimism",
          "needs risk_ensemble >= 2 (a spread over members)")
-    for key in ("epochs", "steps_per_epoch", "batch_size", "buffer_size", "checkpoint_every", "threads"):
+    for key in ("epochs", "steps_per_epoch", "batch_size", "buffer_size", "checkpoint_every"):
         need(getattr(c, key) > 0, key, "must be > 0")
-    for key in ("updates_per_epoch", "warmup_steps", "seed"):
+    for key in ("updates_per_epoch", "warmup_steps", "seed", "threads"):
         need(getattr(c, key) >= 0, key, "must be >= 0")
     need(c.seed < 2**63, "seed", "must be < 2**63 (torch's generators take 64-bit seeds)")
     need(len(c.hidden) > 0 and all(h > 0 for h in c.hidden), "hidden", "must be a non-empty list of sizes > 0")

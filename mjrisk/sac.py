@@ -239,21 +239,21 @@ class RiskSAC(nn.Module):
         xa = torch.cat([x, b.act], dim=-1)
         q = self.q(xa)
         loss_q = (q - y_q).pow(2).mean(1).sum()
-        self.q_opt.zero_grad(set_to_none=True)
-        loss_q.backward()
-        self.q_opt.step()
 
         # Risk critic (skipped for plain SAC: it has no risk term).
         if self.conditioned:
             er_logit = self.er(xa)  # (E, B); each member fits the same target
             bce = F.binary_cross_entropy_with_logits(er_logit, y_er.expand_as(er_logit), reduction="none")
             loss_er = (bce * er_weight).sum() / (er_weight.sum().clamp_min(1.0) * er_logit.shape[0])  # per member
-            self.er_opt.zero_grad(set_to_none=True)
-            loss_er.backward()
-            self.er_opt.step()
             er_mean = torch.sigmoid(er_logit.detach()).mean()
         else:
             loss_er = er_mean = torch.zeros(())
+        critics = [self.q_opt, self.er_opt] if self.conditioned else [self.q_opt]
+        for opt in critics:
+            opt.zero_grad(set_to_none=True)
+        (loss_q + loss_er).backward()  # disjoint parameters: one backward pass gives each its own gradient
+        for opt in critics:
+            opt.step()
 
         # Policy: alpha log pi - min Q + the risk term, through frozen critics:
         # lambda_er ReLU(Q_er - Delta) (penalty) or lambda(s, Delta) (Q_er - Delta) (lagrangian).
@@ -271,31 +271,28 @@ class RiskSAC(nn.Module):
             er_pi = self._pessimistic(torch.sigmoid(self.er(xa_pi)))
             loss_pi = loss_pi + self.lambda_er * F.relu(er_pi - b.delta)
         loss_pi = loss_pi.mean()
-        self.pi_opt.zero_grad(set_to_none=True)
-        loss_pi.backward()
-        self.pi_opt.step()
-        for p in (*self.q.parameters(), *self.er.parameters()):
-            p.requires_grad_(True)
 
         # Multipliers: dual ascent, up where the policy's risk exceeds its bound, down where it is slack. The
         # gradient runs through the sigmoid, which fades at both ends, so the slack majority of states cannot
         # wind the multiplier far below 0 (measured: an ascent on the logit instead drove it to 0 everywhere
         # within 80 epochs on OneObstacle, and the policy then ignored the bound). The price: a multiplier held
         # at its maximum for long is slow to come down.
+        actors = [self.pi_opt, self.alpha_opt]
+        loss_alpha = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
+        loss_actors = loss_pi + loss_alpha
         if lam is not None:
-            loss_lam = -(lam * (er_pi.detach() - b.delta)).mean()
-            self.lagrange_opt.zero_grad(set_to_none=True)
-            loss_lam.backward()
-            self.lagrange_opt.step()
+            loss_actors = loss_actors - (lam * (er_pi.detach() - b.delta)).mean()
+            actors.append(self.lagrange_opt)
             lam_mean = lam.detach().mean()
         else:
             lam_mean = torch.tensor(self.lambda_er if self.conditioned else 0.0)
-
-        # Temperature, then the target networks.
-        loss_alpha = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
-        self.alpha_opt.zero_grad(set_to_none=True)
-        loss_alpha.backward()
-        self.alpha_opt.step()
+        for opt in actors:
+            opt.zero_grad(set_to_none=True)
+        loss_actors.backward()
+        for opt in actors:
+            opt.step()
+        for p in (*self.q.parameters(), *self.er.parameters()):
+            p.requires_grad_(True)
         with torch.no_grad():
             _polyak(self.q_target, self.q, self.tau)
             if self.conditioned:

@@ -29,6 +29,7 @@ from mjrisk._io import FolderLock, atomic_write_text
 from mjrisk.buffer import ReplayBuffer
 from mjrisk.checkpoints import POLICY_FORMAT, STATE_FORMAT, atomic_save, policy_epoch, safe_load
 from mjrisk.config import TrainConfig
+from mjrisk.cpu import ThreadGovernor
 from mjrisk.sac import RiskSAC
 from mjrisk.wrappers import RiskBound
 
@@ -110,7 +111,8 @@ class Trainer:
     def __init__(self, config: TrainConfig, run_dir: str | Path, *, resume: bool = False, quiet: bool = False,
                  restart_unstarted: bool = False):
         self.config, self.run_dir, self.quiet = config, Path(run_dir), quiet
-        torch.set_num_threads(config.threads)
+        self.governor = ThreadGovernor(config.threads)
+        self.governor.choose()
         self.env = make_env(config, train=True)
         self.eval_env = make_env(config, train=False)
         inner = self.env.unwrapped
@@ -236,6 +238,7 @@ class Trainer:
         writer = _tensorboard(self.run_dir)
         while self.epoch < last:
             t0 = time.perf_counter()
+            self.governor.choose()  # results do not depend on the count (mjrisk.cpu)
             self.train_returns = []
             if self.env_steps == 0 and c.warmup_steps > 0:
                 self._collect(c.warmup_steps)
