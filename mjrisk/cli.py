@@ -91,6 +91,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from mjrisk.config import ConfigError, TrainConfig, resolve_config
     from mjrisk.trainer import Trainer, TrainingError
 
+    if args.seeds is not None:
+        return _train_seeds(args)
+    if args.jobs is not None:
+        raise ConfigError("--jobs applies to --seeds (several runs at once)")
     if args.resume is not None:
         run_dir = Path(args.resume)
         if not (run_dir / "config.toml").exists():
@@ -118,6 +122,34 @@ def _cmd_train(args: argparse.Namespace) -> int:
         return _cmd_render(argparse.Namespace(
             env=None, policy=str(run_dir), delta=args.delta, out=args.video, seed=0, steps=None, fps=4.0,
             width=480, height=480, maze_map=None, certify="state"))
+    return 0
+
+
+def _train_seeds(args: argparse.Namespace) -> int:
+    """``train CONFIG --seeds 0-2``: one new run folder per seed, ``--jobs`` runs at a time (:mod:`mjrisk.pool`)."""
+    from mjrisk.config import ConfigError, TrainConfig, resolve_config
+    from mjrisk.pool import run_pool, threads_per_job, train_run
+    from mjrisk.sweep import parse_seeds
+
+    if args.seed is not None or args.resume is not None or args.video:
+        raise ConfigError("--seeds trains new runs: drop --seed, --resume and --video (render a run afterwards)")
+    if args.config is None:
+        raise ConfigError("give a CONFIG (a .toml file or a shipped name such as one_obstacle) with --seeds")
+    path = resolve_config(args.config)
+    seeds = parse_seeds(args.seeds)
+    jobs = args.jobs or min(len(seeds), threads_per_job(1))
+    parent = Path(args.out) if args.out else Path("runs")
+    threads = [] if any(s.strip().startswith("threads") for s in args.set) else [f"threads={threads_per_job(jobs)}"]
+    calls = []
+    for seed in seeds:
+        config = TrainConfig.load(path, list(args.set) + threads + [f"seed={seed}"])
+        run_dir = parent / f"{path.stem}-seed{seed}"
+        if (run_dir / "checkpoint.pt").exists() or (run_dir / "progress.csv").exists():
+            raise ConfigError(f"{run_dir} already holds a run; resume it with --resume {run_dir}, or use another --out")
+        calls.append((config, run_dir))
+    print(f"training {config.env_id} ({config.algo}, {config.epochs} epochs), seeds {', '.join(map(str, seeds))}, "
+          f"{jobs} at a time, into {parent}/{path.stem}-seed<N>", file=sys.stderr)
+    run_pool(train_run, calls, jobs, on_done=lambda call, run: print(f"done: {run}/policy.pt", flush=True))
     return 0
 
 
@@ -277,7 +309,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("config", nargs="?", default=None,
                    help="a .toml file, or a shipped config name (one_obstacle, two_rooms_dubins, ...)")
     p.add_argument("--seed", type=int, default=None, help="overrides the config's seed")
-    p.add_argument("--out", default=None, help="run directory (default runs/<config>-seed<N>)")
+    p.add_argument("--out", default=None,
+                   help="run directory (default runs/<config>-seed<N>); with --seeds, the folder of the runs")
+    p.add_argument("--seeds", default=None, metavar="SEEDS",
+                   help="train several seeds, a range 0-2 or a list 0,3,5, each into <out>/<config>-seed<N> "
+                        "(--out default runs), --jobs at a time")
+    p.add_argument("--jobs", type=_positive_int, default=None,
+                   help="with --seeds: runs at once, each in its own process (default: the CPUs, at most one "
+                        "per seed)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key (TOML syntax), repeatable")
     p.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue the run in RUN_DIR exactly")

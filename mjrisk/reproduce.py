@@ -146,13 +146,10 @@ def _setup(budget: Budget, env_id: str, sigma: float) -> dict[str, Any]:
 
 def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: Stages, jobs: int,
                ray: str | None = None) -> list[Path]:
-    """Train every ``(config, seed)``; with ``jobs > 1``, that many at once, one torch thread each; with ``ray``
+    """Train every ``(config, seed)``; with ``jobs > 1``, that many at once (:mod:`mjrisk.pool`); with ``ray``
     (``"local"`` or a cluster's address), as Ray tasks of one CPU each (:func:`mjrisk.sweep.run_tasks`)."""
     if jobs <= 1 and ray is None:
         return [_train(name, seed, out, budget, stages) for name, seed in tasks]
-    import concurrent.futures as cf
-    import multiprocessing as mp
-
     todo = []
     for name, seed in tasks:
         config, run, done = _run_status(name, seed, out, budget, 1)
@@ -161,28 +158,27 @@ def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: 
             stages.log(f"reusing {run.name} ({done} epochs)")
         else:
             todo.append((name, seed, config.epochs - done))
+    runs = [out / "runs" / f"{name}-seed{seed}" for name, seed in tasks]
     if not todo:
-        return [out / "runs" / f"{name}-seed{seed}" for name, seed in tasks]
+        return runs
+    left = {(name, seed): epochs for name, seed, epochs in todo}
+
+    def report(args: tuple, run: Path) -> None:
+        stages.log(f"trained {run.name}", left[args[:2]])
+
     if ray is not None:
         from mjrisk.sweep import run_tasks
 
         stages.log(f"training {len(todo)} runs as Ray tasks ({'this machine' if ray == 'local' else ray})")
-        left = {(name, seed): epochs for name, seed, epochs in todo}
         run_tasks(_train, [(name, seed, out.resolve(), budget, None, 1) for name, seed, _ in todo],
-                  address=None if ray == "local" else ray,
-                  on_done=lambda args, run: stages.log(f"trained {run.name}", left[args[:2]]))
-        return [out / "runs" / f"{name}-seed{seed}" for name, seed in tasks]
-    stages.log(f"training {len(todo)} runs, {jobs} at a time")
-    with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
-        futures = {pool.submit(_train, name, seed, out, budget, None, 1): (name, seed, left)
-                   for name, seed, left in todo}
-        for future in cf.as_completed(futures):
-            name, seed, left = futures[future]
-            if future.exception() is not None:
-                pool.shutdown(wait=True, cancel_futures=True)  # the queued runs do not start
-                raise future.exception()
-            stages.log(f"trained {name}-seed{seed}", left)
-    return [out / "runs" / f"{name}-seed{seed}" for name, seed in tasks]
+                  address=None if ray == "local" else ray, on_done=report)
+    else:
+        from mjrisk.pool import run_pool, threads_per_job
+
+        stages.log(f"training {len(todo)} runs, {jobs} at a time")
+        run_pool(_train, [(name, seed, out, budget, None, threads_per_job(jobs)) for name, seed, _ in todo], jobs,
+                 on_done=report)
+    return runs
 
 
 class _Null:

@@ -1,0 +1,52 @@
+"""Several training runs at once on one machine: a pool of processes, one run each, the CPUs split between them.
+
+This is how ``mjrisk train --seeds``, ``mjrisk reproduce --jobs`` and the process-pool reference of the sweep
+benchmark train many runs. Measured on the 2-core reference machine (idle, the paper's sizes): two processes of
+one thread each make 139 to 150 updates/s together, one process of two threads 92 to 98, and three agents
+batched into one process's matrix products (every network an ensemble over agents, the issue-11 prototype in
+``benchmarks/bench_seeds.py``) 124: the products are already near their rate at these shapes, so batching agents
+saves little, while separate processes use both cores fully. Each run's results do not depend on its thread
+count (:mod:`mjrisk.cpu`), so a run trained in the pool is bit-identical to the same run trained alone.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing as mp
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from mjrisk.config import TrainConfig
+from mjrisk.cpu import usable_cpus
+
+
+def threads_per_job(jobs: int) -> int:
+    """Torch threads for each of ``jobs`` runs sharing this process's CPUs."""
+    return max(1, usable_cpus() // max(1, jobs))
+
+
+def run_pool(fn: Callable[..., Any], calls: Sequence[tuple], jobs: int,
+             on_done: Callable[[tuple, Any], None] | None = None) -> list[Any]:
+    """``fn(*args)`` for every ``args`` in ``calls``, ``jobs`` at a time in fresh (spawned) processes; returns the
+    results in the order of ``calls``. ``on_done(args, result)`` runs here as each finishes. The first failure
+    cancels the calls not yet started, waits for the running ones, and is raised."""
+    results: list[Any] = [None] * len(calls)
+    with cf.ProcessPoolExecutor(max(1, jobs), mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(fn, *args): i for i, args in enumerate(calls)}
+        for future in cf.as_completed(futures):
+            if future.exception() is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise future.exception()
+            i = futures[future]
+            results[i] = future.result()
+            if on_done is not None:
+                on_done(calls[i], results[i])
+    return results
+
+
+def train_run(config: TrainConfig, run_dir: Path) -> Path:
+    """Train ``config`` into the new run folder ``run_dir`` (quietly, as a pool job)."""
+    from mjrisk.trainer import Trainer
+
+    return Trainer(config, run_dir, quiet=True).train()

@@ -1,0 +1,61 @@
+"""Several runs at once: ``mjrisk train CONFIG --seeds``, and the pool under it."""
+
+import csv
+
+import pytest
+
+from mjrisk import cli, pool
+from mjrisk.config import TrainConfig
+from mjrisk.trainer import DETERMINISTIC_FIELDS, Trainer
+
+TINY = dict(epochs=3, steps_per_epoch=40, updates_per_epoch=10, warmup_steps=40, batch_size=32, hidden=(32, 32),
+            eval_deltas=(0.1, 0.3), checkpoint_every=2, buffer_size=1000)
+
+
+def rows(run_dir):
+    with open(run_dir / "progress.csv", newline="") as f:
+        return [{k: r[k] for k in DETERMINISTIC_FIELDS} for r in csv.DictReader(f)]
+
+
+def test_train_seeds_writes_one_ordinary_run_per_seed(tmp_path, capsys):
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TrainConfig(**TINY).to_toml())
+    assert cli.main(["train", str(cfg), "--seeds", "0,2", "--jobs", "2", "--out", str(tmp_path / "runs")]) == 0
+    printed = capsys.readouterr().out
+    for seed in (0, 2):
+        run = tmp_path / "runs" / f"tiny-seed{seed}"
+        alone = Trainer(TrainConfig(**TINY, seed=seed), tmp_path / f"alone{seed}", quiet=True).train()
+        assert rows(run) == rows(alone)  # the same run as one trained alone
+        assert TrainConfig.load(run / "config.toml").seed == seed
+        assert f"done: {run}/policy.pt" in printed
+    # each is resumable as any run: a finished one has nothing left to do
+    Trainer(TrainConfig.load(tmp_path / "runs" / "tiny-seed0" / "config.toml"), tmp_path / "runs" / "tiny-seed0",
+            resume=True, quiet=True).train()
+    assert len(rows(tmp_path / "runs" / "tiny-seed0")) == TINY["epochs"]
+
+
+def test_train_seeds_refuses_before_training_anything(tmp_path, capsys):
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TrainConfig(**TINY).to_toml())
+    out = tmp_path / "runs"
+    Trainer(TrainConfig(**{**TINY, "epochs": 1}, seed=1), out / "tiny-seed1", quiet=True).train()
+    assert cli.main(["train", str(cfg), "--seeds", "0-1", "--out", str(out)]) == 2
+    assert "tiny-seed1 already holds a run" in capsys.readouterr().err
+    assert not (out / "tiny-seed0").exists()
+    for argv, message in ((["--seeds", "0,1", "--seed", "3"], "drop --seed"),
+                          (["--seeds", "1-0"], "--seeds '1-0'"),
+                          (["--jobs", "2"], "--jobs applies to --seeds")):
+        assert cli.main(["train", str(cfg), "--out", str(tmp_path / "x"), *argv]) == 2
+        assert message in capsys.readouterr().err
+
+
+def _fail_on_two(x):
+    if x == 2:
+        raise ValueError("two")
+    return x * 10
+
+
+def test_run_pool_returns_in_order_and_raises_the_first_failure():
+    assert pool.run_pool(_fail_on_two, [(1,), (3,), (4,)], 2) == [10, 30, 40]
+    with pytest.raises(ValueError, match="two"):
+        pool.run_pool(_fail_on_two, [(1,), (2,), (3,)], 1)
