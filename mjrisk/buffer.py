@@ -15,7 +15,7 @@ class ReplayBuffer:
     When full, the oldest rows are overwritten.
     """
 
-    def __init__(self, capacity: int, obs_dim: int, act_dim: int):
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int, device: str | torch.device = "cpu"):
         self.capacity, self.obs_dim, self.act_dim = int(capacity), obs_dim, act_dim
         o, a = obs_dim, act_dim
         widths = {"obs": o, "act": a, "rew": 1, "next_obs": o, "terminated": 1, "delta": 1, "next_delta": 1,
@@ -26,7 +26,7 @@ class ReplayBuffer:
             self.columns[name] = slice(start, start + width)
             start += width
         self.width = start
-        self.data = torch.zeros((self.capacity, self.width), dtype=torch.float32)
+        self.data = torch.zeros((self.capacity, self.width), dtype=torch.float32, device=device)
         self.size = 0
         self.ptr = 0
 
@@ -40,12 +40,13 @@ class ReplayBuffer:
 
     def set_risk_to_go(self, indices: list[int], values: list[float]) -> None:
         """Write finished-episode Monte Carlo risk-to-go targets and mark them valid."""
-        idx = torch.tensor(indices, dtype=torch.long)
-        self.data[idx, self.columns["risk_to_go"].start] = torch.tensor(values, dtype=torch.float32)
+        idx = torch.tensor(indices, dtype=torch.long, device=self.data.device)
+        self.data[idx, self.columns["risk_to_go"].start] = torch.tensor(values, dtype=torch.float32,
+                                                                        device=self.data.device)
         self.data[idx, self.columns["risk_to_go_valid"].start] = 1.0
 
     def sample(self, batch_size: int, generator: torch.Generator) -> Batch:
-        rows = self.data[torch.randint(0, self.size, (batch_size,), generator=generator)]
+        rows = self.data[torch.randint(0, self.size, (batch_size,), generator=generator, device=self.data.device)]
         c = self.columns
         return Batch(
             obs=rows[:, c["obs"]], act=rows[:, c["act"]], rew=rows[:, c["rew"].start],
@@ -56,7 +57,7 @@ class ReplayBuffer:
         )
 
     def state_dict(self) -> dict:
-        return {"data": self.data[: self.size].clone(), "size": self.size, "ptr": self.ptr,
+        return {"data": self.data[: self.size].cpu().clone(), "size": self.size, "ptr": self.ptr,
                 "capacity": self.capacity}
 
     def load_state_dict(self, state: dict) -> None:
@@ -69,4 +70,4 @@ class ReplayBuffer:
             raise ValueError(f"replay buffer checkpoint is inconsistent (size={size!r}, ptr={ptr!r}, "
                              f"{state['data'].shape[0]} rows, capacity {self.capacity})")
         self.size, self.ptr = size, ptr
-        self.data[: self.size] = state["data"]
+        self.data[: self.size] = state["data"].to(self.data.device)

@@ -215,8 +215,10 @@ def _cmd_ira(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from mjrisk.reproduce import reproduce
 
+    from mjrisk.cpu import usable_cpus
+
     ray = args.address if args.address else "local" if args.ray else None
-    out = reproduce(args.out, quick=args.quick, jobs=args.jobs, ray=ray)
+    out = reproduce(args.out, quick=args.quick, jobs=args.jobs or usable_cpus(), ray=ray)
     print(f"wrote the tables, calibration, figures and videos into {out}")
     return 0
 
@@ -357,8 +359,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="train (or reuse runs) and write the paper's tables, figures and videos")
     p.add_argument("--out", required=True, help="output folder (its runs/ are reused or resumed)")
     p.add_argument("--quick", action="store_true", help="reduced budgets: minutes, and every output says so")
-    p.add_argument("--jobs", type=_positive_int, default=1,
-                   help="train this many runs at once (one torch thread each; 2 on a 2-core machine)")
+    p.add_argument("--jobs", type=_positive_int, default=None,
+                   help="train this many runs at once, each in its own process with its share of the CPUs "
+                        "(default: the CPUs this process may use)")
     p.add_argument("--ray", action="store_true",
                    help="train the runs as Ray tasks on this machine, one CPU each (mjrisk[ray]; --jobs is unused)")
     p.add_argument("--address", default=None,

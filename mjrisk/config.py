@@ -101,6 +101,10 @@ class TrainConfig:
     """Epochs between checkpoints (the last epoch always writes one)."""
     seed: int = 0
     """Seed of every random number generator (environment, buffer, networks, exploration)."""
+    device: str = "cpu"
+    """Where the networks, the replay buffer and the updates live: ``"cpu"`` or ``"cuda"`` (``"cuda:N"``). The
+    environment steps on the CPU; the trainer synchronises with the device once per environment step (the
+    action) and once per epoch (the losses), never within the updates. Results differ between devices."""
     threads: int = 0
     """torch intra-op threads. 0 (the default): before every epoch, the CPUs this process may use less those other
     processes kept busy during the last one (:mod:`mjrisk.cpu`), so a busy machine slows training in proportion
@@ -267,6 +271,8 @@ def _validate(c: TrainConfig) -> None:
     for key in ("updates_per_epoch", "warmup_steps", "seed", "threads"):
         need(getattr(c, key) >= 0, key, "must be >= 0")
     need(c.seed < 2**63, "seed", "must be < 2**63 (torch's generators take 64-bit seeds)")
+    need(c.device == "cpu" or c.device == "cuda" or (c.device.startswith("cuda:") and c.device[5:].isdigit()),
+         "device", "must be 'cpu', 'cuda' or 'cuda:N'")
     need(len(c.hidden) > 0 and all(h > 0 for h in c.hidden), "hidden", "must be a non-empty list of sizes > 0")
     for key in ("lr", "risk_lr", "tau", "risk_noise_std"):
         need(math.isfinite(getattr(c, key)) and getattr(c, key) > 0, key, "must be a finite number > 0")

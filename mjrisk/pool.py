@@ -1,11 +1,11 @@
 """Several training runs at once on one machine: a pool of processes, one run each, the CPUs split between them.
 
-This is how ``mjrisk train --seeds``, ``mjrisk reproduce --jobs`` and the process-pool reference of the sweep
-benchmark train many runs. Measured on the 2-core reference machine (idle, the paper's sizes): two processes of
-one thread each make 139 to 150 updates/s together, one process of two threads 92 to 98, and three agents
-batched into one process's matrix products (every network an ensemble over agents, the issue-11 prototype in
-``benchmarks/bench_seeds.py``) 124: the products are already near their rate at these shapes, so batching agents
-saves little, while separate processes use both cores fully. Each run's results do not depend on its thread
+This is how ``mjrisk train --seeds`` and ``mjrisk reproduce --jobs`` train many runs. Measured on the 2-core
+reference machine (``benchmarks/bench_seeds.py``, idle, the paper's sizes, medians of 5): two processes of one
+thread each made 128.8 updates/s together, one process of two threads 87.7, and three agents batched into one
+process's matrix products (every network an ensemble over agents, a prototype in the benchmark) 116.1. Each
+product is already near its rate at these shapes, so batching agents saves only the per-operation overhead,
+while two processes use both cores fully (two threads make one update only about 1.4x faster than one). Each run's results do not depend on its thread
 count (:mod:`mjrisk.cpu`), so a run trained in the pool is bit-identical to the same run trained alone.
 """
 

@@ -120,7 +120,7 @@ class Policy(nn.Module):
         """A reparameterised action and its log-probability ``(B,)``."""
         mean, log_std = self(x)
         std = log_std.exp()
-        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
         u = mean + std * noise
         a = torch.tanh(u)
         # log N(u) minus the tanh Jacobian, in the numerically stable form 2 (log 2 - u - softplus(-2u)).
@@ -247,7 +247,7 @@ class RiskSAC(nn.Module):
             loss_er = (bce * er_weight).sum() / (er_weight.sum().clamp_min(1.0) * er_logit.shape[0])  # per member
             er_mean = torch.sigmoid(er_logit.detach()).mean()
         else:
-            loss_er = er_mean = torch.zeros(())
+            loss_er = er_mean = loss_q.new_zeros(())
         critics = [self.q_opt, self.er_opt] if self.conditioned else [self.q_opt]
         for opt in critics:
             opt.zero_grad(set_to_none=True)
@@ -285,7 +285,7 @@ class RiskSAC(nn.Module):
             actors.append(self.lagrange_opt)
             lam_mean = lam.detach().mean()
         else:
-            lam_mean = torch.tensor(self.lambda_er if self.conditioned else 0.0)
+            lam_mean = loss_q.new_tensor(self.lambda_er if self.conditioned else 0.0)
         for opt in actors:
             opt.zero_grad(set_to_none=True)
         loss_actors.backward()

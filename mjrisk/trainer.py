@@ -111,6 +111,7 @@ class Trainer:
     def __init__(self, config: TrainConfig, run_dir: str | Path, *, resume: bool = False, quiet: bool = False,
                  restart_unstarted: bool = False):
         self.config, self.run_dir, self.quiet = config, Path(run_dir), quiet
+        self.device = _device(config.device)
         self.governor = ThreadGovernor(config.threads)
         self.governor.choose()
         self.env = make_env(config, train=True)
@@ -125,13 +126,13 @@ class Trainer:
                              risk_target=config.risk_target, target_entropy=config.target_entropy,
                              constraint=config.constraint, lagrange_lr=config.lagrange_lr,
                              lagrange_max=config.lagrange_max, risk_ensemble=config.risk_ensemble,
-                             risk_pessimism=config.risk_pessimism)
+                             risk_pessimism=config.risk_pessimism).to(self.device)
         total = config.warmup_steps + config.epochs * config.steps_per_epoch
         max_episode = _time_limit(self.env)._max_episode_steps
         if config.buffer_size < max_episode:
             raise TrainingError(f"buffer_size ({config.buffer_size}) must hold an episode ({max_episode} steps)")
-        self.buffer = ReplayBuffer(min(config.buffer_size, total), self.obs_dim, self.act_dim)
-        self.torch_gen = torch.Generator().manual_seed(config.seed)
+        self.buffer = ReplayBuffer(min(config.buffer_size, total), self.obs_dim, self.act_dim, self.device)
+        self.torch_gen = torch.Generator(self.device).manual_seed(config.seed)
         self.np_rng = np.random.default_rng(config.seed)
         self.epoch = 0
         self.env_steps = 0
@@ -170,10 +171,11 @@ class Trainer:
         if self.env_steps < self.config.warmup_steps:
             return self.np_rng.uniform(-1.0, 1.0, self.act_dim)
         with torch.no_grad():
-            x = self.agent.policy_input(torch.tensor([self._episode["obs"]], dtype=torch.float32),
-                                        torch.tensor([self._episode["delta"]], dtype=torch.float32))
+            x = self.agent.policy_input(
+                torch.tensor([self._episode["obs"]], dtype=torch.float32, device=self.device),
+                torch.tensor([self._episode["delta"]], dtype=torch.float32, device=self.device))
             a, _ = self.agent.policy.sample(x, self.torch_gen)
-        a = a[0].double().numpy()
+        a = a[0].double().cpu().numpy()
         if not np.all(np.isfinite(a)):
             raise TrainingError(
                 f"the policy's action became {a.tolist()} at env step {self.env_steps} (epoch {self.epoch + 1}): "
@@ -190,7 +192,7 @@ class Trainer:
             next_delta = float(obs[-1])
             row = [*ep["obs"], *a.tolist(), reward, *next_obs, float(terminated), ep["delta"], next_delta,
                    info["risk"], 0.0, 0.0]
-            ep["indices"].append(self.buffer.add(torch.tensor(row, dtype=torch.float32)))
+            ep["indices"].append(self.buffer.add(torch.tensor(row, dtype=torch.float32, device=self.device)))
             ep["risks"].append(info["risk"])
             ep["ret"] += reward
             ep["obs"], ep["delta"] = next_obs, next_delta
@@ -301,7 +303,8 @@ class Trainer:
                 "hidden": list(self.config.hidden), "obs_dim": self.obs_dim, "act_dim": self.act_dim,
                 "algo": self.config.algo, "epoch": self.epoch, "risk_model": self.config.risk_model,
                 "constraint": self.config.constraint, **self.norm.to_meta()}
-        return {"format": POLICY_FORMAT, "state_dict": self.agent.policy.state_dict(), "meta": json.dumps(meta)}
+        weights = {k: v.cpu() for k, v in self.agent.policy.state_dict().items()}  # loadable anywhere
+        return {"format": POLICY_FORMAT, "state_dict": weights, "meta": json.dumps(meta)}
 
     def save_checkpoint(self) -> None:
         env_state = {"maze": self.env.unwrapped.get_state(), "bound": self.env.get_state(),
@@ -362,17 +365,25 @@ def evaluate_episode(agent: RiskSAC, norm: Normalizer, env: RiskBound, delta: fl
         options["start"] = start
     obs, info = env.reset(seed=seed, options=options)
     ret, steps, done = 0.0, 0, False
+    device = agent.log_alpha.device
     while not done:
         with torch.no_grad():
-            x = agent.policy_input(torch.tensor(norm.obs(obs[:-1])[None], dtype=torch.float32),
-                                   torch.tensor([float(obs[-1])], dtype=torch.float32))
-            a = agent.policy.act(x)[0].double().numpy()
+            x = agent.policy_input(torch.tensor(norm.obs(obs[:-1])[None], dtype=torch.float32, device=device),
+                                   torch.tensor([float(obs[-1])], dtype=torch.float32, device=device))
+            a = agent.policy.act(x)[0].double().cpu().numpy()
         obs, reward, terminated, truncated, info = env.step(norm.action(a))
         ret += reward
         steps += 1
         done = terminated or truncated
     return {"eval_return": ret, "eval_success": float(info["is_success"]), "eval_risk": info["execution_risk"],
             "eval_distance": info["path_length"], "eval_steps": float(steps)}
+
+
+def _device(name: str) -> torch.device:
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise TrainingError(f"device = {name!r}, but this torch ({torch.__version__}) sees no CUDA device; "
+                            "train with device = 'cpu'")
+    return torch.device(name)
 
 
 def _remove_stale_temporaries(run_dir: Path) -> None:
