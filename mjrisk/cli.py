@@ -213,9 +213,8 @@ def _cmd_ira(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from mjrisk.reproduce import reproduce
-
     from mjrisk.cpu import usable_cpus
+    from mjrisk.reproduce import reproduce
 
     ray = args.address if args.address else "local" if args.ray else None
     out = reproduce(args.out, quick=args.quick, jobs=args.jobs or usable_cpus(), ray=ray)

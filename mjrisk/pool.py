@@ -5,8 +5,9 @@ reference machine (``benchmarks/bench_seeds.py``, idle, the paper's sizes, media
 thread each made 128.8 updates/s together, one process of two threads 87.7, and three agents batched into one
 process's matrix products (every network an ensemble over agents, a prototype in the benchmark) 116.1. Each
 product is already near its rate at these shapes, so batching agents saves only the per-operation overhead,
-while two processes use both cores fully (two threads make one update only about 1.4x faster than one). Each run's results do not depend on its thread
-count (:mod:`mjrisk.cpu`), so a run trained in the pool is bit-identical to the same run trained alone.
+while two processes use both cores fully (two threads make one update only about 1.4x faster than one).
+Each run's results do not depend on its thread count (:mod:`mjrisk.cpu`), so a run trained in the pool is
+bit-identical to the same run trained alone.
 """
 
 from __future__ import annotations
