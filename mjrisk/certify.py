@@ -16,6 +16,12 @@ Delta, with a bounded number of tries, and :class:`mjrisk.Planner` returns that 
   touch probability exceeds Delta is at most ``alpha`` (5 %), not ``alpha`` per try. It is a statement about
   executing the *policy* with Delta' in the loop, not about replaying the nominal path.
 
+  A try whose bound fails while its touch fraction lies below Delta is retested on more executions: ``N``,
+  then ``4N``, ... up to ``max_rollouts`` in all (:func:`rollout_stages`), each test on every execution so
+  far. A plan whose touch probability sits just under Delta needs many executions to show it (with 500, a
+  true 0.03 gives an upper bound near 0.05). Each of the at most ``tries x stages`` tests runs at level
+  ``1 - alpha / (tries x stages)``, so the union bound still holds the whole search to ``alpha``.
+
 Either test also requires the nominal plan to reach the goal. Risk need not be monotone in Delta'; the search
 keeps the best certified plan seen, not the last one tried, and reports whether the tries were monotone.
 
@@ -34,6 +40,15 @@ MEASURES = ("state", "closed_loop")
 CERTIFIED, NOT_CERTIFIED, UNCERTIFIED = "certified", "no certified plan", "uncertified"
 DEFAULT_ALPHA = 0.05
 DEFAULT_MAX_EVALS = 8
+
+
+def rollout_stages(rollouts: int, max_rollouts: int) -> list[int]:
+    """The executions after each stage of a closed-loop test: ``rollouts``, ``4 rollouts``, ... capped at
+    ``max_rollouts`` (``[rollouts]`` alone where ``max_rollouts <= rollouts``)."""
+    stages = [rollouts]
+    while stages[-1] < max_rollouts:
+        stages.append(min(4 * stages[-1], max_rollouts))
+    return stages
 
 
 def clopper_pearson_upper(touches: int, n: int, alpha: float = DEFAULT_ALPHA) -> float:
@@ -58,6 +73,7 @@ class Trial:
     risk: float  # under the measure: exact state risk, or the closed-loop touch fraction
     risk_upper: float  # what is tested against Delta: the risk itself (state) or its upper confidence bound
     success: bool  # the nominal plan reaches the goal
+    rollouts: int = 0  # closed-loop executions behind ``risk`` (0 for the state measure)
 
     def passes(self, delta: float) -> bool:
         return self.success and self.risk_upper <= delta

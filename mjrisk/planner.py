@@ -40,6 +40,7 @@ from mjrisk.certify import (
     UNCERTIFIED,
     Trial,
     clopper_pearson_upper,
+    rollout_stages,
     search_conditioning,
 )
 from mjrisk.checkpoints import CheckpointError, read_policy
@@ -49,8 +50,9 @@ from mjrisk.sac import Policy
 from mjrisk.wrappers import remaining_budget
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
-#: Closed-loop executions per certification try, by default.
+#: Closed-loop executions per certification try, by default, and at most (when the first test is close).
 DEFAULT_ROLLOUTS = 500
+DEFAULT_MAX_ROLLOUTS = 4000
 #: Plans sampled from the policy's distribution for a ``"state"`` certificate, by default.
 DEFAULT_SAMPLES = 128
 #: Conditioning bounds the samples are spread over: ``linspace(0, Delta, SAMPLE_LEVELS)``.
@@ -225,14 +227,15 @@ class Planner:
     def plan(self, start: tuple[float, float] | None = None, goal: tuple[float, float] | None = None,
              delta: float = 0.2, *, certify: str | None = "state", max_steps: int = 100,
              rollouts: int = DEFAULT_ROLLOUTS, alpha: float = DEFAULT_ALPHA, max_evals: int = DEFAULT_MAX_EVALS,
-             samples: int = DEFAULT_SAMPLES, seed: int = 0) -> Plan:
+             samples: int = DEFAULT_SAMPLES, seed: int = 0, max_rollouts: int = DEFAULT_MAX_ROLLOUTS) -> Plan:
         """Roll the policy out from ``start`` (default: the scene's) to ``goal`` under bound ``delta``.
 
         ``certify``: ``"state"`` (default) checks the plan's exact paper-way risk against ``delta``;
         ``"closed_loop"`` checks a Clopper-Pearson upper bound on the closed-loop touch probability over
-        ``rollouts`` noisy executions (noise seeded by ``seed``, the risk model's sigma), each try at level
-        ``1 - alpha / max_evals`` (Bonferroni: the search as a whole presents a plan whose touch probability
-        exceeds ``delta`` with probability at most ``alpha``, however many tries it took); either searches
+        ``rollouts`` noisy executions (noise seeded by ``seed``, the risk model's sigma), retested on up to
+        ``max_rollouts`` where the touch fraction is below ``delta`` but the bound is not, each test at level
+        ``1 - alpha / (max_evals x stages)`` (Bonferroni: the search as a whole presents a plan whose touch
+        probability exceeds ``delta`` with probability at most ``alpha``, however many tests it took); either searches
         the conditioning bound in ``[0, delta]`` with at most ``max_evals`` rollouts of the policy when the plan
         for ``delta`` fails (see :mod:`mjrisk.certify`). ``"state"`` also samples
         ``samples`` plans from the policy's distribution (seeded by ``seed``; ``samples=0`` turns sampling off)
@@ -243,7 +246,8 @@ class Planner:
         """
         if isinstance(delta, (bool, str)) or not (0.0 <= float(delta) <= 1.0):
             raise ValueError(f"delta must be in [0, 1], got {delta!r}")
-        for name, value, least in (("max_steps", max_steps, 1), ("rollouts", rollouts, 1), ("samples", samples, 0)):
+        for name, value, least in (("max_steps", max_steps, 1), ("rollouts", rollouts, 1), ("samples", samples, 0),
+                                   ("max_rollouts", max_rollouts, 1)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
                 raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
         if certify is not None and certify not in MEASURES:
@@ -256,14 +260,14 @@ class Planner:
                               risk_upper=path["state_risk"], conditioned_delta=delta, status=UNCERTIFIED)
 
         paths: dict[float, dict] = {}  # by conditioning bound: the raw plan for delta is the first try
+        stages = rollout_stages(rollouts, max_rollouts)
 
         def evaluate(d: float):
             path = paths[d] = self._rollout(start, goal, d, max_steps)
             if certify == "state":
                 return path, Trial(d, path["state_risk"], path["state_risk"], path["success"])
-            k = self._closed_loop_touches(path, d, rollouts, max_steps, seed)
-            upper = clopper_pearson_upper(k, rollouts, alpha / max_evals)
-            return path, Trial(d, k / rollouts, upper, path["success"])
+            return path, self._closed_loop_trial(path, d, delta, stages, alpha / (max_evals * len(stages)),
+                                                 max_steps, seed)
 
         found = search_conditioning(evaluate, delta, max_evals=max_evals)
         if found.certified:
@@ -370,13 +374,27 @@ class Planner:
                 return path, Trial(d, path["state_risk"], path["state_risk"], True)
         return None
 
-    def _closed_loop_touches(self, path: dict, d: float, rollouts: int, max_steps: int, seed: int) -> int:
+    def _closed_loop_trial(self, path: dict, d: float, delta: float, stages: list[int], level: float,
+                           max_steps: int, seed: int) -> Trial:
+        """The closed-loop test of the policy conditioned on ``d``: executions in ``stages`` (cumulative counts),
+        the next stage only where the bound fails while the touch fraction is below ``delta``."""
+        touches, done = 0, 0
+        for stage, total in enumerate(stages):
+            touches += self._closed_loop_touches(path, d, total - done, max_steps, seed, stage)
+            done = total
+            upper = clopper_pearson_upper(touches, done, level)
+            if upper <= delta or touches / done >= delta:
+                break
+        return Trial(d, touches / done, upper, path["success"], rollouts=done)
+
+    def _closed_loop_touches(self, path: dict, d: float, rollouts: int, max_steps: int, seed: int,
+                             stage: int = 0) -> int:
         """How many of ``rollouts`` noisy executions of the policy conditioned on ``d`` touch a wall. Fresh noise
-        for each try, from a stream of its own (the evaluators report with other streams)."""
+        for each try and stage, from a stream of its own (the evaluators report with other streams)."""
         from mjrisk.closed_loop import closed_loop_risk
 
         env = self._planning_env()
-        rng = np.random.default_rng([0x63657274, int(seed), round(d * 1_000_000)])  # "cert"
+        rng = np.random.default_rng([0x63657274, int(seed), round(d * 1_000_000)] + ([stage] if stage else []))
         out = closed_loop_risk(env.maze, self.controller(d, goal=path["goal"], rollouts=rollouts),
                                start=path["positions"][0], goal=path["goal"], goal_radius=path["goal_radius"],
                                sigma=float(self.meta["risk_noise_std"]), vehicle=env.vehicle.name,

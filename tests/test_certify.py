@@ -15,6 +15,7 @@ from mjrisk.certify import (
     UNCERTIFIED,
     Trial,
     clopper_pearson_upper,
+    rollout_stages,
     search_conditioning,
 )
 from mjrisk.checkpoints import POLICY_FORMAT, CheckpointError, atomic_save, safe_load
@@ -187,10 +188,36 @@ def test_closed_loop_certificate_is_an_upper_bound_test(planner):
         assert plan.risk_upper <= 0.3
     again = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4)
     assert again.trials == plan.trials  # seeded: the same tries
-    for t in plan.trials:  # each try at level 1 - alpha / max_evals: 5 % for the whole search
-        touches = round(t.risk * 200)
-        assert t.risk_upper == pytest.approx(clopper_pearson_upper(touches, 200, 0.05 / 4))
-        assert t.risk_upper > clopper_pearson_upper(touches, 200, 0.05)
+    stages = rollout_stages(200, 4000)
+    assert stages == [200, 800, 3200, 4000]
+    for t in plan.trials:  # every test at level 1 - alpha / (tries x stages): 5 % for the whole search
+        assert t.rollouts in stages
+        touches = round(t.risk * t.rollouts)
+        assert t.risk_upper == pytest.approx(clopper_pearson_upper(touches, t.rollouts, 0.05 / (4 * 4)))
+        # a try stops at the first pass, once its touch fraction reaches delta, or at the last stage
+        assert t.risk_upper <= 0.3 or t.risk >= 0.3 or t.rollouts == 4000
+    single = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=200)
+    for t in single.trials:  # one stage: the level of the search alone
+        assert t.rollouts == 200
+        assert t.risk_upper == pytest.approx(clopper_pearson_upper(round(t.risk * 200), 200, 0.05 / 4))
+
+
+def test_a_close_closed_loop_test_is_retested_on_more_executions(planner, monkeypatch):
+    """A touch probability of 0.03 against Delta = 0.05: 500 executions cannot show it at the search's level
+    (upper bound above 0.05); 2000 can. Touches are drawn as 3 % of each stage's executions."""
+    monkeypatch.setattr(Planner, "_closed_loop_touches",
+                        lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.03 * rollouts))
+    path = {"success": True}
+    stages = rollout_stages(500, 4000)
+    level = 0.05 / (8 * len(stages))
+    staged = planner._closed_loop_trial(path, 0.02, 0.05, stages, level, 100, 0)
+    assert staged.rollouts == 2000 and staged.passes(0.05)
+    assert staged.risk_upper == pytest.approx(clopper_pearson_upper(60, 2000, level))
+    assert not planner._closed_loop_trial(path, 0.02, 0.05, [500], 0.05 / 8, 100, 0).passes(0.05)
+    # a touch fraction at or above Delta is not retested: more executions cannot bring its bound below Delta
+    monkeypatch.setattr(Planner, "_closed_loop_touches",
+                        lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.06 * rollouts))
+    assert planner._closed_loop_trial(path, 0.02, 0.05, stages, level, 100, 0).rollouts == 500
 
 
 def test_plan_refuses_bad_arguments(planner):
