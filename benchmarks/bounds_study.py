@@ -103,6 +103,8 @@ def main() -> None:
     parser.add_argument("--rollouts", type=int, default=500)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--no-reference", action="store_true", help="skip the reference planner")
+    parser.add_argument("--max-rollouts", type=int, default=None,
+                        help="closed-loop certification's most executions per try (default: the planner's)")
     parser.add_argument("--out", type=Path, default=RESULTS / "bounds_study.json")
     parser.add_argument("--figure", type=Path, default=RESULTS / "bounds_tradeoff.png")
     args = parser.parse_args()
@@ -120,11 +122,14 @@ def main() -> None:
     t0 = time.perf_counter()
     result = {"command": "python benchmarks/bounds_study.py " + " ".join(f"--group {g}" for g in args.group)
               + f" --rollouts {args.rollouts} --threads {args.threads}" + (" --no-reference" if args.no_reference
-                                                                           else ""),
+                                                                           else "")
+              + (f" --max-rollouts {args.max_rollouts}" if args.max_rollouts else ""),
               "machine": {"platform": platform.platform(), "python": platform.python_version()},
               "deltas": list(DELTAS), "groups": specs, "envs": {}, "targets": {}}
     for env_id, groups in by_env.items():
-        rows = tradeoff_rows(env_id, groups, DELTAS, rollouts=args.rollouts, reference=not args.no_reference)
+        options = {"max_rollouts": args.max_rollouts} if args.max_rollouts else None
+        rows = tradeoff_rows(env_id, groups, DELTAS, rollouts=args.rollouts, reference=not args.no_reference,
+                             plan_options=options)
         result["envs"][env_id] = {"rows": rows, "summary": summarise(rows)}
         result["targets"].update({f"{env_id.split('/')[1]} {k}": v for k, v in _targets(rows, groups).items()})
         result["targets"].update(_distance_targets(rows, env_id.split("/")[1], groups))

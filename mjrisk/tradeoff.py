@@ -34,12 +34,14 @@ def _row(env, positions, sigma, make_controller, start, *, rollouts, seed, delta
 
 
 def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float], *, rollouts: int = 500,
-                  ira: bool = True, reference: bool = True) -> list[dict[str, Any]]:
+                  ira: bool = True, reference: bool = True, plan_options: dict[str, Any] | None = None,
+                  ) -> list[dict[str, Any]]:
     """One row per (planner, seed, Delta): ``planner``, ``seed``, ``delta``, ``status``, ``conditioned_delta``,
     ``distance``, ``success``, ``risk_state``, ``risk_closed_loop`` (± ``risk_closed_loop_se``).
 
     ``groups`` maps a name to its runs' planners (one per seed). IRA and the reference planner run only where
-    the vehicle is the point mass (and ``ira`` / ``reference`` are set).
+    the vehicle is the point mass (and ``ira`` / ``reference`` are set). ``plan_options`` go to every
+    :meth:`mjrisk.Planner.plan` call (e.g. ``max_rollouts``).
     """
     import gymnasium as gym
 
@@ -53,7 +55,7 @@ def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float],
         for name, planners in groups.items():
             for seed, planner in enumerate(planners):
                 for variant, certify in CERTIFY.items():
-                    plan = planner.plan(delta=float(d), certify=certify)
+                    plan = planner.plan(delta=float(d), certify=certify, **(plan_options or {}))
                     if certify == "state" and plan.certified:
                         warm.append(plan.positions)
 
