@@ -52,7 +52,7 @@ from mjrisk.wrappers import remaining_budget
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: Closed-loop executions per certification try, by default, and at most (when the first test is close).
 DEFAULT_ROLLOUTS = 500
-DEFAULT_MAX_ROLLOUTS = 4000
+DEFAULT_MAX_ROLLOUTS = 16000
 #: Plans sampled from the policy's distribution for a ``"state"`` certificate, by default.
 DEFAULT_SAMPLES = 128
 #: Conditioning bounds the samples are spread over: ``linspace(0, Delta, SAMPLE_LEVELS)``.
@@ -233,7 +233,8 @@ class Planner:
         ``certify``: ``"state"`` (default) checks the plan's exact paper-way risk against ``delta``;
         ``"closed_loop"`` checks a Clopper-Pearson upper bound on the closed-loop touch probability over
         ``rollouts`` noisy executions (noise seeded by ``seed``, the risk model's sigma), retested on up to
-        ``max_rollouts`` where the touch fraction is below ``delta`` but the bound is not, each test at level
+        ``max_rollouts`` where the bound fails but the touch fraction could pass with more executions (only
+        until some try passes: retests rescue a search that would certify nothing), each test at level
         ``1 - alpha / (max_evals x stages)`` (Bonferroni: the search as a whole presents a plan whose touch
         probability exceeds ``delta`` with probability at most ``alpha``, however many tests it took); either searches
         the conditioning bound in ``[0, delta]`` with at most ``max_evals`` rollouts of the policy when the plan
@@ -262,12 +263,17 @@ class Planner:
         paths: dict[float, dict] = {}  # by conditioning bound: the raw plan for delta is the first try
         stages = rollout_stages(rollouts, max_rollouts)
 
+        passed = False  # retests on more executions only until some try passes: they rescue, at a price
+
         def evaluate(d: float):
+            nonlocal passed
             path = paths[d] = self._rollout(start, goal, d, max_steps)
             if certify == "state":
                 return path, Trial(d, path["state_risk"], path["state_risk"], path["success"])
-            return path, self._closed_loop_trial(path, d, delta, stages, alpha / (max_evals * len(stages)),
-                                                 max_steps, seed)
+            trial = self._closed_loop_trial(path, d, delta, stages if not passed else stages[:1],
+                                            alpha / (max_evals * len(stages)), max_steps, seed)
+            passed = passed or trial.passes(delta)
+            return path, trial
 
         found = search_conditioning(evaluate, delta, max_evals=max_evals)
         if found.certified:
@@ -376,15 +382,21 @@ class Planner:
 
     def _closed_loop_trial(self, path: dict, d: float, delta: float, stages: list[int], level: float,
                            max_steps: int, seed: int) -> Trial:
-        """The closed-loop test of the policy conditioned on ``d``: executions in ``stages`` (cumulative counts),
-        the next stage only where the bound fails while the touch fraction is below ``delta``."""
-        touches, done = 0, 0
-        for stage, total in enumerate(stages):
+        """The closed-loop test of the policy conditioned on ``d`` on ``stages[0]`` executions; where it fails,
+        retested at the first later stage (a cumulative count) where the same touch fraction would pass."""
+        touches = self._closed_loop_touches(path, d, stages[0], max_steps, seed)
+        done, stage = stages[0], 0
+        upper = clopper_pearson_upper(touches, done, level)
+        while upper > delta:
+            fraction = touches / done
+            later = [(j, n) for j, n in enumerate(stages) if n > done
+                     and clopper_pearson_upper(round(fraction * n), n, level) <= delta]
+            if not later:
+                break  # no number of executions within max_rollouts could show this fraction under delta
+            stage, total = later[0]
             touches += self._closed_loop_touches(path, d, total - done, max_steps, seed, stage)
             done = total
             upper = clopper_pearson_upper(touches, done, level)
-            if upper <= delta or touches / done >= delta:
-                break
         return Trial(d, touches / done, upper, path["success"], rollouts=done)
 
     def _closed_loop_touches(self, path: dict, d: float, rollouts: int, max_steps: int, seed: int,

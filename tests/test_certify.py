@@ -180,13 +180,13 @@ def test_sampling_is_seeded_and_its_count_checked(planner):
 
 
 def test_closed_loop_certificate_is_an_upper_bound_test(planner):
-    plan = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4)
+    plan = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=4000)
     assert plan.measure == "closed_loop"
     for t in plan.trials:
         assert t.risk_upper >= t.risk
     if plan.certified:
         assert plan.risk_upper <= 0.3
-    again = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4)
+    again = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=4000)
     assert again.trials == plan.trials  # seeded: the same tries
     stages = rollout_stages(200, 4000)
     assert stages == [200, 800, 3200, 4000]
@@ -194,8 +194,11 @@ def test_closed_loop_certificate_is_an_upper_bound_test(planner):
         assert t.rollouts in stages
         touches = round(t.risk * t.rollouts)
         assert t.risk_upper == pytest.approx(clopper_pearson_upper(touches, t.rollouts, 0.05 / (4 * 4)))
-        # a try stops at the first pass, once its touch fraction reaches delta, or at the last stage
-        assert t.risk_upper <= 0.3 or t.risk >= 0.3 or t.rollouts == 4000
+        if t.rollouts > 200:  # retested only where the fraction seen first could pass with more executions
+            assert t.risk < 0.3
+    # ... and only until a try passes
+    first = next((i for i, t in enumerate(plan.trials) if t.passes(0.3)), len(plan.trials))
+    assert all(t.rollouts == 200 for t in plan.trials[first + 1:])
     single = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=200)
     for t in single.trials:  # one stage: the level of the search alone
         assert t.rollouts == 200
@@ -214,9 +217,9 @@ def test_a_close_closed_loop_test_is_retested_on_more_executions(planner, monkey
     assert staged.rollouts == 2000 and staged.passes(0.05)
     assert staged.risk_upper == pytest.approx(clopper_pearson_upper(60, 2000, level))
     assert not planner._closed_loop_trial(path, 0.02, 0.05, [500], 0.05 / 8, 100, 0).passes(0.05)
-    # a touch fraction at or above Delta is not retested: more executions cannot bring its bound below Delta
+    # not retested where no stage could show the fraction under Delta: 4.8 % needs more than 4,000 executions
     monkeypatch.setattr(Planner, "_closed_loop_touches",
-                        lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.06 * rollouts))
+                        lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.048 * rollouts))
     assert planner._closed_loop_trial(path, 0.02, 0.05, stages, level, 100, 0).rollouts == 500
 
 
