@@ -16,13 +16,14 @@ Delta, with a bounded number of tries, and :class:`mjrisk.Planner` returns that 
   touch probability exceeds Delta is at most ``alpha`` (5 %), not ``alpha`` per try. It is a statement about
   executing the *policy* with Delta' in the loop, not about replaying the nominal path.
 
-  A try whose bound fails is retested on more executions where its touch fraction could pass with them: at
-  the first of ``4N``, ``16N``, ... ``max_rollouts`` (:func:`rollout_stages`) where the same fraction would
-  give a bound under Delta, each test on every execution so far. The planner retests only until some try
-  passes: retests rescue a search that would otherwise certify nothing, and cost planning time (a try on
-  16,000 executions takes about 30 times as long as one on 500). A plan whose touch probability sits just under Delta needs many executions to show it (with 500, a
-  true 0.03 gives an upper bound near 0.05). Each of the at most ``tries x stages`` tests runs at level
-  ``1 - alpha / (tries x stages)``, so the union bound still holds the whole search to ``alpha``.
+  A plan whose touch probability sits just under Delta needs many executions to show it: with 500, a true
+  0.03 gives an upper bound near 0.05. So a try whose bound fails is retested on more executions where its
+  touch fraction could pass with them: at the first of ``4N``, ``16N``, ... ``max_rollouts``
+  (:func:`rollout_stages`) where the same fraction would give a bound under Delta, each test on every
+  execution so far. The planner retests only until some try passes: retests rescue a search that would
+  otherwise certify nothing, and cost planning time (a try on 16,000 executions takes about 30 times as long
+  as one on 500). Each of the at most ``tries x stages`` tests runs at level ``1 - alpha / (tries x
+  stages)``, so the union bound still holds the whole search to ``alpha``.
 
 Either test also requires the nominal plan to reach the goal. Risk need not be monotone in Delta'; the search
 keeps the best certified plan seen, not the last one tried, and reports whether the tries were monotone.
