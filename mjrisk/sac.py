@@ -276,7 +276,8 @@ class RiskSAC(nn.Module):
         # gradient runs through the sigmoid, which fades at both ends, so the slack majority of states cannot
         # wind the multiplier far below 0 (measured: an ascent on the logit instead drove it to 0 everywhere
         # within 80 epochs on OneObstacle, and the policy then ignored the bound). The price: a multiplier held
-        # at its maximum for long is slow to come down.
+        # at its maximum for long is slow to come down. Policy, temperature and multipliers have disjoint
+        # parameters: one backward pass gives each its own gradient, as three would.
         actors = [self.pi_opt, self.alpha_opt]
         loss_alpha = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
         loss_actors = loss_pi + loss_alpha
