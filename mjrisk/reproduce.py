@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -95,9 +94,9 @@ def _train(name: str, seed: int, out: Path, budget: Budget, stages: Stages | Non
         stages.skip(done)
         stages.log(f"resuming {run.name} at epoch {done}")
         Trainer(config, run, resume=True, quiet=True).train()
-    else:
+    else:  # a run killed before its first checkpoint starts again, under its folder's lock
         stages.log(f"training {run.name}: {config.env_id}, {config.epochs} epochs")
-        Trainer(config, run, quiet=True).train()
+        Trainer(config, run, quiet=True, restart_unstarted=True).train()
     stages.log(f"trained {run.name}", config.epochs - done)
     return run
 
@@ -105,14 +104,12 @@ def _train(name: str, seed: int, out: Path, budget: Budget, stages: Stages | Non
 def _run_status(name: str, seed: int, out: Path, budget: Budget,
                 threads: int | None) -> tuple[TrainConfig, Path, int]:
     """The run's config, its directory and the epochs its last checkpoint holds (0: none; a run stopped before
-    its first checkpoint is removed and starts again); a run of another config is an error."""
+    its first checkpoint starts again); a run of another config is an error."""
     from mjrisk.trainer import policy_epoch
 
     config = _config(name, seed, budget, threads)
     run = out / "runs" / f"{name}-seed{seed}"
     if not (run / "checkpoint.pt").exists():
-        if run.exists():
-            shutil.rmtree(run)  # no training state in it: nothing to resume, nothing lost
         return config, run, 0
     existing = TrainConfig.load(run / "config.toml")
     if not existing.same_run(config):

@@ -173,3 +173,13 @@ def test_a_run_stopped_before_its_first_checkpoint_starts_again(tmp_path, capsys
     (run / "progress.csv").write_text("epoch\n1\n")
     repro._train("one_obstacle_sac", 0, tmp_path, TINY, repro.Stages(1))
     assert "training one_obstacle_sac-seed0" in capsys.readouterr().err and (run / "checkpoint.pt").exists()
+
+
+def test_a_run_killed_before_its_first_checkpoint_starts_again_keeping_other_files(tmp_path):
+    run = tmp_path / "runs" / "one_obstacle_sac-seed0"
+    run.mkdir(parents=True)
+    (run / "config.toml").write_text("half written")  # what a kill before the first checkpoint leaves
+    (run / "progress.csv").write_text("epoch\n")
+    (run / "notes.txt").write_text("mine")  # not the run's: never removed
+    repro._train("one_obstacle_sac", 0, tmp_path, TINY, repro.Stages(1), threads=1)
+    assert (run / "policy.pt").exists() and (run / "notes.txt").read_text() == "mine"
