@@ -30,6 +30,8 @@ def test_every_key_is_documented_in_the_dataclass():
                             "risk_model": "swept", "process_noise_std": 0.5}),
     ("two_rooms_dubins_lagrangian", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "lambda_er": 20.0,
                                      "constraint": "lagrangian"}),
+    ("two_rooms_dubins_swept", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "lambda_er": 20.0,
+                                "constraint": "lagrangian", "risk_model": "swept", "process_noise_std": 0.5}),
 ])
 def test_shipped_configs_follow_the_paper(name, expected):
     c = TrainConfig.load(resolve_config(name))
@@ -45,7 +47,8 @@ def test_shipped_configs_follow_the_paper(name, expected):
 def test_all_shipped_configs_are_tested():
     assert {p.stem for p in configs_dir().glob("*.toml")} == {
         "one_obstacle", "one_obstacle_fixed_delta", "one_obstacle_sac", "two_rooms_dubins", "flytrap_big",
-        "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian"}
+        "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian",
+        "two_rooms_dubins_swept"}
 
 
 @pytest.mark.parametrize(("override", "key"), [
