@@ -160,11 +160,11 @@ def main() -> None:
         print(f"full training/one_obstacle.toml: {seconds:.1f} s")
 
     if args.load_epochs:
+        cpus = usable_cpus()
+        pinned = f"pinned{cpus}"
         load = {f"{name}_{state}_s": epochs_seconds(args.load_epochs, threads, state == "busy")
-                for name, threads in (("auto", 0), (f"pinned{usable_cpus()}", usable_cpus()))
-                for state in ("idle", "busy")}
+                for name, threads in (("auto", 0), (pinned, cpus)) for state in ("idle", "busy")}
         slowdown = load["auto_busy_s"] / load["auto_idle_s"]
-        pinned = f"pinned{usable_cpus()}"
         result["load"] = {"epochs": args.load_epochs, **{k: round(v, 2) for k, v in load.items()},
                           "auto_busy_over_idle": round(slowdown, 3),
                           "pinned_busy_over_idle": round(load[f"{pinned}_busy_s"] / load[f"{pinned}_idle_s"], 3)}

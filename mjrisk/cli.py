@@ -128,8 +128,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _train_seeds(args: argparse.Namespace) -> int:
     """``train CONFIG --seeds 0-2``: one new run folder per seed, ``--jobs`` runs at a time (:mod:`mjrisk.pool`)."""
     from mjrisk.config import ConfigError, TrainConfig, resolve_config
+    from mjrisk.cpu import usable_cpus
     from mjrisk.pool import run_pool, threads_per_job, train_run
     from mjrisk.sweep import parse_seeds
+    from mjrisk.trainer import holds_run
 
     if args.seed is not None or args.resume is not None or args.video:
         raise ConfigError("--seeds trains new runs: drop --seed, --resume and --video (render a run afterwards)")
@@ -137,14 +139,14 @@ def _train_seeds(args: argparse.Namespace) -> int:
         raise ConfigError("give a CONFIG (a .toml file or a shipped name such as one_obstacle) with --seeds")
     path = resolve_config(args.config)
     seeds = parse_seeds(args.seeds)
-    jobs = args.jobs or min(len(seeds), threads_per_job(1))
+    jobs = args.jobs or min(len(seeds), usable_cpus())
     parent = Path(args.out) if args.out else Path("runs")
     threads = [] if any(s.strip().startswith("threads") for s in args.set) else [f"threads={threads_per_job(jobs)}"]
     calls = []
     for seed in seeds:
         config = TrainConfig.load(path, list(args.set) + threads + [f"seed={seed}"])
         run_dir = parent / f"{path.stem}-seed{seed}"
-        if (run_dir / "checkpoint.pt").exists() or (run_dir / "progress.csv").exists():
+        if holds_run(run_dir):
             raise ConfigError(f"{run_dir} already holds a run; resume it with --resume {run_dir}, or use another --out")
         calls.append((config, run_dir))
     print(f"training {config.env_id} ({config.algo}, {config.epochs} epochs), seeds {', '.join(map(str, seeds))}, "

@@ -385,7 +385,7 @@ class Planner:
         """The closed-loop test of the policy conditioned on ``d`` on ``stages[0]`` executions; where it fails,
         retested at the first later stage (a cumulative count) where the same touch fraction would pass."""
         touches = self._closed_loop_touches(path, d, stages[0], max_steps, seed)
-        done, stage = stages[0], 0
+        done = stages[0]
         upper = clopper_pearson_upper(touches, done, level)
         while upper > delta:
             fraction = touches / done

@@ -156,7 +156,7 @@ class Trainer:
     # ------------------------------------------------------------------ run directory
     def _start_run_dir(self) -> None:
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        if (self.run_dir / "checkpoint.pt").exists() or (self.run_dir / "progress.csv").exists():
+        if holds_run(self.run_dir):
             raise TrainingError(f"{self.run_dir} already holds a run; use --resume or another --out")
         atomic_write_text(self.config.to_toml(), self.run_dir / "config.toml")
         with open(self.run_dir / "progress.csv", "w", newline="") as f:
@@ -377,6 +377,11 @@ def evaluate_episode(agent: RiskSAC, norm: Normalizer, env: RiskBound, delta: fl
         done = terminated or truncated
     return {"eval_return": ret, "eval_success": float(info["is_success"]), "eval_risk": info["execution_risk"],
             "eval_distance": info["path_length"], "eval_steps": float(steps)}
+
+
+def holds_run(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a run already (a new one may not start there)."""
+    return (run_dir / "checkpoint.pt").exists() or (run_dir / "progress.csv").exists()
 
 
 def _device(name: str) -> torch.device:
