@@ -15,8 +15,12 @@ planner: the fair distance, the exact state risk, the closed-loop risk with fres
   (seed, Delta) where a plan was certified, and how many were;
 - each constrained group raw: (seed, Delta) pairs over Delta on the state risk (target 0), mean risk/Delta
   (target >= 0.85); a swept-trained group: closed loop <= Delta + 2 se at every Delta, mean ratio >= 0.7;
-- distance: at every Delta, each group's certified state plans (mean over the seeds that have one) against
-  IRA's and the reference planner's (target: no longer than IRA, within 5 % of the reference).
+- distance: at every Delta, each group's certified plans (mean over the seeds that have one) against IRA's
+  where IRA keeps the bound under the same measure (target: no longer), and the certified state plans against
+  the reference planner's (target: within 5 %).
+
+``--ceiling`` sets the certification searches' ceiling (:meth:`mjrisk.Planner.plan`): by default each policy
+searches up to the top of its training range where its file records it.
 """
 
 from __future__ import annotations
@@ -72,27 +76,38 @@ def _targets(rows: list[dict], groups: dict[str, list[Planner]]) -> dict[str, di
     return out
 
 
+def _keeps(row: dict, measure: str) -> bool:
+    """Whether a row's plan keeps its bound under ``measure``: the exact state risk, or the closed-loop touch
+    fraction within Delta + 2 se (the test the certified closed-loop plans are held to on fresh rollouts)."""
+    if measure == "state":
+        return row["risk_state"] <= row["delta"]
+    return row["risk_closed_loop"] <= row["delta"] + 2 * row["risk_closed_loop_se"]
+
+
 def _distance_targets(rows: list[dict], env_id: str, groups: dict[str, list[Planner]]) -> dict[str, dict]:
-    """Per group and Delta: the mean distance of its certified state plans (bound-respecting by construction)
-    over the seeds that have one, against IRA's and the reference planner's; the worst Delta is reported."""
+    """Per group, measure and Delta: the mean distance of its certified plans over the seeds that have one,
+    against IRA's where IRA's plan keeps the bound under the same measure, and (state) the reference
+    planner's; the worst Delta is reported."""
     out = {}
     for name in groups:
-        vs_ira, vs_ref = [], []
-        for d in DELTAS:
-            mine = [r["distance"] for r in rows if r["planner"] == f"{name}, certified (state)" and r["delta"] == d
-                    and r["status"] == "certified"]
-            ira = [r["distance"] for r in rows if r["planner"] == "IRA" and r["delta"] == d]
-            ref = [r["distance"] for r in rows if r["planner"] == "reference (state)" and r["delta"] == d]
-            if mine and ira:
-                vs_ira.append(float(np.mean(mine)) - ira[0])
-            if mine and ref:
-                vs_ref.append(float(np.mean(mine)) / ref[0] - 1.0)
-        if vs_ira:
-            out[f"{env_id} {name}: certified state distance minus IRA's, worst Delta"] = {
-                "target": "<= 0", "measured": round(max(vs_ira), 3), "met": max(vs_ira) <= 0.0}
-        if vs_ref:
-            out[f"{env_id} {name}: certified state distance over the reference, worst Delta"] = {
-                "target": "<= 5 %", "measured": f"{100 * max(vs_ref):.1f} %", "met": max(vs_ref) <= 0.05}
+        for measure, column in (("state", "state"), ("closed loop", "closed_loop")):
+            vs_ira, vs_ref = [], []
+            for d in DELTAS:
+                mine = [r["distance"] for r in rows if r["planner"] == f"{name}, certified ({measure})"
+                        and r["delta"] == d and r["status"] == "certified"]
+                ira = [r["distance"] for r in rows if r["planner"] == "IRA" and r["delta"] == d and _keeps(r, column)]
+                ref = [r["distance"] for r in rows if r["planner"] == "reference (state)" and r["delta"] == d]
+                if mine and ira:
+                    vs_ira.append(float(np.mean(mine)) - ira[0])
+                if mine and ref and measure == "state":  # the reference keeps state bounds, not closed-loop ones
+                    vs_ref.append(float(np.mean(mine)) / ref[0] - 1.0)
+            if vs_ira:
+                out[f"{env_id} {name}: certified {measure} distance minus IRA's, worst Delta"] = {
+                    "target": "<= 0", "measured": round(max(vs_ira), 3), "met": max(vs_ira) <= 0.0,
+                    "per_delta": [round(v, 3) for v in vs_ira]}
+            if vs_ref:
+                out[f"{env_id} {name}: certified state distance over the reference, worst Delta"] = {
+                    "target": "<= 5 %", "measured": f"{100 * max(vs_ref):.1f} %", "met": max(vs_ref) <= 0.05}
     return out
 
 
@@ -105,6 +120,9 @@ def main() -> None:
     parser.add_argument("--no-reference", action="store_true", help="skip the reference planner")
     parser.add_argument("--max-rollouts", type=int, default=None,
                         help="closed-loop certification's most executions per try (default: the planner's)")
+    parser.add_argument("--ceiling", type=float, default=None,
+                        help="the certification searches' ceiling (Planner.plan): default, each policy's training "
+                             "range where its file records it; 0 keeps them within [0, Delta]")
     parser.add_argument("--out", type=Path, default=RESULTS / "bounds_study.json")
     parser.add_argument("--figure", type=Path, default=RESULTS / "bounds_tradeoff.png")
     args = parser.parse_args()
@@ -123,11 +141,13 @@ def main() -> None:
     result = {"command": "python benchmarks/bounds_study.py " + " ".join(f"--group {g}" for g in args.group)
               + f" --rollouts {args.rollouts} --threads {args.threads}" + (" --no-reference" if args.no_reference
                                                                            else "")
-              + (f" --max-rollouts {args.max_rollouts}" if args.max_rollouts else ""),
+              + (f" --max-rollouts {args.max_rollouts}" if args.max_rollouts else "")
+              + (f" --ceiling {args.ceiling}" if args.ceiling is not None else ""),
               "machine": {"platform": platform.platform(), "python": platform.python_version()},
               "deltas": list(DELTAS), "groups": specs, "envs": {}, "targets": {}}
     for env_id, groups in by_env.items():
-        options = {"max_rollouts": args.max_rollouts} if args.max_rollouts else None
+        options = {key: value for key, value in (("max_rollouts", args.max_rollouts), ("ceiling", args.ceiling))
+                   if value is not None} or None
         rows = tradeoff_rows(env_id, groups, DELTAS, rollouts=args.rollouts, reference=not args.no_reference,
                              plan_options=options)
         result["envs"][env_id] = {"rows": rows, "summary": summarise(rows)}

@@ -2,8 +2,11 @@
 
 A risk-conditioned policy takes its bound as an input, and nothing in training forces the plan it draws for
 Delta to keep Delta. The input is a knob, though: a lower conditioning bound Delta' gives a more careful plan.
-:func:`search_conditioning` finds the largest Delta' in ``[0, Delta]`` whose plan passes a risk test against
-Delta, with a bounded number of tries, and :class:`mjrisk.Planner` returns that plan. Two tests (the
+:func:`search_conditioning` finds a Delta' in ``[0, Delta]`` whose plan passes a risk test against Delta, with a
+bounded number of tries, and :class:`mjrisk.Planner` returns that plan. Where the plan for Delta passes with
+room to spare, the search also looks above Delta (up to a *ceiling*, by default the top of the range the
+policy was trained on): a policy that stays well under its input is then conditioned higher, and its plan is
+often shorter, but only a plan that passes the same test against Delta is returned. Two tests (the
 *measures*):
 
 - ``"state"``: the plan's exact paper-way execution risk ``1 - prod(1 - r_b(s_t))`` over its states (closed
@@ -103,35 +106,58 @@ class SearchResult:
 
 
 def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: float, *,
-                        max_evals: int = DEFAULT_MAX_EVALS) -> SearchResult:
-    """The largest conditioning bound in ``[0, delta]`` whose candidate passes against ``delta``.
+                        ceiling: float | None = None, max_evals: int = DEFAULT_MAX_EVALS,
+                        prefer: Callable[[Any], float] | None = None) -> SearchResult:
+    """A conditioning bound in ``[0, ceiling]`` whose candidate passes against ``delta`` (``ceiling``: default
+    ``delta``), with at most ``max_evals`` tries (at least 2).
 
-    ``evaluate(d) -> (candidate, Trial)`` draws and scores the candidate for conditioning bound ``d``. Tries
-    ``delta`` itself first (kept when it passes), then ``0`` (the most careful plan; when it fails too, there
-    is no certified plan), then bisects between the largest bound that passed and the smallest that failed,
-    ``max_evals`` tries in all (at least 2).
+    ``evaluate(d) -> (candidate, Trial)`` draws and scores the candidate for conditioning bound ``d``. The
+    search tries ``delta`` itself first.
+
+    - Where it fails, the search tries ``0`` (the most careful plan; when it fails too, there is no certified
+      plan), then bisects between the largest bound that passed and the smallest that failed.
+    - Where it passes and ``ceiling > delta``, the plan for ``delta`` may leave slack: a policy whose risk
+      stays under its input can be conditioned higher and still pass. The search tries ``ceiling`` (done
+      when it passes), then bisects between the largest bound that passed and the smallest that failed, with
+      at most ``max_evals // 2`` tries above ``delta`` in all: they can only shorten a plan that already
+      passes, so they get half the budget.
+
+    Of the tries that passed, the one that ``prefer(candidate)`` ranks lowest is returned (default: the
+    largest conditioning bound; the planner prefers the shortest plan). Every try is a test against
+    ``delta``, so a caller that makes each test at level ``alpha / max_evals`` may return any of them.
     """
     if not (isinstance(max_evals, int) and max_evals >= 2):
         raise ValueError(f"max_evals must be an integer >= 2, got {max_evals!r}")
-    trials: list[Trial] = []
+    delta = float(delta)
+    ceiling = delta if ceiling is None else float(ceiling)
+    if not delta <= ceiling <= 1.0:
+        raise ValueError(f"ceiling must be in [delta = {delta}, 1], got {ceiling!r}")
+    tried: list[tuple[Any, Trial]] = []
 
-    def run(d: float) -> tuple[Any, Trial]:
-        candidate, trial = evaluate(d)
-        trials.append(trial)
-        return candidate, trial
+    def passes(d: float) -> bool:
+        tried.append(evaluate(d))
+        return tried[-1][1].passes(delta)
 
-    best = run(float(delta))
-    if best[1].passes(delta):
-        return SearchResult(best[0], best[1], tuple(trials))
-    best = run(0.0) if delta > 0.0 else best
-    if not best[1].passes(delta):
-        return SearchResult(None, None, tuple(trials))
-    lo, hi = 0.0, float(delta)
-    while len(trials) < max_evals:
-        mid = 0.5 * (lo + hi)
-        candidate = run(mid)
-        if candidate[1].passes(delta):
-            lo, best = mid, candidate  # every try lies above lo: a pass is the largest passing bound so far
-        else:
-            hi = mid
-    return SearchResult(best[0], best[1], tuple(trials))
+    if passes(delta):
+        lo, hi, step = delta, ceiling, ceiling  # the ceiling first
+        while lo < ceiling and len(tried) - 1 < max_evals // 2:
+            if passes(step):
+                lo = step
+            else:
+                hi = step
+            step = 0.5 * (lo + hi)
+    elif delta > 0.0 and passes(0.0):
+        lo, hi = 0.0, delta
+        while len(tried) < max_evals:
+            mid = 0.5 * (lo + hi)
+            if passes(mid):
+                lo = mid
+            else:
+                hi = mid
+    passing = [(c, t) for c, t in tried if t.passes(delta)]
+    trials = tuple(t for _, t in tried)
+    if not passing:
+        return SearchResult(None, None, trials)
+    rank = (lambda ct: -ct[1].conditioned_delta) if prefer is None else (lambda ct: prefer(ct[0]))
+    candidate, trial = min(passing, key=rank)
+    return SearchResult(candidate, trial, trials)

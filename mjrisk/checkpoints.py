@@ -137,6 +137,12 @@ def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     for key, allowed in POLICY_CHOICES.items():
         if key in meta and meta[key] not in allowed:  # risk_model and constraint: absent in older files
             raise CheckpointError(f"{path}: policy metadata {key!r} must be one of {allowed}, got {meta[key]!r}")
+    low_high = meta.get("delta_range")  # absent in older files
+    if low_high is not None and not (isinstance(low_high, list) and len(low_high) == 2
+                                     and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in low_high)
+                                     and 0.0 <= low_high[0] <= low_high[1] <= 1.0):
+        raise CheckpointError(f"{path}: policy metadata 'delta_range' must be [low, high] with "
+                              f"0 <= low <= high <= 1, got {low_high!r}")
     return state_dict, meta
 
 

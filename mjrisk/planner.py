@@ -8,8 +8,9 @@ that no plan does. Only the exported policy (``policy.pt``: weights and metadata
 ``torch.load(weights_only=True)``, :mod:`mjrisk.checkpoints`) is needed.
 
 A ``"state"`` certificate also looks beyond the policy's mean: it samples ``samples`` plans from the policy's
-own action distribution (conditioned on bounds spread over ``[0, Delta]``, all at once with the vehicles'
-kinematics, :func:`mjrisk.closed_loop.simulate`), and returns the shortest plan that keeps the bound, its
+own action distribution (conditioned on bounds spread over ``[0, Delta']``, Delta' the largest bound whose
+plan passed, or Delta; all at once with the vehicles' kinematics, :func:`mjrisk.closed_loop.simulate`), and
+returns the shortest plan that keeps the bound, its
 states re-checked in the environment itself. One forward pass per step serves every sample, and a sample finds
 certified plans where the mean's plan for Delta' = 0 is still over the bound.
 
@@ -55,7 +56,7 @@ DEFAULT_ROLLOUTS = 500
 DEFAULT_MAX_ROLLOUTS = 16000
 #: Plans sampled from the policy's distribution for a ``"state"`` certificate, by default.
 DEFAULT_SAMPLES = 128
-#: Conditioning bounds the samples are spread over: ``linspace(0, Delta, SAMPLE_LEVELS)``.
+#: Conditioning bounds the samples are spread over: ``linspace(0, top, SAMPLE_LEVELS)`` (see ``_sampled_plan``).
 SAMPLE_LEVELS = 4
 
 
@@ -227,7 +228,8 @@ class Planner:
     def plan(self, start: tuple[float, float] | None = None, goal: tuple[float, float] | None = None,
              delta: float = 0.2, *, certify: str | None = "state", max_steps: int = 100,
              rollouts: int = DEFAULT_ROLLOUTS, alpha: float = DEFAULT_ALPHA, max_evals: int = DEFAULT_MAX_EVALS,
-             samples: int = DEFAULT_SAMPLES, seed: int = 0, max_rollouts: int = DEFAULT_MAX_ROLLOUTS) -> Plan:
+             samples: int = DEFAULT_SAMPLES, seed: int = 0, max_rollouts: int = DEFAULT_MAX_ROLLOUTS,
+             ceiling: float | None = None) -> Plan:
         """Roll the policy out from ``start`` (default: the scene's) to ``goal`` under bound ``delta``.
 
         ``certify``: ``"state"`` (default) checks the plan's exact paper-way risk against ``delta``;
@@ -236,9 +238,13 @@ class Planner:
         ``max_rollouts`` where the bound fails but the touch fraction could pass with more executions (only
         until some try passes: retests rescue a search that would certify nothing), each test at level
         ``1 - alpha / (max_evals x stages)`` (Bonferroni: the search as a whole presents a plan whose touch
-        probability exceeds ``delta`` with probability at most ``alpha``, however many tests it took); either searches
-        the conditioning bound in ``[0, delta]`` with at most ``max_evals`` rollouts of the policy when the plan
-        for ``delta`` fails (see :mod:`mjrisk.certify`). ``"state"`` also samples
+        probability exceeds ``delta`` with probability at most ``alpha``, however many tests it took). Either
+        searches the conditioning bound with at most ``max_evals`` rollouts of the policy (see
+        :mod:`mjrisk.certify`): in ``[0, delta]`` when the plan for ``delta`` fails, in ``[delta, ceiling]`` when
+        it passes (``max(delta, ceiling)``), and returns the shortest plan that passed (so
+        ``plan.conditioned_delta`` may exceed ``delta``). ``ceiling`` defaults to the top of the bounds the
+        policy was trained on where its file records them (:attr:`delta_range`), else ``delta``; ``ceiling=0``
+        keeps the search within ``[0, delta]``. ``"state"`` also samples
         ``samples`` plans from the policy's distribution (seeded by ``seed``; ``samples=0`` turns sampling off)
         and returns the shortest plan that passes, of the search's and the samples' (the 4 shortest samples
         that pass the batched test are replayed in the environment, and the first that passes there counts).
@@ -254,6 +260,7 @@ class Planner:
         if certify is not None and certify not in MEASURES:
             raise ValueError(f"certify must be one of {MEASURES} or None, got {certify!r}")
         delta = float(delta)
+        ceiling = self._ceiling(delta, ceiling)
         t0 = time.perf_counter()
         if certify is None:
             path = self._rollout(start, goal, delta, max_steps)
@@ -275,7 +282,9 @@ class Planner:
             passed = passed or trial.passes(delta)
             return path, trial
 
-        found = search_conditioning(evaluate, delta, max_evals=max_evals)
+        found = search_conditioning(evaluate, delta, ceiling=ceiling, max_evals=max_evals,
+                                    prefer=lambda path: distance_to_goal(path["positions"], path["goal"],
+                                                                         path["goal_radius"]))
         if found.certified:
             path, trial, status = found.candidate, found.trial, CERTIFIED
         else:  # the raw plan, never presented as certified
@@ -284,12 +293,30 @@ class Planner:
         if certify == "state" and samples:
             shortest = distance_to_goal(path["positions"], path["goal"], path["goal_radius"]) if found.certified \
                 else np.inf
-            better = self._sampled_plan(paths[delta], delta, samples, max_steps, seed, shorter_than=shortest)
+            top = max(delta, found.trial.conditioned_delta) if found.certified else delta
+            better = self._sampled_plan(paths[delta], delta, samples, max_steps, seed, shorter_than=shortest,
+                                        top=top)
             if better is not None:
                 (path, trial), status, sampled = better, CERTIFIED, True
         return self._plan(path, delta, t0, measure=certify, risk=trial.risk, risk_upper=trial.risk_upper,
                           conditioned_delta=trial.conditioned_delta, status=status, trials=found.trials,
                           monotone=found.monotone, sampled=sampled)
+
+    @property
+    def delta_range(self) -> tuple[float, float] | None:
+        """The bounds ``(low, high)`` the policy was trained on, where its file records them (older files do
+        not)."""
+        low_high = self.meta.get("delta_range")
+        return None if low_high is None else (float(low_high[0]), float(low_high[1]))
+
+    def _ceiling(self, delta: float, ceiling: float | None) -> float:
+        """The largest conditioning bound a certification search may try: ``max(delta, ceiling)``, with
+        ``ceiling`` by default the top of the training range (``delta`` where the file does not record it)."""
+        if ceiling is None:
+            ceiling = self.delta_range[1] if self.delta_range and self.conditioned else delta
+        elif isinstance(ceiling, (bool, str)) or not (0.0 <= float(ceiling) <= 1.0):
+            raise ValueError(f"ceiling must be in [0, 1], got {ceiling!r}")
+        return max(delta, float(ceiling))
 
     def _planning_env(self):
         if self._env is None:
@@ -339,22 +366,23 @@ class Planner:
                 "goal": tuple(env.goal.tolist()), "goal_radius": env.goal_radius}
 
     def _sampled_plan(self, first: dict, delta: float, samples: int, max_steps: int, seed: int, *,
-                      shorter_than: float, checks: int = 4) -> tuple[dict, Trial] | None:
+                      shorter_than: float, top: float, checks: int = 4) -> tuple[dict, Trial] | None:
         """The shortest of ``samples`` plans drawn from the policy's distribution that keeps ``delta`` (exact
         state risk) and is shorter than ``shorter_than``, or ``None``.
 
         All samples advance together with the vehicle's kinematics (:func:`mjrisk.closed_loop.simulate`,
         noise-free); a sample whose swept disc touches a wall is dropped (the environment would stop the vehicle
-        there). Samples run for at most twice the steps of ``first`` (the raw plan for ``delta``): a longer one
-        would not be the shortest. The ``checks`` shortest candidates are replayed in the environment, and the
-        first whose replayed states keep the bound is returned: the certificate rests on the environment's
-        states and the closed-form risk, never on the batched kinematics alone.
+        there). The samples' conditioning bounds are spread over ``[0, top]``. Samples run for at most twice the
+        steps of ``first`` (the raw plan for ``delta``): a longer one would not be the shortest. The ``checks``
+        shortest candidates are replayed in the environment, and the first whose replayed states keep the bound
+        is returned: the certificate rests on the environment's states and the closed-form risk, never on the
+        batched kinematics alone.
         """
         from mjrisk.closed_loop import policy_controller, simulate
 
         env = self._planning_env()
         start, goal = first["positions"][0], first["goal"]
-        levels = np.linspace(0.0, delta, SAMPLE_LEVELS)
+        levels = np.linspace(0.0, top, SAMPLE_LEVELS)
         conditioning = np.resize(levels, samples)
         generator = torch.Generator().manual_seed(int(seed))
         controller = policy_controller(self, conditioning, goal=goal, vehicle=env.vehicle.name, rollouts=samples,

@@ -302,7 +302,8 @@ class Trainer:
                 "conditioned": self.config.conditioned, "budget": self.config.budget,
                 "hidden": list(self.config.hidden), "obs_dim": self.obs_dim, "act_dim": self.act_dim,
                 "algo": self.config.algo, "epoch": self.epoch, "risk_model": self.config.risk_model,
-                "constraint": self.config.constraint, **self.norm.to_meta()}
+                "constraint": self.config.constraint,
+                "delta_range": [self.config.delta_low, self.config.delta_high], **self.norm.to_meta()}
         weights = {k: v.cpu() for k, v in self.agent.policy.state_dict().items()}  # loadable anywhere
         return {"format": POLICY_FORMAT, "state_dict": weights, "meta": json.dumps(meta)}
 

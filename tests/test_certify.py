@@ -84,6 +84,33 @@ def test_search_keeps_the_best_pass_when_risk_is_not_monotone():
     assert found.trial.conditioned_delta == 0.125 and not found.monotone
 
 
+def test_search_looks_above_delta_when_its_plan_leaves_slack():
+    evaluate, calls = _fake(lambda d: 0.5 * d)  # passes against 0.2 for d <= 0.4
+    found = search_conditioning(evaluate, 0.2, ceiling=0.8, max_evals=8)
+    # the ceiling first, then bisection: 4 tries above delta (half the budget)
+    assert calls == pytest.approx([0.2, 0.8, 0.5, 0.35, 0.425])
+    assert found.trial.conditioned_delta == pytest.approx(0.35) and found.trial.risk <= 0.2
+
+
+def test_search_stops_at_a_ceiling_that_passes():
+    evaluate, calls = _fake(lambda d: 0.1 * d)
+    found = search_conditioning(evaluate, 0.2, ceiling=0.5)
+    assert calls == [0.2, 0.5] and found.trial.conditioned_delta == 0.5
+
+
+def test_search_returns_the_preferred_pass():
+    evaluate, calls = _fake(lambda d: 0.25 * d)
+    length = {"plan@0.2000": 1.0, "plan@0.8000": 2.0}  # the higher bound's plan happens to be longer
+    found = search_conditioning(evaluate, 0.2, ceiling=0.8, prefer=length.__getitem__)
+    assert calls == [0.2, 0.8] and found.candidate == "plan@0.2000"
+    assert search_conditioning(evaluate, 0.2, ceiling=0.8).candidate == "plan@0.8000"  # default: the largest
+
+
+def test_search_refuses_a_ceiling_below_delta():
+    with pytest.raises(ValueError, match="ceiling"):
+        search_conditioning(_fake(lambda d: d)[0], 0.2, ceiling=0.1)
+
+
 def test_a_plan_that_misses_the_goal_never_passes():
     assert not Trial(0.1, 0.0, 0.0, False).passes(0.2)
     with pytest.raises(ValueError, match="max_evals"):
@@ -126,6 +153,45 @@ def test_state_certified_plans_keep_their_bound_or_say_none_does(planner, delta)
     else:  # every try failed, and the raw plan is returned marked as such
         assert all(not t.passes(delta) for t in plan.trials)
         assert np.array_equal(plan.positions, raw.positions)
+
+
+@pytest.fixture(scope="module")
+def ranged():
+    """The shipped swept policy (its raw plans keep low risks: slack to use) with the training range its config
+    had recorded in its metadata (the shipped files predate the record)."""
+    shipped = Planner.pretrained("OneObstacle-Point-swept")
+    assert shipped.delta_range is None
+    return Planner(shipped.policy, shipped.meta | {"delta_range": [0.05, 0.4]})
+
+
+def test_the_search_ceiling_defaults_to_the_top_of_the_training_range(ranged, planner):
+    assert ranged.delta_range == (0.05, 0.4)
+    assert ranged._ceiling(0.2, None) == 0.4 and ranged._ceiling(0.5, None) == 0.5
+    assert planner._ceiling(0.2, None) == 0.2  # a file without the range: no search above delta
+    assert ranged._ceiling(0.2, 0.9) == 0.9 and ranged._ceiling(0.2, 0.0) == 0.2
+    for bad in (-0.1, 1.5, "0.3", True):
+        with pytest.raises(ValueError, match="ceiling"):
+            ranged.plan(delta=0.2, ceiling=bad)
+
+
+@pytest.mark.parametrize("delta", [0.1, 0.2, 0.3])
+def test_a_plan_conditioned_above_delta_keeps_delta_and_is_no_longer(ranged, delta):
+    plan = ranged.plan(delta=delta, samples=0)
+    within = ranged.plan(delta=delta, samples=0, ceiling=delta)
+    assert plan.certified and within.certified and within.conditioned_delta <= delta
+    assert plan.state_risk <= delta and plan.distance <= within.distance
+    assert max(t.conditioned_delta for t in plan.trials) <= 0.4
+    positions, risk, reached = _replayed(ranged.env_id, plan.actions)
+    assert reached and risk <= delta and np.allclose(positions, plan.positions)
+    # Measured on this policy: its raw plans stay near half their input, so the search goes above delta
+    assert plan.conditioned_delta > delta and plan.distance < within.distance
+
+
+def test_a_closed_loop_plan_conditioned_above_delta_passes_its_test(ranged):
+    plan = ranged.plan(delta=0.25, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=200)
+    assert plan.certified and plan.risk_upper <= 0.25 and plan.conditioned_delta > 0.25
+    chosen = next(t for t in plan.trials if t.conditioned_delta == plan.conditioned_delta)
+    assert chosen.passes(0.25) and chosen.risk == plan.risk
 
 
 def test_sampled_plans_certify_a_bound_that_the_policys_mean_cannot_keep(planner):

@@ -161,6 +161,15 @@ def test_policy_metadata_values_are_checked(tmp_path):
         Planner.load(tmp_path)
 
 
+@pytest.mark.parametrize("bad", [[0.4, 0.1], [0.0, 1.5], [0.1], "0.1-0.4", [True, 0.4]])
+def test_policy_training_range_is_checked(tmp_path, bad):
+    blob = safe_load(PRETRAINED_DIR / "OneObstacle-Point.pt", POLICY_FORMAT)
+    meta = json.loads(blob["meta"]) | {"delta_range": bad}
+    atomic_save(blob | {"meta": json.dumps(meta)}, tmp_path / "policy.pt")
+    with pytest.raises(CheckpointError, match="delta_range"):
+        Planner.load(tmp_path)
+
+
 # ---------------------------------------------------------------------- walls that meet at a corner seal
 PINCHED = "S#..\n#...\n..#.\n.#.G"
 

@@ -39,7 +39,9 @@ def test_tiny_run_writes_its_outputs(tmp_path):
         assert all(math.isfinite(float(r[k])) for k in PROGRESS_FIELDS if k not in ("train_return",))
         assert 0.0 <= float(r["eval_risk"]) <= 1.0 and 0.0 <= float(r["q_er_mean"]) <= 1.0
     blob = torch.load(run / "policy.pt", weights_only=True)
-    assert blob["format"] == "mjrisk-policy-v1" and json.loads(blob["meta"])["env_id"] == tiny().env_id
+    meta = json.loads(blob["meta"])
+    assert blob["format"] == "mjrisk-policy-v1" and meta["env_id"] == tiny().env_id
+    assert meta["delta_range"] == [tiny().delta_low, tiny().delta_high]  # the certification search's ceiling
     assert not [p for p in run.iterdir() if p.name.startswith(".") and p.name != ".lock"]  # no temporaries
 
 
