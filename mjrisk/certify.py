@@ -4,9 +4,9 @@ A risk-conditioned policy takes its bound as an input, and nothing in training f
 Delta to keep Delta. The input is a knob, though: a lower conditioning bound Delta' gives a more careful plan.
 :func:`search_conditioning` finds a Delta' in ``[0, Delta]`` whose plan passes a risk test against Delta, with a
 bounded number of tries, and :class:`mjrisk.Planner` returns that plan. Where the plan for Delta passes with
-room to spare, the search also looks above Delta (up to a *ceiling*, by default the top of the range the
-policy was trained on): a policy that stays well under its input is then conditioned higher, and its plan is
-often shorter, but only a plan that passes the same test against Delta is returned. Two tests (the
+room to spare, the search also looks above Delta (up to a *ceiling*, by default 1): a policy that stays well
+under its input is then conditioned higher, and its plan is often shorter, but only a plan that passes the same
+test against Delta is returned. Two tests (the
 *measures*):
 
 - ``"state"``: the plan's exact paper-way execution risk ``1 - prod(1 - r_b(s_t))`` over its states (closed
@@ -105,6 +105,15 @@ class SearchResult:
         return all(a.risk <= b.risk for a, b in zip(ordered, ordered[1:]))
 
 
+def _interpolate(lo: float, hi: float, risk_lo: float, risk_hi: float, delta: float) -> float:
+    """The next try between a bound ``lo`` that passed and ``hi`` that failed: where the line through their
+    tested risks crosses ``delta`` (regula falsi), kept within the middle half of ``[lo, hi]`` so that every
+    try shrinks the bracket by at least a quarter, however the risk bends."""
+    slope = risk_hi - risk_lo
+    at = (delta - risk_lo) / slope if slope > 0.0 else 0.5
+    return lo + min(max(at, 0.25), 0.75) * (hi - lo)
+
+
 def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: float, *,
                         ceiling: float | None = None, max_evals: int = DEFAULT_MAX_EVALS,
                         prefer: Callable[[Any], float] | None = None) -> SearchResult:
@@ -118,8 +127,9 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
       plan), then bisects between the largest bound that passed and the smallest that failed.
     - Where it passes and ``ceiling > delta``, the plan for ``delta`` may leave slack: a policy whose risk
       stays under its input can be conditioned higher and still pass. The search tries ``ceiling`` (done
-      when it passes), then bisects between the largest bound that passed and the smallest that failed, with
-      at most ``max_evals // 2`` tries above ``delta`` in all: they can only shorten a plan that already
+      when it passes), then narrows the bracket between the largest bound that passed and the smallest that
+      failed where the line through their tested risks crosses ``delta`` (:func:`_interpolate`), with at
+      most ``max_evals // 2`` tries above ``delta`` in all: they can only shorten a plan that already
       passes, so they get half the budget.
 
     Of the tries that passed, the one that ``prefer(candidate)`` ranks lowest is returned (default: the
@@ -140,12 +150,14 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
 
     if passes(delta):
         lo, hi, step = delta, ceiling, ceiling  # the ceiling first
+        tested = {delta: tried[0][1].risk_upper}
         while lo < ceiling and len(tried) - 1 < max_evals // 2:
             if passes(step):
                 lo = step
             else:
                 hi = step
-            step = 0.5 * (lo + hi)
+            tested[step] = tried[-1][1].risk_upper
+            step = _interpolate(lo, hi, tested[lo], tested[hi], delta)
     elif delta > 0.0 and passes(0.0):
         lo, hi = 0.0, delta
         while len(tried) < max_evals:

@@ -242,9 +242,9 @@ class Planner:
         searches the conditioning bound with at most ``max_evals`` rollouts of the policy (see
         :mod:`mjrisk.certify`): in ``[0, delta]`` when the plan for ``delta`` fails, in ``[delta, ceiling]`` when
         it passes (``max(delta, ceiling)``), and returns the shortest plan that passed (so
-        ``plan.conditioned_delta`` may exceed ``delta``). ``ceiling`` defaults to the top of the bounds the
-        policy was trained on where its file records them (:attr:`delta_range`), else ``delta``; ``ceiling=0``
-        keeps the search within ``[0, delta]``. ``"state"`` also samples
+        ``plan.conditioned_delta`` may exceed ``delta``). ``ceiling`` defaults to 1, the input's whole range:
+        above the bounds the policy was trained on (:attr:`delta_range`) it extrapolates, and only a plan that
+        passes the test counts. ``ceiling=0`` keeps the search within ``[0, delta]``. ``"state"`` also samples
         ``samples`` plans from the policy's distribution (seeded by ``seed``; ``samples=0`` turns sampling off)
         and returns the shortest plan that passes, of the search's and the samples' (the 4 shortest samples
         that pass the batched test are replayed in the environment, and the first that passes there counts).
@@ -304,16 +304,16 @@ class Planner:
 
     @property
     def delta_range(self) -> tuple[float, float] | None:
-        """The bounds ``(low, high)`` the policy was trained on, where its file records them (older files do
-        not)."""
+        """The bounds ``(low, high)`` the policy was trained on (``U[low, high]`` per episode), where its file
+        records them (older files do not)."""
         low_high = self.meta.get("delta_range")
         return None if low_high is None else (float(low_high[0]), float(low_high[1]))
 
     def _ceiling(self, delta: float, ceiling: float | None) -> float:
-        """The largest conditioning bound a certification search may try: ``max(delta, ceiling)``, with
-        ``ceiling`` by default the top of the training range (``delta`` where the file does not record it)."""
+        """The largest conditioning bound a certification search may try: ``max(delta, ceiling)``, ``ceiling``
+        by default 1 (the input's whole range) for a risk-conditioned policy, ``delta`` for a plain one."""
         if ceiling is None:
-            ceiling = self.delta_range[1] if self.delta_range and self.conditioned else delta
+            ceiling = 1.0 if self.conditioned else delta
         elif isinstance(ceiling, (bool, str)) or not (0.0 <= float(ceiling) <= 1.0):
             raise ValueError(f"ceiling must be in [0, 1], got {ceiling!r}")
         return max(delta, float(ceiling))

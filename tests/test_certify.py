@@ -85,11 +85,19 @@ def test_search_keeps_the_best_pass_when_risk_is_not_monotone():
 
 
 def test_search_looks_above_delta_when_its_plan_leaves_slack():
-    evaluate, calls = _fake(lambda d: 0.5 * d)  # passes against 0.2 for d <= 0.4
+    evaluate, calls = _fake(lambda d: 0.4 * d)  # passes against 0.2 for d <= 0.5
     found = search_conditioning(evaluate, 0.2, ceiling=0.8, max_evals=8)
-    # the ceiling first, then bisection: 4 tries above delta (half the budget)
-    assert calls == pytest.approx([0.2, 0.8, 0.5, 0.35, 0.425])
-    assert found.trial.conditioned_delta == pytest.approx(0.35) and found.trial.risk <= 0.2
+    # the ceiling first, then where the line through the tested risks crosses 0.2 (0.5, exact for a linear
+    # risk), then the bracket's first quarter when the line says "at lo": 4 tries above delta (half the budget)
+    assert calls == pytest.approx([0.2, 0.8, 0.5, 0.575, 0.51875])
+    assert found.trial.conditioned_delta == pytest.approx(0.5) and found.trial.risk <= 0.2
+
+
+def test_search_above_delta_narrows_within_the_middle_half_of_its_bracket():
+    risks = {0.2: 0.1, 1.0: 0.9}  # the line says 0.3, under the bracket's first quarter: 0.4 is tried
+    evaluate, calls = _fake(lambda d: risks.get(round(d, 4), 0.19))
+    found = search_conditioning(evaluate, 0.2, ceiling=1.0, max_evals=6)
+    assert calls == pytest.approx([0.2, 1.0, 0.4, 0.55]) and found.trial.conditioned_delta == pytest.approx(0.55)
 
 
 def test_search_stops_at_a_ceiling_that_passes():
@@ -145,7 +153,7 @@ def test_state_certified_plans_keep_their_bound_or_say_none_does(planner, delta)
     assert plan.measure == "state" and plan.status in (CERTIFIED, NOT_CERTIFIED)
     if plan.certified:
         assert plan.success and plan.state_risk <= delta and plan.risk == pytest.approx(plan.state_risk)
-        assert 0.0 <= plan.conditioned_delta <= delta
+        assert 0.0 <= plan.conditioned_delta <= 1.0  # above delta where the plan for delta left slack
         positions, risk, reached = _replayed(planner.env_id, plan.actions)  # checked apart from the planner
         assert reached and risk <= delta and np.allclose(positions, plan.positions)
         if raw.state_risk <= delta and raw.success:  # the raw plan passes: nothing longer is returned
@@ -156,39 +164,35 @@ def test_state_certified_plans_keep_their_bound_or_say_none_does(planner, delta)
 
 
 @pytest.fixture(scope="module")
-def ranged():
-    """The shipped swept policy (its raw plans keep low risks: slack to use) with the training range its config
-    had recorded in its metadata (the shipped files predate the record)."""
-    shipped = Planner.pretrained("OneObstacle-Point-swept")
-    assert shipped.delta_range is None
-    return Planner(shipped.policy, shipped.meta | {"delta_range": [0.05, 0.4]})
+def swept():
+    """The shipped swept policy: its raw plans keep low risks, slack that a search above delta can use."""
+    return Planner.pretrained("OneObstacle-Point-swept")
 
 
-def test_the_search_ceiling_defaults_to_the_top_of_the_training_range(ranged, planner):
-    assert ranged.delta_range == (0.05, 0.4)
-    assert ranged._ceiling(0.2, None) == 0.4 and ranged._ceiling(0.5, None) == 0.5
-    assert planner._ceiling(0.2, None) == 0.2  # a file without the range: no search above delta
-    assert ranged._ceiling(0.2, 0.9) == 0.9 and ranged._ceiling(0.2, 0.0) == 0.2
+def test_the_search_ceiling_defaults_to_the_whole_input_range(swept):
+    assert swept._ceiling(0.2, None) == 1.0 and swept._ceiling(0.2, 0.9) == 0.9 and swept._ceiling(0.2, 0.0) == 0.2
+    plain = Planner.pretrained("OneObstacle-Point")
+    plain.conditioned = False  # a plain SAC policy ignores its bound: nothing above delta to search
+    assert plain._ceiling(0.2, None) == 0.2
     for bad in (-0.1, 1.5, "0.3", True):
         with pytest.raises(ValueError, match="ceiling"):
-            ranged.plan(delta=0.2, ceiling=bad)
+            swept.plan(delta=0.2, ceiling=bad)
 
 
 @pytest.mark.parametrize("delta", [0.1, 0.2, 0.3])
-def test_a_plan_conditioned_above_delta_keeps_delta_and_is_no_longer(ranged, delta):
-    plan = ranged.plan(delta=delta, samples=0)
-    within = ranged.plan(delta=delta, samples=0, ceiling=delta)
+def test_a_plan_conditioned_above_delta_keeps_delta_and_is_no_longer(swept, delta):
+    plan = swept.plan(delta=delta, samples=0)
+    within = swept.plan(delta=delta, samples=0, ceiling=0.0)
     assert plan.certified and within.certified and within.conditioned_delta <= delta
     assert plan.state_risk <= delta and plan.distance <= within.distance
-    assert max(t.conditioned_delta for t in plan.trials) <= 0.4
-    positions, risk, reached = _replayed(ranged.env_id, plan.actions)
+    positions, risk, reached = _replayed(swept.env_id, plan.actions)
     assert reached and risk <= delta and np.allclose(positions, plan.positions)
     # Measured on this policy: its raw plans stay near half their input, so the search goes above delta
     assert plan.conditioned_delta > delta and plan.distance < within.distance
 
 
-def test_a_closed_loop_plan_conditioned_above_delta_passes_its_test(ranged):
-    plan = ranged.plan(delta=0.25, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=200)
+def test_a_closed_loop_plan_conditioned_above_delta_passes_its_test(swept):
+    plan = swept.plan(delta=0.25, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=200)
     assert plan.certified and plan.risk_upper <= 0.25 and plan.conditioned_delta > 0.25
     chosen = next(t for t in plan.trials if t.conditioned_delta == plan.conditioned_delta)
     assert chosen.passes(0.25) and chosen.risk == plan.risk
@@ -385,13 +389,13 @@ def test_a_planner_says_what_it_is(planner):
     assert "cos theta" in type(planner).act.__doc__  # the observation layout is documented
 
 
-@pytest.mark.parametrize("name", ["OneObstacle-Point", "TwoRooms-Dubins"])
-def test_a_trained_policy_executes_its_sampled_certified_plan(name):
+@pytest.mark.parametrize(("name", "delta"), [("OneObstacle-Point", 0.05), ("TwoRooms-Dubins", 0.3)])
+def test_a_trained_policy_executes_its_sampled_certified_plan(name, delta):
     import gymnasium as gym
 
     from mjrisk.policies import TrainedPolicy
 
-    policy = TrainedPolicy(f"pretrained:{name}", 0.3, certify="state")
+    policy = TrainedPolicy(f"pretrained:{name}", delta, certify="state")
     assert policy.plan.certified and policy.plan.sampled  # measured: a sample is shorter than the mean's plan
     env = gym.make(f"mjrisk/{name}-v0").unwrapped
     obs, _ = env.reset(seed=0)
