@@ -125,7 +125,7 @@ class Planner:
         m = self.meta
         return (f"Planner({self.env_id!r}, algo={m['algo']!r}, conditioned={self.conditioned}, "
                 f"budget={m['budget']!r}, risk_model={m.get('risk_model', 'state')!r}, "
-                f"constraint={m.get('constraint', 'penalty')!r}, epoch={m['epoch']})")
+                f"constraint={m.get('constraint', 'penalty')!r}, delta_range={self.delta_range}, epoch={m['epoch']})")
 
     @property
     def vehicle(self) -> str:
