@@ -28,8 +28,9 @@ test against Delta is returned. Two tests (the
   as one on 500). Each of the at most ``tries x stages`` tests runs at level ``1 - alpha / (tries x
   stages)``, so the union bound still holds the whole search to ``alpha``.
 
-Either test also requires the nominal plan to reach the goal. Risk need not be monotone in Delta'; the search
-keeps the best certified plan seen, not the last one tried, and reports whether the tries were monotone.
+Either test also requires the nominal plan to reach the goal without touching a wall on the way (the environment
+lets a vehicle slide along a wall, and the state risk counts states only). Risk need not be monotone in Delta'; the
+search keeps the best certified plan seen, not the last one tried, and reports whether the tries were monotone.
 
 For the ``"state"`` measure the planner also draws plans from the policy's own action distribution
 (:meth:`mjrisk.Planner.plan`'s ``samples``) and keeps the shortest that passes the same test: the state
@@ -78,7 +79,7 @@ class Trial:
     conditioned_delta: float
     risk: float  # under the measure: exact state risk, or the closed-loop touch fraction
     risk_upper: float  # what is tested against Delta: the risk itself (state) or its upper confidence bound
-    success: bool  # the nominal plan reaches the goal
+    success: bool  # the nominal plan reaches the goal, touching no wall on the way
     rollouts: int = 0  # closed-loop executions behind ``risk`` (0 for the state measure)
 
     def passes(self, delta: float) -> bool:
@@ -116,7 +117,7 @@ def _interpolate(lo: float, hi: float, risk_lo: float, risk_hi: float, delta: fl
 
 def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: float, *,
                         ceiling: float | None = None, max_evals: int = DEFAULT_MAX_EVALS,
-                        prefer: Callable[[Any], float] | None = None) -> SearchResult:
+                        max_above: int | None = None, prefer: Callable[[Any], float] | None = None) -> SearchResult:
     """A conditioning bound in ``[0, ceiling]`` whose candidate passes against ``delta`` (``ceiling``: default
     ``delta``), with at most ``max_evals`` tries (at least 2).
 
@@ -126,11 +127,12 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
     - Where it fails, the search tries ``0`` (the most careful plan; when it fails too, there is no certified
       plan), then bisects between the largest bound that passed and the smallest that failed.
     - Where it passes and ``ceiling > delta``, the plan for ``delta`` may leave slack: a policy whose risk
-      stays under its input can be conditioned higher and still pass. The search tries ``ceiling`` (done
-      when it passes), then narrows the bracket between the largest bound that passed and the smallest that
-      failed where the line through their tested risks crosses ``delta`` (:func:`_interpolate`), with at
-      most ``max_evals // 2`` tries above ``delta`` in all: they can only shorten a plan that already
-      passes, so they get half the budget.
+      stays under its input can be conditioned higher and still pass. The search doubles the bound (capped
+      at ``ceiling``) until a try fails, then narrows the bracket between the largest bound that passed and
+      the smallest that failed where the line through their tested risks crosses ``delta``
+      (:func:`_interpolate`), with at
+      most ``max_above`` tries above ``delta`` in all (default ``max_evals // 2``, capped at ``max_evals -
+      1``): they can only shorten a plan that already passes, so they get part of the budget.
 
     Of the tries that passed, the one that ``prefer(candidate)`` ranks lowest is returned (default: the
     largest conditioning bound; the planner prefers the shortest plan). Every try is a test against
@@ -142,6 +144,10 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
     ceiling = delta if ceiling is None else float(ceiling)
     if not delta <= ceiling <= 1.0:
         raise ValueError(f"ceiling must be in [delta = {delta}, 1], got {ceiling!r}")
+    above = max_evals // 2 if max_above is None else max_above
+    if not (isinstance(above, int) and above >= 0):
+        raise ValueError(f"max_above must be an integer >= 0, got {max_above!r}")
+    above = min(above, max_evals - 1)
     tried: list[tuple[Any, Trial]] = []
 
     def passes(d: float) -> bool:
@@ -149,15 +155,18 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
         return tried[-1][1].passes(delta)
 
     if passes(delta):
-        lo, hi, step = delta, ceiling, ceiling  # the ceiling first
+        lo, hi = delta, None  # hi: the smallest bound that failed, once one has
         tested = {delta: tried[0][1].risk_upper}
-        while lo < ceiling and len(tried) - 1 < max_evals // 2:
+        while lo < ceiling and len(tried) - 1 < above:
+            if hi is None:  # double until a try fails
+                step = min(ceiling, 2.0 * lo) if lo > 0.0 else ceiling
+            else:
+                step = _interpolate(lo, hi, tested[lo], tested[hi], delta)
             if passes(step):
                 lo = step
             else:
                 hi = step
             tested[step] = tried[-1][1].risk_upper
-            step = _interpolate(lo, hi, tested[lo], tested[hi], delta)
     elif delta > 0.0 and passes(0.0):
         lo, hi = 0.0, delta
         while len(tried) < max_evals:

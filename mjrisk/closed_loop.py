@@ -98,10 +98,11 @@ def closed_loop_risk(maze: Maze, controller, *, rollouts: int = 500, **kw) -> di
 
 
 def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, rollouts: int,
-                      exact: ExactRisk | None = None, generator=None):
+                      exact: ExactRisk | None = None, generator=None, mean: np.ndarray | None = None):
     """A :func:`simulate` controller that runs ``planner`` (a :class:`mjrisk.Planner`) conditioned on ``delta``
     (one bound, or one per rollout ``(R,)``) for ``rollouts`` rollouts: its deterministic actions, or with a
-    ``torch.Generator`` actions sampled from the policy's distribution. A policy trained with ``budget =
+    ``torch.Generator`` actions sampled from the policy's distribution, except for the rollouts that the mask
+    ``mean`` ``(R,)`` marks, which take the deterministic action. A policy trained with ``budget =
     "remaining"`` sees each rollout's remaining budget, updated with the exact immediate risk ``exact`` of each
     state reached."""
     remaining = np.broadcast_to(np.asarray(delta, dtype=np.float64), (rollouts,)).copy()
@@ -118,7 +119,14 @@ def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, ro
         obs = np.concatenate(parts + [np.tile(g, (len(pos), 1))], axis=1)
         if generator is None:
             return planner.act(obs, remaining[idx])
-        return planner.sample(obs, remaining[idx], generator)
+        if mean is None or not mean[idx].any():
+            return planner.sample(obs, remaining[idx], generator)
+        rows, bounds = mean[idx], remaining[idx]
+        actions = np.empty((len(idx), len(planner.meta["act_low"])))
+        actions[rows] = planner.act(obs[rows], bounds[rows])
+        if not rows.all():  # the generator draws for the sampled rollouts alone, as it would without the others
+            actions[~rows] = planner.sample(obs[~rows], bounds[~rows], generator)
+        return actions
     return controller
 
 

@@ -8,9 +8,9 @@ that no plan does. Only the exported policy (``policy.pt``: weights and metadata
 ``torch.load(weights_only=True)``, :mod:`mjrisk.checkpoints`) is needed.
 
 A ``"state"`` certificate also looks beyond the policy's mean: it samples ``samples`` plans from the policy's
-own action distribution (conditioned on bounds spread over ``[0, Delta']``, Delta' the largest bound whose
-plan passed, or Delta; all at once with the vehicles' kinematics, :func:`mjrisk.closed_loop.simulate`), and
-returns the shortest plan that keeps the bound, its
+own action distribution (conditioned on bounds spread over ``[0, Delta]``; in the same batch, the mean's plans
+for bounds above Delta where the plan for Delta passed; all at once with the vehicles' kinematics,
+:func:`mjrisk.closed_loop.simulate`), and returns the shortest plan that keeps the bound, its
 states re-checked in the environment itself. One forward pass per step serves every sample, and a sample finds
 certified plans where the mean's plan for Delta' = 0 is still over the bound.
 
@@ -56,7 +56,10 @@ DEFAULT_ROLLOUTS = 500
 DEFAULT_MAX_ROLLOUTS = 16000
 #: Plans sampled from the policy's distribution for a ``"state"`` certificate, by default.
 DEFAULT_SAMPLES = 128
-#: Conditioning bounds the samples are spread over: ``linspace(0, top, SAMPLE_LEVELS)`` (see ``_sampled_plan``).
+#: Bounds above Delta whose mean plans a ``"state"`` certificate draws in its batch, spaced from Delta to the
+#: ceiling as the squares of ``linspace(0, 1)``: denser near Delta, where plans that still pass lie.
+MEAN_LEVELS_ABOVE = 16
+#: Conditioning bounds the samples are spread over: ``linspace(0, Delta, SAMPLE_LEVELS)``.
 SAMPLE_LEVELS = 4
 
 
@@ -84,7 +87,7 @@ class Plan:
     status: str = UNCERTIFIED  # "certified", "no certified plan" or "uncertified" (certify=None)
     trials: tuple[Trial, ...] = ()  # the certification search's tries, in order
     monotone: bool = True  # whether the tried risks never fell as the conditioning bound grew
-    sampled: bool = False  # drawn from the policy's distribution (not its mean): execute it by tracking its path
+    sampled: bool = False  # found by the batched search (a sample, or the mean above Delta): track its path
 
     @property
     def certified(self) -> bool:
@@ -163,7 +166,8 @@ class Planner:
         a name with a suffix is another shipped config's seed-0 run: ``OneObstacle-Point-lambda100``
         (``training/one_obstacle_lambda100.toml``, which holds low bounds that the paper's config exceeds) and
         ``OneObstacle-Point-swept`` (``training/one_obstacle_swept.toml``: trained on the swept risk with process
-        noise, it keeps closed-loop bounds from 0.1 up; ``results/bounds_study_one_obstacle.json``)."""
+        noise; with its seeds 1 and 2 it has closed-loop certified plans at every Delta 0.05 ... 0.40, shorter
+        than IRA's; ``results/bounds_study_one_obstacle_ceiling.json``)."""
         path = PRETRAINED_DIR / f"{name}.pt"
         if not path.is_file():
             raise KeyError(f"no pretrained policy {name!r}; shipped: {', '.join(pretrained_names()) or 'none'}")
@@ -240,14 +244,16 @@ class Planner:
         ``1 - alpha / (max_evals x stages)`` (Bonferroni: the search as a whole presents a plan whose touch
         probability exceeds ``delta`` with probability at most ``alpha``, however many tests it took). Either
         searches the conditioning bound with at most ``max_evals`` rollouts of the policy (see
-        :mod:`mjrisk.certify`): in ``[0, delta]`` when the plan for ``delta`` fails, in ``[delta, ceiling]`` when
-        it passes (``max(delta, ceiling)``), and returns the shortest plan that passed (so
-        ``plan.conditioned_delta`` may exceed ``delta``). ``ceiling`` defaults to 1, the input's whole range:
-        above the bounds the policy was trained on (:attr:`delta_range`) it extrapolates, and only a plan that
-        passes the test counts. ``ceiling=0`` keeps the search within ``[0, delta]``. ``"state"`` also samples
-        ``samples`` plans from the policy's distribution (seeded by ``seed``; ``samples=0`` turns sampling off)
-        and returns the shortest plan that passes, of the search's and the samples' (the 4 shortest samples
-        that pass the batched test are replayed in the environment, and the first that passes there counts).
+        :mod:`mjrisk.certify`) in ``[0, delta]`` when the plan for ``delta`` fails. When it passes, bounds in
+        ``(delta, max(delta, ceiling)]`` are tried too: by the closed-loop search (at most ``max_evals // 2``
+        tries), or as the mean's plans for ``MEAN_LEVELS_ABOVE`` bounds in the state certificate's batch
+        (below). The shortest plan that passed is returned, so ``plan.conditioned_delta`` may exceed
+        ``delta``. ``ceiling`` defaults to 1, the input's whole range: above the bounds the policy was trained
+        on (:attr:`delta_range`) it extrapolates, and only a plan that passes the test counts; ``ceiling=0``
+        keeps every try within ``[0, delta]``. ``"state"`` also samples ``samples`` plans from the policy's
+        distribution (seeded by ``seed``; ``samples=0`` turns sampling off) and returns the shortest plan that
+        passes, of the search's and the batch's (the 4 shortest plans of the batch that pass its test are
+        replayed in the environment, and the first that passes there counts).
         ``None``: the raw plan for ``delta``, scored with the exact state risk but not checked. ``plan.status``
         says which it is.
         """
@@ -276,13 +282,14 @@ class Planner:
             nonlocal passed
             path = paths[d] = self._rollout(start, goal, d, max_steps)
             if certify == "state":
-                return path, Trial(d, path["state_risk"], path["state_risk"], path["success"])
+                return path, Trial(d, path["state_risk"], path["state_risk"], path["clear"])
             trial = self._closed_loop_trial(path, d, delta, stages if not passed else stages[:1],
                                             alpha / (max_evals * len(stages)), max_steps, seed)
             passed = passed or trial.passes(delta)
             return path, trial
 
         found = search_conditioning(evaluate, delta, ceiling=ceiling, max_evals=max_evals,
+                                    max_above=0 if certify == "state" else None,  # the batch looks above
                                     prefer=lambda path: distance_to_goal(path["positions"], path["goal"],
                                                                          path["goal_radius"]))
         if found.certified:
@@ -290,12 +297,13 @@ class Planner:
         else:  # the raw plan, never presented as certified
             path, trial, status = paths[delta], found.trials[0], NOT_CERTIFIED
         sampled = False
-        if certify == "state" and samples:
+        above = delta + (ceiling - delta) * np.linspace(0.0, 1.0, MEAN_LEVELS_ABOVE + 1)[1:] ** 2 \
+            if ceiling > delta and found.trials[0].passes(delta) else np.empty(0)  # denser near delta
+        if certify == "state" and (samples or len(above)):
             shortest = distance_to_goal(path["positions"], path["goal"], path["goal_radius"]) if found.certified \
                 else np.inf
-            top = max(delta, found.trial.conditioned_delta) if found.certified else delta
-            better = self._sampled_plan(paths[delta], delta, samples, max_steps, seed, shorter_than=shortest,
-                                        top=top)
+            better = self._batched_plan(paths[delta], delta, samples, above, max_steps, seed,
+                                        shorter_than=shortest)
             if better is not None:
                 (path, trial), status, sampled = better, CERTIFIED, True
         return self._plan(path, delta, t0, measure=certify, risk=trial.risk, risk_upper=trial.risk_upper,
@@ -342,7 +350,9 @@ class Planner:
 
     def _drive(self, start, goal, next_action, max_steps: int) -> dict:
         """A path in the noise-free planning environment: ``next_action(obs, risk of the last state or None)``
-        each step, until the goal is reached or ``max_steps``; the exact risk of each state reached."""
+        each step, until the goal is reached or ``max_steps``; the exact risk of each state reached, and
+        whether the path is ``clear``: it reaches the goal and the vehicle touches no wall on the way (the
+        environment lets a vehicle slide along a wall; a certificate never accepts a plan that does)."""
         env = self._planning_env()
         options = {}
         if start is not None:
@@ -351,28 +361,30 @@ class Planner:
             options["goal"] = goal
         obs, info = env.reset(seed=0, options=options)
         positions, actions, risks = [env.position], [], []
-        success = False
+        success = touched = False
         for _ in range(max_steps):
             a = next_action(obs, risks[-1] if risks else None)
             obs, _, terminated, _, info = env.step(a)
             positions.append(env.position)
             actions.append(a)
             risks.append(info["risk"])
+            touched = touched or bool(info["collision"])
             if terminated:
                 success = True
                 break
         return {"positions": np.array(positions), "actions": np.array(actions).reshape(len(actions), -1),
-                "risks": np.array(risks), "success": success, "state_risk": execution_risk(risks),
-                "goal": tuple(env.goal.tolist()), "goal_radius": env.goal_radius}
+                "risks": np.array(risks), "success": success, "clear": success and not touched,
+                "state_risk": execution_risk(risks), "goal": tuple(env.goal.tolist()), "goal_radius": env.goal_radius}
 
-    def _sampled_plan(self, first: dict, delta: float, samples: int, max_steps: int, seed: int, *,
-                      shorter_than: float, top: float, checks: int = 4) -> tuple[dict, Trial] | None:
-        """The shortest of ``samples`` plans drawn from the policy's distribution that keeps ``delta`` (exact
-        state risk) and is shorter than ``shorter_than``, or ``None``.
+    def _batched_plan(self, first: dict, delta: float, samples: int, above: np.ndarray, max_steps: int,
+                      seed: int, *, shorter_than: float, checks: int = 4) -> tuple[dict, Trial] | None:
+        """The shortest of ``samples`` plans drawn from the policy's distribution and of the mean's plans for
+        the bounds ``above`` (above ``delta``) that keeps ``delta`` (exact state risk) and is shorter than
+        ``shorter_than``, or ``None``.
 
-        All samples advance together with the vehicle's kinematics (:func:`mjrisk.closed_loop.simulate`,
-        noise-free); a sample whose swept disc touches a wall is dropped (the environment would stop the vehicle
-        there). The samples' conditioning bounds are spread over ``[0, top]``. Samples run for at most twice the
+        All plans advance together with the vehicle's kinematics (:func:`mjrisk.closed_loop.simulate`,
+        noise-free); a plan whose swept disc touches a wall is dropped (the environment would stop the vehicle
+        there). The samples' conditioning bounds are spread over ``[0, delta]``. Plans run for at most twice the
         steps of ``first`` (the raw plan for ``delta``): a longer one would not be the shortest. The ``checks``
         shortest candidates are replayed in the environment, and the first whose replayed states keep the bound
         is returned: the certificate rests on the environment's states and the closed-form risk, never on the
@@ -382,15 +394,15 @@ class Planner:
 
         env = self._planning_env()
         start, goal = first["positions"][0], first["goal"]
-        levels = np.linspace(0.0, top, SAMPLE_LEVELS)
-        conditioning = np.resize(levels, samples)
+        conditioning = np.concatenate([np.resize(np.linspace(0.0, delta, SAMPLE_LEVELS), samples), above])
+        mean = np.arange(len(conditioning)) >= samples
         generator = torch.Generator().manual_seed(int(seed))
-        controller = policy_controller(self, conditioning, goal=goal, vehicle=env.vehicle.name, rollouts=samples,
-                                       exact=env.risk, generator=generator)
+        controller = policy_controller(self, conditioning, goal=goal, vehicle=env.vehicle.name,
+                                       rollouts=len(conditioning), exact=env.risk, generator=generator, mean=mean)
         steps = min(max_steps, 2 * len(first["actions"])) if first["success"] else max_steps
         out = simulate(env.maze, controller, start=start, goal=goal, goal_radius=first["goal_radius"], sigma=0.0,
-                       vehicle=env.vehicle.name, radius=env.scene.radius, rollouts=samples, max_steps=steps,
-                       rng=np.random.default_rng(0))
+                       vehicle=env.vehicle.name, radius=env.scene.radius, rollouts=len(conditioning),
+                       max_steps=steps, rng=np.random.default_rng(0))
         ok = out.reached & ~out.touched
         if not ok.any():
             return None
@@ -403,7 +415,7 @@ class Planner:
             i = idx[j]
             path = self._replay(start, goal, out.actions[i, :out.steps[i]])
             replayed = distance_to_goal(path["positions"], goal, path["goal_radius"])
-            if path["success"] and path["state_risk"] <= delta and replayed < shorter_than:
+            if path["clear"] and path["state_risk"] <= delta and replayed < shorter_than:
                 d = float(conditioning[i])
                 return path, Trial(d, path["state_risk"], path["state_risk"], True)
         return None
@@ -425,7 +437,7 @@ class Planner:
             touches += self._closed_loop_touches(path, d, total - done, max_steps, seed, stage)
             done = total
             upper = clopper_pearson_upper(touches, done, level)
-        return Trial(d, touches / done, upper, path["success"], rollouts=done)
+        return Trial(d, touches / done, upper, path["clear"], rollouts=done)
 
     def _closed_loop_touches(self, path: dict, d: float, rollouts: int, max_steps: int, seed: int,
                              stage: int = 0) -> int:

@@ -87,30 +87,35 @@ def test_search_keeps_the_best_pass_when_risk_is_not_monotone():
 def test_search_looks_above_delta_when_its_plan_leaves_slack():
     evaluate, calls = _fake(lambda d: 0.4 * d)  # passes against 0.2 for d <= 0.5
     found = search_conditioning(evaluate, 0.2, ceiling=0.8, max_evals=8)
-    # the ceiling first, then where the line through the tested risks crosses 0.2 (0.5, exact for a linear
-    # risk), then the bracket's first quarter when the line says "at lo": 4 tries above delta (half the budget)
-    assert calls == pytest.approx([0.2, 0.8, 0.5, 0.575, 0.51875])
+    # doubling until a try fails, then where the line through the bracket's tested risks crosses 0.2 (0.5,
+    # exact for a linear risk), then the bracket's first quarter: 4 tries above delta (half the budget)
+    assert calls == pytest.approx([0.2, 0.4, 0.8, 0.5, 0.575])
     assert found.trial.conditioned_delta == pytest.approx(0.5) and found.trial.risk <= 0.2
 
 
 def test_search_above_delta_narrows_within_the_middle_half_of_its_bracket():
-    risks = {0.2: 0.1, 1.0: 0.9}  # the line says 0.3, under the bracket's first quarter: 0.4 is tried
+    risks = {0.2: 0.1, 0.4: 0.9}  # the line says 0.225, under the bracket's first quarter: 0.25 is tried
     evaluate, calls = _fake(lambda d: risks.get(round(d, 4), 0.19))
     found = search_conditioning(evaluate, 0.2, ceiling=1.0, max_evals=6)
-    assert calls == pytest.approx([0.2, 1.0, 0.4, 0.55]) and found.trial.conditioned_delta == pytest.approx(0.55)
+    assert calls == pytest.approx([0.2, 0.4, 0.25, 0.2875])
+    assert found.trial.conditioned_delta == pytest.approx(0.2875)
+    assert search_conditioning(_fake(lambda d: 0.5 * d)[0], 0.2, ceiling=1.0, max_above=0).trials[-1] \
+        .conditioned_delta == 0.2  # max_above=0: nothing above delta
+    with pytest.raises(ValueError, match="max_above"):
+        search_conditioning(evaluate, 0.2, max_above=-1)
 
 
 def test_search_stops_at_a_ceiling_that_passes():
     evaluate, calls = _fake(lambda d: 0.1 * d)
     found = search_conditioning(evaluate, 0.2, ceiling=0.5)
-    assert calls == [0.2, 0.5] and found.trial.conditioned_delta == 0.5
+    assert calls == [0.2, 0.4, 0.5] and found.trial.conditioned_delta == 0.5
 
 
 def test_search_returns_the_preferred_pass():
     evaluate, calls = _fake(lambda d: 0.25 * d)
-    length = {"plan@0.2000": 1.0, "plan@0.8000": 2.0}  # the higher bound's plan happens to be longer
+    length = {"plan@0.2000": 1.0, "plan@0.4000": 3.0, "plan@0.8000": 2.0}  # higher bounds' plans are longer
     found = search_conditioning(evaluate, 0.2, ceiling=0.8, prefer=length.__getitem__)
-    assert calls == [0.2, 0.8] and found.candidate == "plan@0.2000"
+    assert calls == [0.2, 0.4, 0.8] and found.candidate == "plan@0.2000"
     assert search_conditioning(evaluate, 0.2, ceiling=0.8).candidate == "plan@0.8000"  # default: the largest
 
 
@@ -192,10 +197,14 @@ def test_a_plan_conditioned_above_delta_keeps_delta_and_is_no_longer(swept, delt
 
 
 def test_a_closed_loop_plan_conditioned_above_delta_passes_its_test(swept):
-    plan = swept.plan(delta=0.25, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=200)
-    assert plan.certified and plan.risk_upper <= 0.25 and plan.conditioned_delta > 0.25
+    plan = swept.plan(delta=0.2, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=200)
+    assert plan.certified and plan.risk_upper <= 0.2 and plan.conditioned_delta > 0.2  # measured: 0.4
     chosen = next(t for t in plan.trials if t.conditioned_delta == plan.conditioned_delta)
-    assert chosen.passes(0.25) and chosen.risk == plan.risk
+    assert chosen.passes(0.2) and chosen.risk == plan.risk
+    assert len(plan.trials) <= 1 + 4 // 2  # half the tries, at most, above delta
+    state = swept.plan(delta=0.2, samples=0)  # the state certificate looks above delta in its batch instead
+    assert state.conditioned_delta > 0.2 and state.sampled and not any(t.conditioned_delta > 0.2
+                                                                       for t in state.trials)
 
 
 def test_sampled_plans_certify_a_bound_that_the_policys_mean_cannot_keep(planner):
@@ -280,7 +289,7 @@ def test_a_close_closed_loop_test_is_retested_on_more_executions(planner, monkey
     (upper bound above 0.05); 2000 can. Touches are drawn as 3 % of each stage's executions."""
     monkeypatch.setattr(Planner, "_closed_loop_touches",
                         lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.03 * rollouts))
-    path = {"success": True}
+    path = {"clear": True}
     stages = rollout_stages(500, 4000)
     level = 0.05 / (8 * len(stages))
     staged = planner._closed_loop_trial(path, 0.02, 0.05, stages, level, 100, 0)
@@ -291,6 +300,24 @@ def test_a_close_closed_loop_test_is_retested_on_more_executions(planner, monkey
     monkeypatch.setattr(Planner, "_closed_loop_touches",
                         lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.048 * rollouts))
     assert planner._closed_loop_trial(path, 0.02, 0.05, stages, level, 100, 0).rollouts == 500
+
+
+@pytest.mark.parametrize("certify", ["state", "closed_loop"])
+def test_a_plan_that_slides_along_a_wall_is_never_certified(certify):
+    """The environment lets a vehicle slide along a wall, and the state risk counts states only: measured, the
+    shipped FlyTrapBig policy's raw plan for 0.4 reaches the goal with a touch on the way."""
+    import gymnasium as gym
+
+    planner = Planner.pretrained("FlyTrapBig-Point")
+    raw = planner._rollout(None, None, 0.4, 100)
+    assert raw["success"] and not raw["clear"]
+    plan = planner.plan(delta=0.4, certify=certify, rollouts=200, max_rollouts=200)
+    assert not any(t.conditioned_delta == 0.4 and t.passes(0.4) for t in plan.trials)
+    if plan.certified:  # its actions, executed again: no touch
+        env = gym.make(planner.env_id).unwrapped
+        env.reset(seed=0)
+        touched = [env.step(a)[4]["collision"] for a in plan.actions]
+        assert not any(touched)
 
 
 def test_plan_refuses_bad_arguments(planner):

@@ -19,8 +19,8 @@ def test_the_certification_example_runs_and_says_what_it_prints():
     scope = {"mjrisk": __import__("mjrisk")}
     exec(compile(block, "README.md", "exec"), scope)
     plan = scope["planner"].plan(delta=0.1)
-    assert (plan.status, round(plan.risk, 3), plan.sampled, round(plan.distance, 3)) == ("certified", 0.098, True,
-                                                                                          6.98)
+    assert (plan.status, round(plan.risk, 3), plan.sampled, round(plan.distance, 3)) == ("certified", 0.092, True,
+                                                                                          6.996)
     raw = scope["planner"].plan(delta=0.1, certify=None)
     assert round(raw.distance, 3) == 7.134
     assert scope["plan"].measure == "closed_loop" and callable(scope["controller"])
