@@ -6,8 +6,7 @@ Delta to keep Delta. The input is a knob, though: a lower conditioning bound Del
 bounded number of tries, and :class:`mjrisk.Planner` returns that plan. Where the plan for Delta passes with
 room to spare, the search also looks above Delta (up to a *ceiling*, by default 1): a policy that stays well
 under its input is then conditioned higher, and its plan is often shorter, but only a plan that passes the same
-test against Delta is returned. Two tests (the
-*measures*):
+test against Delta is returned. Two tests (the *measures*):
 
 - ``"state"``: the plan's exact paper-way execution risk ``1 - prod(1 - r_b(s_t))`` over its states (closed
   form, :class:`mjrisk.risk.ExactRisk`, which never underestimates a disc's risk) is at most Delta.
@@ -130,9 +129,9 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
       stays under its input can be conditioned higher and still pass. The search doubles the bound (capped
       at ``ceiling``) until a try fails, then narrows the bracket between the largest bound that passed and
       the smallest that failed where the line through their tested risks crosses ``delta``
-      (:func:`_interpolate`), with at
-      most ``max_above`` tries above ``delta`` in all (default ``max_evals // 2``, capped at ``max_evals -
-      1``): they can only shorten a plan that already passes, so they get part of the budget.
+      (:func:`_interpolate`), with at most ``max_above`` tries above ``delta`` in all (default ``max_evals //
+      2``, capped at ``max_evals - 1``): they can only shorten a plan that already passes, so they get part of
+      the budget.
 
     Of the tries that passed, the one that ``prefer(candidate)`` ranks lowest is returned (default: the
     largest conditioning bound; the planner prefers the shortest plan). Every try is a test against

@@ -298,7 +298,7 @@ class Planner:
             path, trial, status = paths[delta], found.trials[0], NOT_CERTIFIED
         sampled = False
         above = delta + (ceiling - delta) * np.linspace(0.0, 1.0, MEAN_LEVELS_ABOVE + 1)[1:] ** 2 \
-            if ceiling > delta and found.trials[0].passes(delta) else np.empty(0)  # denser near delta
+            if certify == "state" and ceiling > delta and found.trials[0].passes(delta) else np.empty(0)
         if certify == "state" and (samples or len(above)):
             shortest = distance_to_goal(path["positions"], path["goal"], path["goal_radius"]) if found.certified \
                 else np.inf
@@ -382,13 +382,12 @@ class Planner:
         the bounds ``above`` (above ``delta``) that keeps ``delta`` (exact state risk) and is shorter than
         ``shorter_than``, or ``None``.
 
-        All plans advance together with the vehicle's kinematics (:func:`mjrisk.closed_loop.simulate`,
-        noise-free); a plan whose swept disc touches a wall is dropped (the environment would stop the vehicle
-        there). The samples' conditioning bounds are spread over ``[0, delta]``. Plans run for at most twice the
-        steps of ``first`` (the raw plan for ``delta``): a longer one would not be the shortest. The ``checks``
-        shortest candidates are replayed in the environment, and the first whose replayed states keep the bound
-        is returned: the certificate rests on the environment's states and the closed-form risk, never on the
-        batched kinematics alone.
+        All plans advance together with the vehicle's kinematics (:func:`mjrisk.closed_loop.simulate`, noise-free);
+        a plan whose swept disc touches a wall is dropped (a certificate never accepts one). The samples'
+        conditioning bounds are spread over ``[0, delta]``. Plans run for at most twice the steps of ``first`` (the
+        raw plan for ``delta``): a longer one would not be the shortest. The ``checks`` shortest candidates are
+        replayed in the environment, and the first whose replayed states keep the bound is returned: the certificate
+        rests on the environment's states and the closed-form risk, never on the batched kinematics alone.
         """
         from mjrisk.closed_loop import policy_controller, simulate
 
