@@ -182,7 +182,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     planner = Planner.load(args.run) if args.run is not None else Planner.pretrained(args.pretrained)
     certify = None if args.certify == "none" else args.certify
     rows = evaluate_policy(planner, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
-                           certify=certify)
+                           certify=certify, ceiling=args.ceiling)
     for row in rows:  # mark every risk above its bound
         row["over_bound"] = ",".join(k for k in ("risk_exact", "risk_closed_loop")
                                      if row.get(k, 0.0) > row["delta"]) or "-"
@@ -339,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="plan certification (default state: the plan's exact state risk <= Delta; closed_loop: a "
                         "Clopper-Pearson bound on closed-loop touches <= Delta, 95%% for the whole search; none: "
                         "the raw policy)")
+    p.add_argument("--ceiling", type=_bound, default=None,
+                   help="the largest bound a certification search may condition the policy on, above Delta where "
+                        "the plan for Delta passes (default 1; 0: never above Delta)")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the rows here (JSON)")
     p.set_defaults(func=_cmd_eval)
 

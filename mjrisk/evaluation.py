@@ -166,10 +166,12 @@ def _paper_way(env, positions: np.ndarray, sigma: float, rng: np.random.Generato
 
 
 def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, rollouts: int = 500,
-                    seed: int = 0, certify: str | None = None) -> list[dict[str, float]]:
+                    seed: int = 0, certify: str | None = None, ceiling: float | None = None,
+                    ) -> list[dict[str, float]]:
     """Score a trained policy at each bound: path, planning time, paper-way and closed-loop risk.
 
-    ``certify`` (``None``: the raw plans; ``"state"``, ``"closed_loop"``) as in :meth:`mjrisk.Planner.plan`. The
+    ``certify`` (``None``: the raw plans; ``"state"``, ``"closed_loop"``) and ``ceiling`` as in
+    :meth:`mjrisk.Planner.plan`. The
     closed loop executes the plan as its certificate speaks of it (:meth:`mjrisk.Planner.executor`: the policy
     conditioned on the plan's ``conditioned_delta``, or a tracker of a sampled plan's path), with noise from
     other streams than the certification's, so a certified plan is scored on fresh rollouts.
@@ -184,11 +186,12 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
     rows = []
     for d in deltas:
         rng = _rng(seed, d)
-        plan = planner.plan(delta=float(d), certify=certify)
+        plan = planner.plan(delta=float(d), certify=certify, ceiling=ceiling)
         row = {"method": method if certify is None else f"{method}_certified_{certify}", "delta": float(d),
                "certify": certify or "none", "certification": plan.status, "conditioned_delta": plan.conditioned_delta}
         row.update(_paper_way(env, plan.positions, sigma, rng))
-        row["plan_time_s"] = median_time(lambda d=d: planner.plan(delta=float(d), certify=certify), repeats)
+        row["plan_time_s"] = median_time(lambda d=d: planner.plan(delta=float(d), certify=certify, ceiling=ceiling),
+                                         repeats)
 
         def make_controller(plan=plan):
             return planner.executor(plan, rollouts=rollouts)

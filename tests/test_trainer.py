@@ -227,6 +227,13 @@ def test_pretrained_policies_ship_with_the_package(tmp_path, capsys):
     assert cli.main(["eval", "--pretrained", "OneObstacle-Point", "--deltas", "0.2", "--repeats", "1",
                      "--rollouts", "50"]) == 0
     assert "0.2000" in capsys.readouterr().out
+    out = tmp_path / "eval.json"
+    for ceiling in ("0", "1"):  # never above Delta, and the whole input range: the swept policy uses its slack
+        assert cli.main(["eval", "--pretrained", "OneObstacle-Point-swept", "--deltas", "0.2", "--repeats", "1",
+                         "--rollouts", "50", "--certify", "closed_loop", "--ceiling", ceiling,
+                         "--json", str(out)]) == 0
+        row = json.loads(out.read_text())["rows"][0]
+        assert (row["conditioned_delta"] > 0.2) == (ceiling == "1")  # measured: 0.2 passes with room to spare
     assert cli.main(["render", "--policy", "pretrained:OneObstacle-Point", "--out", str(tmp_path / "v.gif"),
                      "--width", "64", "--height", "64"]) == 0
 
