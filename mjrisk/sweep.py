@@ -14,7 +14,9 @@ seeds).
 
 Without an address Ray starts on this machine with the CPUs this process may use and is stopped at the end;
 with one, the sweep joins that cluster (``ray start --head`` on one machine, ``ray start --address=HEAD:6379``
-on the others) and leaves it running. Each trial gets ``cpus_per_trial`` CPUs and as many torch threads.
+on the others) and leaves it running. A process that has already called ``ray.init`` keeps its session (an
+address naming another cluster is refused, not ignored). Each trial gets ``cpus_per_trial`` CPUs and as many
+torch threads.
 
 Ray is an extra (``pip install "mjrisk[ray]"``): only :func:`sweep` imports it. A sweep folder has one
 writer: ``DIR/.lock``, as a run folder's.
@@ -439,9 +441,14 @@ def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], *, address: str | 
 
 @contextlib.contextmanager
 def _ray_session(ray, address: str | None):
-    """Ray for the block: this process's session if it has one; else the cluster at ``address``, joined and left
-    running; else a local Ray with this process's CPUs, stopped at the end."""
+    """Ray for the block: this process's session if it has one (refused when ``address`` names another
+    cluster); else the cluster at ``address``, joined and left running; else a local Ray with this process's
+    CPUs, stopped at the end."""
     if ray.is_initialized():
+        current = ray.get_runtime_context().gcs_address
+        if address not in (None, "auto", current):
+            raise ValueError(f"Ray is already initialised in this process (cluster {current}), so the address "
+                             f"{address!r} would be ignored: call ray.shutdown() first, or pass no address")
         yield
         return
     kw = {"address": address} if address else {"num_cpus": available_cpus(), "include_dashboard": False}

@@ -178,3 +178,14 @@ def test_the_reproductions_training_on_ray_writes_what_the_process_pool_writes(l
     assert [r.name for r in on_ray] == [r.name for r in pooled] == ["one_obstacle-seed0", "one_obstacle_sac-seed1"]
     for a, b in zip(on_ray, pooled):
         assert _progress(a) == _progress(b) and TrainConfig.load(a / "config.toml").threads == 1
+
+
+def test_a_session_already_started_is_used_and_another_address_refused(local_ray):
+    from mjrisk.sweep import run_tasks
+
+    here = local_ray.get_runtime_context().gcs_address
+    for address in (None, "auto", here):  # this process's session: no second one is started
+        assert run_tasks(lambda x: -x, [(-1,), (-2,)], address=address) == [1, 2]
+    assert local_ray.is_initialized()  # and it is left running for its owner
+    with pytest.raises(ValueError, match="already initialised.*10.9.9.9:6379"):
+        run_tasks(lambda x: -x, [(-1,)], address="10.9.9.9:6379")
