@@ -43,6 +43,14 @@ from mjrisk.tradeoff import summarise, tradeoff_rows
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 
 
+def _keeps(row: dict, measure: str) -> bool:
+    """Whether a row's plan keeps its bound under ``measure``: the exact state risk, or the closed-loop touch
+    fraction within Delta + 2 se (the test the certified closed-loop plans are held to on fresh rollouts)."""
+    if measure == "state":
+        return row["risk_state"] <= row["delta"]
+    return row["risk_closed_loop"] <= row["delta"] + 2 * row["risk_closed_loop_se"]
+
+
 def _targets(rows: list[dict], groups: dict[str, list[Planner]]) -> dict[str, dict]:
     out: dict[str, dict] = {}
     by = defaultdict(list)
@@ -54,7 +62,7 @@ def _targets(rows: list[dict], groups: dict[str, list[Planner]]) -> dict[str, di
         out[f"{name}: certified state plan exists and keeps Delta"] = {
             "target": f"{len(cert)} of {len(cert)}", "measured": f"{sum(ok)} of {len(cert)}", "met": all(ok)}
         loop = [r for r in by[f"{name}, certified (closed loop)"] if r["status"] == "certified"]
-        held = [r["risk_closed_loop"] <= r["delta"] + 2 * r["risk_closed_loop_se"] for r in loop]
+        held = [_keeps(r, "closed_loop") for r in loop]
         n_all = len(by[f"{name}, certified (closed loop)"])
         out[f"{name}: certified closed loop <= Delta + 2 se on fresh rollouts"] = {
             "target": f"{n_all} of {n_all}", "measured": f"{sum(held)} of {len(loop)} certified, of {n_all}",
@@ -67,21 +75,13 @@ def _targets(rows: list[dict], groups: dict[str, list[Planner]]) -> dict[str, di
         out[f"{name}: raw mean state risk / Delta"] = {"target": ">= 0.85", "measured": round(ratio, 3),
                                                       "met": ratio >= 0.85}
         if planners[0].meta.get("risk_model") == "swept":
-            cl_over = sum(r["risk_closed_loop"] > r["delta"] + 2 * r["risk_closed_loop_se"] for r in raw)
+            cl_over = sum(not _keeps(r, "closed_loop") for r in raw)
             cl_ratio = float(np.mean([r["risk_closed_loop"] / r["delta"] for r in raw]))
             out[f"{name}: raw closed loop > Delta + 2 se"] = {"target": "0", "measured": f"{cl_over} of {len(raw)}",
                                                               "met": cl_over == 0}
             out[f"{name}: raw mean closed-loop risk / Delta"] = {"target": ">= 0.7", "measured": round(cl_ratio, 3),
                                                                  "met": cl_ratio >= 0.7}
     return out
-
-
-def _keeps(row: dict, measure: str) -> bool:
-    """Whether a row's plan keeps its bound under ``measure``: the exact state risk, or the closed-loop touch
-    fraction within Delta + 2 se (the test the certified closed-loop plans are held to on fresh rollouts)."""
-    if measure == "state":
-        return row["risk_state"] <= row["delta"]
-    return row["risk_closed_loop"] <= row["delta"] + 2 * row["risk_closed_loop_se"]
 
 
 def _distance_targets(rows: list[dict], env_id: str, groups: dict[str, list[Planner]]) -> dict[str, dict]:

@@ -154,18 +154,16 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
         return tried[-1][1].passes(delta)
 
     if passes(delta):
-        lo, hi = delta, None  # hi: the smallest bound that failed, once one has
-        tested = {delta: tried[0][1].risk_upper}
+        lo, risk_lo, hi, risk_hi = delta, tried[0][1].risk_upper, None, None  # hi: the smallest bound that failed
         while lo < ceiling and len(tried) - 1 < above:
             if hi is None:  # double until a try fails
                 step = min(ceiling, 2.0 * lo) if lo > 0.0 else ceiling
             else:
-                step = _interpolate(lo, hi, tested[lo], tested[hi], delta)
+                step = _interpolate(lo, hi, risk_lo, risk_hi, delta)
             if passes(step):
-                lo = step
+                lo, risk_lo = step, tried[-1][1].risk_upper
             else:
-                hi = step
-            tested[step] = tried[-1][1].risk_upper
+                hi, risk_hi = step, tried[-1][1].risk_upper
     elif delta > 0.0 and passes(0.0):
         lo, hi = 0.0, delta
         while len(tried) < max_evals:

@@ -122,7 +122,7 @@ def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, ro
         if mean is None or not mean[idx].any():
             return planner.sample(obs, remaining[idx], generator)
         rows, bounds = mean[idx], remaining[idx]
-        actions = np.empty((len(idx), len(planner.meta["act_low"])))
+        actions = np.empty((len(idx), planner.meta["act_dim"]))
         actions[rows] = planner.act(obs[rows], bounds[rows])
         if not rows.all():  # the generator draws for the sampled rollouts alone, as it would without the others
             actions[~rows] = planner.sample(obs[~rows], bounds[~rows], generator)
