@@ -109,7 +109,7 @@ POLICY_META = {"env_id": str, "risk_noise_std": float, "conditioned": bool, "bud
                "act_low": list, "act_high": list}
 
 POLICY_CHOICES = {"budget": ("fixed", "remaining"), "risk_model": ("state", "swept"),
-                  "constraint": ("penalty", "lagrangian"), "algo": ("risk_sac", "sac")}
+                  "constraint": ("penalty", "lagrangian", "dual"), "algo": ("risk_sac", "sac")}
 
 
 def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:

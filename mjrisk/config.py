@@ -71,11 +71,21 @@ class TrainConfig:
     constraint: str = "penalty"
     """How the policy holds its bound: ``"penalty"`` (the paper's fixed ``lambda_er * ReLU(Q_er - Delta)``) or
     ``"lagrangian"`` (a state-wise multiplier ``lambda(s, Delta) * (Q_er - Delta)`` learned by dual ascent,
-    starting at ``lambda_er``; :mod:`mjrisk.sac`)."""
+    starting at ``lambda_er``; :mod:`mjrisk.sac`) or ``"dual"`` (multipliers ``lambda(Delta)`` over the bound,
+    starting at ``lambda_er``, raised or lowered by the risk that probe episodes from the start measured;
+    :mod:`mjrisk.dual`)."""
     lagrange_lr: float = 3e-4
     """Adam learning rate of the multiplier network (``constraint = "lagrangian"``)."""
     lagrange_max: float = 100.0
-    """Upper bound of the multiplier (``constraint = "lagrangian"``): the largest exchange rate of risk for return."""
+    """Upper bound of the multiplier (``constraint = "lagrangian"`` or ``"dual"``): the largest exchange rate of risk
+    for return."""
+    dual_bins: int = 8
+    """Knots of ``lambda(Delta)`` over [delta_low, delta_high] (``constraint = "dual"``)."""
+    dual_lr: float = 1.0
+    """Dual ascent rate (``constraint = "dual"``): each probe moves its knots by up to ``dual_lr`` (the
+    measured risk's relative excess over its aim, clipped to [-1, 1]; :mod:`mjrisk.dual`)."""
+    dual_aim: float = 1.0
+    """The multipliers aim the probes' risk at ``dual_aim * Delta`` (``constraint = "dual"``; in (0, 1])."""
     risk_ensemble: int = 1
     """Risk critics trained side by side (independent initialisations, one batched forward); 1 is the paper's."""
     risk_pessimism: float = 0.0
@@ -256,12 +266,17 @@ def _validate(c: TrainConfig) -> None:
     need(c.budget in ("fixed", "remaining"), "budget", "must be 'fixed' or 'remaining'")
     need(c.risk_target in ("bootstrap", "mc"), "risk_target", "must be 'bootstrap' or 'mc'")
     need(c.risk_model in ("state", "swept"), "risk_model", "must be 'state' or 'swept'")
-    need(c.constraint in ("penalty", "lagrangian"), "constraint", "must be 'penalty' or 'lagrangian'")
-    for key in ("lagrange_lr", "lagrange_max"):
+    need(c.constraint in ("penalty", "lagrangian", "dual"), "constraint", "must be 'penalty', 'lagrangian' or 'dual'")
+    for key in ("lagrange_lr", "lagrange_max", "dual_lr"):
         need(math.isfinite(getattr(c, key)) and getattr(c, key) > 0, key, "must be a finite number > 0")
     if c.constraint == "lagrangian" and c.conditioned:
         need(0.0 < c.lambda_er < c.lagrange_max, "lambda_er",
              f"(the initial multiplier) must be in (0, lagrange_max = {c.lagrange_max}) with constraint='lagrangian'")
+    if c.constraint == "dual" and c.conditioned:
+        need(c.lambda_er <= c.lagrange_max, "lambda_er",
+             f"(the initial multiplier) must be <= lagrange_max = {c.lagrange_max} with constraint='dual'")
+    need(c.dual_bins >= 1, "dual_bins", "must be an integer >= 1")
+    need(0.0 < c.dual_aim <= 1.0, "dual_aim", "must be in (0, 1]")
     need(c.risk_ensemble >= 1, "risk_ensemble", "must be an integer >= 1")
     need(math.isfinite(c.risk_pessimism) and c.risk_pessimism >= 0.0, "risk_pessimism", "must be a finite number >= 0")
     need(c.risk_pessimism == 0.0 or c.risk_ensemble >= 2, "risk_pessimism",

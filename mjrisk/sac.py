@@ -4,7 +4,7 @@ Section IV of the paper. Inputs are the normalised observation, the action, and 
 bound Delta. Twin soft Q critics share one batched ensemble forward; the risk critic ``Q_er(s, a, Delta)`` is a
 separate network (its own learning rate) whose sigmoid output is the execution risk in [0, 1].
 
-The policy holds the bound in one of two ways (``constraint``):
+The policy holds the bound in one of three ways (``constraint``):
 
 - ``"penalty"`` (the paper's): ``lambda_er * ReLU(Q_er - Delta)`` at a fixed rate ``lambda_er``. Soft: wherever
   the return gained by more risk exceeds ``lambda_er``, the optimum exceeds the bound.
@@ -12,6 +12,9 @@ The policy holds the bound in one of two ways (``constraint``):
   actor-critic) trained by dual ascent: raised where the policy's risk exceeds its bound, lowered to 0 where it
   is slack. A state where no action keeps the bound raises only its own multiplier, not everyone's. The
   multiplier is ``lagrange_max * sigmoid(.)``, starting at ``lambda_er``.
+- ``"dual"``: ``lambda(Delta) * (Q_er - Delta)`` with multipliers over the bound (:mod:`mjrisk.dual`) whose ascent
+  uses the execution risk that probe episodes from the start measured, not the critic's estimate; the trainer
+  takes that step once an epoch.
 
 Either way the policy sees the risk critic's estimate, and a critic that underestimates a risky action's risk
 lets the policy take it. ``risk_ensemble = E > 1`` trains ``E`` risk critics (independent initialisations, one
@@ -28,8 +31,10 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from mjrisk.dual import BinnedMultiplier
+
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
-CONSTRAINTS = ("penalty", "lagrangian")
+CONSTRAINTS = ("penalty", "lagrangian", "dual")
 
 
 class Batch(NamedTuple):
@@ -162,7 +167,9 @@ class RiskSAC(nn.Module):
                  lr: float = 3e-4, risk_lr: float = 1e-3, gamma: float = 0.99, tau: float = 0.005,
                  lambda_er: float = 10.0, risk_target: str = "bootstrap", target_entropy: float | None = None,
                  constraint: str = "penalty", lagrange_lr: float = 3e-4, lagrange_max: float = 100.0,
-                 risk_ensemble: int = 1, risk_pessimism: float = 0.0):
+                 risk_ensemble: int = 1, risk_pessimism: float = 0.0,
+                 delta_range: tuple[float, float] = (0.05, 0.4), dual_bins: int = 8, dual_lr: float = 1.0,
+                 dual_aim: float = 1.0):
         super().__init__()
         if constraint not in CONSTRAINTS:
             raise ValueError(f"constraint must be one of {CONSTRAINTS}, got {constraint!r}")
@@ -196,6 +203,10 @@ class RiskSAC(nn.Module):
         if conditioned and constraint == "lagrangian":
             self.multiplier = Multiplier(in_pi, initial=lambda_er, maximum=lagrange_max)
             self.lagrange_opt = torch.optim.Adam(self.multiplier.parameters(), lr=lagrange_lr, fused=True)
+        self.dual: BinnedMultiplier | None = None
+        if conditioned and constraint == "dual":
+            self.dual = BinnedMultiplier(*delta_range, bins=dual_bins, initial=lambda_er, maximum=lagrange_max,
+                                         lr=dual_lr, aim=dual_aim)
 
     # ------------------------------------------------------------------ inputs
     def policy_input(self, obs: Tensor, delta: Tensor) -> Tensor:
@@ -267,6 +278,10 @@ class RiskSAC(nn.Module):
             er_pi = self._pessimistic(torch.sigmoid(self.er(xa_pi)))
             lam = self.multiplier(x)
             loss_pi = loss_pi + lam.detach() * (er_pi - b.delta)
+        elif self.dual is not None:
+            er_pi = self._pessimistic(torch.sigmoid(self.er(xa_pi)))
+            dual = self.dual(b.delta)
+            loss_pi = loss_pi + dual * (er_pi - b.delta)
         elif self.conditioned and self.lambda_er > 0.0:
             er_pi = self._pessimistic(torch.sigmoid(self.er(xa_pi)))
             loss_pi = loss_pi + self.lambda_er * F.relu(er_pi - b.delta)
@@ -285,6 +300,8 @@ class RiskSAC(nn.Module):
             loss_actors = loss_actors - (lam * (er_pi.detach() - b.delta)).mean()
             actors.append(self.lagrange_opt)
             lam_mean = lam.detach().mean()
+        elif self.dual is not None:
+            lam_mean = dual.mean()
         else:
             lam_mean = loss_q.new_tensor(self.lambda_er if self.conditioned else 0.0)
         for opt in actors:

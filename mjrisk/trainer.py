@@ -116,6 +116,7 @@ class Trainer:
         self.governor.choose()
         self.env = make_env(config, train=True)
         self.eval_env = make_env(config, train=False)
+        self.probe_env: RiskBound | None = None  # constraint = "dual" (made on first use)
         inner = self.env.unwrapped
         self.norm = Normalizer(inner.observation_space, inner.action_space)
         self.obs_dim, self.act_dim = inner.observation_space.shape[0], inner.action_space.shape[0]
@@ -126,7 +127,9 @@ class Trainer:
                              risk_target=config.risk_target, target_entropy=config.target_entropy,
                              constraint=config.constraint, lagrange_lr=config.lagrange_lr,
                              lagrange_max=config.lagrange_max, risk_ensemble=config.risk_ensemble,
-                             risk_pessimism=config.risk_pessimism).to(self.device)
+                             risk_pessimism=config.risk_pessimism,
+                             delta_range=(config.delta_low, config.delta_high), dual_bins=config.dual_bins,
+                             dual_lr=config.dual_lr, dual_aim=config.dual_aim).to(self.device)
         total = config.warmup_steps + config.epochs * config.steps_per_epoch
         max_episode = _time_limit(self.env)._max_episode_steps
         if config.buffer_size < max_episode:
@@ -214,6 +217,25 @@ class Trainer:
             self.buffer.set_risk_to_go(ep["indices"], values)
         self.train_returns.append(ep["ret"])
 
+    def _dual_step(self) -> None:
+        """``constraint = "dual"``: probe episodes from the fixed start (the deterministic policy, the training
+        noise), one a stratum of the training range at a bound drawn in it, then the multipliers' ascent on the
+        risks they measured. Random bounds, not the knots: no bound is probed more than its neighbours, the
+        evaluation's included. Probes stay out of the buffer, and their bounds and noise are drawn from
+        (seed, epoch), so a resumed run repeats them."""
+        dual = self.agent.dual
+        if dual is None:
+            return
+        if self.probe_env is None:
+            self.probe_env = make_env(self.config.replace(random_start=False), train=True)
+        rng = np.random.default_rng([self.config.seed, self.epoch])
+        n, low, high = dual.knots.numel(), self.config.delta_low, self.config.delta_high
+        bounds = low + (high - low) * (np.arange(n) + rng.uniform(size=n)) / n
+        seeds = rng.integers(2**32, size=n)
+        risks = [evaluate_episode(self.agent, self.norm, self.probe_env, float(d), seed=int(s))["eval_risk"]
+                 for d, s in zip(bounds, seeds)]
+        dual.ascend(bounds.tolist(), risks)
+
     # ------------------------------------------------------------------ evaluation
     def evaluate(self) -> dict[str, float]:
         deltas = self.config.eval_deltas if self.config.conditioned else self.config.eval_deltas[:1]
@@ -245,6 +267,7 @@ class Trainer:
             if self.env_steps == 0 and c.warmup_steps > 0:
                 self._collect(c.warmup_steps)
             self._collect(c.steps_per_epoch)
+            self._dual_step()
             stats = self._update(c.updates_per_epoch)
             # Divergence is named before the evaluation would trip over the policy's non-finite actions.
             bad = [k for k in ("loss_q", "loss_er", "loss_pi", "loss_alpha", "alpha")

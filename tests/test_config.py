@@ -32,6 +32,13 @@ def test_every_key_is_documented_in_the_dataclass():
                                      "constraint": "lagrangian"}),
     ("two_rooms_dubins_swept", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "lambda_er": 20.0,
                                 "constraint": "lagrangian", "risk_model": "swept", "process_noise_std": 0.5}),
+    ("one_obstacle_dual", {"env_id": "mjrisk/OneObstacle-Point-v0", "epochs": 200, "lambda_er": 10.0,
+                           "constraint": "dual", "risk_model": "state", "dual_aim": 0.8}),
+    ("one_obstacle_swept_dual", {"env_id": "mjrisk/OneObstacle-Point-v0", "epochs": 200, "constraint": "dual",
+                                 "risk_model": "swept", "process_noise_std": 0.5, "dual_aim": 0.85}),
+    ("two_rooms_dubins_swept_dual", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "lambda_er": 20.0,
+                                     "constraint": "dual", "risk_model": "swept", "process_noise_std": 0.5,
+                                     "dual_aim": 0.85}),
 ])
 def test_shipped_configs_follow_the_paper(name, expected):
     c = TrainConfig.load(resolve_config(name))
@@ -48,7 +55,7 @@ def test_all_shipped_configs_are_tested():
     assert {p.stem for p in configs_dir().glob("*.toml")} == {
         "one_obstacle", "one_obstacle_fixed_delta", "one_obstacle_sac", "two_rooms_dubins", "flytrap_big",
         "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian",
-        "two_rooms_dubins_swept"}
+        "two_rooms_dubins_swept", "one_obstacle_dual", "one_obstacle_swept_dual", "two_rooms_dubins_swept_dual"}
 
 
 @pytest.mark.parametrize(("override", "key"), [
@@ -58,6 +65,7 @@ def test_all_shipped_configs_are_tested():
     ("gamma=2", "gamma"), ("eval_deltas=[1.2]", "eval_deltas"), ("budget='some'", "budget"),
     ("risk_target='td'", "risk_target"), ("lr=0", "lr"), ("delta_low=0.5", "delta_high"),
     ("risk_model='corner'", "risk_model"), ("constraint='hard'", "constraint"), ("lagrange_lr=0", "lagrange_lr"),
+    ("dual_aim=1.2", "dual_aim"), ("dual_bins=0", "dual_bins"),
     ("lagrange_max=inf", "lagrange_max"), ("risk_ensemble=0", "risk_ensemble"),
     ("risk_ensemble=2.5", "risk_ensemble"), ("risk_pessimism=-1", "risk_pessimism"),
     ("risk_pessimism=1", "risk_pessimism"),  # a spread needs risk_ensemble >= 2

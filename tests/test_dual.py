@@ -1,0 +1,106 @@
+"""The multipliers over the bound (constraint = "dual"): interpolation, the clipped relative ascent, and the
+trainer's probes from the start."""
+
+import pytest
+import torch
+
+from mjrisk.config import ConfigError
+from mjrisk.dual import BinnedMultiplier
+from mjrisk.sac import RiskSAC
+from mjrisk.trainer import Trainer
+from tests.test_sac import _fixed_risk_critic, _random_batch
+from tests.test_trainer import rows, tiny
+
+
+def multiplier(**changes):
+    return BinnedMultiplier(0.05, 0.4, **{"bins": 8, "initial": 10.0, "maximum": 100.0, "lr": 1.0, **changes})
+
+
+def test_lambda_is_piecewise_linear_over_the_knots_and_constant_outside():
+    m = multiplier()
+    with torch.no_grad():
+        m.value.copy_(torch.arange(8.0))
+    knots = m.knots
+    assert torch.allclose(m(knots), torch.arange(8.0))
+    mid = (knots[2] + knots[3]) / 2
+    assert float(m(mid[None])) == pytest.approx(2.5, abs=1e-5)
+    assert float(m(torch.tensor([0.0]))) == 0.0 and float(m(torch.tensor([0.9]))) == pytest.approx(7.0)
+    w = m.weights(torch.rand(100) * 0.5)
+    assert torch.allclose(w.sum(1), torch.ones(100)) and (w >= 0).all()
+
+
+def test_an_excess_raises_its_knots_a_slack_lowers_them_as_fast():
+    m = multiplier()
+    m.ascend([0.1], [0.9])  # 8x its bound: clipped to a relative excess of 1
+    up = m.value.clone()
+    k = int(torch.argmin((m.knots - 0.1).abs()))
+    assert float(up[k]) == pytest.approx(11.0)  # 0.1 is the knot itself: all of the step lands there
+    assert torch.equal(torch.cat([up[:k], up[k + 1:]]), torch.full((7,), 10.0))
+    m.ascend([0.1], [0.0])  # the largest slack: the same step down
+    assert torch.allclose(m.value, torch.full((8,), 10.0))
+    m.ascend([0.1], [0.15])  # half its bound over: half a step
+    assert float(m.value[k]) == pytest.approx(10.5)
+    m.ascend([0.125], [1.0])  # between knots: the step splits by the interpolation weights
+    assert float(m.value[k]) == pytest.approx(11.0) and float(m.value[k + 1]) == pytest.approx(10.5)
+
+
+def test_knots_stay_within_zero_and_the_maximum_and_aim_moves_the_fixed_point():
+    m = multiplier(initial=1.0, maximum=3.0, lr=2.0)
+    m.ascend([0.2], [0.0])
+    assert float(m.value.min()) == 0.0
+    for _ in range(5):
+        m.ascend([0.2], [1.0])
+    assert float(m.value.max()) == 3.0
+    aimed = multiplier(aim=0.5)
+    aimed.ascend([0.2], [0.2])  # exactly at the bound, but twice its aim: an excess
+    plain = multiplier()
+    plain.ascend([0.2], [0.2])
+    assert float(aimed.value.max()) == pytest.approx(11.0) and torch.allclose(plain.value, torch.full((8,), 10.0))
+
+
+@pytest.mark.parametrize("bad", [dict(bins=0), dict(initial=200.0), dict(lr=0.0), dict(aim=1.5), dict(aim=0.0)])
+def test_bad_settings_are_refused(bad):
+    with pytest.raises(ValueError):
+        multiplier(**bad)
+    with pytest.raises(ValueError, match="2 bounds but 1 risks"):
+        multiplier().ascend([0.1, 0.2], [0.3])
+
+
+def test_the_policy_sees_the_multiplier_of_its_bound():
+    torch.manual_seed(0)
+    agent = RiskSAC(4, 2, conditioned=True, hidden=(32, 32), constraint="dual", lambda_er=7.0)
+    _fixed_risk_critic(agent, 0.3)
+    stats = agent.update(_random_batch(), torch.Generator().manual_seed(0))
+    assert float(stats["lambda_mean"]) == pytest.approx(7.0)
+    assert {"dual.knots", "dual.value"} <= set(agent.state_dict())  # saved with the agent
+    assert "lagrange" not in agent.optimizers()  # the knots take no optimiser
+
+
+def test_config_checks_the_dual_settings():
+    assert tiny(constraint="dual").dual_bins == 8
+    for bad in (dict(dual_aim=0.0), dict(dual_lr=-1.0), dict(dual_bins=0), dict(lambda_er=200.0)):
+        with pytest.raises(ConfigError):
+            tiny(constraint="dual", **bad)
+
+
+def test_trainer_probes_from_the_start_and_moves_the_knots(tmp_path):
+    config = tiny(constraint="dual", dual_bins=3)
+    trainer = Trainer(config, tmp_path / "run", quiet=True)
+    trainer.train()
+    values = trainer.agent.dual.value
+    assert not torch.allclose(values, torch.full((3,), config.lambda_er))
+    # the probes are deterministic: the same seed gives the same knots and progress
+    again = Trainer(config, tmp_path / "again", quiet=True)
+    again.train()
+    assert torch.equal(values, again.agent.dual.value) and rows(tmp_path / "run") == rows(tmp_path / "again")
+
+
+def test_a_dual_run_resumes_exactly(tmp_path):
+    config = tiny(constraint="dual", process_noise_std=0.3, dual_bins=3)
+    full = Trainer(config, tmp_path / "full", quiet=True).train()
+    part = Trainer(config, tmp_path / "part", quiet=True).train(stop_after=3)
+    resumed = Trainer(config, part, resume=True, quiet=True)
+    resumed.train()
+    assert rows(part) == rows(full)
+
+
