@@ -19,11 +19,11 @@ noise of a closed-loop probe, the bounds between the knots).
 The ascent follows the gradient of ``sum_i lambda(Delta_i) * e_i`` with respect to the knots: episode ``i`` moves
 the two knots around its Delta in proportion to its interpolation weights, by ``lr * e_i``. The error is the
 episode's relative excess over its aim, ``e_i = (risk_i - a_i) / a_i`` with ``a_i = aim * Delta_i``, clipped to
-``[-1, 1]``: a risk can exceed its aim by far more than it can fall short of it (``risk_i >= 0``), and early in
-training nearly every episode ends in a wall. Unclipped, those episodes wind the multipliers up to their maximum
-within a few epochs, and a slack of at most ``a_i`` an episode then takes a hundred epochs and more to bring them
-down. Clipped, an excess moves a knot no faster than a slack does, and the fixed point is still the one where the
-risks sit at their aim. A knot stays in ``[0, maximum]``.
+``[-1, 1]``: a risk can exceed its aim by far more than it can fall short of it (``risk_i >= 0``). Early in training
+nearly every probe ends in a wall: at a bound of 0.05, a risk near 1 is a relative excess of 19, while the largest
+slack is 1, so unclipped, each such epoch would take nineteen slack ones to undo. Clipped, an excess moves a knot
+no faster than a slack does; near the fixed point, where the risks sit at their aim, the clip does not act. A knot
+stays in ``[0, maximum]``.
 """
 
 from __future__ import annotations
