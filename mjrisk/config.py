@@ -86,6 +86,11 @@ class TrainConfig:
     measured risk's relative excess over its aim, clipped to [-1, 1]; :mod:`mjrisk.dual`)."""
     dual_aim: float = 1.0
     """The multipliers aim the probes' risk at ``dual_aim * Delta`` (``constraint = "dual"``; in (0, 1])."""
+    policy_average: int = 0
+    """Export the average of the policy's weights over about the last ``policy_average`` epochs (moved once an
+    epoch at the rate ``max(1 / policy_average, 1 / epoch)``: the running mean of every epoch so far until then);
+    0 exports the last epoch's weights (the paper's). The evaluation episodes in ``progress.csv`` and the probes of
+    ``constraint = "dual"`` run the last epoch's policy, the one the updates move."""
     risk_ensemble: int = 1
     """Risk critics trained side by side (independent initialisations, one batched forward); 1 is the paper's."""
     risk_pessimism: float = 0.0
@@ -276,6 +281,7 @@ def _validate(c: TrainConfig) -> None:
         need(c.lambda_er <= c.lagrange_max, "lambda_er",
              f"(the initial multiplier) must be <= lagrange_max = {c.lagrange_max} with constraint='dual'")
     need(c.dual_bins >= 1, "dual_bins", "must be an integer >= 1")
+    need(c.policy_average >= 0, "policy_average", "must be an integer >= 0 (epochs; 0: no average)")
     need(0.0 < c.dual_aim <= 1.0, "dual_aim", "must be in (0, 1]")
     need(c.risk_ensemble >= 1, "risk_ensemble", "must be an integer >= 1")
     need(math.isfinite(c.risk_pessimism) and c.risk_pessimism >= 0.0, "risk_pessimism", "must be a finite number >= 0")

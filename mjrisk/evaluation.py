@@ -123,7 +123,8 @@ def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
     agent = RiskSAC(planner.meta["obs_dim"], planner.meta["act_dim"], conditioned=True, hidden=config.hidden,
                     constraint=config.constraint, lambda_er=config.lambda_er, lagrange_max=config.lagrange_max,
                     risk_ensemble=config.risk_ensemble, risk_pessimism=config.risk_pessimism,
-                    delta_range=(config.delta_low, config.delta_high), dual_bins=config.dual_bins)
+                    delta_range=(config.delta_low, config.delta_high), dual_bins=config.dual_bins,
+                    average_policy=config.policy_average > 0)
     agent.load_state_dict(safe_load(run_dir / "checkpoint.pt", STATE_FORMAT)["agent"])
     obs, _ = gym.make(config.env_id).unwrapped.reset(seed=0)
     x = planner.network_input(np.tile(obs, (len(deltas), 1)), np.asarray(deltas))

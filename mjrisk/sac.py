@@ -20,6 +20,11 @@ Either way the policy sees the risk critic's estimate, and a critic that underes
 lets the policy take it. ``risk_ensemble = E > 1`` trains ``E`` risk critics (independent initialisations, one
 batched forward) on the same target and gives the policy the pessimistic ``mean + risk_pessimism * std`` over
 members (clamped to [0, 1]); the bootstrap target uses the members' mean.
+
+``average_policy = True`` keeps ``policy_avg``, an average of the policy's weights that the trainer moves once an
+epoch (:meth:`RiskSAC.average_policy`) and exports instead of the last epoch's weights. A policy's plans swing from
+one epoch's updates to the next (its evaluated risk by 11 to 14 % of its mean on OneObstacle, with no correlation
+between neighbouring epochs); the average of many epochs' weights swings less.
 """
 
 from __future__ import annotations
@@ -169,7 +174,7 @@ class RiskSAC(nn.Module):
                  constraint: str = "penalty", lagrange_lr: float = 3e-4, lagrange_max: float = 100.0,
                  risk_ensemble: int = 1, risk_pessimism: float = 0.0,
                  delta_range: tuple[float, float] = (0.05, 0.4), dual_bins: int = 8, dual_lr: float = 1.0,
-                 dual_aim: float = 1.0):
+                 dual_aim: float = 1.0, average_policy: bool = False):
         super().__init__()
         if constraint not in CONSTRAINTS:
             raise ValueError(f"constraint must be one of {CONSTRAINTS}, got {constraint!r}")
@@ -185,6 +190,11 @@ class RiskSAC(nn.Module):
         in_pi = obs_dim + (1 if conditioned else 0)
         in_q = in_pi + act_dim
         self.policy = Policy(in_pi, act_dim, hidden)
+        self.policy_avg: Policy | None = None
+        if average_policy:
+            self.policy_avg = Policy(in_pi, act_dim, hidden)
+            self.policy_avg.load_state_dict(self.policy.state_dict())
+            self.policy_avg.requires_grad_(False)
         self.q = TwinQ(in_q, hidden)
         self.q_target = TwinQ(in_q, hidden)
         self.q_target.load_state_dict(self.q.state_dict())
@@ -317,6 +327,12 @@ class RiskSAC(nn.Module):
                 _polyak(self.er_target, self.er, self.tau)
         return {"loss_q": loss_q.detach(), "loss_er": loss_er.detach(), "loss_pi": loss_pi.detach(),
                 "loss_alpha": loss_alpha.detach(), "alpha": alpha, "q_er_mean": er_mean, "lambda_mean": lam_mean}
+
+    @torch.no_grad()
+    def average_policy(self, rate: float) -> None:
+        """Moves ``policy_avg`` toward the policy by ``rate`` in (0, 1] (1 copies it); nothing without one."""
+        if self.policy_avg is not None:
+            _polyak(self.policy_avg, self.policy, rate)
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         opts = {"pi": self.pi_opt, "q": self.q_opt, "er": self.er_opt, "alpha": self.alpha_opt}

@@ -129,7 +129,8 @@ class Trainer:
                              lagrange_max=config.lagrange_max, risk_ensemble=config.risk_ensemble,
                              risk_pessimism=config.risk_pessimism,
                              delta_range=(config.delta_low, config.delta_high), dual_bins=config.dual_bins,
-                             dual_lr=config.dual_lr, dual_aim=config.dual_aim).to(self.device)
+                             dual_lr=config.dual_lr, dual_aim=config.dual_aim,
+                             average_policy=config.policy_average > 0).to(self.device)
         total = config.warmup_steps + config.epochs * config.steps_per_epoch
         max_episode = _time_limit(self.env)._max_episode_steps
         if config.buffer_size < max_episode:
@@ -269,6 +270,8 @@ class Trainer:
             self._collect(c.steps_per_epoch)
             self._dual_step()
             stats = self._update(c.updates_per_epoch)
+            if c.policy_average:
+                self.agent.average_policy(max(1.0 / c.policy_average, 1.0 / (self.epoch + 1)))
             # Divergence is named before the evaluation would trip over the policy's non-finite actions.
             bad = [k for k in ("loss_q", "loss_er", "loss_pi", "loss_alpha", "alpha")
                    if c.updates_per_epoch and not math.isfinite(stats[k])]
@@ -327,7 +330,8 @@ class Trainer:
                 "algo": self.config.algo, "epoch": self.epoch, "risk_model": self.config.risk_model,
                 "constraint": self.config.constraint,
                 "delta_range": [self.config.delta_low, self.config.delta_high], **self.norm.to_meta()}
-        weights = {k: v.cpu() for k, v in self.agent.policy.state_dict().items()}  # loadable anywhere
+        policy = self.agent.policy if self.agent.policy_avg is None else self.agent.policy_avg
+        weights = {k: v.cpu() for k, v in policy.state_dict().items()}  # loadable anywhere
         return {"format": POLICY_FORMAT, "state_dict": weights, "meta": json.dumps(meta)}
 
     def save_checkpoint(self) -> None:

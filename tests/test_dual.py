@@ -104,3 +104,33 @@ def test_a_dual_run_resumes_exactly(tmp_path):
     assert rows(part) == rows(full)
 
 
+
+
+def test_the_exported_policy_is_the_running_average_of_the_epochs_weights(tmp_path):
+    """policy_average = N: the exported weights are the running mean of every epoch's policy for the first N
+    epochs; without it, the last epoch's."""
+    config = tiny(policy_average=10)
+    trainer = Trainer(config, tmp_path / "avg", quiet=True)
+    snapshots = []
+    for epoch in range(1, config.epochs + 1):
+        trainer.train(stop_after=epoch)
+        snapshots.append({k: v.clone() for k, v in trainer.agent.policy.state_dict().items()})
+    exported = torch.load(tmp_path / "avg" / "policy.pt", weights_only=True)["state_dict"]
+    for key, value in exported.items():
+        mean = torch.stack([s[key] for s in snapshots]).mean(0)
+        assert torch.allclose(value, mean, atol=1e-6), key
+        assert not torch.allclose(value, snapshots[-1][key])
+    plain = Trainer(tiny(), tmp_path / "plain", quiet=True)
+    plain.train()
+    exported = torch.load(tmp_path / "plain" / "policy.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(v, plain.agent.policy.state_dict()[k]) for k, v in exported.items())
+
+
+def test_an_averaging_run_resumes_exactly(tmp_path):
+    config = tiny(policy_average=2, constraint="dual", dual_bins=2)
+    Trainer(config, tmp_path / "full", quiet=True).train()
+    part = Trainer(config, tmp_path / "part", quiet=True).train(stop_after=3)
+    Trainer(config, part, resume=True, quiet=True).train()
+    a = torch.load(tmp_path / "full" / "policy.pt", weights_only=True)["state_dict"]
+    b = torch.load(part / "policy.pt", weights_only=True)["state_dict"]
+    assert rows(part) == rows(tmp_path / "full") and all(torch.equal(a[k], b[k]) for k in a)
