@@ -39,7 +39,7 @@ def test_every_key_is_documented_in_the_dataclass():
                                  "policy_average": 20}),
     ("two_rooms_dubins_swept_dual", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "lambda_er": 20.0,
                                      "constraint": "dual", "risk_model": "swept", "process_noise_std": 0.5,
-                                     "dual_aim": 0.85}),
+                                     "dual_aim": 0.9, "policy_average": 20}),
 ])
 def test_shipped_configs_follow_the_paper(name, expected):
     c = TrainConfig.load(resolve_config(name))
