@@ -277,7 +277,8 @@ class RiskSAC(nn.Module):
             opt.step()
 
         # Policy: alpha log pi - min Q + the risk term, through frozen critics:
-        # lambda_er ReLU(Q_er - Delta) (penalty) or lambda(s, Delta) (Q_er - Delta) (lagrangian).
+        # lambda_er ReLU(Q_er - Delta) (penalty), lambda(s, Delta) (Q_er - Delta) (lagrangian) or
+        # lambda(Delta) (Q_er - Delta) (dual, its knots moved by the trainer's probes, not by this loss).
         for p in (*self.q.parameters(), *self.er.parameters()):
             p.requires_grad_(False)
         a_pi, logp = self.policy.sample(x, generator)

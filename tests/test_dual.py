@@ -95,6 +95,30 @@ def test_trainer_probes_from_the_start_and_moves_the_knots(tmp_path):
     assert torch.equal(values, again.agent.dual.value) and rows(tmp_path / "run") == rows(tmp_path / "again")
 
 
+def test_probes_run_from_the_fixed_start_with_the_training_noise_at_bounds_in_each_stratum(tmp_path, monkeypatch):
+    import mjrisk.trainer as trainer_module
+
+    seen = []
+    real = trainer_module.evaluate_episode
+
+    def spy(agent, norm, env, delta, *, seed, start=None):
+        out = real(agent, norm, env, delta, seed=seed, start=start)
+        inner = env.unwrapped
+        seen.append((delta, inner.random_start, inner.process_noise_std))
+        return out
+
+    monkeypatch.setattr(trainer_module, "evaluate_episode", spy)
+    config = tiny(constraint="dual", dual_bins=4, process_noise_std=0.3, epochs=2)
+    Trainer(config, tmp_path / "run", quiet=True).train()
+    probes = [s for s in seen if s[2] == 0.3]  # the evaluation episodes run without process noise
+    assert len(probes) == 2 * 4 and not any(random for _, random, _ in probes)
+    width = (config.delta_high - config.delta_low) / 4
+    for epoch in range(2):
+        bounds = [d for d, *_ in probes[4 * epoch: 4 * epoch + 4]]
+        assert [int((d - config.delta_low) // width) for d in bounds] == [0, 1, 2, 3]
+    assert probes[0][0] != probes[4][0]  # drawn anew each epoch
+
+
 def test_a_dual_run_resumes_exactly(tmp_path):
     config = tiny(constraint="dual", process_noise_std=0.3, dual_bins=3)
     full = Trainer(config, tmp_path / "full", quiet=True).train()
