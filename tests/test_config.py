@@ -37,6 +37,8 @@ def test_every_key_is_documented_in_the_dataclass():
     ("one_obstacle_swept_dual", {"env_id": "mjrisk/OneObstacle-Point-v0", "epochs": 200, "constraint": "dual",
                                  "risk_model": "swept", "process_noise_std": 0.5, "dual_aim": 0.9,
                                  "policy_average": 20}),
+    ("two_rooms_dubins_dual", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "lambda_er": 20.0,
+                               "constraint": "dual", "risk_model": "state", "dual_aim": 0.9, "policy_average": 20}),
     ("two_rooms_dubins_swept_dual", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "lambda_er": 20.0,
                                      "constraint": "dual", "risk_model": "swept", "process_noise_std": 0.5,
                                      "dual_aim": 0.9, "policy_average": 20}),
@@ -56,7 +58,8 @@ def test_all_shipped_configs_are_tested():
     assert {p.stem for p in configs_dir().glob("*.toml")} == {
         "one_obstacle", "one_obstacle_fixed_delta", "one_obstacle_sac", "two_rooms_dubins", "flytrap_big",
         "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian",
-        "two_rooms_dubins_swept", "one_obstacle_dual", "one_obstacle_swept_dual", "two_rooms_dubins_swept_dual"}
+        "two_rooms_dubins_swept", "one_obstacle_dual", "one_obstacle_swept_dual", "two_rooms_dubins_dual",
+        "two_rooms_dubins_swept_dual"}
 
 
 @pytest.mark.parametrize(("override", "key"), [
