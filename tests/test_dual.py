@@ -158,3 +158,15 @@ def test_an_averaging_run_resumes_exactly(tmp_path):
     a = torch.load(tmp_path / "full" / "policy.pt", weights_only=True)["state_dict"]
     b = torch.load(part / "policy.pt", weights_only=True)["state_dict"]
     assert rows(part) == rows(tmp_path / "full") and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_the_shipped_dual_policy_keeps_the_state_bound_without_certification():
+    """Its raw plans from the fixed start stay within Delta at every bound of its training range, using most of
+    it (measured 0.84 to 0.92 Delta)."""
+    from mjrisk.planner import Planner
+
+    planner = Planner.pretrained("OneObstacle-Point-dual")
+    assert planner.meta["constraint"] == "dual" and planner.delta_range == (0.05, 0.4)
+    for delta in (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4):
+        plan = planner.plan(delta=delta, certify=None)
+        assert plan.success and 0.8 * delta < plan.risk <= delta, (delta, plan.risk)
