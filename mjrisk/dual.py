@@ -1,4 +1,4 @@
-"""Lagrange multipliers over the risk bound, raised and lowered by the risk that training episodes measure.
+"""Lagrange multipliers over the risk bound, raised and lowered by the risk that probe episodes measure.
 
 ``constraint = "dual"`` (:mod:`mjrisk.sac`) holds the bound with ``lambda(Delta) * (Q_er - Delta)`` in the policy
 loss, where ``lambda(Delta)`` is piecewise linear over ``bins`` knots spread evenly over the training range of

@@ -168,9 +168,9 @@ class Planner:
         ``OneObstacle-Point-swept`` (``training/one_obstacle_swept.toml``: trained on the swept risk with process
         noise; with its seeds 1 and 2 it has closed-loop certified plans at every Delta 0.05 ... 0.40, shorter
         than IRA's; ``results/bounds_study_one_obstacle_ceiling.json``) and ``OneObstacle-Point-dual``
-        (``training/one_obstacle_dual.toml``: multipliers that follow the measured risk; its raw plans keep the
-        state bound at every Delta 0.05 ... 0.40, with seeds 1 and 2 at 0.89 Delta on average;
-        ``results/bounds_study_one_obstacle_dual.json``)."""
+        (``training/one_obstacle_dual.toml``: multipliers that follow the measured risk; its raw plans, like
+        those of seeds 1 and 2, keep the state bound at every Delta 0.05 ... 0.40, at 0.89 Delta on average over
+        the three; ``results/bounds_study_one_obstacle_dual.json``)."""
         path = PRETRAINED_DIR / f"{name}.pt"
         if not path.is_file():
             raise KeyError(f"no pretrained policy {name!r}; shipped: {', '.join(pretrained_names()) or 'none'}")

@@ -16,7 +16,7 @@ The policy holds the bound in one of three ways (``constraint``):
   uses the execution risk that probe episodes from the start measured, not the critic's estimate; the trainer
   takes that step once an epoch.
 
-Either way the policy sees the risk critic's estimate, and a critic that underestimates a risky action's risk
+Whichever way, the policy sees the risk critic's estimate, and a critic that underestimates a risky action's risk
 lets the policy take it. ``risk_ensemble = E > 1`` trains ``E`` risk critics (independent initialisations, one
 batched forward) on the same target and gives the policy the pessimistic ``mean + risk_pessimism * std`` over
 members (clamped to [0, 1]); the bootstrap target uses the members' mean.
