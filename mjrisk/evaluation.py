@@ -101,7 +101,8 @@ def random_start_summary(scored: list[tuple[object, dict]], delta: float) -> dic
 
 
 def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
-    """The run's own risk critic at the scene's fixed start: ``Q_er(s0, pi(s0, Delta))`` for each bound.
+    """The run's own risk critic at the scene's fixed start: ``Q_er(s0, pi(s0, Delta))`` for each bound, with
+    ``pi`` the exported policy (the averaged one of a ``policy_average`` run).
 
     Set beside the achieved risk (:func:`calibration`) it tells two failures apart: a critic that
     underestimates the risk (critic <= Delta < achieved), and a penalty too soft to hold the bound
@@ -128,8 +129,9 @@ def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
     agent.load_state_dict(safe_load(run_dir / "checkpoint.pt", STATE_FORMAT)["agent"])
     obs, _ = gym.make(config.env_id).unwrapped.reset(seed=0)
     x = planner.network_input(np.tile(obs, (len(deltas), 1)), np.asarray(deltas))
+    policy = agent.policy if agent.policy_avg is None else agent.policy_avg
     with torch.no_grad():
-        return agent.risk(x, agent.policy.act(x)).double().tolist()
+        return agent.risk(x, policy.act(x)).double().tolist()
 
 
 # ---------------------------------------------------------------------- one scorer for every planner

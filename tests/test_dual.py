@@ -150,6 +150,21 @@ def test_the_exported_policy_is_the_running_average_of_the_epochs_weights(tmp_pa
     assert all(torch.equal(v, plain.agent.policy.state_dict()[k]) for k, v in exported.items())
 
 
+def test_critic_risk_of_an_averaging_run_scores_the_exported_policy(tmp_path):
+    from mjrisk.evaluation import critic_risk
+    from mjrisk.planner import Planner
+
+    trainer = Trainer(tiny(policy_average=10), tmp_path / "run", quiet=True)
+    trainer.train()
+    planner = Planner.load(tmp_path / "run")
+    obs, _ = planner._planning_env().reset(seed=0)
+    x = planner.network_input(obs[None].repeat(2, 0), [0.1, 0.3])
+    with torch.no_grad():
+        exported = trainer.agent.risk(x, trainer.agent.policy_avg.act(x)).double().tolist()
+        live = trainer.agent.risk(x, trainer.agent.policy.act(x)).double().tolist()
+    assert critic_risk(tmp_path / "run", [0.1, 0.3]) == pytest.approx(exported, abs=1e-6) and exported != live
+
+
 def test_an_averaging_run_resumes_exactly(tmp_path):
     config = tiny(policy_average=2, constraint="dual", dual_bins=2)
     Trainer(config, tmp_path / "full", quiet=True).train()
