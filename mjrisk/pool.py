@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing as mp
+import os
+import threading
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -33,7 +36,8 @@ def run_pool(fn: Callable[..., Any], calls: Sequence[tuple], jobs: int,
     results in the order of ``calls``. ``on_done(args, result)`` runs here as each finishes. The first failure
     cancels the calls not yet started, waits for the running ones, and is raised."""
     results: list[Any] = [None] * len(calls)
-    with cf.ProcessPoolExecutor(max(1, jobs), mp_context=mp.get_context("spawn")) as pool:
+    with cf.ProcessPoolExecutor(max(1, jobs), mp_context=mp.get_context("spawn"), initializer=exit_with_parent,
+                                initargs=(os.getpid(),)) as pool:
         futures = {pool.submit(fn, *args): i for i, args in enumerate(calls)}
         for future in cf.as_completed(futures):
             if future.exception() is not None:
@@ -44,6 +48,18 @@ def run_pool(fn: Callable[..., Any], calls: Sequence[tuple], jobs: int,
             if on_done is not None:
                 on_done(calls[i], results[i])
     return results
+
+
+def exit_with_parent(parent: int, every_s: float = 1.0) -> None:
+    """In a pool worker: end this process once ``parent`` is gone (killed, say, with no chance to stop its
+    workers), instead of training on unseen. A run's files are written atomically, so a run ended mid-epoch
+    resumes from its last checkpoint (``mjrisk train --resume``)."""
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(every_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def train_run(config: TrainConfig, run_dir: Path) -> Path:

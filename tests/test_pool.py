@@ -59,3 +59,52 @@ def test_run_pool_returns_in_order_and_raises_the_first_failure():
     assert pool.run_pool(_fail_on_two, [(1,), (3,), (4,)], 2) == [10, 30, 40]
     with pytest.raises(ValueError, match="two"):
         pool.run_pool(_fail_on_two, [(1,), (2,), (3,)], 1)
+
+
+_ORPHAN_PARENT = """
+import os, sys, time
+from mjrisk import pool
+
+def hang(path):
+    with open(path, "w") as f:
+        f.write(str(os.getpid()))
+    time.sleep(120)
+
+if __name__ == "__main__":
+    pool.run_pool(hang, [(sys.argv[1],)], 1)
+"""
+
+
+def test_a_worker_ends_when_its_parent_is_killed(tmp_path):
+    """A parent killed with no chance to stop its pool (SIGKILL) leaves no worker training on: each worker
+    watches its parent and exits once it is gone."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "parent.py"
+    script.write_text(_ORPHAN_PARENT)
+    pid_file = tmp_path / "worker.pid"
+    parent = subprocess.Popen([sys.executable, str(script), str(pid_file)], cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + 60
+        while not (pid_file.exists() and pid_file.read_text()) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        worker = int(pid_file.read_text())
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait()
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline:
+            try:
+                os.kill(worker, 0)  # still there (a zombie is reaped by init, not by us)
+            except ProcessLookupError:
+                break
+            time.sleep(0.2)
+        else:
+            os.kill(worker, signal.SIGKILL)
+            pytest.fail("the worker outlived its killed parent by 15 s")
+    finally:
+        if parent.poll() is None:
+            parent.kill()
