@@ -121,17 +121,12 @@ def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
     if not config.conditioned:
         raise ValueError(f"{run_dir} is a {config.algo!r} run: it has no risk critic")
     planner = Planner.load(run_dir)
-    agent = RiskSAC(planner.meta["obs_dim"], planner.meta["act_dim"], conditioned=True, hidden=config.hidden,
-                    constraint=config.constraint, lambda_er=config.lambda_er, lagrange_max=config.lagrange_max,
-                    risk_ensemble=config.risk_ensemble, risk_pessimism=config.risk_pessimism,
-                    delta_range=(config.delta_low, config.delta_high), dual_bins=config.dual_bins,
-                    average_policy=config.policy_average > 0)
+    agent = RiskSAC.from_config(config, planner.meta["obs_dim"], planner.meta["act_dim"])
     agent.load_state_dict(safe_load(run_dir / "checkpoint.pt", STATE_FORMAT)["agent"])
     obs, _ = gym.make(config.env_id).unwrapped.reset(seed=0)
     x = planner.network_input(np.tile(obs, (len(deltas), 1)), np.asarray(deltas))
-    policy = agent.policy if agent.policy_avg is None else agent.policy_avg
     with torch.no_grad():
-        return agent.risk(x, policy.act(x)).double().tolist()
+        return agent.risk(x, agent.exported_policy.act(x)).double().tolist()
 
 
 # ---------------------------------------------------------------------- one scorer for every planner

@@ -30,13 +30,16 @@ between neighbouring epochs); the average of many epochs' weights swings less.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from mjrisk.dual import BinnedMultiplier
+
+if TYPE_CHECKING:
+    from mjrisk.config import TrainConfig
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 CONSTRAINTS = ("penalty", "lagrangian", "dual")
@@ -217,6 +220,23 @@ class RiskSAC(nn.Module):
         if conditioned and constraint == "dual":
             self.dual = BinnedMultiplier(*delta_range, bins=dual_bins, initial=lambda_er, maximum=lagrange_max,
                                          lr=dual_lr, aim=dual_aim)
+
+    @classmethod
+    def from_config(cls, config: TrainConfig, obs_dim: int, act_dim: int) -> RiskSAC:
+        """The agent that ``config`` trains (the trainer's, and the one a run's checkpoint loads into)."""
+        return cls(obs_dim, act_dim, conditioned=config.conditioned, hidden=config.hidden, lr=config.lr,
+                   risk_lr=config.risk_lr, gamma=config.gamma, tau=config.tau,
+                   lambda_er=config.lambda_er if config.conditioned else 0.0, risk_target=config.risk_target,
+                   target_entropy=config.target_entropy, constraint=config.constraint,
+                   lagrange_lr=config.lagrange_lr, lagrange_max=config.lagrange_max,
+                   risk_ensemble=config.risk_ensemble, risk_pessimism=config.risk_pessimism,
+                   delta_range=(config.delta_low, config.delta_high), dual_bins=config.dual_bins,
+                   dual_lr=config.dual_lr, dual_aim=config.dual_aim, average_policy=config.policy_average > 0)
+
+    @property
+    def exported_policy(self) -> Policy:
+        """The policy a run exports: the average of its epochs' weights where it keeps one, else the policy."""
+        return self.policy if self.policy_avg is None else self.policy_avg
 
     # ------------------------------------------------------------------ inputs
     def policy_input(self, obs: Tensor, delta: Tensor) -> Tensor:

@@ -121,16 +121,7 @@ class Trainer:
         self.norm = Normalizer(inner.observation_space, inner.action_space)
         self.obs_dim, self.act_dim = inner.observation_space.shape[0], inner.action_space.shape[0]
         torch.manual_seed(config.seed)  # network initialisation
-        self.agent = RiskSAC(self.obs_dim, self.act_dim, conditioned=config.conditioned, hidden=config.hidden,
-                             lr=config.lr, risk_lr=config.risk_lr, gamma=config.gamma, tau=config.tau,
-                             lambda_er=config.lambda_er if config.conditioned else 0.0,
-                             risk_target=config.risk_target, target_entropy=config.target_entropy,
-                             constraint=config.constraint, lagrange_lr=config.lagrange_lr,
-                             lagrange_max=config.lagrange_max, risk_ensemble=config.risk_ensemble,
-                             risk_pessimism=config.risk_pessimism,
-                             delta_range=(config.delta_low, config.delta_high), dual_bins=config.dual_bins,
-                             dual_lr=config.dual_lr, dual_aim=config.dual_aim,
-                             average_policy=config.policy_average > 0).to(self.device)
+        self.agent = RiskSAC.from_config(config, self.obs_dim, self.act_dim).to(self.device)
         total = config.warmup_steps + config.epochs * config.steps_per_epoch
         max_episode = _time_limit(self.env)._max_episode_steps
         if config.buffer_size < max_episode:
@@ -330,8 +321,7 @@ class Trainer:
                 "algo": self.config.algo, "epoch": self.epoch, "risk_model": self.config.risk_model,
                 "constraint": self.config.constraint,
                 "delta_range": [self.config.delta_low, self.config.delta_high], **self.norm.to_meta()}
-        policy = self.agent.policy if self.agent.policy_avg is None else self.agent.policy_avg
-        weights = {k: v.cpu() for k, v in policy.state_dict().items()}  # loadable anywhere
+        weights = {k: v.cpu() for k, v in self.agent.exported_policy.state_dict().items()}  # loadable anywhere
         return {"format": POLICY_FORMAT, "state_dict": weights, "meta": json.dumps(meta)}
 
     def save_checkpoint(self) -> None:
