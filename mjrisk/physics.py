@@ -203,7 +203,10 @@ class Mover:
 
 def _segment_box_distance(px: float, py: float, qx: float, qy: float, x0: float, y0: float, x1: float,
                           y1: float) -> float:
-    """The distance between the segment ``p -> q`` and the box ``[x0, x1] x [y0, y1]`` (0 where they meet)."""
+    """The distance between the segment ``p -> q`` and the box ``[x0, x1] x [y0, y1]`` (0 where they meet).
+
+    The scalar coding of :func:`mjrisk.swept.segment_wall_distance` for the mover's per-step hot path (numpy on
+    one segment costs more than the test); a test holds the two to the same values."""
     dx, dy = qx - px, qy - py
     t_lo, t_hi = 0.0, 1.0  # clip the segment to the box (Liang-Barsky): any part left means they meet
     for d, p, lo, hi in ((dx, px, x0, x1), (dy, py, y0, y1)):

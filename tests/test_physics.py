@@ -121,3 +121,25 @@ def test_dubins_kinematics():
         car.velocity(math.pi / 4, -0.5)
     assert car.speed == 0.0 and -math.pi < car.theta <= math.pi
     assert car.theta == pytest.approx(math.atan2(math.sin(6 * math.pi / 4), math.cos(6 * math.pi / 4)))
+
+
+@pytest.mark.parametrize("name", ["OneObstacle", "FourRooms"])
+def test_scalar_segment_distance_agrees_with_the_batched_one(name, rng):
+    """The mover's scalar segment-to-box distance (its per-step hot path) and the batched one that the closed
+    loop and the swept risk use are two codings of one function: they must agree to rounding, crossings and
+    axis-parallel segments included."""
+    from mjrisk.physics import _segment_box_distance
+    from mjrisk.swept import segment_wall_distance
+
+    maze = get_maze(name)
+    h, w = maze.shape
+    p = rng.uniform(0.0, [h, w], size=(400, 2))
+    q = p + rng.uniform(-2.0, 2.0, size=(400, 2))
+    q[:50, 0] = p[:50, 0]  # vertical
+    q[50:100, 1] = p[50:100, 1]  # horizontal
+    q[100:110] = p[100:110]  # a point
+    boxes = maze.wall_boxes()
+    scalar = [min(_segment_box_distance(*a, *b, bx.x0, bx.y0, bx.x1, bx.y1) for bx in boxes) for a, b in zip(p, q)]
+    batched = segment_wall_distance(maze, p, q)
+    assert (batched == 0.0).sum() > 20 and (batched > 0.0).sum() > 20  # both kinds of segment were drawn
+    assert np.asarray(scalar) == pytest.approx(batched, abs=1e-9)
