@@ -219,7 +219,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from mjrisk.reproduce import reproduce
 
     ray = args.address if args.address else "local" if args.ray else None
-    out = reproduce(args.out, quick=args.quick, jobs=args.jobs or usable_cpus(), ray=ray)
+    jobs = args.jobs if args.jobs or ray is not None else usable_cpus()  # Ray: the cluster's CPUs by default
+    out = reproduce(args.out, quick=args.quick, jobs=jobs, ray=ray)
     print(f"wrote the tables, calibration, figures and videos into {out}")
     return 0
 
@@ -365,9 +366,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="reduced budgets: minutes, and every output says so")
     p.add_argument("--jobs", type=_positive_int, default=None,
                    help="train this many runs at once, each in its own process with its share of the CPUs "
-                        "(default: the CPUs this process may use)")
+                        "(default: the CPUs this process may use; with Ray, as many as the cluster's CPUs)")
     p.add_argument("--ray", action="store_true",
-                   help="train the runs as Ray tasks on this machine, one CPU each (mjrisk[ray]; --jobs is unused)")
+                   help="train the runs as Ray tasks on this machine, one CPU each (mjrisk[ray]; with --jobs, at "
+                        "most that many at once)")
     p.add_argument("--address", default=None,
                    help="train the runs as Ray tasks on this Ray cluster (HEAD:6379; mjrisk[ray])")
     p.set_defaults(func=_cmd_reproduce)

@@ -141,11 +141,12 @@ def _setup(budget: Budget, env_id: str, sigma: float) -> dict[str, Any]:
             "risk_paper_way": "1 - prod(1 - r_b) over the path's states after the start, r_b by 500-sample MC"}
 
 
-def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: Stages, jobs: int,
+def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: Stages, jobs: int | None,
                ray: str | None = None) -> list[Path]:
     """Train every ``(config, seed)``; with ``jobs > 1``, that many at once (:mod:`mjrisk.pool`); with ``ray``
-    (``"local"`` or a cluster's address), as Ray tasks of one CPU each (:func:`mjrisk.sweep.run_tasks`)."""
-    if jobs <= 1 and ray is None:
+    (``"local"`` or a cluster's address), as Ray tasks of one CPU each (:func:`mjrisk.sweep.run_tasks`), at
+    most ``jobs`` at once (``None``: as many as the cluster's CPUs)."""
+    if ray is None and (jobs is None or jobs <= 1):
         return [_train(name, seed, out, budget, stages) for name, seed in tasks]
     todo = []
     for name, seed in tasks:
@@ -166,9 +167,10 @@ def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: 
     if ray is not None:
         from mjrisk.sweep import run_tasks
 
-        stages.log(f"training {len(todo)} runs as Ray tasks ({'this machine' if ray == 'local' else ray})")
+        at_once = "" if jobs is None else f", at most {jobs} at once"
+        stages.log(f"training {len(todo)} runs as Ray tasks ({'this machine' if ray == 'local' else ray}{at_once})")
         run_tasks(_train, [(name, seed, out.resolve(), budget, None, 1) for name, seed, _ in todo],
-                  address=None if ray == "local" else ray, on_done=report)
+                  address=None if ray == "local" else ray, max_concurrent=jobs, on_done=report)
     else:
         from mjrisk.pool import run_pool, threads_per_job
 
@@ -294,9 +296,10 @@ def write_flytrap(out: Path, runs: list[Path], budget: Budget, delta: float = 0.
     return result
 
 
-def reproduce(out: str | Path, *, quick: bool = False, jobs: int = 1, ray: str | None = None) -> Path:
+def reproduce(out: str | Path, *, quick: bool = False, jobs: int | None = 1, ray: str | None = None) -> Path:
     """Run the whole reproduction into ``out``; returns it. ``jobs`` trains that many runs at once; ``ray``
-    (``"local"`` or a Ray cluster's address) trains them as Ray tasks instead. The outputs are the same."""
+    (``"local"`` or a Ray cluster's address) trains them as Ray tasks instead, at most ``jobs`` at once
+    (``None``: as many as the cluster's CPUs). The outputs are the same."""
     from mjrisk.planner import Planner
 
     try:  # the figures need it: say so before hours of training, not after

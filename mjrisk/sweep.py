@@ -417,20 +417,30 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
 
 
 def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], *, address: str | None = None, cpus_per_task: int = 1,
-              max_retries: int = 3, on_done: Callable[[tuple, Any], None] | None = None) -> list[Any]:
+              max_retries: int = 3, max_concurrent: int | None = None,
+              on_done: Callable[[tuple, Any], None] | None = None) -> list[Any]:
     """``fn(*args)`` for every ``args`` in ``tasks`` as Ray tasks of ``cpus_per_task`` CPUs, on the local Ray
     (started here with this process's CPUs and stopped at the end) or the cluster at ``address``; returns the
-    results in the order of ``tasks``. A task whose worker dies is retried ``max_retries`` times, so ``fn`` must
-    be resumable (training is: it resumes from its checkpoint). ``on_done(args, result)`` as each finishes."""
+    results in the order of ``tasks``. At most ``max_concurrent`` tasks are submitted at once (default: all,
+    and Ray runs as many as the cluster's CPUs allow). A task whose worker dies is retried ``max_retries``
+    times, so ``fn`` must be resumable (training is: it resumes from its checkpoint). ``on_done(args,
+    result)`` as each finishes."""
+    if max_concurrent is not None and (isinstance(max_concurrent, bool) or not isinstance(max_concurrent, int)
+                                       or max_concurrent < 1):
+        raise ValueError(f"max_concurrent must be an integer >= 1 or None, got {max_concurrent!r}")
     try:
         import ray
     except ImportError:
         raise ImportError("running on Ray needs it: pip install 'mjrisk[ray]'") from None
     with _ray_session(ray, address):
         remote = ray.remote(num_cpus=cpus_per_task, max_retries=max_retries)(fn)
-        pending = {remote.remote(*args): i for i, args in enumerate(tasks)}
+        waiting = list(enumerate(tasks))[::-1]  # popped from the end: in the order of tasks
+        pending: dict[Any, int] = {}
         results: list[Any] = [None] * len(tasks)
-        while pending:
+        while waiting or pending:
+            while waiting and (max_concurrent is None or len(pending) < max_concurrent):
+                i, args = waiting.pop()
+                pending[remote.remote(*args)] = i
             done, _ = ray.wait(list(pending), num_returns=1)
             i = pending.pop(done[0])
             results[i] = ray.get(done[0])

@@ -189,3 +189,32 @@ def test_a_session_already_started_is_used_and_another_address_refused(local_ray
     assert local_ray.is_initialized()  # and it is left running for its owner
     with pytest.raises(ValueError, match="already initialised.*10.9.9.9:6379"):
         run_tasks(lambda x: -x, [(-1,)], address="10.9.9.9:6379")
+
+
+def _meets_the_next(folder: str, i: int, wait: float) -> bool:
+    """A task that says it has started; task 0 then waits up to ``wait`` seconds to see task 1 start."""
+    open(os.path.join(folder, f"{i}.started"), "w").close()
+    deadline = time.monotonic() + wait
+    while i == 0 and time.monotonic() < deadline:
+        if os.path.exists(os.path.join(folder, "1.started")):
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_tasks_on_ray_run_at_most_max_concurrent_at_once(local_ray, tmp_path):
+    from mjrisk.sweep import run_tasks
+
+    capped, free = tmp_path / "capped", tmp_path / "free"
+    capped.mkdir(), free.mkdir()
+    # One at a time, task 1 is not submitted before task 0 has returned: task 0 never sees it start.
+    assert run_tasks(_meets_the_next, [(str(capped), i, 3.0) for i in range(3)], max_concurrent=1)[0] is False
+    # The control: uncapped, the cluster's two CPUs run tasks 0 and 1 together (however slowly workers start).
+    assert run_tasks(_meets_the_next, [(str(free), i, 120.0) for i in range(3)])[0] is True
+
+
+def test_max_concurrent_is_checked():
+    from mjrisk.sweep import run_tasks
+
+    with pytest.raises(ValueError, match="max_concurrent"):
+        run_tasks(abs, [(1,)], max_concurrent=0)
