@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import hashlib
 import io
 import json
 import os
@@ -135,10 +136,14 @@ def plan_trials(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[
     points: list[dict[str, Any]] = [{}]
     for key, values in grid.items():
         points = [p | {key: v} for p in points for v in values]
-    trials = []
+    trials, named = [], {}
     for point in points:
         for seed in seeds:
             trial = TrialSpec(_trial_name(point, seed), point | {"seed": int(seed)})
+            if trial.name in named:  # one writer per run folder: two trials must never share one
+                raise SweepError(f"trials {named[trial.name]} and {trial.overrides} would share the folder "
+                                 f"trials/{trial.name}; give the grid values that differ in more than punctuation")
+            named[trial.name] = trial.overrides
             try:
                 TrainConfig.load(path, trial.overrides)
             except ConfigError as err:
@@ -153,8 +158,13 @@ def _trial_name(point: dict[str, Any], seed: int) -> str:
 
 
 def _slug(value: Any) -> str:
+    """A value as a folder-name part: its text where that is safe, else the text with the unsafe characters
+    replaced and a short hash of the value, so that values differing only in those characters stay apart."""
     text = json.dumps(value) if not isinstance(value, str) else value
-    return "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in text)
+    safe = "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in text)
+    if safe == text:
+        return safe
+    return f"{safe}~{hashlib.sha1(json.dumps(value).encode()).hexdigest()[:8]}"
 
 
 # ---------------------------------------------------------------------- one trial (no Ray here)

@@ -65,6 +65,17 @@ def test_grid_and_seeds_parse_and_refuse_what_they_cannot_run(tiny):
         plan_trials(tiny, parse_grid(["lambda_er=-1"]), [0])
 
 
+def test_trial_folders_stay_apart_when_values_differ_only_in_punctuation(tiny, monkeypatch):
+    from mjrisk import sweep as sweep_module
+
+    names = {sweep_module._trial_name({"eval_deltas": v}, 0) for v in ([0.1, 0.2], [0.12], "a b", "a_b", "a/b")}
+    assert len(names) == 5 and all("/" not in n and " " not in n for n in names)
+    assert sweep_module._trial_name({"lambda_er": 10}, 3) == "lambda_er=10-seed3"  # safe text is kept as it is
+    monkeypatch.setattr(sweep_module, "_slug", lambda value: "same")  # were two names ever to meet, say so
+    with pytest.raises(SweepError, match="would share the folder trials/lambda_er=same-seed0"):
+        plan_trials(tiny, parse_grid(["lambda_er=10,30"]), [0])
+
+
 def test_a_trial_is_an_ordinary_run_and_resumes_from_where_it_was_killed(tiny, tmp_path):
     trial = TrialSpec("lambda_er=30-seed1", {"lambda_er": 30, "seed": 1})
     alone = _train_alone(tiny, trial.overrides, tmp_path / "alone")
