@@ -251,7 +251,7 @@ class Trainer:
         c = self.config
         last = c.epochs if stop_after is None else min(stop_after, c.epochs)
         progress = None if self.quiet else Progress(c.epochs, start=self.epoch)
-        writer = _tensorboard(self.run_dir)
+        writer = _tensorboard(self.run_dir, purge_step=self.epoch + 1 if self.epoch else None)
         while self.epoch < last:
             t0 = time.perf_counter()
             self.governor.choose()  # results do not depend on the count (mjrisk.cpu)
@@ -443,9 +443,12 @@ def _toml_dict(text: str) -> dict[str, Any]:
     return tomllib.loads(text)
 
 
-def _tensorboard(run_dir: Path):
+def _tensorboard(run_dir: Path, purge_step: int | None = None):
+    """The run's TensorBoard writer (``run_dir/tb``), or ``None`` without tensorboard. ``purge_step``: a resumed
+    run's first epoch; TensorBoard hides the events a killed run wrote from that epoch on (it was killed after
+    its last checkpoint), so the resumed epochs are not shown twice."""
     try:
         from torch.utils.tensorboard import SummaryWriter
     except Exception:  # tensorboard not installed: CSV only
         return None
-    return SummaryWriter(str(run_dir / "tb"))
+    return SummaryWriter(str(run_dir / "tb"), purge_step=purge_step)

@@ -207,9 +207,19 @@ def test_tensorboard_events_when_available(tmp_path, monkeypatch):
         def close(self):
             scalars.append(("closed", -1))
 
-    monkeypatch.setattr(trainer_module, "_tensorboard", lambda run_dir: FakeWriter())
+    purges = []
+
+    def writer(run_dir, purge_step=None):
+        purges.append(purge_step)
+        return FakeWriter()
+
+    monkeypatch.setattr(trainer_module, "_tensorboard", writer)
     Trainer(tiny(epochs=2), tmp_path / "run", quiet=True).train()
     assert ("eval_risk", 2) in scalars and ("loss_q", 1) in scalars and scalars[-1] == ("closed", -1)
+    # Killed after epoch 3 with its checkpoint at 2: the resumed run purges the killed run's events from 3 on.
+    Trainer(tiny(), tmp_path / "part", quiet=True).train(stop_after=3)
+    Trainer(tiny(), tmp_path / "part", resume=True, quiet=True).train()
+    assert purges == [None, None, 3]
 
 
 def test_pretrained_policies_ship_with_the_package(tmp_path, capsys):
