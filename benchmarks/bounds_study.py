@@ -111,10 +111,36 @@ def _distance_targets(rows: list[dict], env_id: str, groups: dict[str, list[Plan
     return out
 
 
+def _groups(items: list[list[str]]) -> dict[str, list[str]]:
+    """``--group`` arguments to ``{name: [run, ...]}``: each argument's words are ``NAME=RUN[,RUN...]`` or, after
+    the first, ``RUN[,RUN...]`` or again ``NAME=...`` with the same name (what a shell's brace expansion of
+    ``NAME=runs/x-seed{0,1,2}`` gives)."""
+    groups: dict[str, list[str]] = {}
+    for words in items:
+        name = None
+        for word in words:
+            head, sep, runs = word.partition("=")
+            if sep and (name is None or head == name):
+                name = head
+            elif name is None or sep:
+                raise SystemExit(f"--group {' '.join(words)!r}: expected NAME=RUN[,RUN...], one NAME per --group")
+            else:
+                runs = word
+            if not name:
+                raise SystemExit(f"--group {' '.join(words)!r}: the group needs a name (NAME=RUN,...)")
+            if name in groups and word == words[0]:
+                raise SystemExit(f"--group {name} is given twice; list all its runs in one --group")
+            groups.setdefault(name, []).extend(r for r in runs.split(",") if r)
+        if not groups.get(name):
+            raise SystemExit(f"--group {' '.join(words)!r}: no runs given")
+    return groups
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--group", action="append", required=True, metavar="NAME=RUN[,RUN...]",
-                        help="a named group of runs (one per seed), repeatable")
+    parser.add_argument("--group", action="append", nargs="+", required=True, metavar="NAME=RUN[,RUN...]",
+                        help="a named group of runs (one per seed), repeatable; RUNs after commas or spaces, "
+                             "each with or without its NAME= (so a shell's NAME=runs/x-seed{0,1,2} works)")
     parser.add_argument("--rollouts", type=int, default=500)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--no-reference", action="store_true", help="skip the reference planner")
@@ -128,17 +154,17 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     by_env: dict[str, dict[str, list[Planner]]] = defaultdict(dict)
-    specs = {}
-    for item in args.group:
-        name, _, runs = item.partition("=")
-        planners = [Planner.from_spec(r) for r in runs.split(",") if r]
+    specs = _groups(args.group)
+    for name, runs in specs.items():
+        planners = [Planner.from_spec(r) for r in runs]
         envs = {p.env_id for p in planners}
-        if not name or len(envs) != 1:
-            raise SystemExit(f"--group {item!r}: give NAME=RUN,... with runs of one environment")
+        if len(envs) != 1:
+            raise SystemExit(f"--group {name}: its runs are of {len(envs)} environments ({', '.join(sorted(envs))}); "
+                             "a group's runs must share one")
         by_env[envs.pop()][name] = planners
-        specs[name] = runs.split(",")
     t0 = time.perf_counter()
-    result = {"command": "python benchmarks/bounds_study.py " + " ".join(f"--group {g}" for g in args.group)
+    result = {"command": "python benchmarks/bounds_study.py " + " ".join(f"--group {name}={','.join(runs)}"
+                                                                          for name, runs in specs.items())
               + f" --rollouts {args.rollouts} --threads {args.threads}" + (" --no-reference" if args.no_reference
                                                                            else "")
               + (f" --max-rollouts {args.max_rollouts}" if args.max_rollouts else "")
