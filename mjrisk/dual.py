@@ -14,7 +14,9 @@ trains), and most starts have no wall near their shortest path. Their risks, nea
 whatever the policy does from the start that the bound is about.
 
 ``aim`` below 1 aims the probes' risk at ``aim * Delta``, a margin for what one probe a bound cannot see (the
-noise of a closed-loop probe, the bounds between the knots).
+noise of a closed-loop probe, the bounds between the knots). No aim is below 0.01 (a bound of 0 has no relative
+excess): a training range from 0 (``delta_low = 0``) puts the lowest knot at a bound of 0, aimed at 0.01, where the
+policy learns the least risk it can take. A closed-loop certificate at a low bound needs that input.
 
 The ascent follows the gradient of ``sum_i lambda(Delta_i) * e_i`` with respect to the knots: episode ``i`` moves
 the two knots around its Delta in proportion to its interpolation weights, by ``lr * e_i``. The error is the
