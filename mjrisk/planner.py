@@ -170,7 +170,11 @@ class Planner:
         than IRA's; ``results/bounds_study_one_obstacle_ceiling.json``) and ``OneObstacle-Point-dual``
         (``training/one_obstacle_dual.toml``: multipliers that follow the measured risk; its raw plans, like
         those of seeds 1 and 2, keep the state bound at every Delta 0.05 ... 0.40, at 0.89 Delta on average over
-        the three; ``results/bounds_study_one_obstacle_dual.json``)."""
+        the three; ``results/bounds_study_one_obstacle_dual.json``) and ``OneObstacle-Point-swept-dual``
+        (``training/one_obstacle_swept_dual.toml``: the swept risk with those multipliers, on bounds from 0; with
+        its seeds 1 and 2 its raw policy keeps the closed-loop bound within 2 se at every Delta, and it has
+        closed-loop certified plans at every Delta 0.05 ... 0.40, shorter than IRA's;
+        ``results/bounds_study_one_obstacle_d0.json``)."""
         path = PRETRAINED_DIR / f"{name}.pt"
         if not path.is_file():
             raise KeyError(f"no pretrained policy {name!r}; shipped: {', '.join(pretrained_names()) or 'none'}")

@@ -185,3 +185,24 @@ def test_the_shipped_dual_policy_keeps_the_state_bound_without_certification():
     for delta in (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4):
         plan = planner.plan(delta=delta, certify=None)
         assert plan.success and 0.8 * delta < plan.risk <= delta, (delta, plan.risk)
+
+
+def test_the_shipped_swept_dual_policy_keeps_closed_loop_bounds():
+    """Trained on the swept risk from bounds of 0 up: executed in closed loop under its risk noise, its raw
+    policy stays within Delta + 2 se at every bound of its range (0.66 Delta on average in the bounds study), and a
+    closed-loop certificate exists at the lowest bound asked of it, 0.05."""
+    import numpy as np
+
+    from mjrisk.closed_loop import closed_loop_risk
+    from mjrisk.planner import Planner
+
+    planner = Planner.pretrained("OneObstacle-Point-swept-dual")
+    assert planner.meta["risk_model"] == "swept" and planner.delta_range == (0.0, 0.4)
+    env = planner._planning_env()
+    for delta in (0.05, 0.1, 0.2, 0.3, 0.4):
+        out = closed_loop_risk(env.maze, planner.controller(delta), start=env.maze.start, goal=env.maze.goal,
+                               goal_radius=env.goal_radius, sigma=planner.meta["risk_noise_std"],
+                               radius=env.scene.radius, rollouts=500, rng=np.random.default_rng(7))
+        assert out["risk_closed_loop"] <= delta + 2 * out["risk_closed_loop_se"], (delta, out)
+    plan = planner.plan(delta=0.05, certify="closed_loop")
+    assert plan.certified and plan.risk_upper <= 0.05 and plan.success
