@@ -60,14 +60,23 @@ class ReplayBuffer:
         return {"data": self.data[: self.size].cpu().clone(), "size": self.size, "ptr": self.ptr,
                 "capacity": self.capacity}
 
-    def load_state_dict(self, state: dict) -> None:
-        if int(state["capacity"]) != self.capacity or state["data"].shape[1] != self.width:
-            raise ValueError("replay buffer checkpoint does not match this configuration")
+    def load_state_dict(self, state: dict, *, rows_added: int | None = None) -> None:
+        """Restore :meth:`state_dict`. A buffer saved with a smaller capacity loads into a larger one (a run
+        extended to more epochs) only where ``rows_added``, the rows it was ever given, shows that it never
+        overwrote one: its rows are then in the order a larger buffer would hold them."""
+        stored = int(state["capacity"])
         size, ptr = state["size"], state["ptr"]
-        if not (isinstance(size, int) and isinstance(ptr, int) and 0 <= size <= self.capacity
-                and 0 <= ptr < self.capacity and (size == self.capacity or ptr == size)
+        if state["data"].shape[1] != self.width or stored > self.capacity:
+            raise ValueError("replay buffer checkpoint does not match this configuration")
+        if not (isinstance(size, int) and isinstance(ptr, int) and 0 <= size <= stored
+                and 0 <= ptr < stored and (size == stored or ptr == size)
                 and state["data"].shape[0] == size):
             raise ValueError(f"replay buffer checkpoint is inconsistent (size={size!r}, ptr={ptr!r}, "
-                             f"{state['data'].shape[0]} rows, capacity {self.capacity})")
+                             f"{state['data'].shape[0]} rows, capacity {stored})")
+        if stored < self.capacity:
+            if rows_added != size:
+                raise ValueError(f"a replay buffer of capacity {stored} that has overwritten rows (or whose count "
+                                 f"of rows is unknown) cannot grow to {self.capacity}")
+            ptr = size
         self.size, self.ptr = size, ptr
         self.data[: self.size] = state["data"].to(self.data.device)

@@ -99,9 +99,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
         run_dir = Path(args.resume)
         if not (run_dir / "config.toml").exists():
             raise TrainingError(f"cannot resume {run_dir}: it holds no training state (config.toml)")
-        config = TrainConfig.load(run_dir / "config.toml")
-        if args.config is not None or args.set or args.seed is not None:
-            raise ConfigError("--resume continues a run with its own config: drop CONFIG, --seed and --set")
+        if args.config is not None or args.seed is not None:
+            raise ConfigError("--resume continues a run with its own config: drop CONFIG and --seed")
+        if any(item.partition("=")[0].strip() != "epochs" for item in args.set):
+            raise ConfigError("--resume continues a run with its own config: --set takes only epochs=N there "
+                              "(to extend the run)")
+        config = TrainConfig.load(run_dir / "config.toml", args.set)
         if args.video:
             _check_video_folder(args.video, "--video")
         trainer = Trainer(config, run_dir, resume=True)
@@ -323,7 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "per seed)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key (TOML syntax), repeatable")
-    p.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue the run in RUN_DIR exactly")
+    p.add_argument("--resume", default=None, metavar="RUN_DIR",
+                   help="continue the run in RUN_DIR exactly; with --set epochs=N, extend it to N epochs (as if "
+                        "trained for N from the start)")
     p.add_argument("--video", type=_video_path, default=None,
                    help="after training, write the policy's rollout video here (.mp4 or .gif)")
     p.add_argument("--delta", type=_bound, default=0.2, help="risk bound of the video's rollout")

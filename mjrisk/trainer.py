@@ -342,14 +342,22 @@ class Trainer:
     def _load_checkpoint(self) -> None:
         path = self.run_dir / "checkpoint.pt"  # its existence is checked before the folder is locked
         state = safe_load(path, STATE_FORMAT)
-        if not TrainConfig.from_dict(_toml_dict(state["config"])).same_run(self.config):
+        saved = TrainConfig.from_dict(_toml_dict(state["config"]))
+        c = self.config
+        extended = saved.epochs != c.epochs and saved.replace(epochs=c.epochs).same_run(c)
+        if not (saved.same_run(c) or extended):
             raise TrainingError(f"cannot resume {self.run_dir}: its checkpoint was made with another config")
+        if c.epochs < saved.epochs:
+            raise TrainingError(f"cannot resume {self.run_dir} with {c.epochs} epochs: it was configured for "
+                                f"{saved.epochs}, and a run is extended, never shortened")
+        epoch, env_steps = state["epoch"], state["env_steps"]
         self.agent.load_state_dict(state["agent"])
         for key, opt in self.agent.optimizers().items():
             opt.load_state_dict(state["optimizers"][key])
-        self.buffer.load_state_dict(state["buffer"])
-        epoch, env_steps = state["epoch"], state["env_steps"]
-        c = self.config
+        try:
+            self.buffer.load_state_dict(state["buffer"], rows_added=env_steps)
+        except ValueError as err:
+            raise TrainingError(f"cannot resume {self.run_dir}: {err}") from None
         if not (isinstance(epoch, int) and 0 <= epoch <= c.epochs and isinstance(env_steps, int)
                 and env_steps == (c.warmup_steps if epoch > 0 else 0) + epoch * c.steps_per_epoch):
             raise TrainingError(f"cannot resume {self.run_dir}: its checkpoint's counters are inconsistent with "
@@ -358,6 +366,8 @@ class Trainer:
         self.np_rng.bit_generator.state = json.loads(state["numpy_rng"])
         self.epoch, self.env_steps = int(state["epoch"]), int(state["env_steps"])
         self.updates, self.wall_time = int(state["updates"]), float(state["wall_time"])
+        if extended:  # the folder now describes the longer run; its checkpoints say so from the next one on
+            atomic_write_text(c.to_toml(), self.run_dir / "config.toml")
         env_state = json.loads(state["env"])
         self.env.reset(seed=self.config.seed)
         self.env.unwrapped.set_state(env_state["maze"])

@@ -65,6 +65,45 @@ def test_resume_continues_exactly(tmp_path, stop_after, changes):
     assert rows(part) == rows(full)
 
 
+@pytest.mark.parametrize("changes", [{}, {"constraint": "dual", "policy_average": 2},
+                                     {"buffer_size": 150}])  # 150: the buffer wraps in both runs
+def test_a_run_extended_to_more_epochs_equals_one_trained_for_them(tmp_path, changes):
+    """Resumed with more epochs, a finished run continues as if it had been configured for them from the start:
+    the same rows and the same exported weights (its replay buffer grows into the longer run's)."""
+    full = Trainer(tiny(epochs=6, **changes), tmp_path / "full", quiet=True).train()
+    part = Trainer(tiny(epochs=4, **changes), tmp_path / "part", quiet=True).train()
+    Trainer(tiny(epochs=6, **changes), part, resume=True, quiet=True).train()
+    assert rows(part) == rows(full) and len(rows(full)) == 6
+    a = torch.load(full / "policy.pt", weights_only=True)["state_dict"]
+    b = torch.load(part / "policy.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert TrainConfig.load(part / "config.toml").epochs == 6  # the folder describes the longer run
+
+
+def test_a_run_is_never_shortened_nor_resumed_with_other_changes(tmp_path):
+    run = Trainer(tiny(epochs=4), tmp_path / "run", quiet=True).train()
+    with pytest.raises(TrainingError, match="with 2 epochs: it was configured for 4"):
+        Trainer(tiny(epochs=2), run, resume=True, quiet=True)
+    with pytest.raises(TrainingError, match="another config"):
+        Trainer(tiny(epochs=6, lr=1e-3), run, resume=True, quiet=True)
+
+
+def test_a_buffer_that_overwrote_rows_cannot_grow():
+    from mjrisk.buffer import ReplayBuffer
+
+    small = ReplayBuffer(3, 2, 2)
+    for _ in range(4):  # the fourth row overwrote the first
+        small.add(torch.zeros(small.width))
+    with pytest.raises(ValueError, match="overwritten rows"):
+        ReplayBuffer(10, 2, 2).load_state_dict(small.state_dict(), rows_added=4)
+    grown = ReplayBuffer(10, 2, 2)
+    exact = ReplayBuffer(3, 2, 2)
+    for _ in range(3):
+        exact.add(torch.ones(exact.width))
+    grown.load_state_dict(exact.state_dict(), rows_added=3)
+    assert (grown.size, grown.ptr) == (3, 3)
+
+
 def test_resume_needs_a_training_state(tmp_path):
     with pytest.raises(TrainingError, match="no training state"):
         Trainer(tiny(), tmp_path / "empty", resume=True, quiet=True)
@@ -164,6 +203,10 @@ def test_cli_train_resume_and_video(tmp_path, capsys):
     assert "no training state" in capsys.readouterr().err
     assert cli.main(["train", str(cfg), "--set", "lambda_er=-2", "--out", str(tmp_path / "x")]) == 2
     assert "lambda_er" in capsys.readouterr().err
+    assert cli.main(["train", "--resume", str(out), "--set", "lr=0.01"]) == 2  # only epochs may change there
+    assert "--set takes only epochs=N" in capsys.readouterr().err
+    assert cli.main(["train", "--resume", str(out), "--set", "epochs=3"]) == 0  # extended by one epoch
+    assert TrainConfig.load(out / "config.toml").epochs == 3 and len(rows(out)) == 3
 
 
 class _Stream:
