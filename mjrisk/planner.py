@@ -174,7 +174,10 @@ class Planner:
         (``training/one_obstacle_swept_dual.toml``: the swept risk with those multipliers, on bounds from 0; with
         its seeds 1 and 2 its raw policy keeps the closed-loop bound within 2 se at every Delta, and it has
         closed-loop certified plans at every Delta 0.05 ... 0.40, shorter than IRA's;
-        ``results/bounds_study_one_obstacle_d0.json``)."""
+        ``results/bounds_study_one_obstacle_d0.json``) and ``TwoRooms-Dubins-dual``
+        (``training/two_rooms_dubins_dual.toml``: the car with those multipliers on the state risk, bounds from
+        0; its raw plans, like those of seeds 1 and 2, keep the state bound at every Delta 0.05 ... 0.40;
+        ``results/bounds_study_two_rooms_dubins_d0.json``)."""
         path = PRETRAINED_DIR / f"{name}.pt"
         if not path.is_file():
             raise KeyError(f"no pretrained policy {name!r}; shipped: {', '.join(pretrained_names()) or 'none'}")

@@ -187,6 +187,18 @@ def test_the_shipped_dual_policy_keeps_the_state_bound_without_certification():
         assert plan.success and 0.8 * delta < plan.risk <= delta, (delta, plan.risk)
 
 
+def test_the_shipped_car_dual_policy_keeps_the_state_bound_without_certification():
+    """The car's, trained on bounds from 0: raw plans within Delta at every bound 0.05 ... 0.40 (measured 0.78 to
+    0.89 Delta)."""
+    from mjrisk.planner import Planner
+
+    planner = Planner.pretrained("TwoRooms-Dubins-dual")
+    assert planner.meta["constraint"] == "dual" and planner.delta_range == (0.0, 0.4) and planner.vehicle == "dubins"
+    for delta in (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4):
+        plan = planner.plan(delta=delta, certify=None)
+        assert plan.success and 0.75 * delta < plan.risk <= delta, (delta, plan.risk)
+
+
 def test_the_shipped_swept_dual_policy_keeps_closed_loop_bounds():
     """Trained on the swept risk from bounds of 0 up: executed in closed loop under its risk noise, its raw
     policy stays within Delta + 2 se at every bound of its range (0.66 Delta on average in the bounds study), and a
