@@ -351,17 +351,17 @@ class Trainer:
             raise TrainingError(f"cannot resume {self.run_dir} with {c.epochs} epochs: it was configured for "
                                 f"{saved.epochs}, and a run is extended, never shortened")
         epoch, env_steps = state["epoch"], state["env_steps"]
-        self.agent.load_state_dict(state["agent"])
-        for key, opt in self.agent.optimizers().items():
-            opt.load_state_dict(state["optimizers"][key])
-        try:
-            self.buffer.load_state_dict(state["buffer"], rows_added=env_steps)
-        except ValueError as err:
-            raise TrainingError(f"cannot resume {self.run_dir}: {err}") from None
         if not (isinstance(epoch, int) and 0 <= epoch <= c.epochs and isinstance(env_steps, int)
                 and env_steps == (c.warmup_steps if epoch > 0 else 0) + epoch * c.steps_per_epoch):
             raise TrainingError(f"cannot resume {self.run_dir}: its checkpoint's counters are inconsistent with "
                                 f"its config (epoch={epoch!r}, env_steps={env_steps!r}, {c.epochs} epochs)")
+        self.agent.load_state_dict(state["agent"])
+        for key, opt in self.agent.optimizers().items():
+            opt.load_state_dict(state["optimizers"][key])
+        try:  # every environment step added one row, so env_steps counts the rows the buffer was given
+            self.buffer.load_state_dict(state["buffer"], rows_added=env_steps)
+        except ValueError as err:
+            raise TrainingError(f"cannot resume {self.run_dir}: {err}") from None
         self.torch_gen.set_state(state["torch_rng"])
         self.np_rng.bit_generator.state = json.loads(state["numpy_rng"])
         self.epoch, self.env_steps = int(state["epoch"]), int(state["env_steps"])
