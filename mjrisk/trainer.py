@@ -344,12 +344,12 @@ class Trainer:
         state = safe_load(path, STATE_FORMAT)
         saved = TrainConfig.from_dict(_toml_dict(state["config"]))
         c = self.config
-        extended = saved.epochs != c.epochs and saved.replace(epochs=c.epochs).same_run(c)
-        if not (saved.same_run(c) or extended):
+        if not saved.replace(epochs=c.epochs).same_run(c):  # the epoch count alone may differ
             raise TrainingError(f"cannot resume {self.run_dir}: its checkpoint was made with another config")
         if c.epochs < saved.epochs:
             raise TrainingError(f"cannot resume {self.run_dir} with {c.epochs} epochs: it was configured for "
                                 f"{saved.epochs}, and a run is extended, never shortened")
+        extended = c.epochs > saved.epochs
         epoch, env_steps = state["epoch"], state["env_steps"]
         if not (isinstance(epoch, int) and 0 <= epoch <= c.epochs and isinstance(env_steps, int)
                 and env_steps == (c.warmup_steps if epoch > 0 else 0) + epoch * c.steps_per_epoch):

@@ -175,28 +175,20 @@ def test_an_averaging_run_resumes_exactly(tmp_path):
     assert rows(part) == rows(tmp_path / "full") and all(torch.equal(a[k], b[k]) for k in a)
 
 
-def test_the_shipped_dual_policy_keeps_the_state_bound_without_certification():
-    """Its raw plans from the fixed start stay within Delta at every bound of its training range, using most of
-    it (measured 0.84 to 0.92 Delta)."""
+@pytest.mark.parametrize("name, vehicle, delta_low, floor", [
+    ("OneObstacle-Point-dual", "point", 0.05, 0.8),  # measured 0.84 to 0.92 Delta
+    ("TwoRooms-Dubins-dual", "dubins", 0.0, 0.75),  # the car's, trained on bounds from 0: 0.78 to 0.89 Delta
+])
+def test_the_shipped_dual_policies_keep_the_state_bound_without_certification(name, vehicle, delta_low, floor):
+    """Their raw plans from the fixed start stay within Delta at every bound 0.05 ... 0.40, using most of it."""
     from mjrisk.planner import Planner
 
-    planner = Planner.pretrained("OneObstacle-Point-dual")
-    assert planner.meta["constraint"] == "dual" and planner.delta_range == (0.05, 0.4)
+    planner = Planner.pretrained(name)
+    assert planner.meta["constraint"] == "dual" and planner.delta_range == (delta_low, 0.4)
+    assert planner.vehicle == vehicle
     for delta in (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4):
         plan = planner.plan(delta=delta, certify=None)
-        assert plan.success and 0.8 * delta < plan.risk <= delta, (delta, plan.risk)
-
-
-def test_the_shipped_car_dual_policy_keeps_the_state_bound_without_certification():
-    """The car's, trained on bounds from 0: raw plans within Delta at every bound 0.05 ... 0.40 (measured 0.78 to
-    0.89 Delta)."""
-    from mjrisk.planner import Planner
-
-    planner = Planner.pretrained("TwoRooms-Dubins-dual")
-    assert planner.meta["constraint"] == "dual" and planner.delta_range == (0.0, 0.4) and planner.vehicle == "dubins"
-    for delta in (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4):
-        plan = planner.plan(delta=delta, certify=None)
-        assert plan.success and 0.75 * delta < plan.risk <= delta, (delta, plan.risk)
+        assert plan.success and floor * delta < plan.risk <= delta, (delta, plan.risk)
 
 
 def test_the_shipped_swept_dual_policy_keeps_closed_loop_bounds():
