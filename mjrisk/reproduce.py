@@ -47,8 +47,8 @@ class Budget:
 
 FULL = Budget(False, 3, 5, {}, 20, 500, 20)
 QUICK = Budget(True, 1, 2, {"one_obstacle": 15, "two_rooms_dubins": 15, "flytrap_big": 8,
-                            "one_obstacle_fixed_delta": 8, "one_obstacle_sac": 8, "one_obstacle_lagrangian": 15,
-                            "two_rooms_dubins_lagrangian": 15}, 3, 200, 6, (0.1, 0.3))
+                            "one_obstacle_fixed_delta": 8, "one_obstacle_sac": 8, "one_obstacle_dual": 15,
+                            "one_obstacle_swept_dual": 15, "two_rooms_dubins_dual": 15}, 3, 200, 6, (0.1, 0.3))
 
 
 class Stages:
@@ -311,8 +311,9 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int | None = 1, ray
     budget = QUICK if quick else FULL
     groups = {"one_obstacle": ("one_obstacle", budget.seeds), "two_rooms_dubins": ("two_rooms_dubins", budget.seeds),
               "flytrap_big": ("flytrap_big", budget.seeds),
-              "one_obstacle_lagrangian": ("one_obstacle_lagrangian", budget.seeds),
-              "two_rooms_dubins_lagrangian": ("two_rooms_dubins_lagrangian", budget.seeds),
+              "one_obstacle_dual": ("one_obstacle_dual", budget.seeds),
+              "one_obstacle_swept_dual": ("one_obstacle_swept_dual", budget.seeds),
+              "two_rooms_dubins_dual": ("two_rooms_dubins_dual", budget.seeds),
               "fig2_risk": ("one_obstacle_fixed_delta", budget.fig2_seeds),
               "fig2_sac": ("one_obstacle_sac", budget.fig2_seeds)}
     tasks = [(name, seed) for name, count in groups.values() for seed in range(count)]
@@ -322,14 +323,15 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int | None = 1, ray
     runs = {key: [next(trained) for _ in range(count)] for key, (_, count) in groups.items()}
 
     stages.log("table 1: OneObstacle, IRA vs risk SAC")
-    write_table1(out, runs["one_obstacle"], budget, runs["one_obstacle_lagrangian"])
+    write_table1(out, runs["one_obstacle"], budget, runs["one_obstacle_dual"])
     stages.log("table 2: TwoRooms, Dubins car", units * 0.03)
-    write_table2(out, runs["two_rooms_dubins"], budget, runs["two_rooms_dubins_lagrangian"])
+    write_table2(out, runs["two_rooms_dubins"], budget, runs["two_rooms_dubins_dual"])
     stages.log("distance against risk", units * 0.03)
     write_tradeoff(out, {"mjrisk/OneObstacle-Point-v0": {"paper": runs["one_obstacle"],
-                                                          "lagrangian": runs["one_obstacle_lagrangian"]},
+                                                          "dual": runs["one_obstacle_dual"],
+                                                          "swept_dual": runs["one_obstacle_swept_dual"]},
                          "mjrisk/TwoRooms-Dubins-v0": {"paper": runs["two_rooms_dubins"],
-                                                        "lagrangian": runs["two_rooms_dubins_lagrangian"]}}, budget)
+                                                        "dual": runs["two_rooms_dubins_dual"]}}, budget)
     stages.log("calibration", units * 0.03)
     write_calibration(out, {"mjrisk/OneObstacle-Point-v0": runs["one_obstacle"],
                             "mjrisk/TwoRooms-Dubins-v0": runs["two_rooms_dubins"]}, budget)

@@ -7,8 +7,8 @@ from mjrisk import reproduce as repro
 from mjrisk.tables import mean_rows, table_md
 
 TINY = repro.Budget(True, 1, 1, {"one_obstacle": 2, "two_rooms_dubins": 2, "flytrap_big": 1,
-                                 "one_obstacle_fixed_delta": 1, "one_obstacle_sac": 1, "one_obstacle_lagrangian": 2,
-                                 "two_rooms_dubins_lagrangian": 2}, 1, 20, 2, (0.2,), False)
+                                 "one_obstacle_fixed_delta": 1, "one_obstacle_sac": 1, "one_obstacle_dual": 2,
+                                 "one_obstacle_swept_dual": 2, "two_rooms_dubins_dual": 2}, 1, 20, 2, (0.2,), False)
 
 SCHEMA = {"method", "delta", "distance", "distance_std", "plan_time_s", "risk", "risk_exact", "risk_closed_loop",
           "success", "seeds"}
@@ -41,13 +41,13 @@ def test_tables_follow_the_schema_and_say_quick(out):
     t1 = json.loads((out / "table1.json").read_text())
     assert t1["env"] == "mjrisk/OneObstacle-Point-v0" and t1["setup"]["quick"] is True
     variants = ("", "_certified_state", "_certified_closed_loop")
-    assert {r["method"] for r in t1["rows"]} == {"ira"} | {f"risk_sac{c}{v}" for c in ("", "_lagrangian")
+    assert {r["method"] for r in t1["rows"]} == {"ira"} | {f"risk_sac{c}{v}" for c in ("", "_dual")
                                                          for v in variants}
     assert all(SCHEMA <= set(r) for r in t1["rows"])
     assert all(0.0 <= r["risk_closed_loop_states"] <= 1.0 for r in t1["rows"] if r["success"] > 0)
     assert [r["delta"] for r in t1["rows"] if r["method"] == "ira"] == [0.1, 0.2, 0.3]
     t2 = json.loads((out / "table2.json").read_text())
-    assert {r["method"] for r in t2["rows"]} == {f"risk_sac{c}{v}" for c in ("", "_lagrangian") for v in variants}
+    assert {r["method"] for r in t2["rows"]} == {f"risk_sac{c}{v}" for c in ("", "_dual") for v in variants}
     assert all(SCHEMA <= set(r) for r in t2["rows"])
     for r in t1["rows"] + t2["rows"]:  # a certified state plan keeps its bound on the exact state risk
         if r["method"] == "risk_sac_certified_state" and r["certified"] == r["seeds"]:
@@ -70,7 +70,7 @@ def test_the_tradeoff_scores_every_planner_with_one_scorer(out):
     assert trade["quick"] is True and trade["deltas"] == [0.2]
     one = trade["envs"]["mjrisk/OneObstacle-Point-v0"]
     planners = {r["planner"] for r in one["rows"]}
-    assert "IRA" in planners and {f"{g}, {v}" for g in ("paper", "lagrangian")
+    assert "IRA" in planners and {f"{g}, {v}" for g in ("paper", "dual", "swept_dual")
                                    for v in ("raw", "certified (state)", "certified (closed loop)")} <= planners
     assert "IRA" not in {r["planner"] for r in trade["envs"]["mjrisk/TwoRooms-Dubins-v0"]["rows"]}  # point only
     for r in one["rows"]:
