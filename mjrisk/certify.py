@@ -19,11 +19,15 @@ test against Delta is returned. Two tests (the *measures*):
   executing the *policy* with Delta' in the loop, not about replaying the nominal path.
 
   A plan whose touch probability sits just under Delta needs many executions to show it: with 500, a true
-  0.03 gives an upper bound near 0.05. So a try whose bound fails is retested on more executions where its
-  touch fraction could pass with them: at the first of ``4N``, ``16N``, ... ``max_rollouts``
-  (:func:`rollout_stages`) where the same fraction would give a bound under Delta, each test on every
-  execution so far. The planner retests only until some try passes: retests rescue a search that would
-  otherwise certify nothing, and cost planning time (a try on 16,000 executions takes about 30 times as long
+  0.03 gives an upper bound near 0.05. So a try whose bound fails is retested on more executions where they
+  could show it: at the first of ``4N``, ``16N``, ... ``max_rollouts`` (:func:`rollout_stages`) where a touch
+  probability that its executions so far have not ruled out (their 84 % lower confidence bound, about one
+  standard error under the fraction seen: :func:`retest_stage`) would give a bound under Delta, each test on
+  every execution so far. Not the fraction itself: against 0.05, a fraction of 23 in 500 or more could not
+  pass at any stage up to 16,000, and 500 executions of a true 0.042 touch that often about a third of the
+  time (36 %); the lower bound retests up to 27 in 500, which a true 0.042 exceeds 8 % of the time. The
+  planner retests only until some try passes: retests rescue a search that would otherwise certify nothing,
+  and cost planning time (a try on 16,000 executions takes about 30 times as long
   as one on 500). Each of the at most ``tries x stages`` tests runs at level ``1 - alpha / (tries x
   stages)``, so the union bound still holds the whole search to ``alpha``.
 
@@ -39,13 +43,16 @@ certificate is about a path's states, whichever way the path was drawn.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 MEASURES = ("state", "closed_loop")
 CERTIFIED, NOT_CERTIFIED, UNCERTIFIED = "certified", "no certified plan", "uncertified"
 DEFAULT_ALPHA = 0.05
 DEFAULT_MAX_EVALS = 8
+# A closed-loop try is retested on more executions where a touch probability 1 - RETEST_PLAUSIBLE lower
+# confidence has not ruled out (about one standard error under the fraction seen) could pass (retest_stage).
+RETEST_PLAUSIBLE = 0.16
 
 
 def rollout_stages(rollouts: int, max_rollouts: int) -> list[int]:
@@ -69,6 +76,35 @@ def clopper_pearson_upper(touches: int, n: int, alpha: float = DEFAULT_ALPHA) ->
     if touches == n:
         return 1.0
     return float(beta.ppf(1.0 - alpha, touches + 1, n - touches))
+
+
+def clopper_pearson_lower(touches: int, n: int, alpha: float) -> float:
+    """The one-sided ``1 - alpha`` Clopper-Pearson lower bound on a probability after ``touches`` of ``n``
+    independent trials: the ``Beta(alpha; touches, n - touches + 1)`` quantile, 0 where ``touches = 0``."""
+    from scipy.stats import beta
+
+    if not (isinstance(n, int) and n > 0 and 0 <= touches <= n):
+        raise ValueError(f"need 0 <= touches <= n and n > 0, got touches={touches!r}, n={n!r}")
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
+    if touches == 0:
+        return 0.0
+    return float(beta.ppf(alpha, touches, n - touches + 1))
+
+
+def retest_stage(touches: int, done: int, stages: Sequence[int], delta: float, level: float,
+                 plausible: float = RETEST_PLAUSIBLE) -> int | None:
+    """The executions (a later entry of ``stages``) at which a closed-loop test that saw ``touches`` of ``done``
+    executions should be retested, or ``None`` where no later stage can be expected to pass. A try is retested
+    where a touch probability that its executions have not ruled out, their one-sided ``1 - plausible`` lower
+    bound (:func:`clopper_pearson_lower`; about one standard error under the fraction seen), would pass at
+    ``level`` with that many: the fraction seen is itself noisy, and a try whose 500 executions happen to touch
+    more often than its true probability would otherwise never get the executions that could show it."""
+    optimistic = clopper_pearson_lower(touches, done, plausible)
+    for n in stages:
+        if n > done and clopper_pearson_upper(round(optimistic * n), n, level) <= delta:
+            return n
+    return None
 
 
 @dataclasses.dataclass(frozen=True)

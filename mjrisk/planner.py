@@ -41,6 +41,7 @@ from mjrisk.certify import (
     UNCERTIFIED,
     Trial,
     clopper_pearson_upper,
+    retest_stage,
     rollout_stages,
     search_conditioning,
 )
@@ -249,7 +250,7 @@ class Planner:
         ``certify``: ``"state"`` (default) checks the plan's exact paper-way risk against ``delta``;
         ``"closed_loop"`` checks a Clopper-Pearson upper bound on the closed-loop touch probability over
         ``rollouts`` noisy executions (noise seeded by ``seed``, the risk model's sigma), retested on up to
-        ``max_rollouts`` where the bound fails but the touch fraction could pass with more executions (only
+        ``max_rollouts`` where the bound fails but could pass with more executions (:func:`retest_stage`; only
         until some try passes: retests rescue a search that would certify nothing), each test at level
         ``1 - alpha / (max_evals x stages)`` (Bonferroni: the search as a whole presents a plan whose touch
         probability exceeds ``delta`` with probability at most ``alpha``, however many tests it took). Either
@@ -432,18 +433,15 @@ class Planner:
     def _closed_loop_trial(self, path: dict, d: float, delta: float, stages: list[int], level: float,
                            max_steps: int, seed: int) -> Trial:
         """The closed-loop test of the policy conditioned on ``d`` on ``stages[0]`` executions; where it fails,
-        retested at the first later stage (a cumulative count) where the same touch fraction would pass."""
+        retested at the first later stage (a cumulative count) where it could pass (:func:`retest_stage`)."""
         touches = self._closed_loop_touches(path, d, stages[0], max_steps, seed)
         done = stages[0]
         upper = clopper_pearson_upper(touches, done, level)
         while upper > delta:
-            fraction = touches / done
-            later = [(j, n) for j, n in enumerate(stages) if n > done
-                     and clopper_pearson_upper(round(fraction * n), n, level) <= delta]
-            if not later:
-                break  # no number of executions within max_rollouts could show this fraction under delta
-            stage, total = later[0]
-            touches += self._closed_loop_touches(path, d, total - done, max_steps, seed, stage)
+            total = retest_stage(touches, done, stages, delta, level)
+            if total is None:
+                break  # no number of executions within max_rollouts can be expected to show it under delta
+            touches += self._closed_loop_touches(path, d, total - done, max_steps, seed, stages.index(total))
             done = total
             upper = clopper_pearson_upper(touches, done, level)
         return Trial(d, touches / done, upper, path["clear"], rollouts=done)

@@ -14,7 +14,9 @@ from mjrisk.certify import (
     NOT_CERTIFIED,
     UNCERTIFIED,
     Trial,
+    clopper_pearson_lower,
     clopper_pearson_upper,
+    retest_stage,
     rollout_stages,
     search_conditioning,
 )
@@ -273,8 +275,8 @@ def test_closed_loop_certificate_is_an_upper_bound_test(planner):
         assert t.rollouts in stages
         touches = round(t.risk * t.rollouts)
         assert t.risk_upper == pytest.approx(clopper_pearson_upper(touches, t.rollouts, 0.05 / (4 * 4)))
-        if t.rollouts > 200:  # retested only where the fraction seen first could pass with more executions
-            assert t.risk < 0.3
+        if t.rollouts > 200:  # retested only where a touch probability not ruled out could pass with more
+            assert clopper_pearson_lower(round(t.risk * t.rollouts), t.rollouts, 0.001) < 0.3
     # ... and only until a try passes
     first = next((i for i, t in enumerate(plan.trials) if t.passes(0.3)), len(plan.trials))
     assert all(t.rollouts == 200 for t in plan.trials[first + 1:])
@@ -296,10 +298,40 @@ def test_a_close_closed_loop_test_is_retested_on_more_executions(planner, monkey
     assert staged.rollouts == 2000 and staged.passes(0.05)
     assert staged.risk_upper == pytest.approx(clopper_pearson_upper(60, 2000, level))
     assert not planner._closed_loop_trial(path, 0.02, 0.05, [500], 0.05 / 8, 100, 0).passes(0.05)
-    # not retested where no stage could show the fraction under Delta: 4.8 % needs more than 4,000 executions
+    # not retested where no stage could show a probability near the fraction under Delta: 6 % in 500 leaves
+    # 4.9 % (its lower bound), and 4,000 executions could show no fraction over 4.0 % under 0.05
     monkeypatch.setattr(Planner, "_closed_loop_touches",
-                        lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.048 * rollouts))
+                        lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.06 * rollouts))
     assert planner._closed_loop_trial(path, 0.02, 0.05, stages, level, 100, 0).rollouts == 500
+
+
+def test_a_try_whose_first_executions_touch_more_than_delta_can_still_be_retested(planner, monkeypatch):
+    """5.2 % of 500 executions against Delta = 0.05: the fraction itself could pass at no stage, but a touch
+    probability of 4.2 % is not ruled out (about one standard error under it), and 8,000 executions could show
+    that under 0.05. Retested there, 5.2 % of 8,000 rules it out: no retest at 16,000."""
+    monkeypatch.setattr(Planner, "_closed_loop_touches",
+                        lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.052 * rollouts))
+    stages = rollout_stages(500, 16000)
+    level = 0.05 / (8 * len(stages))
+    assert not any(clopper_pearson_upper(round(0.052 * n), n, level) <= 0.05 for n in stages)  # the old rule
+    assert retest_stage(26, 500, stages, 0.05, level) == 8000
+    trial = planner._closed_loop_trial({"clear": True}, 0.0, 0.05, stages, level, 100, 0)
+    assert trial.rollouts == 8000 and not trial.passes(0.05)
+    assert retest_stage(416, 8000, stages, 0.05, level) is None
+    assert retest_stage(26, 500, stages[:2], 0.05, level) is None  # 2,000 could not show it
+
+
+def test_clopper_pearson_lower_bound():
+    from scipy.stats import binom
+
+    assert clopper_pearson_lower(0, 100, 0.05) == 0.0
+    low = clopper_pearson_lower(26, 500, 0.16)
+    assert 0.040 < low < 0.044 < 0.052
+    assert binom.sf(25, 500, low) == pytest.approx(0.16, abs=1e-6)  # P(touches >= 26 | p = low) = alpha
+    assert clopper_pearson_lower(26, 500, 0.01) < low < clopper_pearson_lower(26, 500, 0.4)
+    for bad in ((5, 0, 0.1), (6, 5, 0.1), (1, 5, 0.0), (1, 5, 1.0)):
+        with pytest.raises(ValueError):
+            clopper_pearson_lower(*bad)
 
 
 @pytest.mark.parametrize("certify", ["state", "closed_loop"])
