@@ -179,10 +179,9 @@ class Planner:
         (``training/two_rooms_dubins_dual.toml``: the car with those multipliers on the state risk, bounds from
         0; its raw plans, like those of seeds 1 and 2, keep the state bound at every Delta 0.05 ... 0.40;
         ``results/bounds_study_two_rooms_dubins_d0.json``)."""
-        path = PRETRAINED_DIR / f"{name}.pt"
-        if not path.is_file():
+        if not isinstance(name, str) or name not in pretrained_names():  # a name, never a path
             raise KeyError(f"no pretrained policy {name!r}; shipped: {', '.join(pretrained_names()) or 'none'}")
-        return cls.load(path)
+        return cls.load(PRETRAINED_DIR / f"{name}.pt")
 
     # ------------------------------------------------------------------ batched
     def network_input(self, obs: np.ndarray, delta: np.ndarray | float | None = None) -> torch.Tensor:

@@ -4,6 +4,7 @@
 import io
 import json
 import os
+import shutil
 import subprocess
 import sys
 import warnings
@@ -375,3 +376,33 @@ def test_a_custom_maze_takes_the_start_and_goal_its_advice_names():
         gym.make("mjrisk/Maze-Point-v0", maze_map=text, start=(0.5, 0.5), goal=(2.5, 3.5))
     with pytest.raises(ValueError, match="a shipped maze has its own"):
         gym.make("mjrisk/OneObstacle-Point-v0", start=(2.5, 2.5))
+
+
+@pytest.mark.parametrize("kind", ["link", "dangling link", "folder", "fifo"])
+def test_the_lock_never_opens_what_is_not_a_regular_file(tmp_path, kind):
+    """The lock truncates its file: through a link it would empty another file (or create one outside)."""
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me")
+    run = tmp_path / "run"
+    run.mkdir()
+    lock = run / ".lock"
+    if kind == "link":
+        lock.symlink_to(victim)
+    elif kind == "dangling link":
+        lock.symlink_to(tmp_path / "elsewhere")
+    elif kind == "folder":
+        lock.mkdir()
+    else:
+        os.mkfifo(lock)
+    with pytest.raises(NotRegularFile, match="not a regular file"):
+        FolderLock(run)
+    assert victim.read_text() == "keep me" and not (tmp_path / "elsewhere").exists()
+
+
+def test_a_pretrained_name_is_a_name_never_a_path(tmp_path):
+    outside = tmp_path / "outside.pt"
+    shutil.copy(PRETRAINED_DIR / "OneObstacle-Point.pt", outside)
+    for name in (str(outside.with_suffix("")), "../pretrained/OneObstacle-Point", "OneObstacle-Point.pt", 3):
+        with pytest.raises(KeyError, match="no pretrained policy"):
+            Planner.pretrained(name)
+    assert Planner.pretrained("OneObstacle-Point").env_id == "mjrisk/OneObstacle-Point-v0"
