@@ -112,6 +112,35 @@ POLICY_CHOICES = {"budget": ("fixed", "remaining"), "risk_model": ("state", "swe
                   "constraint": ("penalty", "lagrangian", "dual"), "algo": ("risk_sac", "sac")}
 
 
+# Far above any network mjrisk trains (256 x 256 on a few inputs): a file asking for more is not one of ours, and
+# building it could take all the memory before the weights are even compared.
+_MAX_WIDTH, _MAX_LAYERS, _MAX_DIM = 4096, 16, 1024
+
+
+def _check_shapes(path: Path, meta: dict[str, Any]) -> None:
+    """The network's sizes and the normalisation vectors: integers in range, finite numbers of the right length."""
+    for key in ("obs_dim", "act_dim"):
+        if not 1 <= meta[key] <= _MAX_DIM:
+            raise CheckpointError(f"{path}: policy metadata {key!r} must be in [1, {_MAX_DIM}], got {meta[key]!r}")
+    hidden = meta["hidden"]
+    if not (1 <= len(hidden) <= _MAX_LAYERS and all(isinstance(h, int) and not isinstance(h, bool)
+                                                     and 1 <= h <= _MAX_WIDTH for h in hidden)):
+        raise CheckpointError(f"{path}: policy metadata 'hidden' must be 1 to {_MAX_LAYERS} layer widths, integers "
+                              f"in [1, {_MAX_WIDTH}], got {hidden!r}")
+    for key, dim in (("obs_center", "obs_dim"), ("obs_half", "obs_dim"), ("act_low", "act_dim"),
+                     ("act_high", "act_dim")):
+        vector = meta[key]
+        if not (len(vector) == meta[dim] and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                 and math.isfinite(v) for v in vector)):
+            raise CheckpointError(f"{path}: policy metadata {key!r} must be {meta[dim]} finite numbers ({dim}), "
+                                  f"got {vector!r}")
+    if not all(h > 0 for h in meta["obs_half"]):
+        raise CheckpointError(f"{path}: policy metadata 'obs_half' must be positive, got {meta['obs_half']!r}")
+    if not all(lo < hi for lo, hi in zip(meta["act_low"], meta["act_high"])):
+        raise CheckpointError(f"{path}: policy metadata needs act_low < act_high, got {meta['act_low']!r} and "
+                              f"{meta['act_high']!r}")
+
+
 def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """The weights and the checked metadata of a ``policy.pt``."""
     import mjrisk
@@ -137,6 +166,7 @@ def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     for key, allowed in POLICY_CHOICES.items():
         if key in meta and meta[key] not in allowed:  # risk_model and constraint: absent in older files
             raise CheckpointError(f"{path}: policy metadata {key!r} must be one of {allowed}, got {meta[key]!r}")
+    _check_shapes(path, meta)
     low_high = meta.get("delta_range")  # absent in older files
     if low_high is not None and not (isinstance(low_high, list) and len(low_high) == 2
                                      and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in low_high)

@@ -162,6 +162,24 @@ def test_policy_metadata_values_are_checked(tmp_path):
         Planner.load(tmp_path)
 
 
+@pytest.mark.parametrize(("change", "key"), [
+    ({"hidden": ["256", "256"]}, "hidden"), ({"hidden": []}, "hidden"), ({"hidden": [10**9]}, "hidden"),
+    ({"hidden": [256, True]}, "hidden"), ({"obs_dim": 0}, "obs_dim"), ({"act_dim": 10**6}, "act_dim"),
+    ({"obs_center": ["a", 0.0, 0.0, 0.0]}, "obs_center"), ({"obs_half": [1.0]}, "obs_half"),
+    ({"obs_half": [1.0, 0.0, 1.0, 1.0]}, "obs_half"), ({"act_low": [float("nan"), -1.0]}, "act_low"),
+    ({"act_high": [-1.0, 1.0]}, "act_low < act_high"),
+])
+def test_policy_network_sizes_and_vectors_are_checked(tmp_path, change, key):
+    """Before: a string width made `mjrisk eval` crash with a TypeError, a string centre printed "too many
+    dimensions 'str'", and a width of 10**9 would have tried to build the network."""
+    blob = safe_load(PRETRAINED_DIR / "OneObstacle-Point.pt", POLICY_FORMAT)
+    meta = json.loads(blob["meta"])
+    assert meta["obs_dim"] == 4 and meta["act_dim"] == 2  # the vectors above are of these lengths
+    atomic_save(blob | {"meta": json.dumps(meta | change)}, tmp_path / "policy.pt")
+    with pytest.raises(CheckpointError, match=key):
+        Planner.load(tmp_path)
+
+
 @pytest.mark.parametrize("bad", [[0.4, 0.1], [0.0, 1.5], [0.1], "0.1-0.4", [True, 0.4]])
 def test_policy_training_range_is_checked(tmp_path, bad):
     blob = safe_load(PRETRAINED_DIR / "OneObstacle-Point.pt", POLICY_FORMAT)
