@@ -219,6 +219,14 @@ def calibrate(run_dir: str | Path, deltas: Sequence[float] = CALIBRATION_DELTAS)
             "pairs_over": int(summary["violations"]), "mean_risk_over_delta": summary["mean_risk_over_delta"]}
 
 
+def _calibration_shape(kept: dict[str, Any]) -> bool:
+    """Whether a kept ``calibration.json`` holds what :func:`collect` reads (else it is made again)."""
+    rows = kept.get("rows")
+    return (isinstance(rows, list) and len(rows) == len(CALIBRATION_DELTAS)
+            and all(isinstance(r, dict) and {"delta", "risk", "distance"} <= set(r) for r in rows)
+            and all(isinstance(kept.get(k), (int, float)) for k in ("pairs_over", "mean_risk_over_delta")))
+
+
 def calibration(run_dir: Path) -> dict[str, Any]:
     """:func:`calibrate`, kept in ``run_dir/calibration.json`` for the policy it was made of."""
     from mjrisk.checkpoints import policy_epoch
@@ -227,9 +235,10 @@ def calibration(run_dir: Path) -> dict[str, Any]:
     if path.is_file():
         try:
             kept = json.loads(path.read_text())
-            if kept.get("epoch") == policy_epoch(run_dir) and kept.get("deltas") == list(CALIBRATION_DELTAS):
+            if (isinstance(kept, dict) and kept.get("epoch") == policy_epoch(run_dir)
+                    and kept.get("deltas") == list(CALIBRATION_DELTAS) and _calibration_shape(kept)):
                 return kept
-        except (json.JSONDecodeError, AttributeError):
+        except (json.JSONDecodeError, UnicodeDecodeError):
             pass  # damaged or foreign: calibrate again
     out = calibrate(run_dir)
     atomic_write_text(json.dumps(out, indent=2) + "\n", path)
@@ -337,7 +346,9 @@ def _record_attempt(run_dir: Path, node: str) -> None:
     path = run_dir / "attempts.json"
     try:
         attempts = json.loads(path.read_text()) if path.is_file() else []
-    except json.JSONDecodeError:
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        attempts = []
+    if not isinstance(attempts, list):  # damaged or foreign: the record starts again
         attempts = []
     attempts.append({"node_id": node, "pid": os.getpid()})
     atomic_write_text(json.dumps(attempts, indent=2) + "\n", path)
@@ -385,7 +396,12 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
         if resume:
             if not spec_file.is_file():
                 raise SweepError(f"cannot resume {out}: it holds no sweep ({SPEC_FILE})")
-            kept = json.loads(spec_file.read_text())
+            try:
+                kept = json.loads(spec_file.read_text())
+            except (json.JSONDecodeError, UnicodeDecodeError) as err:
+                raise SweepError(f"cannot resume {out}: {SPEC_FILE} is damaged ({err})") from None
+            if not isinstance(kept, dict):
+                raise SweepError(f"cannot resume {out}: {SPEC_FILE} is not a sweep's spec (a JSON object)")
             if {k: kept.get(k) for k in spec} != json.loads(json.dumps(spec)):
                 raise SweepError(f"cannot resume {out}: it holds a sweep of another config, grid or seeds")
         else:

@@ -144,6 +144,22 @@ def test_a_sweep_on_local_ray_writes_the_rows_of_ordinary_runs(local_ray, tiny, 
     stamps = {p: p.stat().st_mtime_ns for p in (out / "trials").glob("*/progress.csv")}
     sweep(tiny, grid, [0, 1], out, resume=True, quiet=True)  # finished trials are kept
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+    # Files read back are data, checked: a foreign calibration or attempts record is made again, a foreign
+    # spec is a clear error naming it (before: an AttributeError, or a JSON message naming no file).
+    from mjrisk.sweep import SPEC_FILE, _record_attempt, calibration
+
+    run_dir = out / "trials" / rows[0]["trial"]
+    kept = json.loads((run_dir / "calibration.json").read_text())
+    for foreign in ("[]", json.dumps({**kept, "rows": "none"}), "\x80"):
+        (run_dir / "calibration.json").write_text(foreign)
+        assert calibration(run_dir)["rows"] == kept["rows"]
+    (run_dir / "attempts.json").write_text("{}")
+    _record_attempt(run_dir, "node")
+    assert [a["node_id"] for a in json.loads((run_dir / "attempts.json").read_text())] == ["node"]
+    for foreign, says in (("[]", "not a sweep's spec"), ("{", "damaged")):
+        (out / SPEC_FILE).write_text(foreign)
+        with pytest.raises(SweepError, match=f"{SPEC_FILE}.*{says}|{says}"):
+            sweep(tiny, grid, [0, 1], out, resume=True, quiet=True)
 
 
 def test_a_trial_whose_worker_is_killed_restarts_and_ends_as_an_uninterrupted_run(local_ray, tmp_path):
