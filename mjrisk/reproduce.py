@@ -299,15 +299,26 @@ def write_flytrap(out: Path, runs: list[Path], budget: Budget, delta: float = 0.
 def reproduce(out: str | Path, *, quick: bool = False, jobs: int | None = 1, ray: str | None = None) -> Path:
     """Run the whole reproduction into ``out``; returns it. ``jobs`` trains that many runs at once; ``ray``
     (``"local"`` or a Ray cluster's address) trains them as Ray tasks instead, at most ``jobs`` at once
-    (``None``: as many as the cluster's CPUs). The outputs are the same."""
-    from mjrisk.planner import Planner
-
+    (``None``: as many as the cluster's CPUs). The outputs are the same. One process at a time writes ``out``
+    (:class:`mjrisk._io.FolderLock`): a second is refused at once, naming the first."""
     try:  # the figures need it: say so before hours of training, not after
         import matplotlib  # noqa: F401
     except ImportError:
         raise ImportError("mjrisk reproduce writes figures with matplotlib: pip install 'mjrisk[repro]'") from None
+    from mjrisk._io import FolderLock
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    lock = FolderLock(out)  # one writer of the tables and figures (each run's trainer locks its own folder)
+    try:
+        return _reproduce(out, quick, jobs, ray)
+    finally:
+        lock.release()
+
+
+def _reproduce(out: Path, quick: bool, jobs: int | None, ray: str | None) -> Path:
+    from mjrisk.planner import Planner
+
     budget = QUICK if quick else FULL
     groups = {"one_obstacle": ("one_obstacle", budget.seeds), "two_rooms_dubins": ("two_rooms_dubins", budget.seeds),
               "flytrap_big": ("flytrap_big", budget.seeds),

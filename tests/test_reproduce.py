@@ -33,7 +33,7 @@ def test_quick_reproduction_writes_every_output(out):
                  "two_rooms_dubins_rollout_quick.mp4", "flytrap_big_rollout_quick.mp4", "tradeoff.json",
                  "tradeoff.png"):
         assert name in names
-    assert not [n for n in names if n.startswith(".")]
+    assert not [n for n in names if n.startswith(".") and n != ".lock"]  # no temporary files left; the lock stays
     assert iio.imread(out / "fig3_one_obstacle_paths.png").shape[-1] in (3, 4)
 
 
@@ -183,3 +183,15 @@ def test_a_run_killed_before_its_first_checkpoint_starts_again_keeping_other_fil
     (run / "notes.txt").write_text("mine")  # not the run's: never removed
     repro._train("one_obstacle_sac", 0, tmp_path, TINY, repro.Stages(1), threads=1)
     assert (run / "policy.pt").exists() and (run / "notes.txt").read_text() == "mine"
+
+
+def test_a_second_reproduction_into_the_same_folder_is_refused_at_once(tmp_path):
+    from mjrisk._io import FolderInUse, FolderLock
+
+    lock = FolderLock(tmp_path)  # as a first reproduction holds it
+    try:
+        with pytest.raises(FolderInUse, match="in use by another process"):
+            repro.reproduce(tmp_path, quick=True)
+    finally:
+        lock.release()
+    assert [p.name for p in tmp_path.iterdir()] == [".lock"]  # nothing trained, nothing written
