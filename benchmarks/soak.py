@@ -79,7 +79,13 @@ def main() -> None:
     parser.add_argument("--envs", nargs="+", default=None)
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
-    envs = args.envs or mjrisk.env_ids()
+    known = mjrisk.env_ids()
+    unknown = [e for e in args.envs or [] if e not in known]  # an id 'module:Env' would make gymnasium import it
+    if unknown:
+        parser.error(f"--envs: {', '.join(unknown)} not registered by mjrisk; known: {', '.join(known)}")
+    if args.steps < 1:
+        parser.error(f"--steps must be >= 1, got {args.steps}")
+    envs = args.envs or known
     soak(envs[0], 1000)  # warm-up: imports, caches
     rss_start = _rss_mb()
     rows = []

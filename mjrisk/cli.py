@@ -262,7 +262,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
         if not custom and args.maze_map is not None:
             raise ValueError(f"--maze-map applies to mjrisk/Maze-*-v0 only; {args.env} is a shipped maze")
     if args.maze_map is not None:
-        kwargs["maze_map"] = Path(args.maze_map).read_text()
+        try:
+            kwargs["maze_map"] = Path(args.maze_map).read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise ValueError(f"--maze-map {args.maze_map}: not UTF-8 text, so not an ASCII maze") from None
     if args.policy in POLICIES:
         args.env = args.env or "mjrisk/OneObstacle-Point-v0"
         env = gym.make(args.env, **kwargs)

@@ -145,9 +145,11 @@ class TrainConfig:
         """Read a TOML file, then apply ``key=value`` overrides (values in TOML syntax; bare words are strings)."""
         path = Path(path)
         try:
-            values = tomllib.loads(path.read_text())
+            values = tomllib.loads(path.read_text(encoding="utf-8"))
         except tomllib.TOMLDecodeError as err:
             raise ConfigError(f"{path}: not valid TOML: {err}") from None
+        except UnicodeDecodeError:
+            raise ConfigError(f"{path}: not UTF-8 text, so not a TOML config") from None
         for item in overrides or []:
             key, sep, raw = item.partition("=")
             if not sep or not key.strip():

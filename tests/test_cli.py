@@ -34,6 +34,12 @@ def test_render_custom_maze_gif(tmp_path):
 def test_errors_are_reported_not_raised(tmp_path, capsys):
     assert cli.main(["render", "--env", "mjrisk/Nope-v0", "--out", str(tmp_path / "x.mp4")]) == 2
     assert "Nope" in capsys.readouterr().err
+    binary = tmp_path / "maze.bin"
+    binary.write_bytes(b"S..\x80G\n")
+    assert cli.main(["render", "--env", "mjrisk/Maze-Point-v0", "--maze-map", str(binary),
+                     "--out", str(tmp_path / "m.mp4")]) == 2
+    assert "--maze-map" in capsys.readouterr().err and not (tmp_path / "m.mp4").exists()
+    binary.unlink()
     with pytest.raises(SystemExit) as exit_:  # a usage error: one line, exit status 2, before any work
         cli.main(["render", "--out", str(tmp_path / "x.avi"), "--steps", "1"])
     assert exit_.value.code == 2 and ".mp4 or .gif" in capsys.readouterr().err

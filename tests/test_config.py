@@ -87,6 +87,9 @@ def test_unknown_keys_are_refused(tmp_path):
     path.write_text("epochs = [\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         TrainConfig.load(path)
+    path.write_bytes(b"epochs = 3\n# \x80\n")  # before: a bare codec message naming no file
+    with pytest.raises(ConfigError, match=f"{path}: not UTF-8"):
+        TrainConfig.load(path)
     with pytest.raises(ConfigError, match="expected key=value"):
         TrainConfig.load(resolve_config("one_obstacle"), ["epochs"])
 
