@@ -101,6 +101,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
             raise TrainingError(f"cannot resume {run_dir}: it holds no training state (config.toml)")
         if args.config is not None or args.seed is not None:
             raise ConfigError("--resume continues a run with its own config: drop CONFIG and --seed")
+        if args.out is not None:
+            raise ConfigError("--resume writes the run where it is (RUN): drop --out")
         if any(item.partition("=")[0].strip() != "epochs" for item in args.set):
             raise ConfigError("--resume continues a run with its own config: --set takes only epochs=N there "
                               "(to extend the run)")

@@ -205,6 +205,8 @@ def test_cli_train_resume_and_video(tmp_path, capsys):
     assert "lambda_er" in capsys.readouterr().err
     assert cli.main(["train", "--resume", str(out), "--set", "lr=0.01"]) == 2  # only epochs may change there
     assert "--set takes only epochs=N" in capsys.readouterr().err
+    assert cli.main(["train", "--resume", str(out), "--out", str(tmp_path / "elsewhere")]) == 2  # was ignored
+    assert "drop --out" in capsys.readouterr().err and not (tmp_path / "elsewhere").exists()
     assert cli.main(["train", "--resume", str(out), "--set", "epochs=3"]) == 0  # extended by one epoch
     assert TrainConfig.load(out / "config.toml").epochs == 3 and len(rows(out)) == 3
 
