@@ -152,7 +152,8 @@ def _interpolate(lo: float, hi: float, risk_lo: float, risk_hi: float, delta: fl
 
 def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: float, *,
                         ceiling: float | None = None, max_evals: int = DEFAULT_MAX_EVALS,
-                        max_above: int | None = None, prefer: Callable[[Any], float] | None = None) -> SearchResult:
+                        max_above: int | None = None, prefer: Callable[[Any], float] | None = None,
+                        resolution: float = 0.0) -> SearchResult:
     """A conditioning bound in ``[0, ceiling]`` whose candidate passes against ``delta`` (``ceiling``: default
     ``delta``), with at most ``max_evals`` tries (at least 2).
 
@@ -160,7 +161,10 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
     search tries ``delta`` itself first.
 
     - Where it fails, the search tries ``0`` (the most careful plan; when it fails too, there is no certified
-      plan), then bisects between the largest bound that passed and the smallest that failed.
+      plan), then bisects between the largest bound that passed and the smallest that failed, until the
+      bracket is no wider than ``resolution`` (default 0: until the tries run out). The planner's closed-loop
+      search stops at ``delta / 16``: 500 noisy executions cannot tell apart bounds closer than that, so
+      narrower brackets cost tries without choosing a better plan.
     - Where it passes and ``ceiling > delta``, the plan for ``delta`` may leave slack: a policy whose risk
       stays under its input can be conditioned higher and still pass. The search doubles the bound (capped
       at ``ceiling``) until a try fails, then narrows the bracket between the largest bound that passed and
@@ -183,6 +187,8 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
     if not (isinstance(above, int) and above >= 0):
         raise ValueError(f"max_above must be an integer >= 0, got {max_above!r}")
     above = min(above, max_evals - 1)
+    if not (isinstance(resolution, (int, float)) and not isinstance(resolution, bool) and resolution >= 0.0):
+        raise ValueError(f"resolution must be a number >= 0, got {resolution!r}")
     tried: list[tuple[Any, Trial]] = []
 
     def passes(d: float) -> bool:
@@ -202,7 +208,7 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
                 hi, risk_hi = step, tried[-1][1].risk_upper
     elif delta > 0.0 and passes(0.0):
         lo, hi = 0.0, delta
-        while len(tried) < max_evals:
+        while len(tried) < max_evals and hi - lo > resolution * (1.0 + 1e-9):  # halvings are not exact
             mid = 0.5 * (lo + hi)
             if passes(mid):
                 lo = mid

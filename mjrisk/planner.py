@@ -55,6 +55,8 @@ PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: Closed-loop executions per certification try, by default, and at most (when the first test is close).
 DEFAULT_ROLLOUTS = 500
 DEFAULT_MAX_ROLLOUTS = 16000
+# The closed-loop search bisects the conditioning bound to delta / this, not finer (see search_conditioning).
+CLOSED_LOOP_RESOLUTION = 16
 #: Plans sampled from the policy's distribution for a ``"state"`` certificate, by default.
 DEFAULT_SAMPLES = 128
 #: Bounds above Delta whose mean plans a ``"state"`` certificate draws in its batch, spaced from Delta to the
@@ -300,6 +302,7 @@ class Planner:
 
         found = search_conditioning(evaluate, delta, ceiling=ceiling, max_evals=max_evals,
                                     max_above=0 if certify == "state" else None,  # the batch looks above
+                                    resolution=0.0 if certify == "state" else delta / CLOSED_LOOP_RESOLUTION,
                                     prefer=lambda path: distance_to_goal(path["positions"], path["goal"],
                                                                          path["goal_radius"]))
         if found.certified:

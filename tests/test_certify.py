@@ -73,6 +73,19 @@ def test_search_bisects_to_the_largest_passing_bound():
     assert found.candidate == f"plan@{found.trial.conditioned_delta:.4f}" and found.monotone
 
 
+def test_bisection_stops_at_its_resolution():
+    evaluate, calls = _fake(lambda d: 2.0 * d)  # passes against 0.2 for d <= 0.1
+    found = search_conditioning(evaluate, 0.2, max_evals=8, resolution=0.2 / 16)
+    # brackets 0.2, 0.1, 0.05, 0.025, then 0.0125: stop
+    assert calls == pytest.approx([0.2, 0.0, 0.1, 0.15, 0.125, 0.1125])
+    assert found.trial.conditioned_delta == 0.1
+    evaluate, calls = _fake(lambda d: 2.0 * d)
+    assert len(search_conditioning(evaluate, 0.2, max_evals=4, resolution=0.2 / 16).trials) == 4  # tries first
+    for bad in (-0.1, "0.01", True):
+        with pytest.raises(ValueError, match="resolution"):
+            search_conditioning(_fake(lambda d: d)[0], 0.2, resolution=bad)
+
+
 def test_search_reports_no_certified_plan_when_zero_fails():
     evaluate, calls = _fake(lambda d: 0.3 + d)
     found = search_conditioning(evaluate, 0.2)
