@@ -177,7 +177,7 @@ def test_an_averaging_run_resumes_exactly(tmp_path):
 
 @pytest.mark.parametrize("name, vehicle, delta_low, floor", [
     ("OneObstacle-Point-dual", "point", 0.05, 0.8),  # measured 0.84 to 0.92 Delta
-    ("TwoRooms-Dubins-dual", "dubins", 0.0, 0.75),  # the car's, trained on bounds from 0: 0.78 to 0.89 Delta
+    ("TwoRooms-Dubins-dual", "dubins", 0.0, 0.75),  # the car's, trained on bounds from 0
 ])
 def test_the_shipped_dual_policies_keep_the_state_bound_without_certification(name, vehicle, delta_low, floor):
     """Their raw plans from the fixed start stay within Delta at every bound 0.05 ... 0.40, using most of it."""
@@ -210,3 +210,15 @@ def test_the_shipped_swept_dual_policy_keeps_closed_loop_bounds():
         assert out["risk_closed_loop"] <= delta + 2 * out["risk_closed_loop_se"], (delta, out)
     plan = planner.plan(delta=0.05, certify="closed_loop")
     assert plan.certified and plan.risk_upper <= 0.05 and plan.success
+
+
+def test_the_shipped_car_dual_policy_has_a_closed_loop_certificate_at_the_lowest_bound():
+    """At input 0 it touched a wall in 0.036 of 16,000 closed-loop executions (bounds study: 0.033 to 0.043 over
+    the config's 3 seeds, against 0.042 to 0.049 with the multipliers' cap at 100): under 0.05 by enough for
+    16,000 executions to show it, which 500 cannot."""
+    from mjrisk.planner import Planner
+
+    planner = Planner.pretrained("TwoRooms-Dubins-dual")
+    plan = planner.plan(delta=0.05, certify="closed_loop")
+    assert plan.certified and plan.risk_upper <= 0.05 and plan.success
+    assert plan.conditioned_delta < 0.05 and max(t.rollouts for t in plan.trials) > 500  # retested, as it must be
