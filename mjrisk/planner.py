@@ -179,8 +179,9 @@ class Planner:
         closed-loop certified plans at every Delta 0.05 ... 0.40, shorter than IRA's;
         ``results/bounds_study_one_obstacle_d0.json``) and ``TwoRooms-Dubins-dual``
         (``training/two_rooms_dubins_dual.toml``: the car with those multipliers on the state risk, bounds from
-        0; its raw plans, like those of seeds 1 and 2, keep the state bound at every Delta 0.05 ... 0.40;
-        ``results/bounds_study_two_rooms_dubins_d0.json``)."""
+        0, capped at 400; its raw plans, like those of seeds 1 and 2, keep the state bound at every Delta 0.05 ...
+        0.40, and with them it has closed-loop certified plans at every Delta 0.05 ... 0.40;
+        ``results/bounds_study_two_rooms_dubins_retest.json``)."""
         if not isinstance(name, str) or name not in pretrained_names():  # a name, never a path
             raise KeyError(f"no pretrained policy {name!r}; shipped: {', '.join(pretrained_names()) or 'none'}")
         return cls.load(PRETRAINED_DIR / f"{name}.pt")
