@@ -8,6 +8,7 @@ A write goes through a symlink to its target (the link stays), and never replace
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import stat
 import tempfile
@@ -69,15 +70,20 @@ class FolderLock:
         self.path = Path(folder) / ".lock"
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fd: int | None = None
-        # Never through a link, and only a regular file: the lock truncates what it opens.
+        # Never through a link, and only a regular file of its own: the lock truncates what it opens.
+        flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK
         try:
-            self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+            self._fd = os.open(self.path, flags, 0o644)
         except OSError as e:
+            if e.errno not in (errno.ELOOP, errno.EISDIR, errno.ENXIO):  # permissions, a full disk: as they are
+                raise
             raise NotRegularFile(f"refusing to lock {self.path}: it is not a regular file ({e.strerror})") from None
-        if not stat.S_ISREG(os.fstat(self._fd).st_mode):
+        info = os.fstat(self._fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_nlink > 1:  # a hard link would truncate the other name too
             os.close(self._fd)
             self._fd = None
-            raise NotRegularFile(f"refusing to lock {self.path}: it is not a regular file")
+            raise NotRegularFile(f"refusing to lock {self.path}: it is not a regular file of its own"
+                                 + (" (a hard link)" if stat.S_ISREG(info.st_mode) else ""))
         try:
             fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

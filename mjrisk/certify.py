@@ -13,9 +13,10 @@ test against Delta is returned. Two tests (the *measures*):
 - ``"closed_loop"``: the policy, conditioned on Delta', is executed ``N`` times under the risk model's noise
   (:func:`mjrisk.closed_loop.closed_loop_risk`, swept disc); with ``k`` executions touching a wall, the
   one-sided Clopper-Pearson upper confidence bound on the touch probability (:func:`clopper_pearson_upper`)
-  is at most Delta. A search tests several candidates, so each try is tested at level ``1 - alpha / tries``
-  (Bonferroni over the most tries the search may take): the chance that the search presents a plan whose
-  touch probability exceeds Delta is at most ``alpha`` (5 %), not ``alpha`` per try. It is a statement about
+  is at most Delta. A search tests several candidates, so each test runs at level ``1 - alpha / (tries x
+  stages)`` (Bonferroni over the most tests the search may make, retests below included): the chance that the
+  search presents a plan whose touch probability exceeds Delta is at most ``alpha`` (5 %), not ``alpha`` per
+  test. It is a statement about
   executing the *policy* with Delta' in the loop, not about replaying the nominal path.
 
   A plan whose touch probability sits just under Delta needs many executions to show it: with 500, a true
@@ -43,6 +44,7 @@ certificate is about a path's states, whichever way the path was drawn.
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -64,15 +66,20 @@ def rollout_stages(rollouts: int, max_rollouts: int) -> list[int]:
     return stages
 
 
+def _check_counts(touches: int, n: int, alpha: float) -> None:
+    integers = all(isinstance(v, numbers.Integral) and not isinstance(v, bool) for v in (touches, n))
+    if not (integers and n > 0 and 0 <= touches <= n):
+        raise ValueError(f"need integers 0 <= touches <= n and n > 0, got touches={touches!r}, n={n!r}")
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
+
+
 def clopper_pearson_upper(touches: int, n: int, alpha: float = DEFAULT_ALPHA) -> float:
     """The one-sided ``1 - alpha`` Clopper-Pearson upper bound on a probability after ``touches`` of ``n``
     independent trials: the ``Beta(1 - alpha; touches + 1, n - touches)`` quantile, 1 where ``touches = n``."""
     from scipy.stats import beta
 
-    if not (isinstance(n, int) and n > 0 and 0 <= touches <= n):
-        raise ValueError(f"need 0 <= touches <= n and n > 0, got touches={touches!r}, n={n!r}")
-    if not 0.0 < alpha < 1.0:
-        raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
+    _check_counts(touches, n, alpha)
     if touches == n:
         return 1.0
     return float(beta.ppf(1.0 - alpha, touches + 1, n - touches))
@@ -83,10 +90,7 @@ def clopper_pearson_lower(touches: int, n: int, alpha: float) -> float:
     independent trials: the ``Beta(alpha; touches, n - touches + 1)`` quantile, 0 where ``touches = 0``."""
     from scipy.stats import beta
 
-    if not (isinstance(n, int) and n > 0 and 0 <= touches <= n):
-        raise ValueError(f"need 0 <= touches <= n and n > 0, got touches={touches!r}, n={n!r}")
-    if not 0.0 < alpha < 1.0:
-        raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
+    _check_counts(touches, n, alpha)
     if touches == 0:
         return 0.0
     return float(beta.ppf(alpha, touches, n - touches + 1))

@@ -219,12 +219,26 @@ def calibrate(run_dir: str | Path, deltas: Sequence[float] = CALIBRATION_DELTAS)
             "pairs_over": int(summary["violations"]), "mean_risk_over_delta": summary["mean_risk_over_delta"]}
 
 
+def _read_json(path: Path) -> Any:
+    """The JSON value in the regular file ``path``, or ``None`` where there is none or it is not UTF-8 JSON: what a
+    sweep reads back is checked by its reader, never trusted."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        return None
+
+
 def _calibration_shape(kept: dict[str, Any]) -> bool:
     """Whether a kept ``calibration.json`` holds what :func:`collect` reads (else it is made again)."""
+    def number(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
     rows = kept.get("rows")
     return (isinstance(rows, list) and len(rows) == len(CALIBRATION_DELTAS)
-            and all(isinstance(r, dict) and {"delta", "risk", "distance"} <= set(r) for r in rows)
-            and all(isinstance(kept.get(k), (int, float)) for k in ("pairs_over", "mean_risk_over_delta")))
+            and all(isinstance(r, dict) and number(r.get("delta")) and number(r.get("risk"))
+                    and number(r.get("certified_state")) and (r.get("distance") is None or number(r["distance"]))
+                    for r in rows)
+            and all(number(kept.get(k)) for k in ("pairs_over", "mean_risk_over_delta")))
 
 
 def calibration(run_dir: Path) -> dict[str, Any]:
@@ -232,14 +246,10 @@ def calibration(run_dir: Path) -> dict[str, Any]:
     from mjrisk.checkpoints import policy_epoch
 
     path = run_dir / "calibration.json"
-    if path.is_file():
-        try:
-            kept = json.loads(path.read_text())
-            if (isinstance(kept, dict) and kept.get("epoch") == policy_epoch(run_dir)
-                    and kept.get("deltas") == list(CALIBRATION_DELTAS) and _calibration_shape(kept)):
-                return kept
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            pass  # damaged or foreign: calibrate again
+    kept = _read_json(path)  # damaged or foreign: calibrate again
+    if (isinstance(kept, dict) and kept.get("epoch") == policy_epoch(run_dir)
+            and kept.get("deltas") == list(CALIBRATION_DELTAS) and _calibration_shape(kept)):
+        return kept
     out = calibrate(run_dir)
     atomic_write_text(json.dumps(out, indent=2) + "\n", path)
     return out
@@ -344,11 +354,8 @@ def _record_attempt(run_dir: Path, node: str) -> None:
     """``run_dir/attempts.json``: the node and process of each attempt at the trial, in order (a restarted
     trial adds one). Written by the trial itself, one attempt at a time."""
     path = run_dir / "attempts.json"
-    try:
-        attempts = json.loads(path.read_text()) if path.is_file() else []
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        attempts = []
-    if not isinstance(attempts, list):  # damaged or foreign: the record starts again
+    attempts = _read_json(path)
+    if not isinstance(attempts, list):  # none yet, damaged or foreign: the record starts again
         attempts = []
     attempts.append({"node_id": node, "pid": os.getpid()})
     atomic_write_text(json.dumps(attempts, indent=2) + "\n", path)
@@ -396,12 +403,10 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
         if resume:
             if not spec_file.is_file():
                 raise SweepError(f"cannot resume {out}: it holds no sweep ({SPEC_FILE})")
-            try:
-                kept = json.loads(spec_file.read_text())
-            except (json.JSONDecodeError, UnicodeDecodeError) as err:
-                raise SweepError(f"cannot resume {out}: {SPEC_FILE} is damaged ({err})") from None
+            kept = _read_json(spec_file)
             if not isinstance(kept, dict):
-                raise SweepError(f"cannot resume {out}: {SPEC_FILE} is not a sweep's spec (a JSON object)")
+                raise SweepError(f"cannot resume {out}: {SPEC_FILE} is damaged or not a sweep's spec (a JSON "
+                                 "object)")
             if {k: kept.get(k) for k in spec} != json.loads(json.dumps(spec)):
                 raise SweepError(f"cannot resume {out}: it holds a sweep of another config, grid or seeds")
         else:

@@ -288,8 +288,6 @@ def test_closed_loop_certificate_is_an_upper_bound_test(planner):
         assert t.rollouts in stages
         touches = round(t.risk * t.rollouts)
         assert t.risk_upper == pytest.approx(clopper_pearson_upper(touches, t.rollouts, 0.05 / (4 * 4)))
-        if t.rollouts > 200:  # retested only where a touch probability not ruled out could pass with more
-            assert clopper_pearson_lower(round(t.risk * t.rollouts), t.rollouts, 0.001) < 0.3
     # ... and only until a try passes
     first = next((i for i, t in enumerate(plan.trials) if t.passes(0.3)), len(plan.trials))
     assert all(t.rollouts == 200 for t in plan.trials[first + 1:])
@@ -316,6 +314,36 @@ def test_a_close_closed_loop_test_is_retested_on_more_executions(planner, monkey
     monkeypatch.setattr(Planner, "_closed_loop_touches",
                         lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.06 * rollouts))
     assert planner._closed_loop_trial(path, 0.02, 0.05, stages, level, 100, 0).rollouts == 500
+
+
+def test_a_closed_loop_try_is_retested_exactly_where_the_rule_says(planner, monkeypatch):
+    """Every try's first test is followed by a retest if and only if retest_stage names a later stage."""
+    import mjrisk.planner as planner_module
+
+    calls = []
+
+    def spy(touches, done, stages, delta, level):
+        calls.append((touches, done, retest_stage(touches, done, stages, delta, level)))
+        return calls[-1][2]
+
+    monkeypatch.setattr(planner_module, "retest_stage", spy)
+    plan = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=4000)
+    first = [c for c in calls if c[1] == 200]  # one a try whose first 200 failed
+    failed_first = [t for t in plan.trials if t.rollouts > 200 or t.risk_upper > 0.3]
+    assert len(first) == len(failed_first)
+    for (_, _, stage), t in zip(first, failed_first):
+        assert (t.rollouts > 200) == (stage is not None)
+
+
+def test_the_closed_loop_search_bisects_to_delta_over_16(planner, monkeypatch):
+    """Touches at 2 d of the executions: against 0.3, bounds up to about 0.15 pass. The search tries 0.3 and 0,
+    then halves the bracket to 0.3 / 16 (4 bisections), not to its 8 tries."""
+    monkeypatch.setattr(Planner, "_closed_loop_touches",
+                        lambda self, path, d, rollouts, max_steps, seed, stage=0: round(min(1.0, 2 * d) * rollouts))
+    plan = planner.plan(delta=0.3, certify="closed_loop", max_evals=8, max_rollouts=500)
+    tried = [t.conditioned_delta for t in plan.trials]
+    assert len(tried) == 6 and tried[:2] == [0.3, 0.0], tried
+    assert plan.certified and plan.conditioned_delta < 0.15
 
 
 def test_a_try_whose_first_executions_touch_more_than_delta_can_still_be_retested(planner, monkeypatch):

@@ -396,7 +396,7 @@ def test_a_custom_maze_takes_the_start_and_goal_its_advice_names():
         gym.make("mjrisk/OneObstacle-Point-v0", start=(2.5, 2.5))
 
 
-@pytest.mark.parametrize("kind", ["link", "dangling link", "folder", "fifo"])
+@pytest.mark.parametrize("kind", ["link", "dangling link", "hard link", "folder", "fifo"])
 def test_the_lock_never_opens_what_is_not_a_regular_file(tmp_path, kind):
     """The lock truncates its file: through a link it would empty another file (or create one outside)."""
     victim = tmp_path / "victim.txt"
@@ -408,6 +408,8 @@ def test_the_lock_never_opens_what_is_not_a_regular_file(tmp_path, kind):
         lock.symlink_to(victim)
     elif kind == "dangling link":
         lock.symlink_to(tmp_path / "elsewhere")
+    elif kind == "hard link":
+        os.link(victim, lock)
     elif kind == "folder":
         lock.mkdir()
     else:

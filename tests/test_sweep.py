@@ -150,15 +150,17 @@ def test_a_sweep_on_local_ray_writes_the_rows_of_ordinary_runs(local_ray, tiny, 
 
     run_dir = out / "trials" / rows[0]["trial"]
     kept = json.loads((run_dir / "calibration.json").read_text())
-    for foreign in ("[]", json.dumps({**kept, "rows": "none"}), "\x80"):
-        (run_dir / "calibration.json").write_text(foreign)
+    no_certified = {**kept, "rows": [{k: v for k, v in r.items() if k != "certified_state"} for r in kept["rows"]]}
+    for foreign in (b"[]", json.dumps({**kept, "rows": "none"}).encode(), json.dumps(no_certified).encode(), b"\x80"):
+        (run_dir / "calibration.json").write_bytes(foreign)
         assert calibration(run_dir)["rows"] == kept["rows"]
-    (run_dir / "attempts.json").write_text("{}")
-    _record_attempt(run_dir, "node")
-    assert [a["node_id"] for a in json.loads((run_dir / "attempts.json").read_text())] == ["node"]
-    for foreign, says in (("[]", "not a sweep's spec"), ("{", "damaged")):
-        (out / SPEC_FILE).write_text(foreign)
-        with pytest.raises(SweepError, match=f"{SPEC_FILE}.*{says}|{says}"):
+    for foreign in (b"{}", b"\x80"):
+        (run_dir / "attempts.json").write_bytes(foreign)
+        _record_attempt(run_dir, "node")
+        assert [a["node_id"] for a in json.loads((run_dir / "attempts.json").read_text())] == ["node"]
+    for foreign in (b"[]", b"{", b"\x80"):
+        (out / SPEC_FILE).write_bytes(foreign)
+        with pytest.raises(SweepError, match=f"{SPEC_FILE} is damaged or not a sweep's spec"):
             sweep(tiny, grid, [0, 1], out, resume=True, quiet=True)
 
 
