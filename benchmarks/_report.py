@@ -5,7 +5,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from mjrisk._io import atomic_write_text
+from mjrisk._io import atomic_write_text, check_output_file
+
+
+def output_file(text: str) -> Path:
+    """An argparse ``type`` for a results file: checked when the arguments are parsed, before any measuring."""
+    import argparse
+
+    try:
+        return check_output_file(text)  # argparse names the flag
+    except OSError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def finish(result: dict, out: Path) -> None:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from _report import finish
+from _report import finish, output_file
 
 import mjrisk
 from mjrisk.risk import MonteCarloRisk
@@ -50,7 +50,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=output_file, default=RESULTS)
     args = parser.parse_args()
 
     import gymnasium_robotics

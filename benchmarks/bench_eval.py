@@ -24,7 +24,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
-from _report import finish
+from _report import finish, output_file
 
 import mjrisk  # noqa: F401
 from mjrisk.closed_loop import closed_loop_risk
@@ -41,7 +41,7 @@ def main() -> None:
     parser.add_argument("--run", default="pretrained:OneObstacle-Point")
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (set deliberately)")
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=output_file, default=RESULTS)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     planner = Planner.from_spec(args.run)

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F
-from _report import finish
+from _report import finish, output_file
 
 from mjrisk.config import TrainConfig, resolve_config
 from mjrisk.cpu import usable_cpus
@@ -150,7 +150,7 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--threads", type=int, default=usable_cpus())
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=output_file, default=RESULTS)
     args = parser.parse_args()
     rates: dict[str, list[float]] = {"sequential": [], "batched 1": [], "batched 3": [], "pool": []}
     for _ in range(args.repeats):  # interleaved, so slow spells of a shared machine hit every row alike

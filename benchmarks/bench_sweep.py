@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _report import finish
+from _report import finish, output_file
 
 import mjrisk.reproduce as repro
 from mjrisk.trainer import DETERMINISTIC_FIELDS
@@ -52,7 +52,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=4)
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=RESULTS / "bench_sweep.json")
+    parser.add_argument("--out", type=output_file, default=RESULTS / "bench_sweep.json")
     args = parser.parse_args()
     budget = repro.Budget(True, 1, 1, {"one_obstacle": args.epochs}, 1, 20, 1)
     tasks = [("one_obstacle", s) for s in range(args.runs)]

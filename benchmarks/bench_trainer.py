@@ -30,7 +30,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import torch
-from _report import finish
+from _report import finish, output_file
 from _roofline import roofline
 
 import mjrisk
@@ -101,7 +101,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=usable_cpus(), help="torch threads of the update rates")
     parser.add_argument("--load-epochs", type=int, default=20, help="epochs of the load test (0: skip it)")
     parser.add_argument("--skip-full-run", action="store_true")
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=output_file, default=RESULTS)
     args = parser.parse_args()
 
     rates: dict[str, list[float]] = {"mjrisk risk_sac": [], "mjrisk sac": [], "sb3 SAC (reference)": []}

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _report import finish
+from _report import finish, output_file
 
 from mjrisk import figures
 from mjrisk.planner import Planner
@@ -149,8 +149,8 @@ def main() -> None:
     parser.add_argument("--ceiling", type=float, default=None,
                         help="the certification searches' ceiling (Planner.plan): default, each policy's training "
                              "range where its file records it; 0 keeps them within [0, Delta]")
-    parser.add_argument("--out", type=Path, default=RESULTS / "bounds_study.json")
-    parser.add_argument("--figure", type=Path, default=RESULTS / "bounds_tradeoff.png")
+    parser.add_argument("--out", type=output_file, default=RESULTS / "bounds_study.json")
+    parser.add_argument("--figure", type=output_file, default=RESULTS / "bounds_tradeoff.png")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     by_env: dict[str, dict[str, list[Planner]]] = defaultdict(dict)

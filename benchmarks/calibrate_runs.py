@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _report import output_file
 
 from mjrisk._io import atomic_write_text
 from mjrisk.config import TrainConfig
@@ -54,7 +55,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="+", type=Path)
     parser.add_argument("--key", required=True, help="the config key that tells the groups apart")
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--out", type=output_file, required=True)
     parser.add_argument("--rollouts", type=int, default=500)
     args = parser.parse_args()
     torch.set_num_threads(1)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from _report import finish
+from _report import finish, output_file
 
 import mjrisk
 
@@ -77,7 +77,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=1_000_000)
     parser.add_argument("--envs", nargs="+", default=None)
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=output_file, default=RESULTS)
     args = parser.parse_args()
     known = mjrisk.env_ids()
     unknown = [e for e in args.envs or [] if e not in known]  # an id 'module:Env' would make gymnasium import it

@@ -39,6 +39,19 @@ def _target(path: Path) -> Path:
     return real
 
 
+def check_output_file(path: str | os.PathLike, what: str = "") -> Path:
+    """Before any work: ``path`` can be written (its folder exists; it is not a folder, FIFO or device). Errors
+    start with ``what`` (a flag, say) where given. Returns the path."""
+    path, prefix = Path(path), f"{what}: " if what else ""
+    if not path.parent.is_dir():
+        raise NotADirectoryError(f"{prefix}{path}: the folder {str(path.parent)!r} does not exist")
+    try:
+        _target(path)
+    except NotRegularFile as err:
+        raise NotRegularFile(f"{prefix}{err}") from None
+    return path
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[str]:
     """Yields a temporary path (same folder, same suffix) to write; it replaces ``path`` on success."""

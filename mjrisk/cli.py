@@ -170,6 +170,12 @@ def _print_rows(rows: list[dict], keys: list[str]) -> None:
         print("  ".join(cells))
 
 
+def check_output_file(path: str, flag: str) -> None:
+    from mjrisk._io import check_output_file as check
+
+    check(path, flag)
+
+
 def _write_json(obj, path: str) -> None:
     from mjrisk._io import atomic_write_text
 
@@ -184,6 +190,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     if (args.run is None) == (args.pretrained is None):
         raise ValueError("give a run directory / policy.pt, or --pretrained NAME (one of them)")
+    if args.json:
+        check_output_file(args.json, "--json")  # before minutes of evaluation, not after
     planner = Planner.load(args.run) if args.run is not None else Planner.pretrained(args.pretrained)
     certify = None if args.certify == "none" else args.certify
     rows = evaluate_policy(planner, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
@@ -205,6 +213,8 @@ def _cmd_ira(args: argparse.Namespace) -> int:
     from mjrisk.evaluation import evaluate_ira
 
     _check_env_id(args.env)
+    if args.json:
+        check_output_file(args.json, "--json")
     if "/Maze-" in args.env:
         raise ValueError(f"--env {args.env}: ira plans on the shipped mazes; for an ASCII map call "
                          "mjrisk.ira.plan_ira(mjrisk.maze.Maze.from_ascii(text), delta) from Python")

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import warnings
 import zipfile
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -426,3 +427,22 @@ def test_a_pretrained_name_is_a_name_never_a_path(tmp_path):
         with pytest.raises(KeyError, match="no pretrained policy"):
             Planner.pretrained(name)
     assert Planner.pretrained("OneObstacle-Point").env_id == "mjrisk/OneObstacle-Point-v0"
+
+
+def test_output_files_are_checked_before_any_work(tmp_path, capsys):
+    from mjrisk import cli
+    from mjrisk._io import check_output_file
+
+    assert check_output_file(tmp_path / "a.json", "--json") == tmp_path / "a.json"
+    with pytest.raises(NotADirectoryError, match="--json: .*does not exist"):
+        check_output_file(tmp_path / "missing" / "a.json", "--json")
+    with pytest.raises(NotRegularFile, match="--json: refusing"):
+        check_output_file(tmp_path, "--json")
+    # eval and ira would have planned for minutes before finding it out
+    assert cli.main(["eval", "--pretrained", "OneObstacle-Point", "--json", str(tmp_path / "no" / "x.json")]) == 2
+    assert "--json" in capsys.readouterr().err
+    assert cli.main(["ira", "--json", str(tmp_path)]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+    bench = subprocess.run([sys.executable, "benchmarks/bench_eval.py", "--out", str(tmp_path / "no" / "x.json")],
+                           capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent)
+    assert bench.returncode == 2 and "argument --out" in bench.stderr and "does not exist" in bench.stderr
