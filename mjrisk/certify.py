@@ -16,8 +16,8 @@ test against Delta is returned. Two tests (the *measures*):
   is at most Delta. A search tests several candidates, so each test runs at level ``1 - alpha / (tries x
   stages)`` (Bonferroni over the most tests the search may make, retests below included): the chance that the
   search presents a plan whose touch probability exceeds Delta is at most ``alpha`` (5 %), not ``alpha`` per
-  test. It is a statement about
-  executing the *policy* with Delta' in the loop, not about replaying the nominal path.
+  test. It is a statement about executing the *policy* with Delta' in the loop, not about replaying the
+  nominal path.
 
   A plan whose touch probability sits just under Delta needs many executions to show it: with 500, a true
   0.03 gives an upper bound near 0.05. So a try whose bound fails is retested on more executions where they
@@ -28,9 +28,9 @@ test against Delta is returned. Two tests (the *measures*):
   pass at any stage up to 16,000, and 500 executions of a true 0.042 touch that often about a third of the
   time (36 %); the lower bound retests up to 27 in 500, which a true 0.042 exceeds 8 % of the time. The
   planner retests only until some try passes: retests rescue a search that would otherwise certify nothing,
-  and cost planning time (a try on 16,000 executions takes about 30 times as long
-  as one on 500). Each of the at most ``tries x stages`` tests runs at level ``1 - alpha / (tries x
-  stages)``, so the union bound still holds the whole search to ``alpha``.
+  and cost planning time (a try on 16,000 executions takes about 30 times as long as one on 500). Each of
+  the at most ``tries x stages`` tests runs at level ``1 - alpha / (tries x stages)``, so the union bound
+  still holds the whole search to ``alpha``.
 
 Either test also requires the nominal plan to reach the goal without touching a wall on the way (the environment
 lets a vehicle slide along a wall, and the state risk counts states only). Risk need not be monotone in Delta'; the
