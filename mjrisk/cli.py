@@ -9,6 +9,8 @@ import signal
 import sys
 from pathlib import Path
 
+from mjrisk._io import atomic_write_text, check_output_file  # standard library only: no start-up cost
+
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
     import mjrisk
@@ -170,15 +172,7 @@ def _print_rows(rows: list[dict], keys: list[str]) -> None:
         print("  ".join(cells))
 
 
-def check_output_file(path: str, flag: str) -> None:
-    from mjrisk._io import check_output_file as check
-
-    check(path, flag)
-
-
 def _write_json(obj, path: str) -> None:
-    from mjrisk._io import atomic_write_text
-
     out = Path(path)
     atomic_write_text(json.dumps(obj, indent=2) + "\n", out)
     print(f"wrote {out}")
