@@ -18,6 +18,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+DUAL_MEASURES = ("execution", "first_touch")
+"""What a ``constraint = "dual"`` probe episode measures (:attr:`TrainConfig.dual_measure`)."""
+
 
 class ConfigError(ValueError):
     """A configuration key is unknown or its value is invalid."""
@@ -82,10 +85,23 @@ class TrainConfig:
     dual_bins: int = 8
     """Knots of ``lambda(Delta)`` over [delta_low, delta_high] (``constraint = "dual"``)."""
     dual_lr: float = 1.0
-    """Dual ascent rate (``constraint = "dual"``): each probe moves its knots by up to ``dual_lr`` (the
+    """Dual ascent rate (``constraint = "dual"``): each stratum's probes move its knots by up to ``dual_lr`` (the
     measured risk's relative excess over its aim, clipped to [-1, 1]; :mod:`mjrisk.dual`)."""
     dual_aim: float = 1.0
     """The multipliers aim the probes' risk at ``dual_aim * Delta`` (``constraint = "dual"``; in (0, 1])."""
+    dual_probes: int = 1
+    """Probe episodes a stratum of the bound's range runs each epoch, at one bound drawn in it
+    (``constraint = "dual"``); the knots move by the relative excess of their mean risk. The excess is clipped to
+    [-1, 1], so from one probe the multipliers hold the probes' median risk near the aim, and where the probes'
+    risks are skewed (most clear of the walls, a few touching one) the mean, which the bound is about, stays
+    above it. More probes a bound bring the mean to the aim (:mod:`mjrisk.dual`)."""
+    dual_measure: str = "execution"
+    """What a probe measures (``constraint = "dual"``): ``"execution"``, its execution risk
+    ``1 - prod(1 - r_t)`` over the steps it took (the paper's measure), or ``"first_touch"`` (swept risk model,
+    ``process_noise_std = risk_noise_std``): the sum of its steps' swept risks up to its first touch of a wall, an
+    unbiased estimate of the probability that a noisy execution touches one, the closed-loop risk. The execution
+    risk overestimates that: a probe goes on after a touch, and the product counts the risk of motions that start
+    at the wall (:func:`mjrisk.trainer.evaluate_episode`)."""
     policy_average: int = 0
     """Export the average of the policy's weights over about the last ``policy_average`` epochs (moved once an
     epoch at the rate ``max(1 / policy_average, 1 / epoch)``: the running mean of every epoch so far until then);
@@ -285,6 +301,14 @@ def _validate(c: TrainConfig) -> None:
     need(c.dual_bins >= 1, "dual_bins", "must be an integer >= 1")
     need(c.policy_average >= 0, "policy_average", "must be an integer >= 0 (epochs; 0: no average)")
     need(0.0 < c.dual_aim <= 1.0, "dual_aim", "must be in (0, 1]")
+    need(c.dual_probes >= 1, "dual_probes", "must be an integer >= 1")
+    need(c.dual_measure in DUAL_MEASURES, "dual_measure", f"must be one of {', '.join(map(repr, DUAL_MEASURES))}")
+    if c.dual_measure == "first_touch":
+        need(c.risk_model == "swept", "dual_measure", "'first_touch' needs risk_model = 'swept' (the risk of a motion, "
+             "which a touch ends)")
+        need(c.process_noise_std == c.risk_noise_std, "dual_measure",
+             f"'first_touch' needs process_noise_std = risk_noise_std (the swept risk's noise is the executed one's; "
+             f"they are {c.process_noise_std} and {c.risk_noise_std})")
     need(c.risk_ensemble >= 1, "risk_ensemble", "must be an integer >= 1")
     need(math.isfinite(c.risk_pessimism) and c.risk_pessimism >= 0.0, "risk_pessimism", "must be a finite number >= 0")
     need(c.risk_pessimism == 0.0 or c.risk_ensemble >= 2, "risk_pessimism",

@@ -211,21 +211,25 @@ class Trainer:
 
     def _dual_step(self) -> None:
         """``constraint = "dual"``: probe episodes from the fixed start (the deterministic policy, the training
-        noise), one a stratum of the training range at a bound drawn in it, then the multipliers' ascent on the
-        risks they measured. Random bounds, not the knots: no bound is probed more than its neighbours, the
-        evaluation's included. Probes stay out of the buffer, and their bounds and noise are drawn from
-        (seed, epoch), so a resumed run repeats them."""
+        noise), ``dual_probes`` a stratum of the training range at a bound drawn in it, then the multipliers'
+        ascent on each stratum's mean measure (``dual_measure``: the execution risk or the first-touch sum).
+        Random bounds, not the knots: no bound is probed more than its neighbours, the evaluation's included.
+        Probes stay out of the buffer, and their bounds and noise are drawn from (seed, epoch), so a resumed run
+        repeats them."""
         dual = self.agent.dual
         if dual is None:
             return
         if self.probe_env is None:
             self.probe_env = make_env(self.config.replace(random_start=False), train=True)
-        rng = np.random.default_rng([self.config.seed, self.epoch])
-        n, low, high = dual.knots.numel(), self.config.delta_low, self.config.delta_high
-        bounds = low + (high - low) * (np.arange(n) + rng.uniform(size=n)) / n
-        seeds = rng.integers(2**32, size=n)
-        risks = [evaluate_episode(self.agent, self.norm, self.probe_env, float(d), seed=int(s))["eval_risk"]
-                 for d, s in zip(bounds, seeds)]
+        c = self.config
+        rng = np.random.default_rng([c.seed, self.epoch])
+        n, k = dual.knots.numel(), c.dual_probes
+        bounds = c.delta_low + (c.delta_high - c.delta_low) * (np.arange(n) + rng.uniform(size=n)) / n
+        seeds = rng.integers(2**32, size=n * k).reshape(n, k)  # k = 1 draws what it always did
+        key = "eval_first_touch" if c.dual_measure == "first_touch" else "eval_risk"
+        risks = [float(np.mean([evaluate_episode(self.agent, self.norm, self.probe_env, float(d), seed=int(s))[key]
+                                for s in row]))
+                 for d, row in zip(bounds, seeds)]
         dual.ascend(bounds.tolist(), risks)
 
     # ------------------------------------------------------------------ evaluation
@@ -387,12 +391,21 @@ class Trainer:
 
 def evaluate_episode(agent: RiskSAC, norm: Normalizer, env: RiskBound, delta: float, *, seed: int,
                      start: tuple[float, float] | None = None) -> dict[str, float]:
-    """One deterministic episode at bound ``delta`` from the fixed start (or ``start``)."""
+    """One deterministic episode at bound ``delta`` from the fixed start (or ``start``).
+
+    Besides its return, success, execution risk, path length and steps, it reports ``eval_first_touch``: the sum
+    of its steps' risks ``r_t`` up to and including the first step that touched a wall (``info["collision"]``).
+    With the swept risk model and the executed noise equal to the risk's, ``r_t`` is the probability that step
+    ``t`` touches, given where it starts, so the sum's expectation is the probability that the episode touches at
+    all (the probability that the first touch is at ``t`` is the expectation of ``r_t`` while nothing has touched
+    yet). That is the closed-loop risk, estimated with less noise than the touch itself. The execution risk
+    ``1 - prod(1 - r_t)`` overestimates it where an episode goes on at a wall."""
     options: dict[str, Any] = {"risk_bound": delta}
     if start is not None:
         options["start"] = start
     obs, info = env.reset(seed=seed, options=options)
     ret, steps, done = 0.0, 0, False
+    first_touch, touched = 0.0, False
     device = agent.log_alpha.device
     while not done:
         with torch.no_grad():
@@ -403,8 +416,11 @@ def evaluate_episode(agent: RiskSAC, norm: Normalizer, env: RiskBound, delta: fl
         ret += reward
         steps += 1
         done = terminated or truncated
+        if not touched:
+            first_touch += float(info["risk"])
+            touched = bool(info["collision"])
     return {"eval_return": ret, "eval_success": float(info["is_success"]), "eval_risk": info["execution_risk"],
-            "eval_distance": info["path_length"], "eval_steps": float(steps)}
+            "eval_distance": info["path_length"], "eval_steps": float(steps), "eval_first_touch": first_touch}
 
 
 def holds_run(run_dir: Path) -> bool:

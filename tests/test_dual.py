@@ -1,13 +1,14 @@
 """The multipliers over the bound (constraint = "dual"): interpolation, the clipped relative ascent, and the
 trainer's probes from the start."""
 
+import numpy as np
 import pytest
 import torch
 
 from mjrisk.config import ConfigError
 from mjrisk.dual import BinnedMultiplier
 from mjrisk.sac import RiskSAC
-from mjrisk.trainer import Trainer
+from mjrisk.trainer import Trainer, evaluate_episode
 from tests.test_sac import _fixed_risk_critic, _random_batch
 from tests.test_trainer import rows, tiny
 
@@ -117,6 +118,71 @@ def test_probes_run_from_the_fixed_start_with_the_training_noise_at_bounds_in_ea
         bounds = [d for d, *_ in probes[4 * epoch: 4 * epoch + 4]]
         assert [int((d - config.delta_low) // width) for d in bounds] == [0, 1, 2, 3]
     assert probes[0][0] != probes[4][0]  # drawn anew each epoch
+
+
+def test_config_checks_the_probe_settings():
+    assert tiny(constraint="dual").dual_probes == 1 and tiny(constraint="dual").dual_measure == "execution"
+    swept = dict(constraint="dual", risk_model="swept", process_noise_std=0.5, risk_noise_std=0.5)
+    assert tiny(**swept, dual_measure="first_touch", dual_probes=4).dual_probes == 4
+    for bad, words in ((dict(dual_probes=0), "dual_probes"), (dict(dual_measure="median"), "dual_measure"),
+                       (dict(dual_measure="first_touch", risk_model="state"), "risk_model = 'swept'"),
+                       (dict(dual_measure="first_touch", process_noise_std=0.3), "are 0.3 and 0.5")):
+        with pytest.raises(ConfigError, match=words):
+            tiny(**{**swept, **bad})
+
+
+def test_more_probes_a_bound_move_the_knots_by_their_mean_risk(tmp_path, monkeypatch):
+    """dual_probes = 3: each stratum runs 3 probes at one bound, with their own noise, and the knots move by
+    the excess of the mean of their measure (here the first-touch sum)."""
+    import mjrisk.trainer as trainer_module
+
+    probes, ascents = [], []
+    real = trainer_module.evaluate_episode
+
+    def spy(agent, norm, env, delta, *, seed, start=None):
+        out = real(agent, norm, env, delta, seed=seed, start=start)
+        if env.unwrapped.process_noise_std > 0:  # a probe, not an evaluation episode
+            probes.append((delta, seed, out["eval_first_touch"]))
+        return out
+
+    monkeypatch.setattr(trainer_module, "evaluate_episode", spy)
+    monkeypatch.setattr(BinnedMultiplier, "ascend", lambda self, d, r: ascents.append((list(d), list(r))))
+    config = tiny(constraint="dual", dual_bins=2, dual_probes=3, risk_model="swept",
+                  process_noise_std=0.5, risk_noise_std=0.5, dual_measure="first_touch", epochs=2)
+    Trainer(config, tmp_path / "run", quiet=True).train()
+    assert len(probes) == 2 * 2 * 3 and len(ascents) == 2
+    for epoch, (bounds, risks) in enumerate(ascents):
+        for j, (bound, risk) in enumerate(zip(bounds, risks)):
+            group = probes[6 * epoch + 3 * j: 6 * epoch + 3 * j + 3]
+            assert {d for d, _, _ in group} == {bound} and len({s for _, s, _ in group}) == 3
+            assert risk == pytest.approx(sum(r for *_, r in group) / 3)
+
+
+class _ScriptedEnv:
+    """Steps whose risks and touches are given (evaluate_episode's view of an environment)."""
+
+    def __init__(self, risks, touches):
+        self.script = list(zip(risks, touches))
+
+    def reset(self, seed=None, options=None):
+        self.t = 0
+        return np.zeros(5, dtype=np.float32), {}
+
+    def step(self, action):
+        risk, touch = self.script[self.t]
+        self.t += 1
+        done = self.t == len(self.script)
+        info = {"risk": risk, "collision": touch, "is_success": done, "execution_risk": 0.5, "path_length": 1.0}
+        return np.zeros(5, dtype=np.float32), -1.0, done, False, info
+
+
+def test_the_first_touch_measure_sums_the_risks_up_to_and_including_the_first_touch(tmp_path):
+    trainer = Trainer(tiny(), tmp_path / "run", quiet=True)
+    env = _ScriptedEnv([0.1, 0.2, 0.3, 0.4], [False, True, False, True])
+    out = evaluate_episode(trainer.agent, trainer.norm, env, 0.2, seed=0)
+    assert out["eval_first_touch"] == pytest.approx(0.1 + 0.2) and out["eval_risk"] == 0.5
+    clear = evaluate_episode(trainer.agent, trainer.norm, _ScriptedEnv([0.1, 0.2], [False, False]), 0.2, seed=0)
+    assert clear["eval_first_touch"] == pytest.approx(0.3)
 
 
 def test_a_dual_run_resumes_exactly(tmp_path):

@@ -275,6 +275,36 @@ def test_swept_risk_model_agrees_between_mujoco_and_numpy_and_with_a_fresh_estim
         assert abs(r - fresh) <= 4 * se + 1e-3
 
 
+def _first_touch_and_touched(process_noise_std, risk_noise_std, episodes=600):
+    """Episodes of 4 steps past OneObstacle's wall from below: each one's sum of swept risks up to its first
+    touch (``info["collision"]``), and whether it touched."""
+    env = gym.make("mjrisk/OneObstacle-Point-v0", risk_model="swept", risk_samples=200,
+                   process_noise_std=process_noise_std, risk_noise_std=risk_noise_std).unwrapped
+    sums, touched = np.zeros(episodes), np.zeros(episodes)
+    for i in range(episodes):
+        env.reset(seed=i, options={"start": (3.0, 3.2)})
+        for _ in range(4):
+            _, _, _, _, info = env.step(np.array([1.0, 0.0]))
+            if not touched[i]:
+                sums[i] += info["risk"]
+                touched[i] = info["collision"]
+    return sums, touched
+
+
+def test_the_swept_risk_up_to_the_first_touch_estimates_how_often_the_motion_touches():
+    """With the executed noise equal to the risk's, ``r(s, a)`` is the probability that the step touches a wall,
+    so the sum of a run's swept risks up to its first touch has the touch's probability as its mean (what the
+    dual constraint's "first_touch" probes rely on). With other noise it does not: the test can fail."""
+    sums, touched = _first_touch_and_touched(0.5, 0.5)
+    diff = sums - touched
+    assert 0.1 < touched.mean() < 0.5  # neither never nor always
+    assert abs(diff.mean()) < 4 * diff.std() / np.sqrt(len(diff))
+    for process, risk in ((0.25, 0.5), (0.5, 0.25)):  # the risk's noise is not the executed one
+        sums, touched = _first_touch_and_touched(process, risk)
+        diff = sums - touched
+        assert abs(diff.mean()) > 4 * diff.std() / np.sqrt(len(diff))
+
+
 def test_a_swept_step_is_at_least_as_risky_as_the_state_it_reaches():
     starts, ends, swept, env = _swept_risks("numpy", 4000)
     state = np.array([env.risk.at(*q) for q in ends])  # the exact r_b of each nominal end
