@@ -94,10 +94,11 @@ class TrainConfig:
     (``constraint = "dual"``); the knots move by the relative excess of their mean risk. The excess is clipped to
     [-1, 1], so from one probe the multipliers hold the probes' median risk near the aim, and where the probes'
     risks are skewed (most clear of the walls, a few touching one) the mean, which the bound is about, stays
-    above it. More probes a bound bring the mean to the aim (:mod:`mjrisk.dual`)."""
+    above it. The mean of more probes is less skewed and moves the fixed point toward the mean
+    (:mod:`mjrisk.dual`)."""
     dual_measure: str = "execution"
     """What a probe measures (``constraint = "dual"``): ``"execution"``, its execution risk
-    ``1 - prod(1 - r_t)`` over the steps it took (the paper's measure), or ``"first_touch"`` (swept risk model,
+    ``1 - prod(1 - r_t)`` over the steps it took (the paper's risk measure), or ``"first_touch"`` (swept risk model,
     ``process_noise_std = risk_noise_std``): the sum of its steps' swept risks up to its first touch of a wall, an
     unbiased estimate of the probability that a noisy execution touches one, the closed-loop risk. The execution
     risk overestimates that: a probe goes on after a touch, and the product counts the risk of motions that start
