@@ -30,10 +30,11 @@ stays in ``[0, maximum]``.
 Where single probes' risks are skewed, the clip acts near the fixed point too: most probes pass clear of the walls
 and a few touch one, so the clip cuts the few large excesses and not the many slacks, and the multipliers come to
 hold the probes' median risk near the aim while their mean, which the bound is about, stays above it. On the car's
-swept dual run (seed 1 at 800 epochs, 400 probes at Delta = 0.05, aim 0.045) the probes' median risk was 0.043 and
-their mean 0.118. The trainer's ``dual_probes = k`` runs ``k`` probes a stratum at one bound and passes their mean
-risk to :meth:`BinnedMultiplier.ascend`: the mean of ``k`` is less skewed, and the fixed point moves to the mean as
-``k`` grows. What a probe measures is the trainer's ``dual_measure`` (:class:`mjrisk.config.TrainConfig`).
+swept dual run (seed 1 at 800 epochs, 1,000 probes at Delta = 0.05, aim 0.045) the probes' median risk was 0.047
+and their mean 0.121 (``benchmarks/probe_measures.py``). The trainer's ``dual_probes = k`` runs ``k`` probes a
+stratum at one bound and passes their mean risk to :meth:`BinnedMultiplier.ascend`: the mean of ``k`` is less
+skewed, and the fixed point moves toward the mean as ``k`` grows. What a probe measures is the trainer's
+``dual_measure`` (:class:`mjrisk.config.TrainConfig`).
 """
 
 from __future__ import annotations

@@ -393,7 +393,8 @@ def evaluate_episode(agent: RiskSAC, norm: Normalizer, env: RiskBound, delta: fl
                      start: tuple[float, float] | None = None) -> dict[str, float]:
     """One deterministic episode at bound ``delta`` from the fixed start (or ``start``).
 
-    Besides its return, success, execution risk, path length and steps, it reports ``eval_first_touch``: the sum
+    Besides its return, success, execution risk, path length and steps, it reports ``eval_touched`` (1 if a step
+    touched a wall, ``info["collision"]``, else 0) and ``eval_first_touch``: the sum
     of its steps' risks ``r_t`` up to and including the first step that touched a wall (``info["collision"]``).
     With the swept risk model and the executed noise equal to the risk's, ``r_t`` is the probability that step
     ``t`` touches, given where it starts, so the sum's expectation is the probability that the episode touches at
@@ -420,7 +421,8 @@ def evaluate_episode(agent: RiskSAC, norm: Normalizer, env: RiskBound, delta: fl
             first_touch += float(info["risk"])
             touched = bool(info["collision"])
     return {"eval_return": ret, "eval_success": float(info["is_success"]), "eval_risk": info["execution_risk"],
-            "eval_distance": info["path_length"], "eval_steps": float(steps), "eval_first_touch": first_touch}
+            "eval_distance": info["path_length"], "eval_steps": float(steps), "eval_first_touch": first_touch,
+            "eval_touched": float(touched)}
 
 
 def holds_run(run_dir: Path) -> bool:

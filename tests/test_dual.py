@@ -181,8 +181,9 @@ def test_the_first_touch_measure_sums_the_risks_up_to_and_including_the_first_to
     env = _ScriptedEnv([0.1, 0.2, 0.3, 0.4], [False, True, False, True])
     out = evaluate_episode(trainer.agent, trainer.norm, env, 0.2, seed=0)
     assert out["eval_first_touch"] == pytest.approx(0.1 + 0.2) and out["eval_risk"] == 0.5
+    assert out["eval_touched"] == 1.0
     clear = evaluate_episode(trainer.agent, trainer.norm, _ScriptedEnv([0.1, 0.2], [False, False]), 0.2, seed=0)
-    assert clear["eval_first_touch"] == pytest.approx(0.3)
+    assert clear["eval_first_touch"] == pytest.approx(0.3) and clear["eval_touched"] == 0.0
 
 
 def test_a_dual_run_resumes_exactly(tmp_path):
