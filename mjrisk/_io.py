@@ -3,7 +3,8 @@ so a failure or a kill at any moment leaves the previous file intact; and the lo
 only writer of a run folder.
 
 A write goes through a symlink to its target (the link stays), and never replaces what is not a regular file
-(a FIFO, a device, a folder): that is refused with :class:`NotRegularFile`."""
+(a FIFO, a device, a folder): that is refused with :class:`NotRegularFile`. Also :func:`is_number`, the test that a
+value read back from JSON is a number."""
 
 from __future__ import annotations
 
@@ -37,6 +38,11 @@ def _target(path: Path) -> Path:
         raise NotRegularFile(f"refusing to write {path}: it is not a regular file"
                              + (f" (a link to {real})" if real != path.absolute() else ""))
     return real
+
+
+def is_number(v: object) -> bool:
+    """An int or float from JSON, not a bool (which JSON's true and false become)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def check_output_file(path: str | os.PathLike, what: str = "") -> Path:

@@ -19,7 +19,7 @@ from typing import Any
 
 import torch
 
-from mjrisk._io import atomic_path
+from mjrisk._io import atomic_path, is_number
 
 POLICY_FORMAT = "mjrisk-policy-v1"
 STATE_FORMAT = "mjrisk-train-state-v1"
@@ -117,11 +117,6 @@ POLICY_CHOICES = {"budget": ("fixed", "remaining"), "risk_model": ("state", "swe
 _MAX_WIDTH, _MAX_LAYERS, _MAX_DIM = 4096, 16, 1024
 
 
-def _is_number(v: Any) -> bool:
-    """An int or float from JSON, not a bool (which JSON's true and false become)."""
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
 def _check_shapes(path: Path, meta: dict[str, Any]) -> None:
     """The network's sizes and the normalisation vectors: integers in range, finite numbers of the right length."""
     for key in ("obs_dim", "act_dim"):
@@ -135,7 +130,7 @@ def _check_shapes(path: Path, meta: dict[str, Any]) -> None:
     for key, dim in (("obs_center", "obs_dim"), ("obs_half", "obs_dim"), ("act_low", "act_dim"),
                      ("act_high", "act_dim")):
         vector = meta[key]
-        if not (len(vector) == meta[dim] and all(_is_number(v) and math.isfinite(v) for v in vector)):
+        if not (len(vector) == meta[dim] and all(is_number(v) and math.isfinite(v) for v in vector)):
             raise CheckpointError(f"{path}: policy metadata {key!r} must be {meta[dim]} finite numbers ({dim}), "
                                   f"got {vector!r}")
     if not all(h > 0 for h in meta["obs_half"]):
@@ -161,7 +156,7 @@ def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
         value = meta.get(key)
         ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
         if kind is float:
-            ok = _is_number(value) and math.isfinite(value) and value > 0
+            ok = is_number(value) and math.isfinite(value) and value > 0
         if not ok:
             raise CheckpointError(f"{path}: policy metadata {key!r} must be a {kind.__name__}, got {value!r}")
     if meta["env_id"] not in mjrisk.env_ids()[:-2]:  # the shipped mazes (Maze-* ids need a map)
@@ -173,7 +168,7 @@ def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     _check_shapes(path, meta)
     low_high = meta.get("delta_range")  # absent in older files
     if low_high is not None and not (isinstance(low_high, list) and len(low_high) == 2
-                                     and all(_is_number(v) for v in low_high)
+                                     and all(is_number(v) for v in low_high)
                                      and 0.0 <= low_high[0] <= low_high[1] <= 1.0):
         raise CheckpointError(f"{path}: policy metadata 'delta_range' must be [low, high] with "
                               f"0 <= low <= high <= 1, got {low_high!r}")

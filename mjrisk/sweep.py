@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from mjrisk._io import FolderLock, atomic_write_text
+from mjrisk._io import FolderLock, atomic_write_text, is_number
 from mjrisk.config import ConfigError, TrainConfig, parse_value, resolve_config, toml_value
 
 #: The bounds at which a trial's policy is calibrated (the reproduction's).
@@ -230,15 +230,12 @@ def _read_json(path: Path) -> Any:
 
 def _calibration_shape(kept: dict[str, Any]) -> bool:
     """Whether a kept ``calibration.json`` holds what :func:`collect` reads (else it is made again)."""
-    def number(v: Any) -> bool:
-        return isinstance(v, (int, float)) and not isinstance(v, bool)
-
     rows = kept.get("rows")
     return (isinstance(rows, list) and len(rows) == len(CALIBRATION_DELTAS)
-            and all(isinstance(r, dict) and number(r.get("delta")) and number(r.get("risk"))
-                    and number(r.get("certified_state")) and (r.get("distance") is None or number(r["distance"]))
-                    for r in rows)
-            and all(number(kept.get(k)) for k in ("pairs_over", "mean_risk_over_delta")))
+            and all(isinstance(r, dict) and is_number(r.get("delta")) and is_number(r.get("risk"))
+                    and is_number(r.get("certified_state"))
+                    and (r.get("distance") is None or is_number(r["distance"])) for r in rows)
+            and all(is_number(kept.get(k)) for k in ("pairs_over", "mean_risk_over_delta")))
 
 
 def calibration(run_dir: Path) -> dict[str, Any]:
