@@ -66,10 +66,9 @@ def main() -> None:
             aim = max(config.dual_aim * delta, 0.01)
             clipped = {}
             for k in (1, 4, 8):
-                means = rng.choice(execution, size=(20_000, k)).mean(1)
-                clipped[f"execution_k{k}"] = float(np.clip((means - aim) / aim, -1, 1).mean())
-                means = rng.choice(first_touch, size=(20_000, k)).mean(1)
-                clipped[f"first_touch_k{k}"] = float(np.clip((means - aim) / aim, -1, 1).mean())
+                for name, values in (("execution", execution), ("first_touch", first_touch)):
+                    means = rng.choice(values, size=(20_000, k)).mean(1)
+                    clipped[f"{name}_k{k}"] = float(np.clip((means - aim) / aim, -1, 1).mean())
             se = float(touched.std(ddof=1) / np.sqrt(len(touched)))
             diff = first_touch - touched
             checks.append(abs(diff.mean()) <= 3 * diff.std(ddof=1) / np.sqrt(len(diff)))
@@ -82,8 +81,9 @@ def main() -> None:
                   f"{first_touch.mean():.3f} (median {np.median(first_touch):.3f}), touched {touched.mean():.3f} "
                   f"+- {se:.3f}; mean clipped error, 1 / 4 / 8 probes: execution "
                   + " / ".join(f"{clipped[f'execution_k{k}']:+.2f}" for k in (1, 4, 8)))
-    result = {"command": "python benchmarks/probe_measures.py " + " ".join(
-                  [str(args.run), "--probes", str(args.probes), "--deltas", *map(str, args.deltas)]),
+    command = [str(args.run), "--probes", str(args.probes), "--deltas", *map(str, args.deltas),
+               "--seed", str(args.seed)]
+    result = {"command": "python benchmarks/probe_measures.py " + " ".join(command),
               "run": str(args.run), "epoch": trainer.epoch, "rows": rows,
               "targets": {"first-touch sum's mean within 3 se of the touch fraction, every Delta": {
                   "target": "all", "measured": f"{sum(checks)} of {len(checks)}", "met": all(checks)}}}
