@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from mjrisk._io import atomic_write_text, check_output_file
+from mjrisk._io import check_output_file, write_json
 
 
 def output_file(text: str) -> Path:
@@ -22,5 +21,5 @@ def finish(result: dict, out: Path) -> None:
     """Print each target of ``result["targets"]`` and write ``result`` to ``out`` as JSON."""
     for key, t in result["targets"].items():
         print(f"target {key}: {t['target']}, measured {t['measured']}, {'met' if t['met'] else 'NOT met'}")
-    atomic_write_text(json.dumps(result, indent=2) + "\n", out)
+    write_json(result, out)
     print(f"wrote {out}")

@@ -25,7 +25,6 @@ pairs where a seed's exact risk does, and the mean of risk / Delta.
 from __future__ import annotations
 
 import argparse
-import json
 from collections import defaultdict
 from pathlib import Path
 
@@ -33,7 +32,7 @@ import numpy as np
 import torch
 from _report import output_file
 
-from mjrisk._io import atomic_write_text
+from mjrisk._io import write_json
 from mjrisk.config import TrainConfig
 from mjrisk.evaluation import bound_summary, critic_risk, evaluate_policy
 from mjrisk.planner import Planner
@@ -97,7 +96,7 @@ def main() -> None:
               f"{entry['pairs_over']}/{len(DELTAS) * len(members)} "
               f"(closed loop {entry['closed_loop_violations']}/{len(DELTAS)}), "
               f"mean risk/delta {entry['mean_risk_over_delta']:.2f}")
-    atomic_write_text(json.dumps({"key": args.key, "deltas": DELTAS, "groups": summary}, indent=2) + "\n", args.out)
+    write_json({"key": args.key, "deltas": DELTAS, "groups": summary}, args.out)
     print(f"wrote {args.out}")
 
 

@@ -3,18 +3,22 @@ so a failure or a kill at any moment leaves the previous file intact; and the lo
 only writer of a run folder.
 
 A write goes through a symlink to its target (the link stays), and never replaces what is not a regular file
-(a FIFO, a device, a folder): that is refused with :class:`NotRegularFile`. Also :func:`is_number`, the test that a
-value read back from JSON is a number."""
+(a FIFO, a device, a folder): that is refused with :class:`NotRegularFile`. Results are written as strict JSON
+(:func:`write_json`: a number that is not finite, NaN where nothing was measured, is ``null``), which any JSON
+reader parses. Also :func:`is_number`, the test that a value read back from JSON is a number."""
 
 from __future__ import annotations
 
 import contextlib
 import errno
+import json
+import math
 import os
 import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 
 def _usual_permissions(path: str) -> None:
@@ -76,6 +80,23 @@ def atomic_path(path: str | os.PathLike) -> Iterator[str]:
 def atomic_write_text(text: str, path: str | os.PathLike) -> None:
     with atomic_path(path) as tmp, open(tmp, "w") as f:
         f.write(text)
+
+
+def strict_json(obj: Any) -> Any:
+    """``obj`` with every float that is not finite (NaN, infinities) replaced by ``None``, in dicts, lists and
+    tuples: JSON has no such numbers, and Python's ``NaN`` tokens break other readers (``jq``, JavaScript)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict_json(v) for v in obj]
+    return obj
+
+
+def write_json(obj: Any, path: str | os.PathLike) -> None:
+    """``obj`` as strict, indented JSON (:func:`strict_json`), written atomically."""
+    atomic_write_text(json.dumps(strict_json(obj), indent=2, allow_nan=False) + "\n", path)
 
 
 class FolderLock:

@@ -9,7 +9,7 @@ import signal
 import sys
 from pathlib import Path
 
-from mjrisk._io import atomic_write_text, check_output_file  # standard library only: no start-up cost
+from mjrisk._io import check_output_file, write_json  # standard library only: no start-up cost
 
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
@@ -174,7 +174,7 @@ def _print_rows(rows: list[dict], keys: list[str]) -> None:
 
 def _write_json(obj, path: str) -> None:
     out = Path(path)
-    atomic_write_text(json.dumps(obj, indent=2) + "\n", out)
+    write_json(obj, out)
     print(f"wrote {out}")
 
 

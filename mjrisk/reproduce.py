@@ -8,7 +8,6 @@ epochs, seeds, repeats and rollouts) to finish in minutes, and every output it w
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 import time
 from collections.abc import Sequence
@@ -125,6 +124,12 @@ def _write(out: Path, name: str, text: str) -> None:
     atomic_write_text(text, out / name)
 
 
+def _write_json(out: Path, name: str, obj: Any) -> None:
+    from mjrisk._io import write_json
+
+    write_json(obj, out / name)
+
+
 def _sigma(runs: list[Path]) -> float:
     """The position noise sigma the runs were trained with (their risk model); they must agree."""
     from mjrisk.planner import Planner
@@ -213,7 +218,7 @@ def write_table1(out: Path, one_obstacle_runs: list[Path], budget: Budget,
         rows += _policy_rows(list(constrained_runs), budget)
     table = {"env": "mjrisk/OneObstacle-Point-v0", "setup": _setup(budget, "mjrisk/OneObstacle-Point-v0", sigma),
              "rows": rows}
-    _write(out, "table1.json", json.dumps(table, indent=2) + "\n")
+    _write_json(out, "table1.json", table)
     _write(out, "table1.md", table_md("Table I: OneObstacle, point mass", rows, budget.quick, PAPER_TABLE1))
     return rows
 
@@ -226,7 +231,7 @@ def write_table2(out: Path, dubins_runs: list[Path], budget: Budget,
         rows += _policy_rows(list(constrained_runs), budget)
     table = {"env": "mjrisk/TwoRooms-Dubins-v0", "setup": _setup(budget, "mjrisk/TwoRooms-Dubins-v0",
                                                                   _sigma(dubins_runs)), "rows": rows}
-    _write(out, "table2.json", json.dumps(table, indent=2) + "\n")
+    _write_json(out, "table2.json", table)
     _write(out, "table2.md", table_md("Table II: TwoRooms, Dubins car", rows, budget.quick, PAPER_TABLE2))
     return rows
 
@@ -245,7 +250,7 @@ def write_tradeoff(out: Path, groups_by_env: dict[str, dict[str, list[Path]]], b
         rows = tradeoff_rows(env_id, planners, budget.tradeoff_deltas, rollouts=budget.rollouts,
                              reference=budget.reference)
         result["envs"][env_id] = {"rows": rows, "summary": summarise(rows)}
-    _write(out, "tradeoff.json", json.dumps(result, indent=2) + "\n")
+    _write_json(out, "tradeoff.json", result)
     figures.tradeoff_plot({e: v["summary"] for e, v in result["envs"].items()}, out / "tradeoff.png", budget.suffix)
     return result
 
@@ -271,7 +276,7 @@ def write_calibration(out: Path, runs_by_env: dict[str, list[Path]], budget: Bud
                                        for row in rows] for rows in certified],
                 "certified": [sum(rows[k]["certification"] == "certified" for rows in certified)
                               for k in range(len(CALIBRATION_DELTAS))]}}
-    _write(out, "calibration.json", json.dumps(cal, indent=2) + "\n")
+    _write_json(out, "calibration.json", cal)
     figures.calibration_plot(cal, out / "calibration.png", budget.suffix)
     return cal
 
@@ -292,7 +297,7 @@ def write_flytrap(out: Path, runs: list[Path], budget: Budget, delta: float = 0.
               **{k: float(np.mean([p[k] for p in per_seed]))  # means over seeds
                  for k in ("success", "risk_exact_mean", "within_bound", "certified", "distance_mean")},
               "risk_exact_max": float(max(p["risk_exact_max"] for p in per_seed))}
-    _write(out, "fig5_flytrap_big.json", json.dumps(result, indent=2) + "\n")
+    _write_json(out, "fig5_flytrap_big.json", result)
     return result
 
 

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from mjrisk._io import FolderLock, atomic_write_text, is_number
+from mjrisk._io import FolderLock, atomic_write_text, is_number, strict_json, write_json
 from mjrisk.config import ConfigError, TrainConfig, parse_value, resolve_config, toml_value
 
 #: The bounds at which a trial's policy is calibrated (the reproduction's).
@@ -248,7 +248,7 @@ def calibration(run_dir: Path) -> dict[str, Any]:
             and kept.get("deltas") == list(CALIBRATION_DELTAS) and _calibration_shape(kept)):
         return kept
     out = calibrate(run_dir)
-    atomic_write_text(json.dumps(out, indent=2) + "\n", path)
+    write_json(out, path)
     return out
 
 
@@ -317,18 +317,7 @@ def _write_results(out: Path, spec: dict, rows: list[dict], summary: list[dict])
     writer.writerows({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()} for r in rows)
     atomic_write_text(buf.getvalue(), out / "sweep.csv")
     table = summary_table(summary, list(spec["grid"]))
-    strict = _no_nan({**spec, "rows": rows, "summary": summary, "table": table})  # JSON has no NaN: null
-    atomic_write_text(json.dumps(strict, indent=2) + "\n", out / "sweep.json")
-
-
-def _no_nan(obj: Any) -> Any:
-    if isinstance(obj, float) and obj != obj:
-        return None
-    if isinstance(obj, dict):
-        return {k: _no_nan(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_no_nan(v) for v in obj]
-    return obj
+    write_json({**spec, "rows": rows, "summary": summary, "table": table}, out / "sweep.json")
 
 
 # ---------------------------------------------------------------------- on Ray
@@ -355,7 +344,7 @@ def _record_attempt(run_dir: Path, node: str) -> None:
     if not isinstance(attempts, list):  # none yet, damaged or foreign: the record starts again
         attempts = []
     attempts.append({"node_id": node, "pid": os.getpid()})
-    atomic_write_text(json.dumps(attempts, indent=2) + "\n", path)
+    write_json(attempts, path)
 
 
 def _spec(config: Path, grid: dict[str, list[Any]], seeds: Sequence[int]) -> dict[str, Any]:
@@ -404,10 +393,10 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
             if not isinstance(kept, dict):
                 raise SweepError(f"cannot resume {out}: {SPEC_FILE} is damaged or not a sweep's spec (a JSON "
                                  "object)")
-            if {k: kept.get(k) for k in spec} != json.loads(json.dumps(spec)):
+            if {k: kept.get(k) for k in spec} != json.loads(json.dumps(strict_json(spec))):
                 raise SweepError(f"cannot resume {out}: it holds a sweep of another config, grid or seeds")
         else:
-            atomic_write_text(json.dumps(spec, indent=2) + "\n", spec_file)
+            write_json(spec, spec_file)
         config_copy = out / CONFIG_FILE  # what every node's trials read
         if not config_copy.is_file():
             atomic_write_text(spec["config_text"], config_copy)

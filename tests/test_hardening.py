@@ -17,7 +17,7 @@ import pytest
 import torch
 
 import mjrisk  # noqa: F401
-from mjrisk._io import FolderInUse, FolderLock, NotRegularFile, atomic_write_text
+from mjrisk._io import FolderInUse, FolderLock, NotRegularFile, atomic_write_text, write_json
 from mjrisk.checkpoints import POLICY_FORMAT, CheckpointError, UnsafeCheckpoint, atomic_save, safe_load
 from mjrisk.ira import plan_ira
 from mjrisk.planner import PRETRAINED_DIR, Planner
@@ -84,6 +84,20 @@ def test_writes_go_through_symlinks_and_never_replace_special_files(tmp_path):
     assert fifo.exists() and not fifo.is_file()
     with pytest.raises(NotRegularFile):
         atomic_write_text("x", tmp_path)  # a folder
+
+
+def _strict(text: str):
+    def refuse(token):
+        raise ValueError(f"not JSON: {token}")
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_results_are_strict_json_with_null_where_nothing_was_measured(tmp_path):
+    out = tmp_path / "r.json"
+    write_json({"mean": float("nan"), "rows": [(1.5, float("inf")), {"x": -float("inf"), "n": 2}]}, out)
+    assert _strict(out.read_text()) == {"mean": None, "rows": [[1.5, None], {"x": None, "n": 2}]}
+    with pytest.raises(ValueError, match="NaN"):
+        _strict('{"a": NaN}')  # what json.dumps writes by default: Python reads it, other readers do not
 
 
 # ---------------------------------------------------------------------- one writer per run folder
