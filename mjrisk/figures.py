@@ -145,30 +145,53 @@ def calibration_plot(cal: dict, path: Path, suffix: str = "") -> None:
     _save(fig, path)
 
 
+# Distance against risk: a colour per config (the planner name's part before ", "), a line style and marker per
+# way of planning with it; the baselines in black and grey.
+_VARIANT_STYLE = {"raw": (":", "o"), "certified (state)": ("--", "s"), "certified (closed loop)": ("-", "^")}
+_BASELINE_STYLE = {"IRA": ("black", "-", "D"), "reference (state)": ("0.55", "-", "x")}
+
+
+def _planner_style(name: str, config_colors: dict[str, object]) -> tuple[object, str, str]:
+    if name in _BASELINE_STYLE:
+        return _BASELINE_STYLE[name]
+    config, _, variant = name.partition(", ")
+    line, marker = _VARIANT_STYLE.get(variant, ("-.", "v"))
+    return config_colors[config], line, marker
+
+
 def tradeoff_plot(summaries: dict[str, list[dict]], path: Path, suffix: str = "") -> None:
     """Distance against risk, one row of panels per environment (state risk, closed-loop risk), one line per
     planner over the bounds (:func:`mjrisk.tradeoff.summarise`; certified planners over their certified plans).
+    A config keeps its colour in every panel; dotted: raw, dashed: certified state, solid: certified closed loop.
     Hollow markers: the mean risk exceeds Delta."""
     envs = list(summaries)
-    fig, axes = plt.subplots(len(envs), 2, figsize=(10, 4.2 * len(envs)), squeeze=False)
-    markers = "osD^v<>px*h"
+    names = {s["planner"] for rows in summaries.values() for s in rows}
+    configs = sorted({n.partition(", ")[0] for n in names if n not in _BASELINE_STYLE})
+    config_colors = {c: plt.cm.tab10(k % 10) for k, c in enumerate(configs)}
+    fig, axes = plt.subplots(len(envs), 2, figsize=(10, 4.4 * len(envs)), squeeze=False)
     for row, env_id in enumerate(envs):
         planners = sorted({s["planner"] for s in summaries[env_id]})
         for col, (key, label) in enumerate((("risk_state", "exact state risk (paper-way)"),
                                             ("risk_closed_loop", "closed-loop risk (swept, noisy)"))):
             ax = axes[row, col]
-            for k, name in enumerate(planners):
+            for name in planners:
+                color, line, marker = _planner_style(name, config_colors)
                 pts = sorted((s for s in summaries[env_id] if s["planner"] == name), key=lambda s: s["delta"])
-                pts = [s for s in pts if np.isfinite(s["distance"]) and np.isfinite(s[key])]
+                pts = [s for s in pts if _finite(s["distance"]) and _finite(s[key])]
                 x, y = np.array([s[key] for s in pts]), np.array([s["distance"] for s in pts])
                 over = np.array([s[key] > s["delta"] for s in pts], dtype=bool)
-                color = plt.cm.tab20(k % 20)
-                line, = ax.plot(x, y, "-", color=color, lw=1, label=name)
-                ax.plot(x[~over], y[~over], markers[k % len(markers)], color=color, ms=5)
-                ax.plot(x[over], y[over], markers[k % len(markers)], color=color, ms=5, mfc="none")
+                ax.plot(x, y, line, color=color, lw=1.2, label=name)
+                ax.plot(x[~over], y[~over], marker, color=color, ms=5, ls="none")
+                ax.plot(x[over], y[over], marker, color=color, ms=5, ls="none", mfc="none")
             ax.set_xlabel(label)
             ax.set_ylabel("distance to the goal region")
             ax.set_title(f"{env_id.split('/')[1]}: {label.split(' (')[0]}{suffix}", fontsize=9)
             if col == 1:
                 ax.legend(fontsize=6, loc="upper right")
+    fig.subplots_adjust(hspace=0.32)
     _save(fig, path)
+
+
+def _finite(v) -> bool:
+    """A measured number: not None (strict JSON's null) and not NaN."""
+    return v is not None and bool(np.isfinite(v))

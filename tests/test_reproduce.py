@@ -83,6 +83,19 @@ def test_the_tradeoff_scores_every_planner_with_one_scorer(out):
     assert {s["planner"] for s in one["summary"]} == planners
 
 
+def test_the_tradeoff_figure_is_drawn_again_from_its_json(tmp_path):
+    """What a user does with tradeoff.json: plot its summaries, where a planner with no plan at a bound has null."""
+    from mjrisk import figures
+
+    rows = [{"planner": p, "delta": d, "distance": dist, "risk_state": rs, "risk_closed_loop": rc}
+            for p, d, dist, rs, rc in (("IRA", 0.1, 7.9, 0.02, 0.03), ("IRA", 0.2, 7.5, 0.04, 0.07),
+                                       ("dual, raw", 0.1, 7.1, 0.09, 0.18), ("dual, raw", 0.2, 6.9, 0.18, 0.32),
+                                       ("dual, certified (closed loop)", 0.1, None, None, None),
+                                       ("dual, certified (closed loop)", 0.2, 7.2, 0.06, 0.13))]
+    figures.tradeoff_plot(json.loads(json.dumps({"mjrisk/OneObstacle-Point-v0": rows})), tmp_path / "t.png")
+    assert iio.imread(tmp_path / "t.png").shape[-1] in (3, 4)
+
+
 def test_critic_risk_needs_a_risk_critic(out):
     from mjrisk.evaluation import critic_risk
 
