@@ -74,8 +74,9 @@ def paths_figure(env_id: str, planner, deltas: Sequence[float], path: Path, suff
 
 
 def flytrap_figure(planner, path: Path, suffix: str = "", *, starts: int = 20, delta: float = 0.2) -> dict:
-    """Paths from random free starts at one bound, with the success rate (paper Fig. 5); returns
-    :func:`mjrisk.evaluation.random_start_summary` of the drawn paths."""
+    """Paths from random free starts at one bound, certified state plans (paper Fig. 5): in colour where
+    certified, grey and dashed where the planner found no certified plan (so none is shown as within the bound);
+    returns :func:`mjrisk.evaluation.random_start_summary` of the drawn paths."""
     import gymnasium as gym
 
     from mjrisk.evaluation import random_start_plans, random_start_summary
@@ -87,11 +88,13 @@ def flytrap_figure(planner, path: Path, suffix: str = "", *, starts: int = 20, d
     draw_maze(ax, env)
     for k, (plan, _) in enumerate(scored):
         p = plan.positions
-        ax.plot(p[:, 0], p[:, 1], "-", color=COLORS[k % len(COLORS)], lw=1.2, alpha=0.8)
-        ax.plot(*p[0], "o", color=COLORS[k % len(COLORS)], ms=3)
+        color, line = (COLORS[k % len(COLORS)], "-") if plan.certified else ("0.45", "--")
+        ax.plot(p[:, 0], p[:, 1], line, color=color, lw=1.2, alpha=0.8)
+        ax.plot(*p[0], "o" if plan.certified else "x", color=color, ms=3 if plan.certified else 5)
     ok = round(summary["success"] * starts)
-    ax.set_title(f"FlyTrapBig, Delta={delta}: success {ok}/{starts}, mean risk {summary['risk_exact_mean']:.3f}"
-                 f"{suffix}", fontsize=9)
+    certified = sum(plan.certified for plan, _ in scored)
+    ax.set_title(f"FlyTrapBig, Delta={delta}: certified {certified}/{starts} (grey: no certified plan), "
+                 f"success {ok}/{starts}, mean risk {summary['risk_exact_mean']:.3f}{suffix}", fontsize=8)
     _save(fig, path)
     return summary
 
