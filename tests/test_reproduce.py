@@ -34,9 +34,9 @@ def test_quick_reproduction_writes_every_output(out):
                  "tradeoff.png"):
         assert name in names
     assert not [n for n in names if n.startswith(".") and n != ".lock"]  # no temporary files left; the lock stays
-    for name in names:  # strict JSON: no NaN tokens (IRA has no conditioning bound; a column may have no plans)
-        if name.endswith(".json"):
-            json.loads((out / name).read_text(), parse_constant=lambda token: pytest.fail(f"{name}: {token}"))
+    for name in sorted(n for n in names if n.endswith(".json")):  # strict JSON: no NaN tokens (IRA has no
+        text = (out / name).read_text()                             # conditioning bound; a column may have no plans)
+        json.loads(text, parse_constant=lambda token, name=name: pytest.fail(f"{name}: {token}"))
     assert iio.imread(out / "fig3_one_obstacle_paths.png").shape[-1] in (3, 4)
 
 
