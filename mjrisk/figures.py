@@ -162,6 +162,11 @@ def _planner_style(name: str, config_colors: dict[str, object]) -> tuple[object,
     return config_colors[config], line, marker
 
 
+def _finite(v) -> bool:
+    """A measured number: not None (strict JSON's null) and not NaN."""
+    return v is not None and bool(np.isfinite(v))
+
+
 def tradeoff_plot(summaries: dict[str, list[dict]], path: Path, suffix: str = "") -> None:
     """Distance against risk, one row of panels per environment (state risk, closed-loop risk), one line per
     planner over the bounds (:func:`mjrisk.tradeoff.summarise`; certified planners over their certified plans).
@@ -193,8 +198,3 @@ def tradeoff_plot(summaries: dict[str, list[dict]], path: Path, suffix: str = ""
                 ax.legend(fontsize=6, loc="upper right")
     fig.subplots_adjust(hspace=0.32)
     _save(fig, path)
-
-
-def _finite(v) -> bool:
-    """A measured number: not None (strict JSON's null) and not NaN."""
-    return v is not None and bool(np.isfinite(v))
