@@ -5,7 +5,9 @@
 1. Planning time of a trained policy against IRA (the whole iterative MILP), at Delta 0.1 / 0.2 / 0.3 on
    OneObstacle: medians of ``--repeats`` after a warm-up, for the raw plan (one deterministic rollout to the
    goal) and the certified plans (``certify="state"``: exact state risk checked, conditioning searched where it
-   fails; ``certify="closed_loop"``: 500 noisy closed-loop executions per try). Targets: raw at least 100x
+   fails; ``certify="closed_loop"``: 500 noisy closed-loop executions per try, timed for each of
+   ``--noise-seeds`` seeds of its tests' noise: how many executions a close test needs before it passes depends
+   on the noise drawn, so one seed can be lucky; the median over seeds is compared). Targets: raw at least 100x
    faster than IRA; certified state <= 20 ms and at least 10x faster than IRA; certified closed loop faster
    than IRA (each at every Delta, ratios from the same run).
 2. Closed-loop Monte Carlo evaluation of 500 noisy rollouts (all advancing together), for the policy and for
@@ -41,8 +43,13 @@ def main() -> None:
     parser.add_argument("--run", default="pretrained:OneObstacle-Point")
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (set deliberately)")
+    parser.add_argument("--noise-seeds", type=int, default=5,
+                        help="seeds of the closed-loop certificate's noise, each timed (median over them compared)")
     parser.add_argument("--out", type=output_file, default=RESULTS)
     args = parser.parse_args()
+    for flag, value in (("--repeats", args.repeats), ("--noise-seeds", args.noise_seeds)):
+        if value < 1:
+            parser.error(f"{flag} must be >= 1, got {value}")
     torch.set_num_threads(args.threads)
     planner = Planner.from_spec(args.run)
     env = gym.make("mjrisk/OneObstacle-Point-v0").unwrapped
@@ -50,13 +57,28 @@ def main() -> None:
     for d in DELTAS:
         ira_s = median_time(lambda d=d: plan_ira(env.maze, d), max(3, args.repeats // 4))
         row = {"delta": d, "ira_plan_s": ira_s}
-        for name, certify, repeats in (("raw", None, args.repeats), ("certified_state", "state", args.repeats),
-                                       ("certified_closed_loop", "closed_loop", max(3, args.repeats // 4))):
+        for name, certify, repeats in (("raw", None, args.repeats), ("certified_state", "state", args.repeats)):
             plan = planner.plan(delta=d, certify=certify)
             t = median_time(lambda d=d, c=certify: planner.plan(delta=d, certify=c), repeats)
             row[name] = {"plan_s": t, "speedup_vs_ira": ira_s / t, "status": plan.status,
                          "tries": len(plan.trials), "conditioned_delta": plan.conditioned_delta,
                          "steps": len(plan.actions)}
+        seeds = []
+        for seed in range(args.noise_seeds):
+            plan = planner.plan(delta=d, certify="closed_loop", seed=seed)
+            t = median_time(lambda d=d, s=seed: planner.plan(delta=d, certify="closed_loop", seed=s),
+                            max(3, args.repeats // 4))
+            seeds.append({"seed": seed, "plan_s": t, "status": plan.status, "tries": len(plan.trials),
+                          "executions": sum(tr.rollouts for tr in plan.trials),
+                          "conditioned_delta": plan.conditioned_delta, "steps": len(plan.actions)})
+        t = float(np.median([x["plan_s"] for x in seeds]))
+        slowest = max(x["plan_s"] for x in seeds)
+        row["certified_closed_loop"] = {
+            "plan_s": t, "speedup_vs_ira": ira_s / t, "slowest_seed_plan_s": slowest,
+            "slowest_seed_speedup_vs_ira": ira_s / slowest, "status": seeds[0]["status"],
+            "tries": seeds[0]["tries"], "conditioned_delta": seeds[0]["conditioned_delta"],
+            "steps": seeds[0]["steps"], "certified_seeds": sum(x["status"] == "certified" for x in seeds),
+            "by_seed": seeds}
         rows.append(row)
     wp = plan_ira(env.maze, 0.2).waypoints
     goal = env.goal
@@ -81,7 +103,7 @@ def main() -> None:
     state_ms = worst("certified_state", "plan_s") * 1e3
     result = {
         "command": f"python benchmarks/bench_eval.py --repeats {args.repeats} --run {args.run} "
-                   f"--threads {args.threads}",
+                   f"--threads {args.threads} --noise-seeds {args.noise_seeds}",
         "machine": {"platform": platform.platform(), "python": platform.python_version()},
         "planning": rows, "closed_loop_500_rollouts_s": loop,
         "targets": {"raw_vs_ira_planning_speedup": {"target": ">= 100", "measured": round(raw, 1),
@@ -99,7 +121,10 @@ def main() -> None:
         cells = ", ".join(f"{n} {r[n]['plan_s'] * 1e3:.1f} ms ({r[n]['status']}, {r[n]['tries']} tries, "
                           f"{r[n]['speedup_vs_ira']:.1f}x)" for n in ("raw", "certified_state",
                                                                       "certified_closed_loop"))
-        print(f"Delta {r['delta']}: IRA {r['ira_plan_s'] * 1e3:.0f} ms; {cells}")
+        c = r["certified_closed_loop"]
+        print(f"Delta {r['delta']}: IRA {r['ira_plan_s'] * 1e3:.0f} ms; {cells}; closed loop by seed "
+              + ", ".join(f"{x['plan_s'] * 1e3:.0f} ms ({x['executions']} executions)" for x in c["by_seed"])
+              + f"; slowest {c['slowest_seed_speedup_vs_ira']:.2f}x")
     for k, v in loop.items():
         print(f"closed loop, 500 rollouts, {k}: {v:.3f} s")
     finish(result, args.out)

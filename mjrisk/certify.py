@@ -14,14 +14,14 @@ test against Delta is returned. Two tests (the *measures*):
   (:func:`mjrisk.closed_loop.closed_loop_risk`, swept disc); with ``k`` executions touching a wall, the
   one-sided Clopper-Pearson upper confidence bound on the touch probability (:func:`clopper_pearson_upper`)
   is at most Delta. A search tests several candidates, so each test runs at level ``1 - alpha / (tries x
-  stages)`` (Bonferroni over the most tests the search may make, retests below included): the chance that the
-  search presents a plan whose touch probability exceeds Delta is at most ``alpha`` (5 %), not ``alpha`` per
-  test. It is a statement about executing the *policy* with Delta' in the loop, not about replaying the
-  nominal path.
+  stages)`` (Bonferroni over the most tests the search may make, retests below included; ``tries`` is what
+  :func:`search_tries` counts for the search's arguments): the chance that the search presents a plan whose
+  touch probability exceeds Delta is at most ``alpha`` (5 %), not ``alpha`` per test. It is a statement about
+  executing the *policy* with Delta' in the loop, not about replaying the nominal path.
 
   A plan whose touch probability sits just under Delta needs many executions to show it: with 500, a true
   0.03 gives an upper bound near 0.05. So a try whose bound fails is retested on more executions where they
-  could show it: at the first of ``4N``, ``16N``, ... ``max_rollouts`` (:func:`rollout_stages`) where a touch
+  could show it: at the first of ``2N``, ``4N``, ... ``max_rollouts`` (:func:`rollout_stages`) where a touch
   probability that its executions so far have not ruled out (their 84 % lower confidence bound, about one
   standard error under the fraction seen: :func:`retest_stage`) would give a bound under Delta, each test on
   every execution so far. Not the fraction itself: against 0.05, a fraction of 23 in 500 or more could not
@@ -31,6 +31,12 @@ test against Delta is returned. Two tests (the *measures*):
   and cost planning time (a try on 16,000 executions takes about 30 times as long as one on 500). Each of
   the at most ``tries x stages`` tests runs at level ``1 - alpha / (tries x stages)``, so the union bound
   still holds the whole search to ``alpha``.
+
+  A try stops early once it is decided: touches only grow as its executions go on, so once they exceed the
+  most with which the test could still pass or be retested (:func:`decided_count`), the try fails whatever
+  the rest do, and its executions stop there (:attr:`Trial.stopped`; its risk is then a lower bound). The
+  planner stops tries at or below Delta so, where the search reads only whether a try passed; above Delta a
+  failing try's risk places the next try, so those run to the end.
 
 Either test also requires the nominal plan to reach the goal without touching a wall on the way (the environment
 lets a vehicle slide along a wall, and the state risk counts states only). Risk need not be monotone in Delta'; the
@@ -44,6 +50,7 @@ certificate is about a path's states, whichever way the path was drawn.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import numbers
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -58,11 +65,13 @@ RETEST_PLAUSIBLE = 0.16
 
 
 def rollout_stages(rollouts: int, max_rollouts: int) -> list[int]:
-    """The executions after each stage of a closed-loop test: ``rollouts``, ``4 rollouts``, ... capped at
-    ``max_rollouts`` (``[rollouts]`` alone where ``max_rollouts <= rollouts``)."""
+    """The executions after each stage of a closed-loop test: ``rollouts``, ``2 rollouts``, ``4 rollouts``, ...
+    capped at ``max_rollouts`` (``[rollouts]`` alone where ``max_rollouts <= rollouts``). Doubling: a stage
+    that shows a close risk stops about where it first can (a coarser grid overshoots by more), and each
+    stage more costs the tests little (Bonferroni spreads alpha over ``tries x stages``)."""
     stages = [rollouts]
     while stages[-1] < max_rollouts:
-        stages.append(min(4 * stages[-1], max_rollouts))
+        stages.append(min(2 * stages[-1], max_rollouts))
     return stages
 
 
@@ -111,6 +120,29 @@ def retest_stage(touches: int, done: int, stages: Sequence[int], delta: float, l
     return None
 
 
+def decided_count(done: int, stages: Sequence[int], delta: float, level: float) -> int:
+    """The most touches in ``done`` executions with which a closed-loop test against ``delta`` at ``level`` can
+    still pass, or be retested at a later entry of ``stages`` (:func:`retest_stage`); -1 where none can. A try
+    whose touches exceed it fails whatever its other executions do (touches only grow, and both rules are
+    monotone in the count), so its executions may stop there: the same decision, sooner."""
+    return _decided_count(int(done), tuple(int(n) for n in stages), float(delta), float(level))
+
+
+@functools.lru_cache(maxsize=1024)
+def _decided_count(done: int, stages: tuple[int, ...], delta: float, level: float) -> int:
+    def undecided(k: int) -> bool:
+        return (clopper_pearson_upper(k, done, level) <= delta
+                or retest_stage(k, done, stages, delta, level) is not None)
+
+    if undecided(done):
+        return done
+    lo, hi = -1, done  # undecided(lo) (vacuously at -1), not undecided(hi)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if undecided(mid) else (lo, mid)
+    return lo
+
+
 @dataclasses.dataclass(frozen=True)
 class Trial:
     """One try of the search: the plan drawn with conditioning bound ``conditioned_delta``, scored."""
@@ -120,6 +152,9 @@ class Trial:
     risk_upper: float  # what is tested against Delta: the risk itself (state) or its upper confidence bound
     success: bool  # the nominal plan reaches the goal, touching no wall on the way
     rollouts: int = 0  # closed-loop executions behind ``risk`` (0 for the state measure)
+    # Its touches exceeded the most with which the test could still pass or be retested (decided_count): the
+    # executions stopped there, so ``risk`` and ``risk_upper`` are lower bounds (the try failed either way).
+    stopped: bool = False
 
     def passes(self, delta: float) -> bool:
         return self.success and self.risk_upper <= delta
@@ -140,8 +175,9 @@ class SearchResult:
 
     @property
     def monotone(self) -> bool:
-        """Whether the tried risks never decrease as the conditioning bound grows."""
-        ordered = sorted(self.trials, key=lambda t: t.conditioned_delta)
+        """Whether the tried risks never decrease as the conditioning bound grows (over the tries whose
+        executions ran to the end: a stopped try's risk is a lower bound)."""
+        ordered = sorted((t for t in self.trials if not t.stopped), key=lambda t: t.conditioned_delta)
         return all(a.risk <= b.risk for a, b in zip(ordered, ordered[1:]))
 
 
@@ -152,6 +188,37 @@ def _interpolate(lo: float, hi: float, risk_lo: float, risk_hi: float, delta: fl
     slope = risk_hi - risk_lo
     at = (delta - risk_lo) / slope if slope > 0.0 else 0.5
     return lo + min(max(at, 0.25), 0.75) * (hi - lo)
+
+
+def _search_arguments(delta, ceiling, max_evals, max_above, resolution) -> tuple[float, float, int, float]:
+    """:func:`search_conditioning`'s arguments, checked: ``(delta, ceiling, tries above delta, resolution)``."""
+    if not (isinstance(max_evals, int) and max_evals >= 2):
+        raise ValueError(f"max_evals must be an integer >= 2, got {max_evals!r}")
+    delta = float(delta)
+    ceiling = delta if ceiling is None else float(ceiling)
+    if not delta <= ceiling <= 1.0:
+        raise ValueError(f"ceiling must be in [delta = {delta}, 1], got {ceiling!r}")
+    above = max_evals // 2 if max_above is None else max_above
+    if not (isinstance(above, int) and above >= 0):
+        raise ValueError(f"max_above must be an integer >= 0, got {max_above!r}")
+    above = min(above, max_evals - 1)
+    if not (isinstance(resolution, (int, float)) and not isinstance(resolution, bool) and resolution >= 0.0):
+        raise ValueError(f"resolution must be a number >= 0, got {resolution!r}")
+    return delta, ceiling, above, float(resolution)
+
+
+def search_tries(delta: float, *, max_evals: int = DEFAULT_MAX_EVALS, max_above: int | None = None,
+                 resolution: float = 0.0) -> int:
+    """The most tries :func:`search_conditioning` makes with these arguments, whatever its tries find: below
+    ``delta``, the tries to ``delta`` and ``0`` and the bisections until the bracket is no wider than
+    ``resolution``; above it, ``delta`` and at most ``max_above``; never more than ``max_evals``. A caller that
+    tests each try at level ``alpha / search_tries(...)`` holds the whole search to ``alpha`` (Bonferroni), and
+    that is tighter than ``alpha / max_evals`` where the resolution ends the bisection first."""
+    delta, _, above, resolution = _search_arguments(delta, None, max_evals, max_above, resolution)
+    below, width = (2, delta) if delta > 0.0 else (1, 0.0)
+    while below < max_evals and width > resolution * (1.0 + 1e-9):  # the search's own stopping rule
+        below, width = below + 1, 0.5 * width
+    return max(below, 1 + above)
 
 
 def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: float, *,
@@ -181,18 +248,7 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
     largest conditioning bound; the planner prefers the shortest plan). Every try is a test against
     ``delta``, so a caller that makes each test at level ``alpha / max_evals`` may return any of them.
     """
-    if not (isinstance(max_evals, int) and max_evals >= 2):
-        raise ValueError(f"max_evals must be an integer >= 2, got {max_evals!r}")
-    delta = float(delta)
-    ceiling = delta if ceiling is None else float(ceiling)
-    if not delta <= ceiling <= 1.0:
-        raise ValueError(f"ceiling must be in [delta = {delta}, 1], got {ceiling!r}")
-    above = max_evals // 2 if max_above is None else max_above
-    if not (isinstance(above, int) and above >= 0):
-        raise ValueError(f"max_above must be an integer >= 0, got {max_above!r}")
-    above = min(above, max_evals - 1)
-    if not (isinstance(resolution, (int, float)) and not isinstance(resolution, bool) and resolution >= 0.0):
-        raise ValueError(f"resolution must be a number >= 0, got {resolution!r}")
+    delta, ceiling, above, resolution = _search_arguments(delta, ceiling, max_evals, max_above, resolution)
     tried: list[tuple[Any, Trial]] = []
 
     def passes(d: float) -> bool:

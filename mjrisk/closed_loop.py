@@ -30,18 +30,21 @@ class Rollouts:
     steps: np.ndarray  # (R,) steps each rollout took
     touched: np.ndarray  # (R,) it touched a wall (and ended there)
     reached: np.ndarray  # (R,) it reached the goal region without touching
+    stopped: bool = False  # every rollout was stopped once more than ``stop_touches`` had touched a wall
 
 
 def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[float], goal_radius: float,
              sigma: float, vehicle: str = "point", radius: float = 0.1, rollouts: int = 500, max_steps: int = 100,
-             swept: bool = True, rng: np.random.Generator | None = None) -> Rollouts:
+             swept: bool = True, rng: np.random.Generator | None = None,
+             stop_touches: int | None = None) -> Rollouts:
     """Execute ``controller`` ``rollouts`` times from ``start``, all rollouts advancing together.
 
     Each step the ``controller(indices (L,), positions (L, 2), headings (L,), speeds (L,), step) -> actions (L, A)``
     acts on the ``L`` live rollouts; the vehicle moves by its kinematics plus a Gaussian displacement of std
     ``sigma`` per axis and step (as an environment's ``process_noise_std``; 0 for noise-free rollouts). A rollout
     ends at its first wall touch (exact swept-disc test; ``swept=False``: a reached state in collision), on
-    reaching the goal region, or after ``max_steps``.
+    reaching the goal region, or after ``max_steps``. With ``stop_touches``, every rollout stops as soon as more
+    than that many have touched (a test that such a count decides need not run on; ``Rollouts.stopped``).
     """
     if vehicle not in ("point", "dubins"):
         raise ValueError(f"vehicle must be 'point' or 'dubins', got {vehicle!r}")
@@ -57,9 +60,11 @@ def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[f
     path[:, 0] = pos
     actions = np.zeros((rollouts, max_steps, 2))
     g = np.asarray(goal, dtype=np.float64)
+    stopped = False
     for step in range(max_steps):
         idx = np.nonzero(live)[0]
-        if len(idx) == 0:
+        stopped = len(idx) > 0 and stop_touches is not None and int(touched.sum()) > stop_touches
+        if len(idx) == 0 or stopped:
             path[:, step + 1:] = pos[:, None]
             break
         a = np.asarray(controller(idx, pos[idx], theta[idx], speed[idx], step), dtype=np.float64)
@@ -82,7 +87,7 @@ def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[f
         done = ~hit & (np.hypot(new[:, 0] - g[0], new[:, 1] - g[1]) < goal_radius)
         reached[idx[done]] = True
         live[idx[hit | done]] = False
-    return Rollouts(path, actions, steps, touched, reached)
+    return Rollouts(path, actions, steps, touched, reached, stopped)
 
 
 def closed_loop_risk(maze: Maze, controller, *, rollouts: int = 500, **kw) -> dict[str, float]:

@@ -41,9 +41,11 @@ from mjrisk.certify import (
     UNCERTIFIED,
     Trial,
     clopper_pearson_upper,
+    decided_count,
     retest_stage,
     rollout_stages,
     search_conditioning,
+    search_tries,
 )
 from mjrisk.checkpoints import CheckpointError, read_policy
 from mjrisk.paths import distance_to_goal, distances_to_goal
@@ -254,8 +256,9 @@ class Planner:
         ``rollouts`` noisy executions (noise seeded by ``seed``, the risk model's sigma), retested on up to
         ``max_rollouts`` where the bound fails but could pass with more executions (:func:`retest_stage`; only
         until some try passes: retests rescue a search that would certify nothing), each test at level
-        ``1 - alpha / (max_evals x stages)`` (Bonferroni: the search as a whole presents a plan whose touch
-        probability exceeds ``delta`` with probability at most ``alpha``, however many tests it took). Either
+        ``1 - alpha / (tries x stages)``, ``tries`` the most the search can make (:func:`search_tries`: 6 with
+        the defaults) (Bonferroni: the search as a whole presents a plan whose touch probability exceeds
+        ``delta`` with probability at most ``alpha``, however many tests it took). Either
         searches the conditioning bound with at most ``max_evals`` rollouts of the policy (see
         :mod:`mjrisk.certify`) in ``[0, delta]`` when the plan for ``delta`` fails. When it passes, bounds in
         ``(delta, max(delta, ceiling)]`` are tried too: by the closed-loop search (at most ``max_evals // 2``
@@ -288,6 +291,9 @@ class Planner:
 
         paths: dict[float, dict] = {}  # by conditioning bound: the raw plan for delta is the first try
         stages = rollout_stages(rollouts, max_rollouts)
+        search = dict(max_evals=max_evals, max_above=0 if certify == "state" else None,  # the batch looks above
+                      resolution=0.0 if certify == "state" else delta / CLOSED_LOOP_RESOLUTION)
+        level = alpha / (search_tries(delta, **search) * len(stages))  # every test the search may make
 
         passed = False  # retests on more executions only until some try passes: they rescue, at a price
 
@@ -296,16 +302,18 @@ class Planner:
             path = paths[d] = self._rollout(start, goal, d, max_steps)
             if certify == "state":
                 return path, Trial(d, path["state_risk"], path["state_risk"], path["clear"])
-            trial = self._closed_loop_trial(path, d, delta, stages if not passed else stages[:1],
-                                            alpha / (max_evals * len(stages)), max_steps, seed)
+            # At or below delta the search reads only a try's decision; above it, a failing try's risk places
+            # the next (_interpolate), so those run all their executions.
+            trial = self._closed_loop_trial(path, d, delta, stages if not passed else stages[:1], level,
+                                            max_steps, seed, stop_when_decided=d <= delta)
             passed = passed or trial.passes(delta)
             return path, trial
 
-        found = search_conditioning(evaluate, delta, ceiling=ceiling, max_evals=max_evals,
-                                    max_above=0 if certify == "state" else None,  # the batch looks above
-                                    resolution=0.0 if certify == "state" else delta / CLOSED_LOOP_RESOLUTION,
+        found = search_conditioning(evaluate, delta, ceiling=ceiling, **search,
                                     prefer=lambda path: distance_to_goal(path["positions"], path["goal"],
                                                                          path["goal_radius"]))
+        if len(found.trials) > search_tries(delta, **search):  # the level above counted on it
+            raise RuntimeError(f"the search made {len(found.trials)} tries, more than its tests were levelled for")
         if found.certified:
             path, trial, status = found.candidate, found.trial, CERTIFIED
         else:  # the raw plan, never presented as certified
@@ -434,34 +442,41 @@ class Planner:
         return None
 
     def _closed_loop_trial(self, path: dict, d: float, delta: float, stages: list[int], level: float,
-                           max_steps: int, seed: int) -> Trial:
+                           max_steps: int, seed: int, *, stop_when_decided: bool = False) -> Trial:
         """The closed-loop test of the policy conditioned on ``d`` on ``stages[0]`` executions; where it fails,
-        retested at the first later stage (a cumulative count) where it could pass (:func:`retest_stage`)."""
-        touches = self._closed_loop_touches(path, d, stages[0], max_steps, seed)
-        done = stages[0]
-        upper = clopper_pearson_upper(touches, done, level)
-        while upper > delta:
+        retested at the first later stage (a cumulative count) where it could pass (:func:`retest_stage`). With
+        ``stop_when_decided``, a stage's executions stop once their touches decide the test
+        (:func:`decided_count`): the same decision, and the trial says it ``stopped``."""
+        touches = done = 0
+        total = stages[0]
+        while True:
+            limit = decided_count(total, stages, delta, level) - touches if stop_when_decided else None
+            new = self._closed_loop_touches(path, d, total - done, max_steps, seed, stages.index(total),
+                                            stop=limit)
+            touches, done = touches + new, total
+            upper = clopper_pearson_upper(touches, done, level)
+            stopped = limit is not None and new > limit
+            if upper <= delta or stopped:
+                break
             total = retest_stage(touches, done, stages, delta, level)
             if total is None:
                 break  # no number of executions within max_rollouts can be expected to show it under delta
-            touches += self._closed_loop_touches(path, d, total - done, max_steps, seed, stages.index(total))
-            done = total
-            upper = clopper_pearson_upper(touches, done, level)
-        return Trial(d, touches / done, upper, path["clear"], rollouts=done)
+        return Trial(d, touches / done, upper, path["clear"], rollouts=done, stopped=stopped)
 
     def _closed_loop_touches(self, path: dict, d: float, rollouts: int, max_steps: int, seed: int,
-                             stage: int = 0) -> int:
-        """How many of ``rollouts`` noisy executions of the policy conditioned on ``d`` touch a wall. Fresh noise
-        for each try and stage, from a stream of its own (the evaluators report with other streams)."""
-        from mjrisk.closed_loop import closed_loop_risk
+                             stage: int = 0, *, stop: int | None = None) -> int:
+        """How many of ``rollouts`` noisy executions of the policy conditioned on ``d`` touch a wall (all of them
+        stop once more than ``stop`` have). Fresh noise for each try and stage, from a stream of its own (the
+        evaluators report with other streams)."""
+        from mjrisk.closed_loop import simulate
 
         env = self._planning_env()
         rng = np.random.default_rng([0x63657274, int(seed), round(d * 1_000_000)] + ([stage] if stage else []))
-        out = closed_loop_risk(env.maze, self.controller(d, goal=path["goal"], rollouts=rollouts),
-                               start=path["positions"][0], goal=path["goal"], goal_radius=path["goal_radius"],
-                               sigma=float(self.meta["risk_noise_std"]), vehicle=env.vehicle.name,
-                               radius=env.scene.radius, rollouts=rollouts, max_steps=max_steps, rng=rng)
-        return int(out["touches"])
+        out = simulate(env.maze, self.controller(d, goal=path["goal"], rollouts=rollouts),
+                       start=path["positions"][0], goal=path["goal"], goal_radius=path["goal_radius"],
+                       sigma=float(self.meta["risk_noise_std"]), vehicle=env.vehicle.name, radius=env.scene.radius,
+                       rollouts=rollouts, max_steps=max_steps, rng=rng, stop_touches=stop)
+        return int(out.touched.sum())
 
     @staticmethod
     def _plan(path: dict, delta: float, t0: float, **fields) -> Plan:

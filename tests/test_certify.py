@@ -16,9 +16,11 @@ from mjrisk.certify import (
     Trial,
     clopper_pearson_lower,
     clopper_pearson_upper,
+    decided_count,
     retest_stage,
     rollout_stages,
     search_conditioning,
+    search_tries,
 )
 from mjrisk.checkpoints import POLICY_FORMAT, CheckpointError, atomic_save, safe_load
 from mjrisk.maze import Maze, get_maze
@@ -283,11 +285,13 @@ def test_closed_loop_certificate_is_an_upper_bound_test(planner):
     again = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=4000)
     assert again.trials == plan.trials  # seeded: the same tries
     stages = rollout_stages(200, 4000)
-    assert stages == [200, 800, 3200, 4000]
+    assert stages == [200, 400, 800, 1600, 3200, 4000]
+    tries = search_tries(0.3, max_evals=4, resolution=0.3 / 16)
+    assert tries == 4
     for t in plan.trials:  # every test at level 1 - alpha / (tries x stages): 5 % for the whole search
         assert t.rollouts in stages
         touches = round(t.risk * t.rollouts)
-        assert t.risk_upper == pytest.approx(clopper_pearson_upper(touches, t.rollouts, 0.05 / (4 * 4)))
+        assert t.risk_upper == pytest.approx(clopper_pearson_upper(touches, t.rollouts, 0.05 / (tries * 6)))
     # ... and only until a try passes
     first = next((i for i, t in enumerate(plan.trials) if t.passes(0.3)), len(plan.trials))
     assert all(t.rollouts == 200 for t in plan.trials[first + 1:])
@@ -299,25 +303,26 @@ def test_closed_loop_certificate_is_an_upper_bound_test(planner):
 
 def test_a_close_closed_loop_test_is_retested_on_more_executions(planner, monkeypatch):
     """A touch probability of 0.03 against Delta = 0.05: 500 executions cannot show it at the search's level
-    (upper bound above 0.05); 2000 can. Touches are drawn as 3 % of each stage's executions."""
+    (upper bound above 0.05); 1000 can. Touches are drawn as 3 % of each stage's executions."""
     monkeypatch.setattr(Planner, "_closed_loop_touches",
-                        lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.03 * rollouts))
+                        lambda self, path, d, rollouts, max_steps, seed, stage=0, stop=None: round(0.03 * rollouts))
     path = {"clear": True}
     stages = rollout_stages(500, 4000)
     level = 0.05 / (8 * len(stages))
     staged = planner._closed_loop_trial(path, 0.02, 0.05, stages, level, 100, 0)
-    assert staged.rollouts == 2000 and staged.passes(0.05)
-    assert staged.risk_upper == pytest.approx(clopper_pearson_upper(60, 2000, level))
+    assert staged.rollouts == 1000 and staged.passes(0.05)
+    assert staged.risk_upper == pytest.approx(clopper_pearson_upper(30, 1000, level))
     assert not planner._closed_loop_trial(path, 0.02, 0.05, [500], 0.05 / 8, 100, 0).passes(0.05)
     # not retested where no stage could show a probability near the fraction under Delta: 6 % in 500 leaves
     # 4.9 % (its lower bound), and 4,000 executions could show no fraction over 4.0 % under 0.05
     monkeypatch.setattr(Planner, "_closed_loop_touches",
-                        lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.06 * rollouts))
+                        lambda self, path, d, rollouts, max_steps, seed, stage=0, stop=None: round(0.06 * rollouts))
     assert planner._closed_loop_trial(path, 0.02, 0.05, stages, level, 100, 0).rollouts == 500
 
 
 def test_a_closed_loop_try_is_retested_exactly_where_the_rule_says(planner, monkeypatch):
-    """Every try's first test is followed by a retest if and only if retest_stage names a later stage."""
+    """Every try's first test is followed by a retest if and only if retest_stage names a later stage; a try
+    whose executions stopped once their touches decided it is one for which no stage could be named."""
     import mjrisk.planner as planner_module
 
     calls = []
@@ -329,17 +334,26 @@ def test_a_closed_loop_try_is_retested_exactly_where_the_rule_says(planner, monk
     monkeypatch.setattr(planner_module, "retest_stage", spy)
     plan = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=4000)
     first = [c for c in calls if c[1] == 200]  # one a try whose first 200 failed
-    failed_first = [t for t in plan.trials if t.rollouts > 200 or t.risk_upper > 0.3]
+    failed_first = [t for t in plan.trials if (t.rollouts > 200 or t.risk_upper > 0.3) and not t.stopped]
     assert len(first) == len(failed_first)
     for (_, _, stage), t in zip(first, failed_first):
         assert (t.rollouts > 200) == (stage is not None)
+    assert any(t.stopped for t in plan.trials), "no try stopped early: the test would not see the rule"
+    stages, level = rollout_stages(200, 4000), 0.05 / (search_tries(0.3, max_evals=4, resolution=0.3 / 16) * 6)
+    passed = False
+    for t in plan.trials:  # after the first pass, a try has one stage: no retest
+        if t.stopped:
+            touches = round(t.risk * t.rollouts)
+            assert t.conditioned_delta <= 0.3 and t.rollouts == 200 and not t.passes(0.3)
+            assert retest_stage(touches, 200, stages[:1] if passed else stages, 0.3, level) is None
+        passed = passed or t.passes(0.3)
 
 
 def test_the_closed_loop_search_bisects_to_delta_over_16(planner, monkeypatch):
     """Touches at 2 d of the executions: against 0.3, bounds up to about 0.15 pass. The search tries 0.3 and 0,
     then halves the bracket to 0.3 / 16 (4 bisections), not to its 8 tries."""
-    monkeypatch.setattr(Planner, "_closed_loop_touches",
-                        lambda self, path, d, rollouts, max_steps, seed, stage=0: round(min(1.0, 2 * d) * rollouts))
+    monkeypatch.setattr(Planner, "_closed_loop_touches", lambda self, path, d, rollouts, max_steps, seed, stage=0,
+                        stop=None: round(min(1.0, 2 * d) * rollouts))
     plan = planner.plan(delta=0.3, certify="closed_loop", max_evals=8, max_rollouts=500)
     tried = [t.conditioned_delta for t in plan.trials]
     assert len(tried) == 6 and tried[:2] == [0.3, 0.0], tried
@@ -351,7 +365,7 @@ def test_a_try_whose_first_executions_touch_more_than_delta_can_still_be_reteste
     probability of 4.2 % is not ruled out (about one standard error under it), and 8,000 executions could show
     that under 0.05. Retested there, 5.2 % of 8,000 rules it out: no retest at 16,000."""
     monkeypatch.setattr(Planner, "_closed_loop_touches",
-                        lambda self, path, d, rollouts, max_steps, seed, stage=0: round(0.052 * rollouts))
+                        lambda self, path, d, rollouts, max_steps, seed, stage=0, stop=None: round(0.052 * rollouts))
     stages = rollout_stages(500, 16000)
     level = 0.05 / (8 * len(stages))
     assert not any(clopper_pearson_upper(round(0.052 * n), n, level) <= 0.05 for n in stages)  # the old rule
@@ -360,6 +374,86 @@ def test_a_try_whose_first_executions_touch_more_than_delta_can_still_be_reteste
     assert trial.rollouts == 8000 and not trial.passes(0.05)
     assert retest_stage(416, 8000, stages, 0.05, level) is None
     assert retest_stage(26, 500, stages[:2], 0.05, level) is None  # 2,000 could not show it
+
+
+@pytest.mark.parametrize("done, stages, delta", [(500, (500, 1000, 2000, 4000, 8000, 16000), 0.1),
+                                                  (500, (500,), 0.1), (1000, (500, 1000, 2000), 0.05),
+                                                  (200, (200,), 0.001)])
+def test_decided_count_is_the_last_count_that_can_still_pass_or_be_retested(done, stages, delta):
+    level = 0.05 / 36
+    limit = decided_count(done, stages, delta, level)
+    for k in range(0, min(done, 3 * max(limit, 10)) + 1):
+        passes = clopper_pearson_upper(k, done, level) <= delta
+        assert (passes or retest_stage(k, done, stages, delta, level) is not None) == (k <= limit), k
+    if delta == 0.001:  # not even 0 touches in 200 could show 0.001
+        assert limit == -1
+
+
+def test_a_closed_loop_try_stopped_when_decided_decides_as_the_whole_try(planner):
+    """Executions that stop once their touches exceed decided_count give every try the decision that running
+    them all gives: a stopped try fails, with a risk no higher than the whole try's; one not stopped is the same
+    trial."""
+    stages = rollout_stages(200, 1600)
+    level = 0.05 / (6 * len(stages))
+    path = planner._rollout(None, None, 0.3, 100)
+    stopped = 0
+    for d in (0.0, 0.1, 0.2, 0.3):
+        for delta in (0.1, 0.3):
+            whole = planner._closed_loop_trial(path, d, delta, stages, level, 100, 0)
+            early = planner._closed_loop_trial(path, d, delta, stages, level, 100, 0, stop_when_decided=True)
+            assert early.passes(delta) == whole.passes(delta) and not whole.stopped
+            if early.stopped:
+                stopped += 1
+                assert not early.passes(delta) and early.risk <= whole.risk
+                assert early.rollouts == whole.rollouts  # a stopped stage is the last one either way
+            else:
+                assert early == whole
+    assert stopped, "no try stopped: the test would not see the rule"
+
+
+def test_simulate_stops_every_rollout_once_the_touches_exceed_the_limit():
+    maze = get_maze("OneObstacle")
+    kw = dict(start=maze.start, goal=maze.goal, goal_radius=0.5, sigma=0.5, rollouts=300, max_steps=40)
+    from mjrisk.closed_loop import simulate
+
+    def toward_goal(idx, pos, theta, speed, step):
+        return np.clip(np.asarray(maze.goal) - pos, -1.0, 1.0)
+
+    whole = simulate(maze, toward_goal, rng=np.random.default_rng(1), **kw)
+    assert not whole.stopped and whole.touched.sum() > 20
+    early = simulate(maze, toward_goal, rng=np.random.default_rng(1), stop_touches=20, **kw)
+    assert early.stopped and 20 < early.touched.sum() <= whole.touched.sum()
+    assert early.steps.max() < whole.steps.max()
+    assert not simulate(maze, toward_goal, rng=np.random.default_rng(1), stop_touches=300, **kw).stopped
+    assert simulate(maze, toward_goal, rng=np.random.default_rng(1), stop_touches=-1, **kw).steps.max() == 0
+
+
+def test_search_tries_bounds_every_search_and_is_reached():
+    """Whatever the tries find (random passes and fails), the search makes no more tries than search_tries says,
+    and the worst case makes exactly that many: below Delta, Delta failing, 0 passing and every bisection failing;
+    above it, Delta passing and every bound above failing."""
+    rng = np.random.default_rng(0)
+    for delta, max_evals, max_above, resolution in ((0.1, 8, None, 0.1 / 16), (0.3, 8, 0, 0.0), (0.2, 4, None, 0.0),
+                                                    (0.0, 8, None, 0.0), (0.05, 12, 7, 0.05 / 64)):
+        tries = search_tries(delta, max_evals=max_evals, max_above=max_above, resolution=resolution)
+        top = 2.0 * max(delta, 0.01)
+        for _ in range(200):
+            def evaluate(d, top=top):
+                r = float(rng.uniform(0.0, top))
+                return d, Trial(d, r, r, True)
+            found = search_conditioning(evaluate, delta, ceiling=1.0, max_evals=max_evals, max_above=max_above,
+                                        resolution=resolution)
+            assert len(found.trials) <= tries
+        made = []
+        for passing in (lambda d: d == 0.0, lambda d, delta=delta: d <= delta):  # the worst below, and above
+            def evaluate(d, passing=passing):
+                r = 0.0 if passing(d) else 1.0
+                return d, Trial(d, r, r, True)
+            made.append(len(search_conditioning(evaluate, delta, ceiling=1.0, max_evals=max_evals,
+                                                max_above=max_above, resolution=resolution).trials))
+        assert max(made) == tries, (made, tries)
+    assert search_tries(0.1, max_evals=8, resolution=0.1 / 16) == 6  # the planner's closed-loop search
+    assert search_tries(0.1, max_evals=8) == 8
 
 
 def test_clopper_pearson_lower_bound():
