@@ -101,6 +101,8 @@ def main() -> None:
 
     raw, state, closed = (worst(n, "speedup_vs_ira") for n in ("raw", "certified_state", "certified_closed_loop"))
     state_ms = worst("certified_state", "plan_s") * 1e3
+    # the closed-loop times include answers of "no certified plan": how many were certified
+    certified, pairs = sum(r["certified_closed_loop"]["certified_seeds"] for r in rows), len(rows) * args.noise_seeds
     result = {
         "command": f"python benchmarks/bench_eval.py --repeats {args.repeats} --run {args.run} "
                    f"--threads {args.threads} --noise-seeds {args.noise_seeds}",
@@ -113,7 +115,8 @@ def main() -> None:
                     "certified_state_vs_ira_speedup": {"target": ">= 10", "measured": round(state, 1),
                                                        "met": state >= 10},
                     "certified_closed_loop_vs_ira_speedup": {"target": "> 1", "measured": round(closed, 2),
-                                                             "met": closed > 1},
+                                                             "met": closed > 1,
+                                                             "certified": f"{certified} of {pairs} (Delta, seed)"},
                     "closed_loop_500_rollouts_s": {"target": "< 1", "measured": round(max(loop.values()), 3),
                                                    "met": max(loop.values()) < 1.0}},
     }

@@ -26,9 +26,12 @@ test against Delta is returned. Two tests (the *measures*):
   standard error under the fraction seen: :func:`retest_stage`) would give a bound under Delta, each test on
   every execution so far. Not the fraction itself: against 0.05, a fraction of 23 in 500 or more could not
   pass at any stage up to 16,000, and 500 executions of a true 0.042 touch that often about a third of the
-  time (36 %); the lower bound retests up to 27 in 500, which a true 0.042 exceeds 8 % of the time. The
-  planner retests only until some try passes: retests rescue a search that would otherwise certify nothing,
-  and cost planning time (a try on 16,000 executions takes about 30 times as long as one on 500). Each of
+  time (36 %); the lower bound retests up to 27 in 500, which a true 0.042 exceeds 8 % of the time.
+  Retests rescue a search that would otherwise certify nothing, and cost planning time (a try on 16,000
+  executions takes about 30 times as long as one on 500), so they come after the search
+  (:func:`search_conditioning`'s ``rescue``): only where no try passed on its first executions, the likeliest
+  try first, until one passes. A search whose plan for Delta sits just under Delta then returns a plan for a
+  lower Delta' that shows its bound on 500 executions, not the plan for Delta after 16,000. Each of
   the at most ``tries x stages`` tests runs at level ``1 - alpha / (tries x stages)``, so the union bound
   still holds the whole search to ``alpha``.
 
@@ -224,7 +227,8 @@ def search_tries(delta: float, *, max_evals: int = DEFAULT_MAX_EVALS, max_above:
 def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: float, *,
                         ceiling: float | None = None, max_evals: int = DEFAULT_MAX_EVALS,
                         max_above: int | None = None, prefer: Callable[[Any], float] | None = None,
-                        resolution: float = 0.0) -> SearchResult:
+                        resolution: float = 0.0,
+                        rescue: Callable[[Any, Trial], Trial | None] | None = None) -> SearchResult:
     """A conditioning bound in ``[0, ceiling]`` whose candidate passes against ``delta`` (``ceiling``: default
     ``delta``), with at most ``max_evals`` tries (at least 2).
 
@@ -243,6 +247,12 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
       (:func:`_interpolate`), with at most ``max_above`` tries above ``delta`` in all (default ``max_evals //
       2``, capped at ``max_evals - 1``): they can only shorten a plan that already passes, so they get part of
       the budget.
+
+    ``rescue(candidate, trial) -> Trial | None``: where no try passed, the tries are offered to it in turn, the
+    lowest tested risk first (the likeliest to pass); it may test one again (on more executions) and return the
+    new trial, or ``None`` where it cannot, and the first new trial that passes ends the rescue. Tests again come
+    after the search, not within it: they cost more than a try, and a search that certifies a plan without them
+    does not need them.
 
     Of the tries that passed, the one that ``prefer(candidate)`` ranks lowest is returned (default: the
     largest conditioning bound; the planner prefers the shortest plan). Every try is a test against
@@ -274,6 +284,13 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
                 lo = mid
             else:
                 hi = mid
+    if rescue is not None and not any(t.passes(delta) for _, t in tried):
+        for i in sorted(range(len(tried)), key=lambda i: tried[i][1].risk_upper):
+            again = rescue(*tried[i])
+            if again is not None:
+                tried[i] = (tried[i][0], again)
+                if again.passes(delta):
+                    break
     passing = [(c, t) for c, t in tried if t.passes(delta)]
     trials = tuple(t for _, t in tried)
     if not passing:

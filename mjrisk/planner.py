@@ -254,8 +254,9 @@ class Planner:
         ``certify``: ``"state"`` (default) checks the plan's exact paper-way risk against ``delta``;
         ``"closed_loop"`` checks a Clopper-Pearson upper bound on the closed-loop touch probability over
         ``rollouts`` noisy executions (noise seeded by ``seed``, the risk model's sigma), retested on up to
-        ``max_rollouts`` where the bound fails but could pass with more executions (:func:`retest_stage`; only
-        until some try passes: retests rescue a search that would certify nothing), each test at level
+        ``max_rollouts`` where the bound fails but could pass with more executions (:func:`retest_stage`; after
+        the search and only where no try passed: retests rescue a search that would certify nothing), each test
+        at level
         ``1 - alpha / (tries x stages)``, ``tries`` the most the search can make (:func:`search_tries`: 6 with
         the defaults) (Bonferroni: the search as a whole presents a plan whose touch probability exceeds
         ``delta`` with probability at most ``alpha``, however many tests it took). Either
@@ -295,7 +296,7 @@ class Planner:
                       resolution=0.0 if certify == "state" else delta / CLOSED_LOOP_RESOLUTION)
         level = alpha / (search_tries(delta, **search) * len(stages))  # every test the search may make
 
-        passed = False  # retests on more executions only until some try passes: they rescue, at a price
+        passed = False  # a try after the first pass is never tested again: retests rescue, at a price
 
         def evaluate(d: float):
             nonlocal passed
@@ -305,13 +306,24 @@ class Planner:
             # At or below delta the search reads only a try's decision; above it, a failing try's risk places
             # the next (_interpolate), so those run all their executions.
             trial = self._closed_loop_trial(path, d, delta, stages if not passed else stages[:1], level,
-                                            max_steps, seed, stop_when_decided=d <= delta)
+                                            max_steps, seed, retest=False, stop_when_decided=d <= delta)
             passed = passed or trial.passes(delta)
             return path, trial
 
+        def rescue(path: dict, trial: Trial) -> Trial | None:
+            """Where no try passed on its first executions: the try tested again on more (retest_stage)."""
+            if trial.stopped or not trial.success or trial.conditioned_delta > delta:
+                return None  # decided, or a try above delta (made only after a pass)
+            touches = round(trial.risk * trial.rollouts)
+            if retest_stage(touches, trial.rollouts, stages, delta, level) is None:
+                return None
+            return self._closed_loop_trial(path, trial.conditioned_delta, delta, stages, level, max_steps, seed,
+                                           stop_when_decided=True, after=trial)
+
         found = search_conditioning(evaluate, delta, ceiling=ceiling, **search,
                                     prefer=lambda path: distance_to_goal(path["positions"], path["goal"],
-                                                                         path["goal_radius"]))
+                                                                         path["goal_radius"]),
+                                    rescue=rescue if certify == "closed_loop" else None)
         if len(found.trials) > search_tries(delta, **search):  # the level above counted on it
             raise RuntimeError(f"the search made {len(found.trials)} tries, more than its tests were levelled for")
         if found.certified:
@@ -442,13 +454,21 @@ class Planner:
         return None
 
     def _closed_loop_trial(self, path: dict, d: float, delta: float, stages: list[int], level: float,
-                           max_steps: int, seed: int, *, stop_when_decided: bool = False) -> Trial:
-        """The closed-loop test of the policy conditioned on ``d`` on ``stages[0]`` executions; where it fails,
-        retested at the first later stage (a cumulative count) where it could pass (:func:`retest_stage`). With
-        ``stop_when_decided``, a stage's executions stop once their touches decide the test
-        (:func:`decided_count`): the same decision, and the trial says it ``stopped``."""
-        touches = done = 0
-        total = stages[0]
+                           max_steps: int, seed: int, *, retest: bool = True, stop_when_decided: bool = False,
+                           after: Trial | None = None) -> Trial:
+        """The closed-loop test of the policy conditioned on ``d`` on ``stages[0]`` executions (or, continuing
+        the trial ``after`` of the same try, on its executions and more); where it fails, retested at the first
+        later stage (a cumulative count) where it could pass (:func:`retest_stage`). ``retest=False``: the first
+        stage alone, a later call with ``after`` may go on (``stages[:1]``: a try that is never tested again).
+        With ``stop_when_decided``, a stage's executions stop once their touches decide the test over
+        ``stages`` (:func:`decided_count`): the same decision, and the trial says it ``stopped``."""
+        if after is None:
+            touches, done, total = 0, 0, stages[0]
+        else:
+            touches, done = round(after.risk * after.rollouts), after.rollouts
+            total = retest_stage(touches, done, stages, delta, level)
+            if total is None:
+                return after
         while True:
             limit = decided_count(total, stages, delta, level) - touches if stop_when_decided else None
             new = self._closed_loop_touches(path, d, total - done, max_steps, seed, stages.index(total),
@@ -456,7 +476,7 @@ class Planner:
             touches, done = touches + new, total
             upper = clopper_pearson_upper(touches, done, level)
             stopped = limit is not None and new > limit
-            if upper <= delta or stopped:
+            if upper <= delta or stopped or not retest:
                 break
             total = retest_stage(touches, done, stages, delta, level)
             if total is None:

@@ -320,33 +320,66 @@ def test_a_close_closed_loop_test_is_retested_on_more_executions(planner, monkey
     assert planner._closed_loop_trial(path, 0.02, 0.05, stages, level, 100, 0).rollouts == 500
 
 
-def test_a_closed_loop_try_is_retested_exactly_where_the_rule_says(planner, monkeypatch):
-    """Every try's first test is followed by a retest if and only if retest_stage names a later stage; a try
-    whose executions stopped once their touches decided it is one for which no stage could be named."""
-    import mjrisk.planner as planner_module
-
-    calls = []
-
-    def spy(touches, done, stages, delta, level):
-        calls.append((touches, done, retest_stage(touches, done, stages, delta, level)))
-        return calls[-1][2]
-
-    monkeypatch.setattr(planner_module, "retest_stage", spy)
-    plan = planner.plan(delta=0.3, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=4000)
-    first = [c for c in calls if c[1] == 200]  # one a try whose first 200 failed
-    failed_first = [t for t in plan.trials if (t.rollouts > 200 or t.risk_upper > 0.3) and not t.stopped]
-    assert len(first) == len(failed_first)
-    for (_, _, stage), t in zip(first, failed_first):
-        assert (t.rollouts > 200) == (stage is not None)
-    assert any(t.stopped for t in plan.trials), "no try stopped early: the test would not see the rule"
-    stages, level = rollout_stages(200, 4000), 0.05 / (search_tries(0.3, max_evals=4, resolution=0.3 / 16) * 6)
+@pytest.mark.parametrize("delta", [0.1, 0.2, 0.3])
+def test_closed_loop_tries_are_retested_only_where_no_try_passed_on_its_first_executions(planner, delta):
+    """Retests come after the search and only where nothing passed on 200 executions; a try is retested only
+    where retest_stage names a stage for it, and a try that stopped when its touches decided it is one for which
+    no stage could be named."""
+    stages, tries = rollout_stages(200, 4000), search_tries(delta, max_evals=4, resolution=delta / 16)
+    level = 0.05 / (tries * len(stages))
+    plan = planner.plan(delta=delta, certify="closed_loop", rollouts=200, max_evals=4, max_rollouts=4000)
+    retested = [t for t in plan.trials if t.rollouts > 200]
+    if any(t.passes(delta) for t in plan.trials if t.rollouts == 200):
+        assert not retested
+    for t in retested:  # at most one retest passes: the rescue ends there
+        assert t.conditioned_delta <= delta
+    assert sum(t.passes(delta) for t in retested) <= 1
     passed = False
-    for t in plan.trials:  # after the first pass, a try has one stage: no retest
-        if t.stopped:
+    for t in plan.trials:  # after the first pass, a try has one stage: it is never retested
+        if t.stopped:  # on its first executions or on a retest's
             touches = round(t.risk * t.rollouts)
-            assert t.conditioned_delta <= 0.3 and t.rollouts == 200 and not t.passes(0.3)
-            assert retest_stage(touches, 200, stages[:1] if passed else stages, 0.3, level) is None
-        passed = passed or t.passes(0.3)
+            assert t.conditioned_delta <= delta and not t.passes(delta)
+            assert retest_stage(touches, t.rollouts, stages[:1] if passed else stages, delta, level) is None
+        passed = passed or t.passes(delta)
+
+
+def test_a_search_where_nothing_passes_at_first_rescues_the_likeliest_try(planner, monkeypatch):
+    """3 % of the executions touch at Delta' = 0, 20 % elsewhere, against 0.05: 500 executions show neither under
+    0.05, so the search (0.05, then 0) certifies nothing; the rescue retests 0 (1,000 executions show 3 %) and
+    not 0.05 (decided: it stopped)."""
+    monkeypatch.setattr(Planner, "_closed_loop_touches", lambda self, path, d, rollouts, max_steps, seed, stage=0,
+                        stop=None: round((0.03 if d == 0.0 else 0.2) * rollouts))
+    plan = planner.plan(delta=0.05, certify="closed_loop")
+    assert plan.certified and plan.conditioned_delta == 0.0
+    assert [(t.conditioned_delta, t.rollouts, t.stopped) for t in plan.trials] == [(0.05, 500, True),
+                                                                                  (0.0, 1000, False)]
+
+
+def test_the_rescue_runs_only_where_no_try_passed_and_stops_at_the_first_pass():
+    def search(risk_of, rescued_risk):
+        offered = []
+
+        def evaluate(d):
+            r = risk_of(d)
+            return d, Trial(d, r, r, True)
+
+        def rescue(candidate, trial):
+            offered.append(candidate)
+            r = rescued_risk(candidate)
+            return None if r is None else Trial(candidate, r, r, True, rollouts=2)
+
+        return search_conditioning(evaluate, 0.2, max_evals=4, rescue=rescue), offered
+
+    found, offered = search(lambda d: 0.1, lambda d: 0.0)  # the plan for Delta passes: nothing to rescue
+    assert found.trial.conditioned_delta == 0.2 and offered == []
+    risk = {0.2: 0.5, 0.0: 0.25}.get  # the search tries 0.2, then 0: both fail, so it stops there
+    found, offered = search(risk, {0.0: 0.15, 0.2: 0.1}.get)
+    assert offered == [0.0] and found.trial == Trial(0.0, 0.15, 0.15, True, rollouts=2)  # lowest risk first
+    assert found.trials == (Trial(0.2, 0.5, 0.5, True), found.trial)
+    found, offered = search(risk, {0.2: 0.1}.get)  # 0 cannot be tested again; 0.2 can, and passes
+    assert offered == [0.0, 0.2] and found.trial.conditioned_delta == 0.2
+    found, offered = search(risk, {0.0: 0.3, 0.2: 0.4}.get)  # both tested again, neither passes
+    assert offered == [0.0, 0.2] and not found.certified and found.trials[1].risk == 0.3
 
 
 def test_the_closed_loop_search_bisects_to_delta_over_16(planner, monkeypatch):
