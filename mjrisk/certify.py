@@ -38,8 +38,8 @@ test against Delta is returned. Two tests (the *measures*):
   A try stops early once it is decided: touches only grow as its executions go on, so once they exceed the
   most with which the test could still pass or be retested (:func:`decided_count`), the try fails whatever
   the rest do, and its executions stop there (:attr:`Trial.stopped`; its risk is then a lower bound). The
-  planner stops tries at or below Delta so, where the search reads only whether a try passed; above Delta a
-  failing try's risk places the next try, so those run to the end.
+  planner stops only the tries at or below Delta, where the search reads no more than whether a try passed;
+  above Delta a failing try's risk places the next try, so those run to the end.
 
 Either test also requires the nominal plan to reach the goal without touching a wall on the way (the environment
 lets a vehicle slide along a wall, and the state risk counts states only). Risk need not be monotone in Delta'; the
@@ -256,7 +256,8 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
 
     Of the tries that passed, the one that ``prefer(candidate)`` ranks lowest is returned (default: the
     largest conditioning bound; the planner prefers the shortest plan). Every try is a test against
-    ``delta``, so a caller that makes each test at level ``alpha / max_evals`` may return any of them.
+    ``delta``, so a caller that makes each test at level ``alpha / search_tries(...)`` (with the same
+    arguments) may return any of them.
     """
     delta, ceiling, above, resolution = _search_arguments(delta, ceiling, max_evals, max_above, resolution)
     tried: list[tuple[Any, Trial]] = []

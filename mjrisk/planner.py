@@ -256,9 +256,8 @@ class Planner:
         ``rollouts`` noisy executions (noise seeded by ``seed``, the risk model's sigma), retested on up to
         ``max_rollouts`` where the bound fails but could pass with more executions (:func:`retest_stage`; after
         the search and only where no try passed: retests rescue a search that would certify nothing), each test
-        at level
-        ``1 - alpha / (tries x stages)``, ``tries`` the most the search can make (:func:`search_tries`: 6 with
-        the defaults) (Bonferroni: the search as a whole presents a plan whose touch probability exceeds
+        at level ``1 - alpha / (tries x stages)``, ``tries`` the most the search can make (:func:`search_tries`:
+        6 with the defaults) (Bonferroni: the search as a whole presents a plan whose touch probability exceeds
         ``delta`` with probability at most ``alpha``, however many tests it took). Either
         searches the conditioning bound with at most ``max_evals`` rollouts of the policy (see
         :mod:`mjrisk.certify`) in ``[0, delta]`` when the plan for ``delta`` fails. When it passes, bounds in
