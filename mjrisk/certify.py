@@ -237,9 +237,10 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
 
     - Where it fails, the search tries ``0`` (the most careful plan; when it fails too, there is no certified
       plan), then bisects between the largest bound that passed and the smallest that failed, until the
-      bracket is no wider than ``resolution`` (default 0: until the tries run out). The planner's closed-loop
-      search stops at ``delta / 16``: 500 noisy executions cannot tell apart bounds closer than that, so
-      narrower brackets cost tries without choosing a better plan.
+      bracket is no wider than ``resolution`` (default 0: until the tries run out). The planner's searches
+      stop at ``delta / 16``: 500 noisy executions cannot tell apart bounds closer than that, and a state
+      certificate's batch of sampled plans finds the plans that finer brackets would, so narrower brackets
+      cost tries without choosing a better plan.
     - Where it passes and ``ceiling > delta``, the plan for ``delta`` may leave slack: a policy whose risk
       stays under its input can be conditioned higher and still pass. The search doubles the bound (capped
       at ``ceiling``) until a try fails, then narrows the bracket between the largest bound that passed and

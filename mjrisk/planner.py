@@ -57,8 +57,11 @@ PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: Closed-loop executions per certification try, by default, and at most (when the first test is close).
 DEFAULT_ROLLOUTS = 500
 DEFAULT_MAX_ROLLOUTS = 16000
-# The closed-loop search bisects the conditioning bound to delta / this, not finer (see search_conditioning).
-CLOSED_LOOP_RESOLUTION = 16
+# The search bisects the conditioning bound to delta / this, not finer (see search_conditioning): 500 noisy
+# executions cannot tell closer bounds apart, and a state certificate's batch of sampled plans (spread over
+# [0, delta]) returned the same plans with it as with bisections to the end of the tries, on 72 of 72 (run,
+# delta) pairs of the reproduction's runs (training/README.md).
+SEARCH_RESOLUTION = 16
 #: Plans sampled from the policy's distribution for a ``"state"`` certificate, by default.
 DEFAULT_SAMPLES = 128
 #: Bounds above Delta whose mean plans a ``"state"`` certificate draws in its batch, spaced from Delta to the
@@ -292,7 +295,7 @@ class Planner:
         paths: dict[float, dict] = {}  # by conditioning bound: the raw plan for delta is the first try
         stages = rollout_stages(rollouts, max_rollouts)
         search = dict(max_evals=max_evals, max_above=0 if certify == "state" else None,  # the batch looks above
-                      resolution=0.0 if certify == "state" else delta / CLOSED_LOOP_RESOLUTION)
+                      resolution=delta / SEARCH_RESOLUTION)
         level = alpha / (search_tries(delta, **search) * len(stages))  # every test the search may make
 
         passed = False  # a try after the first pass is never tested again: retests rescue, at a price

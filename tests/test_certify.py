@@ -393,6 +393,18 @@ def test_the_closed_loop_search_bisects_to_delta_over_16(planner, monkeypatch):
     assert plan.certified and plan.conditioned_delta < 0.15
 
 
+def test_the_state_search_bisects_to_delta_over_16_too(planner, monkeypatch):
+    """The exact risk faked as 2 d: against 0.3, bounds up to 0.15 pass. The state search tries 0.3 and 0, then
+    halves the bracket to 0.3 / 16 (4 bisections): 6 tries, not 8."""
+    rollout = Planner._rollout
+    monkeypatch.setattr(Planner, "_rollout", lambda self, start, goal, d, max_steps: dict(
+        rollout(self, start, goal, d, max_steps), state_risk=min(1.0, 2 * d)))
+    plan = planner.plan(delta=0.3, certify="state", samples=0)
+    tried = [t.conditioned_delta for t in plan.trials]
+    assert len(tried) == 6 and tried[:3] == [0.3, 0.0, 0.15], tried
+    assert plan.certified and plan.conditioned_delta == 0.15
+
+
 def test_a_try_whose_first_executions_touch_more_than_delta_can_still_be_retested(planner, monkeypatch):
     """5.2 % of 500 executions against Delta = 0.05: the fraction itself could pass at no stage, but a touch
     probability of 4.2 % is not ruled out (about one standard error under it), and 8,000 executions could show
