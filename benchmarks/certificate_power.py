@@ -24,22 +24,19 @@ from pathlib import Path
 import numpy as np
 from _report import finish, output_file
 
-from mjrisk.certify import clopper_pearson_upper, retest_stage, search_tries
+from mjrisk.certify import clopper_pearson_upper, retest_stage, rollout_stages, search_tries
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "certificate_power.json"
 CASES = {0.05: (0.02, 0.03, 0.04), 0.1: (0.03, 0.05, 0.07, 0.081, 0.09), 0.2: (0.1, 0.15, 0.18)}
 
 
 def grids(rollouts: int = 500, max_rollouts: int = 16000) -> dict[str, tuple[list[int], int]]:
-    """``{rule: (stages, tries)}``."""
-    out = {}
-    for name, factor, tries in (("quadrupling", 4, 8),
-                                ("doubling", 2, search_tries(0.1, max_evals=8, resolution=0.1 / 16))):
-        stages = [rollouts]
-        while stages[-1] < max_rollouts:
-            stages.append(min(factor * stages[-1], max_rollouts))
-        out[name] = (stages, tries)
-    return out
+    """``{rule: (stages, tries)}``: the planner's (rollout_stages, search_tries), and the rule before it."""
+    quadrupling = [rollouts]
+    while quadrupling[-1] < max_rollouts:
+        quadrupling.append(min(4 * quadrupling[-1], max_rollouts))
+    return {"quadrupling": (quadrupling, 8),
+            "doubling": (rollout_stages(rollouts, max_rollouts), search_tries(0.1, max_evals=8, resolution=0.1 / 16))}
 
 
 def one_try(p: float, delta: float, stages: list[int], level: float, rng: np.random.Generator) -> tuple[bool, int]:

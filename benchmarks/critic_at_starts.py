@@ -17,16 +17,14 @@ Target (a check, not a goal): at the fixed start, the critic within 3 standard e
 from __future__ import annotations
 
 import argparse
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import torch
 from _report import finish, output_file
+from _runs import last_agent
 
-from mjrisk.config import TrainConfig
-from mjrisk.trainer import Trainer, evaluate_episode, make_env
+from mjrisk.trainer import Trainer, evaluate_episode
 
 
 def critic_estimate(trainer: Trainer, obs: np.ndarray, delta: float) -> float:
@@ -50,12 +48,7 @@ def main() -> None:
     if not (args.run / "checkpoint.pt").is_file():
         parser.error(f"{args.run} holds no checkpoint.pt")
     torch.set_num_threads(args.threads)
-    with tempfile.TemporaryDirectory() as tmp:
-        run = Path(tmp) / args.run.name
-        shutil.copytree(args.run, run)
-        config = TrainConfig.load(run / "config.toml")
-        trainer = Trainer(config, run, resume=True, quiet=True)
-        env = make_env(config.replace(random_start=False), train=True)
+    with last_agent(args.run) as (config, trainer, env):
         inner = env.unwrapped
         rng = np.random.default_rng(3)
         def free_point() -> tuple[float, ...]:

@@ -20,16 +20,14 @@ estimate of it where ``process_noise_std = risk_noise_std``).
 from __future__ import annotations
 
 import argparse
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import torch
 from _report import finish, output_file
+from _runs import last_agent
 
-from mjrisk.config import TrainConfig
-from mjrisk.trainer import Trainer, evaluate_episode, make_env
+from mjrisk.trainer import evaluate_episode
 
 
 def probe_rows(agent, norm, env, delta: float, probes: int, seed: int) -> np.ndarray:
@@ -52,12 +50,7 @@ def main() -> None:
     if not (args.run / "checkpoint.pt").is_file():
         parser.error(f"{args.run} holds no checkpoint.pt")
     torch.set_num_threads(args.threads)
-    with tempfile.TemporaryDirectory() as tmp:
-        run = Path(tmp) / args.run.name
-        shutil.copytree(args.run, run)
-        config = TrainConfig.load(run / "config.toml")
-        trainer = Trainer(config, run, resume=True, quiet=True)
-        env = make_env(config.replace(random_start=False), train=True)
+    with last_agent(args.run) as (config, trainer, env):
         rng = np.random.default_rng(0)
         rows, checks = [], []
         for delta in args.deltas:

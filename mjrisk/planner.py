@@ -316,11 +316,9 @@ class Planner:
             """Where no try passed on its first executions: the try tested again on more (retest_stage)."""
             if trial.stopped or not trial.success or trial.conditioned_delta > delta:
                 return None  # decided, or a try above delta (made only after a pass)
-            touches = round(trial.risk * trial.rollouts)
-            if retest_stage(touches, trial.rollouts, stages, delta, level) is None:
-                return None
-            return self._closed_loop_trial(path, trial.conditioned_delta, delta, stages, level, max_steps, seed,
-                                           stop_when_decided=True, after=trial)
+            again = self._closed_loop_trial(path, trial.conditioned_delta, delta, stages, level, max_steps, seed,
+                                            stop_when_decided=True, after=trial)
+            return None if again is trial else again  # the same trial: no stage could show it under delta
 
         found = search_conditioning(evaluate, delta, ceiling=ceiling, **search,
                                     prefer=lambda path: distance_to_goal(path["positions"], path["goal"],
@@ -463,7 +461,8 @@ class Planner:
         later stage (a cumulative count) where it could pass (:func:`retest_stage`). ``retest=False``: the first
         stage alone, a later call with ``after`` may go on (``stages[:1]``: a try that is never tested again).
         With ``stop_when_decided``, a stage's executions stop once their touches decide the test over
-        ``stages`` (:func:`decided_count`): the same decision, and the trial says it ``stopped``."""
+        ``stages`` (:func:`decided_count`): the same decision, and the trial says it ``stopped``. ``after``
+        itself comes back where no later stage could show it under ``delta``."""
         if after is None:
             touches, done, total = 0, 0, stages[0]
         else:
