@@ -133,6 +133,12 @@ class TrainConfig:
     """Epochs between checkpoints (the last epoch always writes one)."""
     seed: int = 0
     """Seed of every random number generator (environment, buffer, networks, exploration)."""
+    init_from: str = ""
+    """Start from another run's networks instead of fresh ones (:mod:`mjrisk.warm_start`): the run folder (or its
+    ``checkpoint.pt``) of a run in the same environment with the same networks, whose policy, critics, risk
+    critic and temperature this run starts from (not its multipliers, optimisers or buffer). ``{seed}`` stands
+    for this run's seed; a relative path is relative to the folder that holds this run, so
+    ``"two_rooms_dubins_dual-seed{seed}"`` names the sibling run of the same seed. Empty: fresh networks."""
     device: str = "cpu"
     """Where the networks, the replay buffer and the updates live: ``"cpu"`` or ``"cuda"`` (``"cuda:N"``). The
     environment steps on the CPU; the trainer synchronises with the device once per environment step (the

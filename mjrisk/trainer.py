@@ -25,6 +25,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from mjrisk import warm_start
 from mjrisk._io import FolderLock, atomic_write_text
 from mjrisk.buffer import ReplayBuffer
 from mjrisk.checkpoints import POLICY_FORMAT, STATE_FORMAT, atomic_save, policy_epoch, safe_load
@@ -138,6 +139,11 @@ class Trainer:
         self._last_losses = "none yet"
         if resume and not (self.run_dir / "checkpoint.pt").exists():
             raise TrainingError(f"cannot resume {self.run_dir}: it holds no training state (checkpoint.pt)")
+        if config.init_from and not resume:  # before the lock: a source that does not fit leaves no folder behind
+            source = warm_start.load(self.agent, config, self.run_dir)
+            if not quiet:
+                print(f"starting from the networks of {source['path']} (epoch {source['epoch']}, sha256 "
+                      f"{source['sha256'][:12]})", file=sys.stderr)
         self._lock: FolderLock | None = FolderLock(self.run_dir)  # one writer per run folder
         _remove_stale_temporaries(self.run_dir)
         if restart_unstarted and not resume and not (self.run_dir / "checkpoint.pt").exists():
