@@ -186,7 +186,11 @@ class Planner:
         (``training/two_rooms_dubins_dual.toml``: the car with those multipliers on the state risk, bounds from
         0, capped at 400; its raw plans, like those of seeds 1 and 2, keep the state bound at every Delta 0.05 ...
         0.40, and with them it has closed-loop certified plans at every Delta 0.05 ... 0.40;
-        ``results/bounds_study_two_rooms_dubins_retest.json``)."""
+        ``results/bounds_study_two_rooms_dubins_retest.json``) and ``TwoRooms-Dubins-swept-dual-warm``
+        (``training/two_rooms_dubins_swept_dual_warm.toml``: the car on the swept risk with those multipliers,
+        started from the state dual run's networks; with its seeds 1 and 2 its raw policy keeps the closed-loop
+        bound within 2 se at every Delta 0.05 ... 0.40, and it has closed-loop certified plans at every Delta;
+        ``results/bounds_study_two_rooms_dubins_swept_warm_d0.json``)."""
         if not isinstance(name, str) or name not in pretrained_names():  # a name, never a path
             raise KeyError(f"no pretrained policy {name!r}; shipped: {', '.join(pretrained_names()) or 'none'}")
         return cls.load(PRETRAINED_DIR / f"{name}.pt")

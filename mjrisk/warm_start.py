@@ -43,8 +43,8 @@ def load(agent: torch.nn.Module, config: TrainConfig, run_dir: Path) -> dict[str
     ``config``); returns where they came from: the file, its content hash and the epoch it was saved at."""
     path = source_path(config, run_dir)
     if not path.is_file():
-        raise ConfigError(f"init_from {config.init_from!r}: {path} is not a run's training state (checkpoint.pt); "
-                          "a relative path is relative to the folder that holds the run")
+        raise ConfigError(f"init_from {config.init_from!r}: {path} is not a run's training state (checkpoint.pt): "
+                          "train that run first (a relative path is relative to the folder that holds this run)")
     state = safe_load(path, STATE_FORMAT)
     try:
         source = TrainConfig.from_dict(tomllib.loads(state["config"]), source=f"{path} (its config)")

@@ -43,6 +43,10 @@ def test_every_key_is_documented_in_the_dataclass():
     ("two_rooms_dubins_swept_dual", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "lambda_er": 20.0,
                                      "constraint": "dual", "risk_model": "swept", "process_noise_std": 0.5,
                                      "dual_aim": 0.9, "policy_average": 20}),
+    ("two_rooms_dubins_swept_dual_warm", {"env_id": "mjrisk/TwoRooms-Dubins-v0", "epochs": 500, "constraint": "dual",
+                                          "risk_model": "swept", "process_noise_std": 0.5, "dual_probes": 4,
+                                          "dual_measure": "first_touch", "lagrange_max": 400.0, "delta_low": 0.0,
+                                          "init_from": "two_rooms_dubins_dual-seed{seed}"}),
 ])
 def test_shipped_configs_follow_the_paper(name, expected):
     c = TrainConfig.load(resolve_config(name))
@@ -60,7 +64,7 @@ def test_all_shipped_configs_are_tested():
         "one_obstacle", "one_obstacle_fixed_delta", "one_obstacle_sac", "two_rooms_dubins", "flytrap_big",
         "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian",
         "two_rooms_dubins_swept", "one_obstacle_dual", "one_obstacle_swept_dual", "two_rooms_dubins_dual",
-        "two_rooms_dubins_swept_dual"}
+        "two_rooms_dubins_swept_dual", "two_rooms_dubins_swept_dual_warm"}
 
 
 @pytest.mark.parametrize(("override", "key"), [

@@ -258,22 +258,25 @@ def test_the_shipped_dual_policies_keep_the_state_bound_without_certification(na
         assert plan.success and floor * delta < plan.risk <= delta, (delta, plan.risk)
 
 
-def test_the_shipped_swept_dual_policy_keeps_closed_loop_bounds():
-    """Trained on the swept risk from bounds of 0 up: executed in closed loop under its risk noise, its raw
-    policy stays within Delta + 2 se at every bound of its range (0.66 Delta on average in the bounds study), and a
-    closed-loop certificate exists at the lowest bound asked of it, 0.05."""
+@pytest.mark.parametrize("name", ["OneObstacle-Point-swept-dual", "TwoRooms-Dubins-swept-dual-warm"])
+def test_the_shipped_swept_dual_policies_keep_closed_loop_bounds(name):
+    """Trained on the swept risk from bounds of 0 up (the car's from the state dual policy's networks): executed
+    in closed loop under its risk noise, the raw policy stays within Delta + 2 se at every bound of its range
+    (0.66 Delta and 0.876 Delta on average in the bounds studies), and a closed-loop certificate exists at the
+    lowest bound asked of it, 0.05."""
     import numpy as np
 
     from mjrisk.closed_loop import closed_loop_risk
     from mjrisk.planner import Planner
 
-    planner = Planner.pretrained("OneObstacle-Point-swept-dual")
+    planner = Planner.pretrained(name)
     assert planner.meta["risk_model"] == "swept" and planner.delta_range == (0.0, 0.4)
     env = planner._planning_env()
     for delta in (0.05, 0.1, 0.2, 0.3, 0.4):
         out = closed_loop_risk(env.maze, planner.controller(delta), start=env.maze.start, goal=env.maze.goal,
                                goal_radius=env.goal_radius, sigma=planner.meta["risk_noise_std"],
-                               radius=env.scene.radius, rollouts=500, rng=np.random.default_rng(7))
+                               radius=env.scene.radius, vehicle=planner.vehicle, rollouts=500,
+                               rng=np.random.default_rng(7))
         assert out["risk_closed_loop"] <= delta + 2 * out["risk_closed_loop_se"], (delta, out)
     plan = planner.plan(delta=0.05, certify="closed_loop")
     assert plan.certified and plan.risk_upper <= 0.05 and plan.success
