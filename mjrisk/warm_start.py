@@ -51,8 +51,9 @@ def load(agent: torch.nn.Module, config: TrainConfig, run_dir: Path) -> dict[str
         weights, epoch = state["agent"], state["epoch"]
     except (KeyError, TypeError, tomllib.TOMLDecodeError) as err:
         raise CheckpointError(f"{path}: a training state without a readable config and agent ({err})") from None
-    if not isinstance(weights, dict) or not isinstance(epoch, int):
-        raise CheckpointError(f"{path}: a training state without a readable agent and epoch")
+    if not (isinstance(weights, dict) and all(isinstance(v, torch.Tensor) for v in weights.values())
+            and isinstance(epoch, int)):
+        raise CheckpointError(f"{path}: a training state without a readable agent (tensors) and epoch")
     for key in SAME:
         if getattr(source, key) != getattr(config, key):
             raise ConfigError(f"init_from {path}: it was trained with {key} = {getattr(source, key)!r}, this run "

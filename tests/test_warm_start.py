@@ -85,3 +85,13 @@ def test_a_missing_or_foreign_source_is_refused(source, tmp_path):
 def test_the_seed_is_substituted_as_text_never_formatted(tmp_path):
     config = tiny(seed=7, init_from="{seed.__class__}/{seed}/{0}")
     assert warm_start.source_path(config, tmp_path / "run") == tmp_path / "{seed.__class__}" / "7" / "{0}"
+
+
+def test_a_source_whose_agent_is_not_tensors_is_refused(source, tmp_path):
+    from mjrisk.checkpoints import atomic_save, safe_load
+
+    state = safe_load(source / "checkpoint.pt", "mjrisk-train-state-v1")
+    state["agent"] = {k: v.tolist() for k, v in state["agent"].items()}  # a well-formed file, the wrong contents
+    atomic_save(state, tmp_path / "checkpoint.pt")
+    with pytest.raises(CheckpointError, match="without a readable agent"):
+        Trainer(tiny(constraint="dual", seed=3, init_from=str(tmp_path)), tmp_path / "warm", quiet=True)
