@@ -48,6 +48,10 @@ def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[f
     """
     if vehicle not in ("point", "dubins"):
         raise ValueError(f"vehicle must be 'point' or 'dubins', got {vehicle!r}")
+    made_for = getattr(controller, "vehicle", None)  # the controllers made here say which vehicle they steer
+    if made_for is not None and made_for != vehicle:
+        raise ValueError(f"the controller steers the {made_for!r} vehicle, but simulate was asked to move the "
+                         f"{vehicle!r} one; pass vehicle={made_for!r}")
     rng = np.random.default_rng() if rng is None else rng
     pos = np.tile(np.asarray(start, dtype=np.float64), (rollouts, 1))
     car = DubinsCar
@@ -132,6 +136,7 @@ def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, ro
         if not rows.all():  # the generator draws for the sampled rollouts alone, as it would without the others
             actions[~rows] = planner.sample(obs[~rows], bounds[~rows], generator)
         return actions
+    controller.vehicle = vehicle
     return controller
 
 
@@ -154,4 +159,5 @@ def waypoint_tracker(waypoints: np.ndarray, vehicle: str = "point"):
         turn = np.where(dist > 1e-9, np.arctan2(np.sin(turn), np.cos(turn)), 0.0)  # standing still: keep heading
         accel = dist - speed
         return np.clip(np.stack([turn, accel], axis=1), DubinsCar.action_low, DubinsCar.action_high)
+    tracker.vehicle = vehicle
     return tracker

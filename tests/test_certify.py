@@ -268,6 +268,21 @@ def test_the_car_tracker_follows_a_path_the_car_can_drive():
     assert turn == 0.0 and accel == 0.0  # a stop keeps the heading: the car does not turn toward heading 0
 
 
+def test_a_controller_for_one_vehicle_is_not_simulated_as_the_other():
+    """The car's controller executed as the point mass touched a wall in every execution, silently: the
+    controllers made by mjrisk say which vehicle they steer, and simulate refuses the other."""
+    from mjrisk.closed_loop import closed_loop_risk, simulate, waypoint_tracker
+
+    maze = get_maze("TwoRooms")
+    kw = dict(start=maze.start, goal=maze.goal, goal_radius=0.5, sigma=0.5, rollouts=10)
+    car = Planner.pretrained("TwoRooms-Dubins-dual")
+    with pytest.raises(ValueError, match="steers the 'dubins' vehicle.*pass vehicle='dubins'"):
+        closed_loop_risk(maze, car.controller(0.1, rollouts=10), **kw)
+    with pytest.raises(ValueError, match="steers the 'point' vehicle"):
+        simulate(maze, waypoint_tracker(np.array([maze.start, maze.goal])), vehicle="dubins", **kw)
+    assert closed_loop_risk(maze, car.controller(0.1, rollouts=10), vehicle="dubins", **kw)["rollouts"] == 10
+
+
 def test_sampling_is_seeded_and_its_count_checked(planner):
     assert np.array_equal(planner.plan(delta=0.3, seed=3).actions, planner.plan(delta=0.3, seed=3).actions)
     for bad in (-1, 2.5, True):
