@@ -44,7 +44,9 @@ def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[f
     ``sigma`` per axis and step (as an environment's ``process_noise_std``; 0 for noise-free rollouts). A rollout
     ends at its first wall touch (exact swept-disc test; ``swept=False``: a reached state in collision), on
     reaching the goal region, or after ``max_steps``. With ``stop_touches``, every rollout stops as soon as more
-    than that many have touched (a test that such a count decides need not run on; ``Rollouts.stopped``).
+    than that many have touched (a test that such a count decides need not run on; ``Rollouts.stopped``). A
+    controller that says which vehicle it steers (``controller.vehicle``, as :func:`policy_controller` and
+    :func:`waypoint_tracker` do) must steer ``vehicle``: a ``ValueError`` names the one to pass.
     """
     if vehicle not in ("point", "dubins"):
         raise ValueError(f"vehicle must be 'point' or 'dubins', got {vehicle!r}")
