@@ -164,6 +164,15 @@ class TrainConfig:
         return cls(**kwargs)
 
     @classmethod
+    def from_toml(cls, text: str, *, source: str = "config") -> TrainConfig:
+        """The config that :meth:`to_toml` wrote (a run's ``config.toml``, a checkpoint's ``config``)."""
+        try:
+            values = tomllib.loads(text)
+        except (tomllib.TOMLDecodeError, TypeError) as err:
+            raise ConfigError(f"{source}: not valid TOML: {err}") from None
+        return cls.from_dict(values, source=source)
+
+    @classmethod
     def load(cls, path: str | Path, overrides: list[str] | None = None) -> TrainConfig:
         """Read a TOML file, then apply ``key=value`` overrides (values in TOML syntax; bare words are strings)."""
         path = Path(path)

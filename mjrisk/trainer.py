@@ -352,7 +352,7 @@ class Trainer:
     def _load_checkpoint(self) -> None:
         path = self.run_dir / "checkpoint.pt"  # its existence is checked before the folder is locked
         state = safe_load(path, STATE_FORMAT)
-        saved = TrainConfig.from_dict(_toml_dict(state["config"]))
+        saved = TrainConfig.from_toml(state["config"], source=f"{path} (its config)")
         c = self.config
         if not saved.replace(epochs=c.epochs).same_run(c):  # the epoch count alone may differ
             raise TrainingError(f"cannot resume {self.run_dir}: its checkpoint was made with another config")
@@ -469,12 +469,6 @@ def _fmt(value: Any) -> str:
     if isinstance(value, float):
         return repr(value)
     return str(value)
-
-
-def _toml_dict(text: str) -> dict[str, Any]:
-    from mjrisk.config import tomllib
-
-    return tomllib.loads(text)
 
 
 def _tensorboard(run_dir: Path, purge_step: int | None = None):

@@ -18,7 +18,7 @@ from typing import Any
 import torch
 
 from mjrisk.checkpoints import STATE_FORMAT, CheckpointError, content_digest, safe_load
-from mjrisk.config import ConfigError, TrainConfig, tomllib
+from mjrisk.config import ConfigError, TrainConfig
 
 #: The agent's parts a warm start carries over (``RiskSAC.state_dict`` prefixes).
 PARTS = ("policy", "policy_avg", "q", "q_target", "er", "er_target", "log_alpha")
@@ -47,9 +47,9 @@ def load(agent: torch.nn.Module, config: TrainConfig, run_dir: Path) -> dict[str
                           "train that run first (a relative path is relative to the folder that holds this run)")
     state = safe_load(path, STATE_FORMAT)
     try:
-        source = TrainConfig.from_dict(tomllib.loads(state["config"]), source=f"{path} (its config)")
+        source = TrainConfig.from_toml(state["config"], source=f"{path} (its config)")
         weights, epoch = state["agent"], state["epoch"]
-    except (KeyError, TypeError, tomllib.TOMLDecodeError) as err:
+    except KeyError as err:
         raise CheckpointError(f"{path}: a training state without a readable config and agent ({err})") from None
     if not (isinstance(weights, dict) and all(isinstance(v, torch.Tensor) for v in weights.values())
             and isinstance(epoch, int)):

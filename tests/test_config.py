@@ -111,3 +111,10 @@ def test_overrides_and_round_trip(tmp_path):
 def test_resolve_config_errors():
     with pytest.raises(ConfigError, match="one_obstacle"):
         resolve_config("no_such_config")
+
+
+def test_from_toml_reads_what_to_toml_writes_and_names_bad_text():
+    config = TrainConfig(init_from="two_rooms_dubins_dual-seed{seed}", hidden=(16, 8), seed=4)
+    assert TrainConfig.from_toml(config.to_toml()) == config
+    with pytest.raises(ConfigError, match="run/checkpoint.pt: not valid TOML"):
+        TrainConfig.from_toml("epochs = ", source="run/checkpoint.pt")

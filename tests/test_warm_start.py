@@ -7,13 +7,12 @@ from mjrisk import warm_start
 from mjrisk.checkpoints import CheckpointError
 from mjrisk.config import ConfigError, TrainConfig
 from mjrisk.trainer import Trainer
-
-TINY = dict(epochs=2, steps_per_epoch=40, updates_per_epoch=10, warmup_steps=40, batch_size=32, hidden=(32, 32),
-            eval_deltas=(0.1, 0.3), checkpoint_every=1, buffer_size=1000)
+from tests.test_trainer import tiny as tiny_run
 
 
 def tiny(**changes):
-    return TrainConfig(**{**TINY, **changes})
+    """test_trainer's tiny run, 2 epochs with a checkpoint each."""
+    return tiny_run(**{"epochs": 2, "checkpoint_every": 1, **changes})
 
 
 @pytest.fixture(scope="module")
