@@ -108,6 +108,9 @@ POLICY_META = {"env_id": str, "risk_noise_std": float, "conditioned": bool, "bud
                "obs_dim": int, "act_dim": int, "algo": str, "epoch": int, "obs_center": list, "obs_half": list,
                "act_low": list, "act_high": list}
 
+#: The policy metadata that makes its environment beside ``env_id`` (:func:`mjrisk.registration.env_kwargs`).
+ENV_KEYS = ("maze_map", "start", "goal", "maze_size", "maze_families")
+
 POLICY_CHOICES = {"budget": ("fixed", "remaining"), "risk_model": ("state", "swept"),
                   "constraint": ("penalty", "lagrangian", "dual"), "algo": ("risk_sac", "sac")}
 
@@ -143,6 +146,7 @@ def _check_shapes(path: Path, meta: dict[str, Any]) -> None:
 def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """The weights and the checked metadata of a ``policy.pt``."""
     import mjrisk
+    from mjrisk.registration import env_kwargs
 
     blob = safe_load(path, POLICY_FORMAT)
     try:
@@ -159,9 +163,18 @@ def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
             ok = is_number(value) and math.isfinite(value) and value > 0
         if not ok:
             raise CheckpointError(f"{path}: policy metadata {key!r} must be a {kind.__name__}, got {value!r}")
-    if meta["env_id"] not in mjrisk.env_ids()[:-2]:  # the shipped mazes (Maze-* ids need a map)
+    if meta["env_id"] not in mjrisk.env_ids():
         raise CheckpointError(f"{path}: policy metadata names env_id {meta['env_id']!r}, which is not an "
                               "environment mjrisk registers; refusing to make it (another id could import code)")
+    try:  # a map of the user's travels in the file: data, checked as a config's is
+        env_kwargs(meta["env_id"], **{k: meta[k] for k in ENV_KEYS if k in meta})
+    except ValueError as err:
+        raise CheckpointError(f"{path}: policy metadata: {err}") from None
+    if not isinstance(meta.get("random_goal", False), bool):
+        raise CheckpointError(f"{path}: policy metadata 'random_goal' must be a bool, got {meta['random_goal']!r}")
+    goal = meta.get("trained_goal")  # absent in older files
+    if goal is not None and not (isinstance(goal, list) and len(goal) == 2 and all(is_number(v) for v in goal)):
+        raise CheckpointError(f"{path}: policy metadata 'trained_goal' must be [x, y], got {goal!r}")
     for key, allowed in POLICY_CHOICES.items():
         if key in meta and meta[key] not in allowed:  # risk_model and constraint: absent in older files
             raise CheckpointError(f"{path}: policy metadata {key!r} must be one of {allowed}, got {meta[key]!r}")

@@ -53,6 +53,10 @@ def _positive_float(text: str) -> float:
     return _parsed(text, float, lambda v: math.isfinite(v) and v > 0.0, "a finite number > 0")
 
 
+def _finite(text: str) -> float:
+    return _parsed(text, float, math.isfinite, "a finite number")
+
+
 def _bound(text: str) -> float:
     return _parsed(text, float, lambda v: math.isfinite(v) and 0.0 <= v <= 1.0, "a risk bound in [0, 1]")
 
@@ -128,7 +132,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.video:
         return _cmd_render(argparse.Namespace(
             env=None, policy=str(run_dir), delta=args.delta, out=args.video, seed=0, steps=None, fps=4.0,
-            width=480, height=480, maze_map=None, certify="state"))
+            width=480, height=480, maze_map=None, certify="state", start=None, goal=None))
     return 0
 
 
@@ -195,6 +199,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
                                      if row.get(k, 0.0) > row["delta"]) or "-"
     _print_rows(rows, ["delta", "certification", "conditioned_delta", "success", "distance", "plan_time_s",
                        "risk", "risk_exact", "risk_closed_loop", "risk_closed_loop_se", "over_bound"])
+    for row in rows:
+        if row["reason"]:
+            print(f"Delta {row['delta']:g}: {row['certification']}: {row['reason']}")
     print(f"certify={args.certify}: risk_exact is the paper-way state risk (closed form), risk_closed_loop the "
           "fraction of noisy closed-loop executions touching a wall (swept disc); over_bound names those > Delta")
     if args.json:
@@ -203,19 +210,44 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_map(name: str) -> str:
+    """The text of ``--maze-map FILE`` (a regular file of UTF-8 text, bounded in size)."""
+    from mjrisk.config import read_maze_file
+
+    return read_maze_file(name, source="", key="--maze-map")
+
+
+DEFAULT_IRA_ENV = "mjrisk/OneObstacle-Point-v0"
+
+
 def _cmd_ira(args: argparse.Namespace) -> int:
     from mjrisk.evaluation import evaluate_ira
+    from mjrisk.registration import env_kwargs
 
+    env_data = {}
+    if args.policy is not None:  # the map (and its start and goal) of a trained run
+        from mjrisk.planner import Planner
+
+        if args.maze_map is not None or args.env != DEFAULT_IRA_ENV:
+            raise ValueError("--policy: IRA plans on the policy's own map; drop --env and --maze-map")
+        planner = Planner.from_spec(args.policy)
+        args.env, env_data = planner.env_id, {k: v for k, v in planner.env_kwargs.items() if k != "risk_noise_std"}
     _check_env_id(args.env)
+    if "-Point-" not in args.env:
+        raise ValueError(f"--env {args.env}: IRA plans for the point mass only (a *-Point-v0 id)")
     if args.json:
         check_output_file(args.json, "--json")
-    if "/Maze-" in args.env:
-        raise ValueError(f"--env {args.env}: ira plans on the shipped mazes; for an ASCII map call "
-                         "mjrisk.ira.plan_ira(mjrisk.maze.Maze.from_ascii(text), delta) from Python")
-    print(f"IRA on {args.env}: solving MILPs (iterative risk allocation) for Delta {args.deltas} ...", file=sys.stderr)
+    if args.maze_map is not None:
+        env_data["maze_map"] = _read_map(args.maze_map)
+    for key in ("start", "goal"):
+        if getattr(args, key) is not None:
+            env_data[key] = tuple(getattr(args, key))
+    env_data = env_kwargs(args.env, **env_data)  # a Maze-* id needs a map; a shipped one takes none
+    print(f"IRA on {args.env}: solving MILPs (iterative risk allocation) for Delta {args.deltas}, {args.repeats} "
+          "timed repeats each ...", file=sys.stderr)
     rows = evaluate_ira(args.env, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
                         n_waypoints=args.waypoints, alpha=args.alpha, max_iter=args.max_iter,
-                        time_limit=args.time_limit)
+                        time_limit=args.time_limit, env_kwargs=env_data)
     _print_rows(rows, ["delta", "status", "iterations", "distance", "plan_time_s", "risk", "risk_exact",
                        "risk_closed_loop"])
     if args.json:
@@ -268,10 +300,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         if not custom and args.maze_map is not None:
             raise ValueError(f"--maze-map applies to mjrisk/Maze-*-v0 only; {args.env} is a shipped maze")
     if args.maze_map is not None:
-        try:
-            kwargs["maze_map"] = Path(args.maze_map).read_text(encoding="utf-8")
-        except UnicodeDecodeError:
-            raise ValueError(f"--maze-map {args.maze_map}: not UTF-8 text, so not an ASCII maze") from None
+        kwargs["maze_map"] = _read_map(args.maze_map)
     if args.policy in POLICIES:
         args.env = args.env or "mjrisk/OneObstacle-Point-v0"
         env = gym.make(args.env, **kwargs)
@@ -285,7 +314,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
             raise ValueError(f"--policy {args.policy!r}: not {', '.join(POLICIES)}, pretrained:NAME ("
                              f"{', '.join(pretrained_names())}) or a run folder / policy.pt that exists")
         certify = None if getattr(args, "certify", "state") == "none" else getattr(args, "certify", "state")
-        policy = TrainedPolicy(args.policy, args.delta, certify=certify)
+        policy = TrainedPolicy(args.policy, args.delta, certify=certify, start=args.start, goal=args.goal)
         sampled = policy.plan is not None and policy.plan.certified and policy.plan.sampled
         print(f"{args.policy} at Delta {args.delta}: {policy.status}"
               + (" (a plan sampled from the policy, executed by tracking its path)" if sampled else
@@ -295,10 +324,17 @@ def _cmd_render(args: argparse.Namespace) -> int:
         if env_id != policy.planner.env_id:
             raise ValueError(f"the policy {args.policy} was trained on {policy.planner.env_id}; --env asks for "
                              f"{env_id} (drop --env to use the policy's)")
-        env = gym.make(env_id, risk_noise_std=policy.planner.meta["risk_noise_std"], **kwargs)
+        if args.maze_map is not None:
+            raise ValueError("--maze-map: a trained policy is rendered on its own map (its file carries it)")
+        env = policy.planner.make_env(**kwargs)
         args.env = env_id
+        label = "" if certify is None and policy.status == "uncertified" else \
+            "certified" if policy.status == "certified" else "NOT certified" if certify else "raw (uncertified)"
+    options = {k: v for k, v in (("start", args.start), ("goal", args.goal)) if v is not None}
     frames, info, steps, risks = record_rollout(env, policy, seed=args.seed, max_steps=args.steps,
-                                                delta=None if args.policy in POLICIES else args.delta)
+                                                delta=None if args.policy in POLICIES else args.delta,
+                                                options=options or None,
+                                                label="" if args.policy in POLICIES else label)
     env.close()
     out = write_video(frames, args.out, fps=args.fps)
     print(f"{args.env}: {steps} steps, success={info['is_success']}, path length {info['path_length']:.2f}, "
@@ -361,8 +397,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("ira", help="plan with the IRA chance-constrained MILP baseline (point mass)")
-    p.add_argument("--env", default="mjrisk/OneObstacle-Point-v0",
-                   help="a point-mass environment id with a shipped maze (see `mjrisk scenes`)")
+    p.add_argument("--env", default=DEFAULT_IRA_ENV,
+                   help="a point-mass environment id (see `mjrisk scenes`); mjrisk/Maze-Point-v0 with --maze-map")
+    p.add_argument("--maze-map", default=None, help="ASCII map file, for mjrisk/Maze-Point-v0")
+    p.add_argument("--start", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
+                   help="the start, where the map has no S")
+    p.add_argument("--goal", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
+                   help="the goal, where the map has no G")
+    p.add_argument("--policy", default=None,
+                   help="plan on the map of this trained run / policy.pt / pretrained:NAME (its start and goal)")
     p.add_argument("--deltas", "--delta", dest="deltas", type=_open_bound, nargs="+", default=[0.2],
                    help="risk bounds in (0, 1), as eval's --deltas")
     p.add_argument("--waypoints", type=_positive_int, default=10, help="waypoints (steps) of the path")
@@ -421,6 +464,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--height", type=_positive_int, default=480,
                    help="frame height in pixels (at most 1024, the offscreen buffer)")
     p.add_argument("--maze-map", default=None, help="ASCII map file, for mjrisk/Maze-*-v0")
+    p.add_argument("--start", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
+                   help="the episode's start (default: the map's)")
+    p.add_argument("--goal", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
+                   help="the episode's goal (default: the map's); a trained policy plans to it")
     p.set_defaults(func=_cmd_render)
     return parser
 

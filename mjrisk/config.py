@@ -31,9 +31,29 @@ class TrainConfig:
     """Risk-conditioned SAC (and plain SAC) training, with the paper's protocol as defaults."""
 
     env_id: str = "mjrisk/OneObstacle-Point-v0"
-    """A registered mjrisk environment id."""
+    """A registered mjrisk environment id: a shipped maze (``mjrisk/OneObstacle-Point-v0``, ...) or
+    ``mjrisk/Maze-{Point,Dubins}-v0`` with a map of your own (``maze_map`` or ``maze_file``)."""
+    maze_map: str = ""
+    """The ASCII map of a ``mjrisk/Maze-*-v0`` run, inline (``#`` wall, ``.`` free, ``S`` start, ``G`` goal; a TOML
+    multi-line string). Data, never code; the run's ``config.toml`` and ``policy.pt`` carry it."""
+    maze_file: str = ""
+    """A text file holding the ASCII map instead of ``maze_map`` (relative to the config file's folder). It is read
+    once, when the config is loaded, into ``maze_map``: a run's resolved config holds the map, not the path."""
+    start: tuple[float, ...] = ()
+    """The map's fixed start ``[x, y]`` where it has no ``S`` cell (``mjrisk/Maze-*-v0`` only)."""
+    goal: tuple[float, ...] = ()
+    """The map's goal ``[x, y]`` where it has no ``G`` cell (``mjrisk/Maze-*-v0`` only)."""
+    maze_size: tuple[int, ...] = ()
+    """``mjrisk/RandomMaze-*-v0``: the least and the largest side ``[lo, hi]`` of the maps drawn (empty: the env's
+    default, :data:`mjrisk.random_maze.DEFAULT_SIZE`)."""
+    maze_families: tuple[str, ...] = ()
+    """``mjrisk/RandomMaze-*-v0``: the :mod:`mjrisk.mazegen` families the maps are drawn from (empty: all)."""
     random_start: bool = True
     """Training episodes start at uniformly random free positions (evaluation always uses the fixed start)."""
+    random_goal: bool = False
+    """Training episodes draw their goal too (uniformly from the free space, reachable from the start, at least
+    ``mjrisk.maze.MIN_SEPARATION`` from it), so the policy serves any goal on the map; evaluation keeps the
+    map's goal. Off: the policy is trained for the map's goal alone, and a plan asked for another says so."""
     risk_noise_std: float = 0.5
     """Per-axis std of the position uncertainty that defines the immediate risk (the paper's code: 0.5)."""
     process_noise_std: float = 0.0
@@ -155,12 +175,18 @@ class TrainConfig:
 
     # ------------------------------------------------------------------ I/O
     @classmethod
-    def from_dict(cls, values: dict[str, Any], *, source: str = "config") -> TrainConfig:
+    def from_dict(cls, values: dict[str, Any], *, source: str = "config", base: Path | None = None) -> TrainConfig:
+        """``values`` checked key by key; a ``maze_file`` (relative to ``base``, default the working folder) is read
+        into ``maze_map``."""
         fields = {f.name: f for f in dataclasses.fields(cls)}
         unknown = sorted(set(values) - set(fields))
         if unknown:
             raise ConfigError(f"{source}: unknown key(s) {', '.join(unknown)}; known keys: {', '.join(fields)}")
         kwargs = {name: _coerce(name, fields[name], value, source) for name, value in values.items()}
+        if kwargs.get("maze_file"):
+            if kwargs.get("maze_map"):
+                raise ConfigError(f"{source}: give maze_map or maze_file, not both")
+            kwargs["maze_map"] = read_maze_file(kwargs.pop("maze_file"), base=base, source=source)
         return cls(**kwargs)
 
     @classmethod
@@ -187,7 +213,7 @@ class TrainConfig:
             if not sep or not key.strip():
                 raise ConfigError(f"--set {item!r}: expected key=value")
             values[key.strip()] = parse_value(raw.strip())
-        return cls.from_dict(values, source=str(path))
+        return cls.from_dict(values, source=str(path), base=path.parent)
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
@@ -207,6 +233,18 @@ class TrainConfig:
     def same_run(self, other: TrainConfig) -> bool:
         """Whether ``other`` describes the same run: every key equal except ``threads`` (a performance setting)."""
         return self.replace(threads=other.threads) == other
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """The keywords beside ``env_id`` that make this run's map (:func:`mjrisk.registration.env_kwargs`)."""
+        from mjrisk.registration import env_kwargs
+
+        return env_kwargs(self.env_id, maze_map=self.maze_map, start=self.start, goal=self.goal,
+                          maze_size=self.maze_size, maze_families=self.maze_families)
+
+    @property
+    def map_conditioned(self) -> bool:
+        """Whether the run trains on maps drawn per episode (``mjrisk/RandomMaze-*-v0``): a policy for any map."""
+        return "/RandomMaze-" in self.env_id
 
     @property
     def conditioned(self) -> bool:
@@ -230,6 +268,27 @@ def resolve_config(name_or_path: str | Path) -> Path:
         return shipped
     names = ", ".join(sorted(p.stem for p in configs_dir().glob("*.toml")))
     raise ConfigError(f"no config {str(name_or_path)!r}: not a file, nor a shipped config ({names})")
+
+
+#: The largest map file read (a 64 x 64 map, the largest mjrisk builds, is about 4 KiB).
+MAX_MAZE_FILE_BYTES = 64 * 1024
+
+
+def read_maze_file(name: str, *, base: Path | None = None, source: str = "config", key: str = "maze_file") -> str:
+    """The text of the map file ``name`` (relative to ``base``): a regular file of UTF-8 text, read as data.
+    Errors name ``source`` and ``key``, the argument that gave the file."""
+    what = f"{source}: {key} {name!r}" if source else f"{key} {name!r}"
+    path = Path(name) if base is None or Path(name).is_absolute() else base / name
+    if not path.is_file():
+        raise ConfigError(f"{what}: {path} is not a regular file")
+    with open(path, "rb") as f:
+        raw = f.read(MAX_MAZE_FILE_BYTES + 1)
+    if len(raw) > MAX_MAZE_FILE_BYTES:
+        raise ConfigError(f"{what}: larger than {MAX_MAZE_FILE_BYTES} bytes, so not a map")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what}: not UTF-8 text, so not an ASCII map") from None
 
 
 def parse_value(raw: str) -> Any:
@@ -261,6 +320,10 @@ def _coerce(name: str, field: dataclasses.Field, value: Any, source: str) -> Any
     if kind.startswith("tuple"):
         if not isinstance(value, (list, tuple)):
             raise bad("a list")
+        if "str" in kind:
+            if not all(isinstance(v, str) for v in value):
+                raise bad("a list of strings")
+            return tuple(value)
         inner = "int" if "int" in kind else "float"
         return tuple(_number(name, v, inner, source) for v in value)
     if kind == "bool":
@@ -299,8 +362,12 @@ def _validate(c: TrainConfig) -> None:
 
     import mjrisk  # noqa: F401  (registers the ids)
 
-    need(c.env_id in gym.registry and c.env_id.startswith("mjrisk/") and "/Maze-" not in c.env_id, "env_id",
-         f"must be a registered mjrisk env with a shipped maze ({', '.join(mjrisk.env_ids()[:-2])})")
+    need(c.env_id in mjrisk.env_ids() and c.env_id in gym.registry, "env_id",
+         f"must be an environment mjrisk registers ({', '.join(mjrisk.env_ids())})")
+    try:
+        c.env_kwargs()
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     need(c.algo in ("risk_sac", "sac"), "algo", "must be 'risk_sac' or 'sac'")
     need(c.budget in ("fixed", "remaining"), "budget", "must be 'fixed' or 'remaining'")
     need(c.risk_target in ("bootstrap", "mc"), "risk_target", "must be 'bootstrap' or 'mc'")

@@ -8,21 +8,24 @@ gymnasium contract.
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mjrisk.maze import Maze, MazeError, get_maze
+from mjrisk.maze import MIN_SEPARATION, Maze, MazeError, get_maze
 from mjrisk.physics import Mover
-from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, make_estimator
+from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, ExactRisk, make_estimator
 from mjrisk.scene import DEFAULT_RADIUS, Scene
 from mjrisk.swept import SweptRisk
 from mjrisk.vehicles import VEHICLE_TYPES
 
 STEP_DURATION = 1.0  # seconds of simulated time per environment step
 RISK_MODELS = ("state", "swept")
+#: A fixed start or goal whose immediate risk exceeds this gets a warning at construction.
+HIGH_RISK = 0.3
 
 
 def _nonneg(name: str, value: Any) -> float:
@@ -74,6 +77,9 @@ class MazeEnv(gym.Env):
         radius: the vehicle's collision radius.
         goal_radius: success distance to the goal (``None``: the vehicle's default).
         random_start: draw each episode's start uniformly from the free space (how the paper trains).
+        random_goal: draw each episode's goal uniformly from the free space too, in the start's region (reachable
+            for the vehicle), at least :data:`~mjrisk.maze.MIN_SEPARATION` from the start (and outside the goal
+            region); with ``random_start`` the goal is drawn first and the start in its region.
         risk_model: ``"state"`` or ``"swept"`` (above).
         risk_method: ``"exact"`` (closed form; state model only, its default) or ``"mc"`` (Monte Carlo MuJoCo
             collision queries; the swept model's default), or ``"numpy"`` (swept model only).
@@ -95,6 +101,7 @@ class MazeEnv(gym.Env):
         radius: float = DEFAULT_RADIUS,
         goal_radius: float | None = None,
         random_start: bool = False,
+        random_goal: bool = False,
         risk_model: str = "state",
         risk_method: str | None = None,
         risk_samples: int = DEFAULT_SAMPLES,
@@ -118,8 +125,9 @@ class MazeEnv(gym.Env):
             raise ValueError(f"unknown vehicle {vehicle!r}; choose one of {', '.join(VEHICLE_TYPES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if not isinstance(random_start, bool):
-            raise ValueError(f"random_start must be a bool, got {random_start!r}")
+        for key, value in (("random_start", random_start), ("random_goal", random_goal)):
+            if not isinstance(value, bool):
+                raise ValueError(f"{key} must be a bool, got {value!r}")
         self.vehicle = VEHICLE_TYPES[vehicle]()
         self.goal_radius = (self.vehicle.default_goal_radius if goal_radius is None
                             else _nonneg("goal_radius", goal_radius))
@@ -130,7 +138,7 @@ class MazeEnv(gym.Env):
             raise ValueError(f"risk_samples must be a positive integer, got {risk_samples!r}")
         self.process_noise_std = _nonneg("process_noise_std", process_noise_std)
         self.action_noise_std = _nonneg("action_noise_std", action_noise_std)
-        self.random_start = random_start
+        self.random_start, self.random_goal = random_start, random_goal
         self.render_mode = render_mode
         if risk_model not in RISK_MODELS:
             raise ValueError(f"risk_model must be one of {RISK_MODELS}, got {risk_model!r}")
@@ -141,23 +149,11 @@ class MazeEnv(gym.Env):
                              f"{risk_method!r}" + (" (the swept risk has no closed form)"
                                                    if risk_model == "swept" and risk_method == "exact" else ""))
         self.risk_model, self.risk_method = risk_model, risk_method
-        self.scene = Scene.create(maze, vehicle, radius=radius, goal_radius=self.goal_radius)
-        self.maze = self.scene.maze
-        extent = float(max(self.maze.shape))
-        for name, value in (("process_noise_std", self.process_noise_std), ("action_noise_std", self.action_noise_std)):
-            if value > extent:  # sub-stepping a motion many maps long would not end in useful time
-                raise ValueError(f"{name} must be at most the map's extent ({extent:g} units): a step's noise larger "
-                                 f"than the map has no physical meaning, got {value!r}")
+        self._radius, self._risk_noise_std, self._risk_samples = radius, risk_noise_std, risk_samples
+        self._renderer = None
+        self._build(maze)
         self.maze.check_point(self.maze.start, what="start", radius=self.scene.radius)
-        # The state estimator (exact closed form for the state model) scores positions in both models.
-        self.risk = make_estimator(self.maze, method=risk_method if risk_model == "state" else "exact",
-                                   radius=self.scene.radius, sigma=risk_noise_std, samples=risk_samples)
-        self.swept = (SweptRisk(self.maze, radius=self.scene.radius, sigma=risk_noise_std, samples=risk_samples,
-                                engine="mujoco" if risk_method == "mc" else "numpy")
-                      if risk_model == "swept" else None)
-        self.mover = Mover(self.scene)
-        self.model, self.data = self.scene.model, self.mover.data
-        self._sites = {name: self.model.site(name).id for name in ("start", "goal", "goal_center")}
+        self._warn_high_risk(risk_noise_std)
 
         h, w = (float(s) for s in self.maze.shape)
         state_low = {"x": 0.0, "y": 0.0, "cos_theta": -1.0, "sin_theta": -1.0, "v": 0.0}
@@ -172,7 +168,6 @@ class MazeEnv(gym.Env):
         self._act_shape = self.vehicle.action_low.shape
         self._act_bounds = (tuple(self.vehicle.action_low.tolist()), tuple(self.vehicle.action_high.tolist()))
         self._width, self._height = int(width), int(height)
-        self._renderer = None
         self._x, self._y = self.maze.start
         self._gx, self._gy = self.maze.goal
         self._trail: list[tuple[float, float]] = []
@@ -194,12 +189,17 @@ class MazeEnv(gym.Env):
         if goal is not None:
             goal = self._point(goal, "goal")
             self.maze.check_point(goal, what="goal")
+        elif self.random_goal:
+            goal = self._draw_goal(start)
         else:
             goal = self.maze.goal
         self._gx, self._gy = goal
         if start is not None:
             start = self._point(start, "start")
             self.maze.check_point(start, what="start", radius=self.scene.radius)
+        elif self.random_start and self.random_goal:
+            start = self.maze.sample_free(self.np_random, self.scene.radius, avoid=goal,
+                                          avoid_radius=max(self.goal_radius, MIN_SEPARATION), connected_to=goal)
         elif self.random_start:
             start = self.maze.sample_free(self.np_random, self.scene.radius, avoid=goal,
                                           avoid_radius=self.goal_radius)
@@ -246,7 +246,7 @@ class MazeEnv(gym.Env):
         if risk is None:
             risk = self._risk_of(self._x, self._y, 0.0, 0.0)
         info = self._info(risk, collision, dist)
-        return self._observation(), -dist, dist < self.goal_radius, False, info
+        return self._observation(), self._reward(dist), dist < self.goal_radius, False, info
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -292,6 +292,50 @@ class MazeEnv(gym.Env):
         self._sync_pose()
 
     # ------------------------------------------------------------------ helpers
+    def _build(self, maze: Maze) -> None:
+        """Everything that depends on the map: the compiled scene, the mover, the risk estimators."""
+        self.scene = Scene.create(maze, self.vehicle.name, radius=self._radius, goal_radius=self.goal_radius)
+        self.maze = self.scene.maze
+        extent = float(max(self.maze.shape))
+        for name, value in (("process_noise_std", self.process_noise_std), ("action_noise_std", self.action_noise_std)):
+            if value > extent:  # sub-stepping a motion many maps long would not end in useful time
+                raise ValueError(f"{name} must be at most the map's extent ({extent:g} units): a step's noise larger "
+                                 f"than the map has no physical meaning, got {value!r}")
+        # The state estimator (exact closed form for the state model) scores positions in both models.
+        sigma, samples = self._risk_noise_std, self._risk_samples
+        self.risk = make_estimator(self.maze, method=self.risk_method if self.risk_model == "state" else "exact",
+                                   radius=self.scene.radius, sigma=sigma, samples=samples)
+        self.swept = (SweptRisk(self.maze, radius=self.scene.radius, sigma=sigma, samples=samples,
+                                engine="mujoco" if self.risk_method == "mc" else "numpy")
+                      if self.risk_model == "swept" else None)
+        self.mover = Mover(self.scene)
+        self.model, self.data = self.scene.model, self.mover.data
+        self._sites = {name: self.model.site(name).id for name in ("start", "goal", "goal_center")}
+        if self._renderer is not None:  # it holds the old model's context
+            self._renderer.close()
+            self._renderer = None
+
+    def _draw_goal(self, start: Any) -> tuple[float, float]:
+        """A goal drawn for ``random_goal``: anywhere a disc fits (a random start is drawn after it, in its region),
+        or reachable from the start given in the options or the map's, at least MIN_SEPARATION from it."""
+        if self.random_start and start is None:
+            return self.maze.sample_free(self.np_random, self.scene.radius)
+        origin = self.maze.start if start is None else self._point(start, "start")
+        return self.maze.sample_free(self.np_random, self.scene.radius, avoid=origin,
+                                     avoid_radius=max(self.goal_radius, MIN_SEPARATION), connected_to=origin)
+
+    def _warn_high_risk(self, sigma: float) -> None:
+        """A warning where the map's fixed start or goal carries an immediate risk above :data:`HIGH_RISK` at the
+        risk noise: a plan from or to it spends most of any bound there."""
+        exact = self.risk if isinstance(self.risk, ExactRisk) else \
+            make_estimator(self.maze, method="exact", radius=self.scene.radius, sigma=sigma)
+        for what, point in (("start", self.maze.start), ("goal", self.maze.goal)):
+            r = float(exact.at(*point))
+            if r > HIGH_RISK:
+                warnings.warn(f"maze {self.maze.name!r}: the {what} ({point[0]:g}, {point[1]:g}) has immediate risk "
+                              f"{r:.3f} at risk_noise_std {sigma:g} (above {HIGH_RISK}); a plan there spends most "
+                              f"of any bound on that one state: move it away from the walls", stacklevel=3)
+
     @property
     def position(self) -> np.ndarray:
         """The vehicle's current ``(x, y)``."""
@@ -322,6 +366,16 @@ class MazeEnv(gym.Env):
         if self.risk_method == "exact":
             return self.risk.at(x, y)
         return float(self.risk(np.array([x, y]), self._risk_rng)[0])
+
+    def _reward(self, dist: float) -> float:
+        return -dist
+
+    def batch_observation(self, positions: np.ndarray, theta: np.ndarray, speed: np.ndarray, goal) -> np.ndarray:
+        """The observations ``(B, obs_dim)`` of vehicles at ``positions`` ``(B, 2)`` with headings and speeds ``(B,)``
+        (the car's; ignored for the point mass) steering to ``goal``: what :meth:`step` returns, for the batched
+        planners (:mod:`mjrisk.closed_loop`)."""
+        own = self.vehicle.observe_batch(positions, theta, speed)
+        return np.concatenate([own, np.tile(np.asarray(goal, dtype=np.float64), (len(own), 1))], axis=1)
 
     def _observation(self) -> np.ndarray:
         return np.array(self.vehicle.observe(self._x, self._y) + [self._gx, self._gy], dtype=np.float32)

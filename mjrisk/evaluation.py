@@ -49,9 +49,8 @@ def calibration(planner, deltas: Sequence[float], certify: str | None = None) ->
     """For each bound: the plan from the scene's fixed start, scored (exact risk). Raw by default (how well
     the trained policy itself holds its bound); ``certify`` as in :meth:`mjrisk.Planner.plan`, with the plan's
     ``certification`` status and ``conditioned_delta`` in each row."""
-    import gymnasium as gym
 
-    env = gym.make(planner.env_id).unwrapped
+    env = planner.make_env().unwrapped
     rows = []
     for d in deltas:
         plan = planner.plan(delta=float(d), certify=certify)
@@ -75,9 +74,8 @@ def random_start_plans(planner, delta: float, *, starts: int = 20, seed: int = 0
     """Plans from ``starts`` random free starts (seeded, outside the goal region) at one bound, each with its
     :func:`score_path` score (exact risk): a list of ``(plan, score)``. ``certify`` as in
     :meth:`mjrisk.Planner.plan` (default: the raw plans)."""
-    import gymnasium as gym
 
-    env = gym.make(planner.env_id).unwrapped
+    env = planner.make_env().unwrapped
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(starts):
@@ -108,7 +106,6 @@ def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
     underestimates the risk (critic <= Delta < achieved), and a penalty too soft to hold the bound
     (Delta < critic, the critic seeing the violation the policy accepts). Needs the run's ``checkpoint.pt``.
     """
-    import gymnasium as gym
     import torch
 
     from mjrisk.checkpoints import STATE_FORMAT, safe_load
@@ -123,7 +120,7 @@ def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
     planner = Planner.load(run_dir)
     agent = RiskSAC.from_config(config, planner.meta["obs_dim"], planner.meta["act_dim"])
     agent.load_state_dict(safe_load(run_dir / "checkpoint.pt", STATE_FORMAT)["agent"])
-    obs, _ = gym.make(config.env_id).unwrapped.reset(seed=0)
+    obs, _ = planner.make_env().unwrapped.reset(seed=0)
     x = planner.network_input(np.tile(obs, (len(deltas), 1)), np.asarray(deltas))
     with torch.no_grad():
         return agent.risk(x, agent.exported_policy.act(x)).double().tolist()
@@ -175,9 +172,8 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
     conditioned on the plan's ``conditioned_delta``, or a tracker of a sampled plan's path), with noise from
     other streams than the certification's, so a certified plan is scored on fresh rollouts.
     """
-    import gymnasium as gym
 
-    env = gym.make(planner.env_id).unwrapped
+    env = planner.make_env().unwrapped
     sigma = float(planner.meta["risk_noise_std"])
     method = "risk_sac" if planner.conditioned else "sac"
     if planner.meta.get("constraint", "penalty") != "penalty":
@@ -187,7 +183,8 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
         rng = _rng(seed, d)
         plan = planner.plan(delta=float(d), certify=certify, ceiling=ceiling)
         row = {"method": method if certify is None else f"{method}_certified_{certify}", "delta": float(d),
-               "certify": certify or "none", "certification": plan.status, "conditioned_delta": plan.conditioned_delta}
+               "certify": certify or "none", "certification": plan.status, "reason": plan.reason,
+               "conditioned_delta": plan.conditioned_delta}
         row.update(_paper_way(env, plan.positions, sigma, rng))
         row["plan_time_s"] = median_time(lambda d=d: planner.plan(delta=float(d), certify=certify, ceiling=ceiling),
                                          repeats)
@@ -201,14 +198,15 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
 
 
 def evaluate_ira(env_id: str, deltas: Sequence[float], *, repeats: int = 20, rollouts: int = 500, seed: int = 0,
-                 sigma: float = 0.5, **ira_kwargs) -> list[dict[str, float]]:
+                 sigma: float = 0.5, env_kwargs: dict | None = None, **ira_kwargs) -> list[dict[str, float]]:
     """Score IRA at each bound with the same scorer; its waypoints are also checked densely along each segment,
-    and its closed-loop risk uses a tracker that steers to the next waypoint each step."""
+    and its closed-loop risk uses a tracker that steers to the next waypoint each step. ``env_kwargs``: the map
+    of a ``mjrisk/Maze-*-v0`` id (``maze_map``, ``start``, ``goal``)."""
     import gymnasium as gym
 
     from mjrisk.ira import plan_ira
 
-    env = gym.make(env_id).unwrapped
+    env = gym.make(env_id, **(env_kwargs or {})).unwrapped
     if env.vehicle.name != "point":
         raise ValueError(f"IRA plans for the point mass only, not {env_id}")
     rows = []

@@ -77,11 +77,10 @@ def flytrap_figure(planner, path: Path, suffix: str = "", *, starts: int = 20, d
     """Paths from random free starts at one bound, certified state plans (paper Fig. 5): in colour where
     certified, grey and dashed where the planner found no certified plan (so none is shown as within the bound);
     returns :func:`mjrisk.evaluation.random_start_summary` of the drawn paths."""
-    import gymnasium as gym
 
     from mjrisk.evaluation import random_start_plans, random_start_summary
 
-    env = gym.make(planner.env_id).unwrapped
+    env = planner.make_env().unwrapped
     scored = random_start_plans(planner, delta, starts=starts, seed=0, certify="state")
     summary = random_start_summary(scored, delta)
     fig, ax = plt.subplots(figsize=(5.5, 5.5))

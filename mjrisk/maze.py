@@ -8,6 +8,7 @@ column ``j`` the y index, so cell ``(i, j)`` covers ``[i, i+1] x [j, j+1]`` in w
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -19,6 +20,14 @@ _ALLOWED = {WALL, FREE, START, GOAL}
 #: Half-size of the square that seals a corner where two wall cells meet only at a point (:meth:`Maze.seal_boxes`):
 #: at least the simulator's longest sub-step (0.2), so that no sub-step can carry a disc past the pinch.
 CORNER_SEAL = 0.2
+
+
+#: The largest side of a map, in cells: every consumer's cost grows with the cells and wall boxes (a 500 x 500
+#: checkerboard took minutes to make an environment of), and no planner here has been measured beyond it.
+MAX_SIDE = 64
+
+#: The least distance between a start and a goal drawn together (``random_goal``, :mod:`mjrisk.mazegen`).
+MIN_SEPARATION = 3.0
 
 
 class MazeError(ValueError):
@@ -56,6 +65,8 @@ class Maze:
 
     def __post_init__(self) -> None:
         walls = np.array(self.walls, dtype=bool)
+        if walls.ndim != 2 or not all(1 <= n <= MAX_SIDE for n in walls.shape):
+            raise MazeError(f"maze {self.name!r}: a map has 1 to {MAX_SIDE} rows and columns, got shape {walls.shape}")
         walls.setflags(write=False)
         object.__setattr__(self, "walls", walls)
         object.__setattr__(self, "start", (float(self.start[0]), float(self.start[1])))
@@ -89,6 +100,8 @@ class Maze:
         if not rows:
             raise MazeError("maze_map is empty")
         width = len(rows[0])
+        if len(rows) > MAX_SIDE or width > MAX_SIDE:  # before reading it cell by cell
+            raise MazeError(f"maze_map has {len(rows)} rows and {width} columns; a map has 1 to {MAX_SIDE} of each")
         marks: dict[str, list[tuple[int, int]]] = {START: [], GOAL: []}
         for i, row in enumerate(rows):
             if len(row) != width:
@@ -137,11 +150,26 @@ class Maze:
         into few boxes (runs along each row, then equal runs stacked across rows; disjoint, covering exactly
         the wall cells), then the corner seals (:meth:`seal_boxes`). The map boundary is not included (see
         :meth:`boundary_boxes`)."""
-        return self.cell_boxes() + self.seal_boxes()
+        return list(self._wall_boxes)
+
+    @functools.cached_property
+    def _wall_boxes(self) -> tuple[Box, ...]:  # a map is immutable: its boxes are computed once
+        return tuple(self.cell_boxes() + self.seal_boxes())
 
     def regions(self) -> np.ndarray:
         """The free cells labelled ``0, 1, ...`` by region (cells that share an edge; walls meeting at a corner
-        seal it, :meth:`seal_boxes`), ``-1`` on wall cells: ``(h, w)`` int."""
+        seal it, :meth:`seal_boxes`), ``-1`` on wall cells: ``(h, w)`` int, read-only. A disc of radius < 0.5
+        passes every edge two free cells share, so two free positions of one region are connected for it."""
+        return self._regions
+
+    def region_of(self, point: tuple[float, float]) -> int:
+        """The region label of the cell holding ``point`` (-1 on a wall cell)."""
+        h, w = self.shape
+        return int(self._regions[min(max(int(np.floor(point[0])), 0), h - 1),
+                                 min(max(int(np.floor(point[1])), 0), w - 1)])
+
+    @functools.cached_property
+    def _regions(self) -> np.ndarray:
         lab = -np.ones(self.walls.shape, dtype=int)
         h, w = self.walls.shape
         k = 0
@@ -156,6 +184,7 @@ class Maze:
                         lab[x, y] = k
                         stack.append((x, y))
             k += 1
+        lab.setflags(write=False)
         return lab
 
     def seal_boxes(self) -> list[Box]:
@@ -253,21 +282,29 @@ class Maze:
         return best[1]
 
     def sample_free(self, rng: np.random.Generator, radius: float, *, avoid: tuple[float, float] | None = None,
-                    avoid_radius: float = 0.0, max_tries: int = 100_000) -> tuple[float, float]:
+                    avoid_radius: float = 0.0, max_tries: int = 100_000,
+                    connected_to: tuple[float, float] | None = None) -> tuple[float, float]:
         """A position drawn uniformly from where a disc of ``radius`` fits (rejection sampling).
 
-        ``avoid``/``avoid_radius`` exclude a region (the goal region, so an episode never starts solved).
+        ``avoid``/``avoid_radius`` exclude a region (the goal region, so an episode never starts solved);
+        ``connected_to`` keeps the positions in that point's region (:meth:`regions`): reachable from it.
         """
         h, w = self.shape
+        region = None if connected_to is None else self.region_of(connected_to)
         for _ in range(max_tries // 64 + 1):
             cand = rng.uniform((radius, radius), (h - radius, w - radius), size=(64, 2))
             ok = ~self.disc_collides(cand, radius)
             if avoid is not None:
                 ok &= np.hypot(cand[:, 0] - avoid[0], cand[:, 1] - avoid[1]) > avoid_radius
+            if region is not None:
+                cells = np.minimum(cand.astype(int), (h - 1, w - 1))
+                ok &= self._regions[cells[:, 0], cells[:, 1]] == region
             if ok.any():
                 p = cand[np.argmax(ok)]
                 return (float(p[0]), float(p[1]))
-        raise MazeError(f"maze {self.name!r}: no free position for a vehicle of radius {radius:g}")
+        where = "" if connected_to is None else f" connected to ({connected_to[0]:g}, {connected_to[1]:g})"
+        apart = "" if avoid is None else f" farther than {avoid_radius:g} from ({avoid[0]:g}, {avoid[1]:g})"
+        raise MazeError(f"maze {self.name!r}: no free position for a vehicle of radius {radius:g}{where}{apart}")
 
 
 # ---------------------------------------------------------------------- shipped maps

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -47,7 +48,7 @@ from mjrisk.certify import (
     search_conditioning,
     search_tries,
 )
-from mjrisk.checkpoints import CheckpointError, read_policy
+from mjrisk.checkpoints import ENV_KEYS, CheckpointError, read_policy
 from mjrisk.paths import distance_to_goal, distances_to_goal
 from mjrisk.risk import execution_risk, execution_risks
 from mjrisk.sac import Policy
@@ -96,6 +97,12 @@ class Plan:
     trials: tuple[Trial, ...] = ()  # the certification search's tries, in order
     monotone: bool = True  # whether the tried risks never fell as the conditioning bound grew
     sampled: bool = False  # found by the batched search (a sample, or the mean above Delta): track its path
+    reason: str = ""  # why no plan is certified (and a goal the policy was not trained for); "" otherwise
+
+    def __str__(self) -> str:
+        why = f" ({self.reason})" if self.reason else ""
+        return (f"{self.status}{why}: Delta {self.delta:g}, {self.measure} risk {self.risk:.4f}, "
+                f"distance {self.distance:.3f}, reached the goal: {self.success}")
 
     @property
     def certified(self) -> bool:
@@ -142,6 +149,81 @@ class Planner:
     def vehicle(self) -> str:
         """The environment's vehicle: ``"point"`` or ``"dubins"``."""
         return self._planning_env().vehicle.name
+
+    @property
+    def env_kwargs(self) -> dict:
+        """The keywords beside :attr:`env_id` that make the policy's environment: the map of a ``Maze-*`` run
+        (its file carries it), with the risk noise it was trained at."""
+        data = {k: self.meta[k] for k in ENV_KEYS if k in self.meta}
+        return {**data, "risk_noise_std": self.meta["risk_noise_std"]}
+
+    def make_env(self, **kwargs) -> gym.Env:
+        """A new environment of the policy's (``gym.make``; ``kwargs`` such as ``render_mode`` go to it)."""
+        return gym.make(self.env_id, **{**self.env_kwargs, **kwargs})
+
+    @property
+    def map_conditioned(self) -> bool:
+        """Whether the policy plans on any map (trained on maps drawn per episode, seen through its sensors)."""
+        return "/RandomMaze-" in self.env_id
+
+    @property
+    def maze(self):
+        """The map plans are made on: the policy's own, or the last one given to :meth:`use_maze`."""
+        return self._planning_env().maze
+
+    def use_maze(self, maze) -> None:
+        """Plan on ``maze`` from now on (a :class:`~mjrisk.maze.Maze` or ASCII text; map-conditioned policies only).
+        A map outside the sizes the policy was trained on gets a warning: its perception is local, so it may plan
+        there, and the certificate decides whether it did."""
+
+        if not self.map_conditioned:
+            raise ValueError(f"maze=: this policy was trained on one map ({self.env_id}); planning on another needs "
+                             "a map-conditioned policy (trained on mjrisk/RandomMaze-*-v0, such as "
+                             "Planner.pretrained('RandomMaze-Point'))")
+        env = self._planning_env()
+        maze = env._as_maze(maze, "maze")
+        if maze is not env.maze:
+            env.set_maze(maze)
+        lo, hi = self.meta.get("maze_size", (None, None))
+        if lo is not None and not all(lo <= side <= hi for side in maze.shape):
+            warnings.warn(f"maze {maze.name!r} is {maze.shape[0]} x {maze.shape[1]} cells, outside the sides "
+                          f"{lo} to {hi} this policy was trained on", stacklevel=3)
+
+    def _check_route(self, start, goal) -> None:
+        """A map-conditioned plan needs a route for the vehicle from ``start`` to ``goal`` (default: the map's)."""
+        from mjrisk.maze import MazeError
+
+        m = self.maze
+        radius = self._planning_env().scene.radius
+        start = m.start if start is None else Planner._pair(start, "start")
+        goal = m.goal if goal is None else Planner._pair(goal, "goal")
+        m.check_point(start, what="start", radius=radius)
+        m.check_point(goal, what="goal")
+        if m.region_of(start) != m.region_of(goal):
+            raise MazeError(f"maze {m.name!r}: no route for the vehicle from the start ({start[0]:g}, {start[1]:g}) "
+                            f"to the goal ({goal[0]:g}, {goal[1]:g}): walls separate them")
+
+    @staticmethod
+    def _pair(value, what: str) -> tuple[float, float]:
+        from mjrisk.env import MazeEnv
+
+        return MazeEnv._point(value, what)
+
+    @property
+    def random_goal(self) -> bool:
+        """Whether the policy was trained for any goal on its map (``random_goal``), not only the map's."""
+        return bool(self.meta.get("random_goal", False))
+
+    def goal_note(self, goal) -> str:
+        """A note where ``goal`` is not the goal a fixed-goal policy was trained for ("" otherwise)."""
+        trained = self.meta.get("trained_goal")
+        if goal is None or self.random_goal:
+            return ""
+        trained = tuple(self._planning_env().maze.goal) if trained is None else tuple(trained)
+        if np.hypot(float(goal[0]) - trained[0], float(goal[1]) - trained[1]) <= 1e-9:
+            return ""
+        return (f"the policy was trained for the goal ({trained[0]:g}, {trained[1]:g}) alone (random_goal = "
+                f"false), not ({float(goal[0]):g}, {float(goal[1]):g})")
 
     @classmethod
     def load(cls, path: str | Path) -> Planner:
@@ -238,7 +320,8 @@ class Planner:
 
         env = self._planning_env()
         return policy_controller(self, delta, goal=env.maze.goal if goal is None else goal,
-                                 vehicle=env.vehicle.name, rollouts=rollouts, exact=env.risk)
+                                 vehicle=env.vehicle.name, rollouts=rollouts, exact=env.risk,
+                                 observe=env.batch_observation)
 
     def executor(self, plan: Plan, *, rollouts: int = DEFAULT_ROLLOUTS):
         """The batched controller that executes ``plan`` in closed loop: the policy conditioned on
@@ -255,8 +338,14 @@ class Planner:
              delta: float = 0.2, *, certify: str | None = "state", max_steps: int = 100,
              rollouts: int = DEFAULT_ROLLOUTS, alpha: float = DEFAULT_ALPHA, max_evals: int = DEFAULT_MAX_EVALS,
              samples: int = DEFAULT_SAMPLES, seed: int = 0, max_rollouts: int = DEFAULT_MAX_ROLLOUTS,
-             ceiling: float | None = None) -> Plan:
+             ceiling: float | None = None, maze=None) -> Plan:
         """Roll the policy out from ``start`` (default: the scene's) to ``goal`` under bound ``delta``.
+
+        ``maze``: for a map-conditioned policy (:attr:`map_conditioned`, trained on ``mjrisk/RandomMaze-*-v0``), the
+        map to plan on (a :class:`~mjrisk.maze.Maze` or ASCII text), with its own start and goal unless ``start``
+        / ``goal`` are given; it stays the planning map for later calls (and :meth:`executor`) until another is
+        given. A start or goal that is not free, or a goal the vehicle cannot reach from the start, is a
+        ``MazeError`` naming it.
 
         ``certify``: ``"state"`` (default) checks the plan's exact paper-way risk against ``delta``;
         ``"closed_loop"`` checks a Clopper-Pearson upper bound on the closed-loop touch probability over
@@ -291,10 +380,18 @@ class Planner:
         delta = float(delta)
         ceiling = self._ceiling(delta, ceiling)
         t0 = time.perf_counter()
+        if maze is not None:
+            self.use_maze(maze)
+        if self.map_conditioned:
+            self._check_route(start, goal)
+        note = self.goal_note(goal)
+        if note:
+            warnings.warn(note, stacklevel=2)
         if certify is None:
             path = self._rollout(start, goal, delta, max_steps)
             return self._plan(path, delta, t0, measure="state", risk=path["state_risk"],
-                              risk_upper=path["state_risk"], conditioned_delta=delta, status=UNCERTIFIED)
+                              risk_upper=path["state_risk"], conditioned_delta=delta, status=UNCERTIFIED,
+                              reason=_reason([path], note, tested=False))
 
         paths: dict[float, dict] = {}  # by conditioning bound: the raw plan for delta is the first try
         stages = rollout_stages(rollouts, max_rollouts)
@@ -346,7 +443,8 @@ class Planner:
                 (path, trial), status, sampled = better, CERTIFIED, True
         return self._plan(path, delta, t0, measure=certify, risk=trial.risk, risk_upper=trial.risk_upper,
                           conditioned_delta=trial.conditioned_delta, status=status, trials=found.trials,
-                          monotone=found.monotone, sampled=sampled)
+                          monotone=found.monotone, sampled=sampled,
+                          reason=note if status == CERTIFIED else _reason(list(paths.values()), note))
 
     @property
     def delta_range(self) -> tuple[float, float] | None:
@@ -366,7 +464,7 @@ class Planner:
 
     def _planning_env(self):
         if self._env is None:
-            self._env = gym.make(self.env_id, risk_noise_std=self.meta["risk_noise_std"]).unwrapped
+            self._env = self.make_env().unwrapped
         return self._env
 
     def _rollout(self, start, goal, delta: float, max_steps: int) -> dict:
@@ -435,7 +533,8 @@ class Planner:
         mean = np.arange(len(conditioning)) >= samples
         generator = torch.Generator().manual_seed(int(seed))
         controller = policy_controller(self, conditioning, goal=goal, vehicle=env.vehicle.name,
-                                       rollouts=len(conditioning), exact=env.risk, generator=generator, mean=mean)
+                                       rollouts=len(conditioning), exact=env.risk, generator=generator, mean=mean,
+                                       observe=env.batch_observation)
         steps = min(max_steps, 2 * len(first["actions"])) if first["success"] else max_steps
         out = simulate(env.maze, controller, start=start, goal=goal, goal_radius=first["goal_radius"], sigma=0.0,
                        vehicle=env.vehicle.name, radius=env.scene.radius, rollouts=len(conditioning),
@@ -507,3 +606,16 @@ class Planner:
     def _plan(path: dict, delta: float, t0: float, **fields) -> Plan:
         return Plan(path["positions"], path["actions"], path["risks"], path["success"], time.perf_counter() - t0,
                     delta, goal=path["goal"], goal_radius=path["goal_radius"], **fields)
+
+
+def _reason(paths: list[dict], note: str = "", *, tested: bool = True) -> str:
+    """Why none of ``paths`` (the tries of a search) is certified: none reached the goal, every one that did
+    touched a wall on the way, or every clear one was over the bound; with ``note`` (a goal the policy was not
+    trained for) after it. ``tested=False`` (a raw plan): only what is wrong with the path itself."""
+    if not any(p["success"] for p in paths):
+        why = "goal not reached" + (" at any conditioning tried" if tested and len(paths) > 1 else "")
+    elif not any(p["clear"] for p in paths):
+        why = "touches a wall" + (" at every conditioning tried" if tested and len(paths) > 1 else "")
+    else:
+        why = "over the bound at every conditioning tried" if tested else ""
+    return "; ".join(x for x in (why, note) if x)

@@ -42,8 +42,8 @@ class TrainedPolicy:
     """A trained policy (run directory, ``policy.pt`` or ``pretrained:NAME``) acting deterministically under the
     bound ``delta``.
 
-    ``certify`` (``"state"`` or ``"closed_loop"``; default ``None``, the raw policy): plan from ``start``
-    (default: the scene's) with :meth:`mjrisk.Planner.plan` first and execute the certified plan as its
+    ``certify`` (``"state"`` or ``"closed_loop"``; default ``None``, the raw policy): plan from ``start`` to
+    ``goal`` (default: the scene's) with :meth:`mjrisk.Planner.plan` first and execute the certified plan as its
     certificate speaks of it: act with its ``conditioned_delta``, or, for a plan sampled from the policy's
     distribution, track its path (:func:`mjrisk.closed_loop.waypoint_tracker`). ``self.plan`` is that plan and
     ``self.status`` its status; where no plan is certified the policy acts with ``delta`` and says so in
@@ -53,7 +53,7 @@ class TrainedPolicy:
     immediate risk of the state reached, as in :meth:`mjrisk.Planner.plan`; :meth:`reset` starts an episode.
     """
 
-    def __init__(self, path: str, delta: float = 0.2, *, certify: str | None = None, start=None):
+    def __init__(self, path: str, delta: float = 0.2, *, certify: str | None = None, start=None, goal=None):
         from mjrisk.planner import Planner
 
         self.planner = Planner.from_spec(path)
@@ -61,7 +61,7 @@ class TrainedPolicy:
             raise ValueError(f"delta must be a risk bound in [0, 1], got {delta!r}")
         self.delta, self.plan, self.status = float(delta), None, "uncertified"
         if certify is not None:
-            self.plan = self.planner.plan(start=start, delta=delta, certify=certify)
+            self.plan = self.planner.plan(start=start, goal=goal, delta=delta, certify=certify)
             self.status = self.plan.status
             if self.plan.certified:
                 self.delta = self.plan.conditioned_delta

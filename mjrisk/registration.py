@@ -11,9 +11,56 @@ VEHICLE_IDS = {"Point": "point", "Dubins": "dubins"}
 
 
 def env_ids() -> list[str]:
-    """Every registered id: each shipped maze with each vehicle, then the custom-maze ids."""
+    """Every registered id: each shipped maze with each vehicle, the custom-maze ids, the random-maze ids."""
     ids = [f"mjrisk/{name}-{v}-v0" for name in MAPS for v in VEHICLE_IDS]
-    return ids + [f"mjrisk/Maze-{v}-v0" for v in VEHICLE_IDS]
+    return ids + [f"mjrisk/Maze-{v}-v0" for v in VEHICLE_IDS] + [f"mjrisk/RandomMaze-{v}-v0" for v in VEHICLE_IDS]
+
+
+def env_kwargs(env_id: str, *, maze_map: str = "", start=(), goal=(), maze_size=(), maze_families=()) -> dict:
+    """The keywords beside ``env_id`` that make a run's or a policy's environment: the map of a ``Maze-*`` id, its
+    start and goal where the map has no ``S`` / ``G``; the sizes and families a ``RandomMaze-*`` id draws maps
+    from. Checked here, once for every reader (a config, a policy file): a ``ValueError`` names the key at
+    fault. Shipped mazes take none of them. Empty values are absent keys."""
+    drawn = {k: v for k, v in (("maze_size", maze_size), ("maze_families", maze_families)) if len(v)}
+    if "/RandomMaze-" in env_id:
+        from mjrisk.random_maze import check_families, check_size
+
+        if maze_map or len(start) or len(goal):
+            raise ValueError(f"maze_map, start and goal do not apply to {env_id}: it draws its maps (plan on a "
+                             "map of your own with Planner.plan(maze=...))")
+        out = {}
+        if "maze_size" in drawn:
+            out["maze_size"] = list(check_size(list(drawn["maze_size"])[0] if len(drawn["maze_size"]) == 1
+                                               else tuple(drawn["maze_size"])))
+        if "maze_families" in drawn:
+            out["maze_families"] = list(check_families(tuple(drawn["maze_families"])))
+        return out
+    if drawn:
+        raise ValueError(f"{', '.join(drawn)} applies to mjrisk/RandomMaze-*-v0 (maps drawn per episode), not {env_id}")
+    custom = "/Maze-" in env_id
+    if not isinstance(maze_map, str):
+        raise ValueError(f"maze_map must be a str of ASCII rows, got {type(maze_map).__name__}")
+    points = {}
+    for key, value in (("start", start), ("goal", goal)):
+        value = tuple(value) if isinstance(value, (list, tuple)) else value
+        if value == ():
+            continue
+        if not (isinstance(value, tuple) and len(value) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+            raise ValueError(f"{key} must be a pair [x, y] of numbers (or absent), got {value!r}")
+        points[key] = (float(value[0]), float(value[1]))
+    if not custom:
+        given = [k for k, v in (("maze_map", maze_map), *points.items()) if v]
+        if given:
+            raise ValueError(f"{', '.join(given)} applies to mjrisk/Maze-*-v0 (a map of your own); {env_id} is a "
+                             "shipped maze with its own map, start and goal")
+        return {}
+    if not maze_map.strip():
+        raise ValueError(f"maze_map: {env_id} needs a map (maze_map, the ASCII text, or maze_file, a file of it)")
+    from mjrisk.maze import Maze
+
+    Maze.from_ascii(maze_map, **points)  # a MazeError (a ValueError) names the row, column or point at fault
+    return {"maze_map": maze_map, **points}
 
 
 def register_envs() -> None:
@@ -23,7 +70,8 @@ def register_envs() -> None:
             if env_id not in gym.registry:
                 gym.register(id=env_id, entry_point="mjrisk.env:MazeEnv", max_episode_steps=MAX_EPISODE_STEPS,
                              kwargs={"maze": name, "vehicle": vehicle})
-        env_id = f"mjrisk/Maze-{v}-v0"
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="mjrisk.env:CustomMazeEnv", max_episode_steps=MAX_EPISODE_STEPS,
-                         kwargs={"vehicle": vehicle})
+        for env_id, entry in ((f"mjrisk/Maze-{v}-v0", "mjrisk.env:CustomMazeEnv"),
+                              (f"mjrisk/RandomMaze-{v}-v0", "mjrisk.random_maze:RandomMazeEnv")):
+            if env_id not in gym.registry:
+                gym.register(id=env_id, entry_point=entry, max_episode_steps=MAX_EPISODE_STEPS,
+                             kwargs={"vehicle": vehicle})

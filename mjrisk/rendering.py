@@ -175,14 +175,16 @@ def caption(frame: np.ndarray, text: str) -> np.ndarray:
     return np.asarray(image)
 
 
-def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = None, delta: float | None = None):
-    """Run one episode of ``policy(env.unwrapped, obs) -> action`` (its ``reset()`` first, if it has one);
-    return (frames, last info, steps, risks). Each frame is captioned with the step and the running execution
-    risk ``1 - prod(1 - r_b)`` of the states so far (and the bound ``delta``, where given)."""
-    obs, info = env.reset(seed=seed)
+def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = None, delta: float | None = None,
+                   options: dict | None = None, label: str = ""):
+    """Run one episode of ``policy(env.unwrapped, obs) -> action`` (its ``reset()`` first, if it has one), reset
+    with ``options`` (``start``, ``goal``); return (frames, last info, steps, risks). Each frame is captioned with
+    the step and the running execution risk ``1 - prod(1 - r_b)`` of the states so far (and the bound ``delta``
+    with ``label``, such as the plan's certification status, where given)."""
+    obs, info = env.reset(seed=seed, options=options)
     if hasattr(policy, "reset"):
         policy.reset()
-    bound = "" if delta is None else f"Delta {delta:.3g}   "
+    bound = "" if delta is None else f"Delta {delta:.3g} {label}   " if label else f"Delta {delta:.3g}   "
 
     def captioned(step: int, risk: float) -> np.ndarray:
         return caption(env.render(), f"{bound}step {step}   risk {risk:.3f}")

@@ -363,14 +363,13 @@ def _reproduce(out: Path, quick: bool, jobs: int | None, ray: str | None) -> Pat
     figures.training_curves(runs["fig2_sac"], runs["fig2_risk"], out / "fig2_training_curves.png", budget.suffix)
 
     stages.log("videos", units * 0.03)
-    import gymnasium as gym
 
     from mjrisk.policies import TrainedPolicy
     from mjrisk.rendering import record_rollout, write_video
 
     for key in ("one_obstacle", "two_rooms_dubins", "flytrap_big"):
         policy = TrainedPolicy(str(runs[key][0]), 0.2, certify="state")
-        env = gym.make(policy.planner.env_id, render_mode="rgb_array", width=320, height=320)
+        env = policy.planner.make_env(render_mode="rgb_array", width=320, height=320)
         frames, *_ = record_rollout(env, policy, seed=0, delta=0.2)
         env.close()
         write_video(frames, out / f"{key}_rollout{'_quick' if quick else ''}.mp4", fps=4)

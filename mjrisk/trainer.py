@@ -46,7 +46,10 @@ class TrainingError(RuntimeError):
 
 # ---------------------------------------------------------------------- environments
 def make_env(config: TrainConfig, *, train: bool) -> RiskBound:
-    env = gym.make(config.env_id, random_start=config.random_start if train else False,
+    """The run's environment: for training (random starts and goals as configured, the process noise), or for
+    evaluation (the map's fixed start and goal, noise-free)."""
+    env = gym.make(config.env_id, **config.env_kwargs(), random_start=config.random_start if train else False,
+                   random_goal=config.random_goal if train else False,
                    risk_noise_std=config.risk_noise_std, risk_model=config.risk_model,
                    process_noise_std=config.process_noise_std if train else 0.0)
     return RiskBound(env, low=config.delta_low, high=config.delta_high, budget=config.budget)
@@ -330,7 +333,12 @@ class Trainer:
                 "hidden": list(self.config.hidden), "obs_dim": self.obs_dim, "act_dim": self.act_dim,
                 "algo": self.config.algo, "epoch": self.epoch, "risk_model": self.config.risk_model,
                 "constraint": self.config.constraint,
-                "delta_range": [self.config.delta_low, self.config.delta_high], **self.norm.to_meta()}
+                "delta_range": [self.config.delta_low, self.config.delta_high], **self.norm.to_meta(),
+                **self.config.env_kwargs()}
+        if self.config.map_conditioned:  # any map, any goal
+            meta["random_goal"] = True
+        else:
+            meta.update(random_goal=self.config.random_goal, trained_goal=list(self.eval_env.unwrapped.maze.goal))
         weights = {k: v.cpu() for k, v in self.agent.exported_policy.state_dict().items()}  # loadable anywhere
         return {"format": POLICY_FORMAT, "state_dict": weights, "meta": json.dumps(meta)}
 

@@ -9,11 +9,13 @@ import mjrisk
 from mjrisk.env import MazeEnv
 from mjrisk.maze import MazeError
 
+# S and G clear of the walls: a fixed start or goal of high immediate risk is warned of (tests/test_custom_maps.py).
 CUSTOM_MAP = """
-S...#....
-....#....
 .........
-....#...G
+.S..#....
+....#....
+.......G.
+.........
 """
 
 
@@ -202,11 +204,11 @@ def test_unknown_keyword_arguments_are_errors():
 def test_custom_maze_env():
     env = gym.make("mjrisk/Maze-Dubins-v0", maze_map=CUSTOM_MAP)
     obs, _ = env.reset(seed=0)
-    assert obs[:2] == pytest.approx([0.5, 0.5]) and obs[-2:] == pytest.approx([3.5, 8.5])
+    assert obs[:2] == pytest.approx([1.5, 1.5]) and obs[-2:] == pytest.approx([3.5, 7.5])
     with pytest.raises(MazeError, match="row 1, column 2: unknown character"):
         gym.make("mjrisk/Maze-Point-v0", maze_map="S..\n..x\n..G")
     direct = MazeEnv(maze_map=CUSTOM_MAP, vehicle="point")
-    assert direct.maze.shape == (4, 9)
+    assert direct.maze.shape == (5, 9)
 
 
 def test_risk_methods_agree_in_the_env():

@@ -185,7 +185,12 @@ def test_planner_plans_and_acts_in_batches(tmp_path):
     obs = np.array([[2.0, 5.0, 9.0, 5.0], [3.0, 3.0, 9.0, 5.0], [7.0, 7.0, 9.0, 5.0]])
     a = planner.act(obs, np.array([0.1, 0.2, 0.3]))
     assert a.shape == (3, 2) and np.all(np.abs(a) <= 1.0)
-    assert planner.act(obs[:1], 0.1) == pytest.approx(a[:1])
+    # One row and a batch of three go through different float32 kernels (MKL picks them by shape and CPU), which
+    # may sum in another order; and act's conversion to the action box, low + (a + 1) * (high - low) / 2 in
+    # float32, rounds a + 1 (near 1) to float32's spacing there, 6e-8 below 1 and 1.19e-7 (the epsilon) above,
+    # whatever the action's own size: an action of 0.017 moved by 6e-8 on an AMD EPYC and under MKL_CBWR=COMPATIBLE,
+    # 3.6e-6 of itself. So: a few ulps at the box's scale, 1 (4 eps = 4.8e-7), not a multiple of the action.
+    assert planner.act(obs[:1], 0.1) == pytest.approx(a[:1], rel=1e-6, abs=4 * float(np.finfo(np.float32).eps))
     with pytest.raises(ValueError, match="delta"):
         planner.act(obs)
     again = Planner.load(run / "policy.pt").plan(start=(3.0, 3.0), delta=0.2)
