@@ -5,7 +5,9 @@
 Measures env steps/s (random actions, pre-drawn, episodes reset on termination or truncation) for
 PointMaze and for mjrisk envs with ``risk_method="exact"`` and ``"mc"``, and the time of one 500-sample
 MuJoCo Monte Carlo risk query. Each figure is the median of ``--repeats`` interleaved repetitions.
-Targets: a step with exact risk at least 1.5x PointMaze's plain step rate; a 500-sample MC query under 0.5 ms.
+The map-conditioned env (``mjrisk/RandomMaze-Point-v0``) is measured on one map and with a new map every episode,
+and the time of a reset of each. Targets: a step with exact risk at least 1.5x PointMaze's plain step rate; a
+500-sample MC query under 0.5 ms; a new map per episode keeps at least 0.8x the step rate on one map.
 Writes ``results/bench_env.json``.
 """
 
@@ -23,6 +25,7 @@ import numpy as np
 from _report import finish, output_file
 
 import mjrisk
+import mjrisk.mazegen
 from mjrisk.risk import MonteCarloRisk
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "bench_env.json"
@@ -64,6 +67,10 @@ def main() -> None:
         "FlyTrapBig-Point exact": gym.make("mjrisk/FlyTrapBig-Point-v0"),
         "TwoRooms-Dubins exact": gym.make("mjrisk/TwoRooms-Dubins-v0"),
         "OneObstacle-Point mc (500 samples)": gym.make("mjrisk/OneObstacle-Point-v0", risk_method="mc"),
+        # The map-conditioned env: one map (its rays and route on every step) and a new map every episode.
+        "RandomMaze-Point, one map": gym.make("mjrisk/RandomMaze-Point-v0", maze=mjrisk.mazegen.random_maze(
+            (10, 10), "rooms", 0)),
+        "RandomMaze-Point, a new map per episode": gym.make("mjrisk/RandomMaze-Point-v0"),
     }
     actions = {name: np.stack([env.action_space.sample() for _ in range(args.steps)])
                for name, env in envs.items() for _ in [env.action_space.seed(0)]}
@@ -91,6 +98,15 @@ def main() -> None:
     mc_row = {"mc_query_ms_random_free_state": statistics.median(mc_free) * 1e3,
               "mc_query_ms_within_1_of_a_wall": statistics.median(mc_near) * 1e3}
     exact_ratio = rows[1]["ratio_to_pointmaze"]
+    by_name = {row["env"]: row["steps_per_s"] for row in rows}
+    new_map = by_name["RandomMaze-Point, a new map per episode"] / by_name["RandomMaze-Point, one map"]
+    resets = {}
+    for name in ("RandomMaze-Point, one map", "RandomMaze-Point, a new map per episode"):
+        env = envs[name]
+        start = time.perf_counter()
+        for seed in range(200):
+            env.reset(seed=seed)
+        resets[name] = (time.perf_counter() - start) / 200 * 1e3
     result = {
         "command": "python benchmarks/bench_env.py " + f"--steps {args.steps} --repeats {args.repeats}",
         "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count()},
@@ -98,7 +114,9 @@ def main() -> None:
                      "gymnasium": gym.__version__, "gymnasium_robotics": gymnasium_robotics.__version__},
         "env_steps": rows,
         "mc_risk_query": mc_row,
+        "reset_ms": resets,
         "targets": {
+            "new_map_step_rate_vs_one_map": {"target": ">= 0.8", "measured": round(new_map, 3), "met": new_map >= 0.8},
             "exact_step_rate_vs_pointmaze": {"target": ">= 1.5", "measured": round(exact_ratio, 3),
                                              "met": exact_ratio >= 1.5},
             "mc_500_sample_query_ms": {"target": "< 0.5", "measured": round(mc_row["mc_query_ms_random_free_state"], 3),

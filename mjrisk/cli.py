@@ -191,6 +191,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if args.json:
         check_output_file(args.json, "--json")  # before minutes of evaluation, not after
     planner = Planner.load(args.run) if args.run is not None else Planner.pretrained(args.pretrained)
+    if args.maze_map is not None:
+        planner.use_maze(_read_map(args.maze_map))  # a map-conditioned policy only; it says so otherwise
     certify = None if args.certify == "none" else args.certify
     rows = evaluate_policy(planner, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
                            certify=certify, ceiling=args.ceiling)
@@ -314,7 +316,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
             raise ValueError(f"--policy {args.policy!r}: not {', '.join(POLICIES)}, pretrained:NAME ("
                              f"{', '.join(pretrained_names())}) or a run folder / policy.pt that exists")
         certify = None if getattr(args, "certify", "state") == "none" else getattr(args, "certify", "state")
-        policy = TrainedPolicy(args.policy, args.delta, certify=certify, start=args.start, goal=args.goal)
+        policy = TrainedPolicy(args.policy, args.delta, certify=certify, start=args.start, goal=args.goal,
+                               maze=kwargs.pop("maze_map", None))
         sampled = policy.plan is not None and policy.plan.certified and policy.plan.sampled
         print(f"{args.policy} at Delta {args.delta}: {policy.status}"
               + (" (a plan sampled from the policy, executed by tracking its path)" if sampled else
@@ -324,8 +327,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
         if env_id != policy.planner.env_id:
             raise ValueError(f"the policy {args.policy} was trained on {policy.planner.env_id}; --env asks for "
                              f"{env_id} (drop --env to use the policy's)")
-        if args.maze_map is not None:
-            raise ValueError("--maze-map: a trained policy is rendered on its own map (its file carries it)")
+        if policy.planner.map_conditioned:
+            kwargs["maze"] = policy.planner.maze  # the map it planned on
         env = policy.planner.make_env(**kwargs)
         args.env = env_id
         label = "" if certify is None and policy.status == "uncertified" else \
@@ -394,6 +397,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the largest bound a certification search may condition the policy on, above Delta where "
                         "the plan for Delta passes (default 1; 0: never above Delta)")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the rows here (JSON)")
+    p.add_argument("--maze-map", default=None, metavar="FILE",
+                   help="a map-conditioned policy (RandomMaze-*) plans on this ASCII map, at its S and G")
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("ira", help="plan with the IRA chance-constrained MILP baseline (point mass)")
@@ -463,7 +468,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="frame width in pixels (at most 1024, the offscreen buffer)")
     p.add_argument("--height", type=_positive_int, default=480,
                    help="frame height in pixels (at most 1024, the offscreen buffer)")
-    p.add_argument("--maze-map", default=None, help="ASCII map file, for mjrisk/Maze-*-v0")
+    p.add_argument("--maze-map", default=None,
+                   help="ASCII map file: for mjrisk/Maze-*-v0, or the map a map-conditioned policy plans on")
     p.add_argument("--start", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
                    help="the episode's start (default: the map's)")
     p.add_argument("--goal", type=_finite, nargs=2, default=None, metavar=("X", "Y"),

@@ -17,7 +17,7 @@ import numpy as np
 from mjrisk.maze import Maze
 from mjrisk.risk import ExactRisk
 from mjrisk.swept import segments_touch_walls
-from mjrisk.vehicles import DubinsCar, PointMass
+from mjrisk.vehicles import VEHICLE_TYPES, DubinsCar, PointMass
 from mjrisk.wrappers import remaining_budget
 
 
@@ -109,13 +109,15 @@ def closed_loop_risk(maze: Maze, controller, *, rollouts: int = 500, **kw) -> di
 
 
 def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, rollouts: int,
-                      exact: ExactRisk | None = None, generator=None, mean: np.ndarray | None = None):
+                      exact: ExactRisk | None = None, generator=None, mean: np.ndarray | None = None,
+                      observe=None):
     """A :func:`simulate` controller that runs ``planner`` (a :class:`mjrisk.Planner`) conditioned on ``delta``
     (one bound, or one per rollout ``(R,)``) for ``rollouts`` rollouts: its deterministic actions, or with a
     ``torch.Generator`` actions sampled from the policy's distribution, except for the rollouts that the mask
     ``mean`` ``(R,)`` marks, which take the deterministic action. A policy trained with ``budget =
     "remaining"`` sees each rollout's remaining budget, updated with the exact immediate risk ``exact`` of each
-    state reached."""
+    state reached. ``observe(positions, headings, speeds, goal) -> (L, obs_dim)`` builds the observations (an
+    env's :meth:`~mjrisk.env.MazeEnv.batch_observation`; default: the fixed-map envs' layout)."""
     remaining = np.broadcast_to(np.asarray(delta, dtype=np.float64), (rollouts,)).copy()
     g = np.asarray(goal, dtype=np.float64)
     follows_budget = planner.meta.get("budget") == "remaining"
@@ -125,9 +127,11 @@ def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, ro
     def controller(idx, pos, theta, speed, step):
         if follows_budget and step > 0:
             remaining[idx] = remaining_budget(remaining[idx], exact(pos))
-        parts = [pos] if vehicle == "point" else [pos, np.cos(theta)[:, None], np.sin(theta)[:, None],
-                                                  speed[:, None]]
-        obs = np.concatenate(parts + [np.tile(g, (len(pos), 1))], axis=1)
+        if observe is not None:
+            obs = observe(pos, theta, speed, g)
+        else:
+            own = VEHICLE_TYPES[vehicle].observe_batch(pos, theta, speed)
+            obs = np.concatenate([own, np.tile(g, (len(pos), 1))], axis=1)
         if generator is None:
             return planner.act(obs, remaining[idx])
         if mean is None or not mean[idx].any():

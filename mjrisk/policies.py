@@ -43,7 +43,8 @@ class TrainedPolicy:
     bound ``delta``.
 
     ``certify`` (``"state"`` or ``"closed_loop"``; default ``None``, the raw policy): plan from ``start`` to
-    ``goal`` (default: the scene's) with :meth:`mjrisk.Planner.plan` first and execute the certified plan as its
+    ``goal`` (default: the scene's; ``maze``: the map of a map-conditioned policy) with :meth:`mjrisk.Planner.plan`
+    first and execute the certified plan as its
     certificate speaks of it: act with its ``conditioned_delta``, or, for a plan sampled from the policy's
     distribution, track its path (:func:`mjrisk.closed_loop.waypoint_tracker`). ``self.plan`` is that plan and
     ``self.status`` its status; where no plan is certified the policy acts with ``delta`` and says so in
@@ -53,10 +54,13 @@ class TrainedPolicy:
     immediate risk of the state reached, as in :meth:`mjrisk.Planner.plan`; :meth:`reset` starts an episode.
     """
 
-    def __init__(self, path: str, delta: float = 0.2, *, certify: str | None = None, start=None, goal=None):
+    def __init__(self, path: str, delta: float = 0.2, *, certify: str | None = None, start=None, goal=None,
+                 maze=None):
         from mjrisk.planner import Planner
 
         self.planner = Planner.from_spec(path)
+        if maze is not None:  # a map-conditioned policy's map (a one-map policy refuses it by name)
+            self.planner.use_maze(maze)
         if isinstance(delta, (bool, str)) or not (0.0 <= float(delta) <= 1.0):
             raise ValueError(f"delta must be a risk bound in [0, 1], got {delta!r}")
         self.delta, self.plan, self.status = float(delta), None, "uncertified"

@@ -134,7 +134,17 @@ def build_model(maze: Maze | str, vehicle: str = "point", *, radius: float = DEF
     if isinstance(maze, str):
         maze = get_maze(maze)
     key = (maze.name, maze.to_ascii(), maze.start, maze.goal)
-    return mujoco.MjModel.from_xml_string(_compiled_xml(key, vehicle, float(radius), goal_radius))
+    if maze.name in MAPS and key == _shipped_key(maze.name):  # what assets/xml/ holds, through the same XML
+        return mujoco.MjModel.from_xml_string(_compiled_xml(key, vehicle, float(radius), goal_radius))
+    # Any other map (a user's, one drawn per episode) is compiled from its spec directly: the same model without
+    # the trip through XML, which cost more than the rest of the build (measured: 1.3 ms against 0.6 ms).
+    return build_spec(maze, vehicle, radius=radius, goal_radius=goal_radius).compile()
+
+
+@functools.cache
+def _shipped_key(name: str) -> tuple:
+    m = get_maze(name)
+    return (m.name, m.to_ascii(), m.start, m.goal)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -31,6 +31,11 @@ class PointMass:
     def observe(self, x: float, y: float) -> list[float]:
         return [x, y]
 
+    @staticmethod
+    def observe_batch(positions: np.ndarray, theta: np.ndarray, speed: np.ndarray) -> np.ndarray:
+        """:meth:`observe` of many vehicles ``(B, len(state_labels))`` (headings and speeds ignored)."""
+        return np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+
     @property
     def yaw(self) -> float | None:
         return None
@@ -68,6 +73,13 @@ class DubinsCar:
 
     def observe(self, x: float, y: float) -> list[float]:
         return [x, y, math.cos(self.theta), math.sin(self.theta), self.speed]
+
+    @staticmethod
+    def observe_batch(positions: np.ndarray, theta: np.ndarray, speed: np.ndarray) -> np.ndarray:
+        """:meth:`observe` of many cars ``(B, 5)`` from positions ``(B, 2)``, headings and speeds ``(B,)``."""
+        th = np.asarray(theta, dtype=np.float64).reshape(-1, 1)
+        return np.concatenate([np.asarray(positions, dtype=np.float64).reshape(-1, 2), np.cos(th), np.sin(th),
+                               np.asarray(speed, dtype=np.float64).reshape(-1, 1)], axis=1)
 
     @property
     def yaw(self) -> float | None:

@@ -1,6 +1,7 @@
 import ast
 import dataclasses
 import inspect
+import re
 
 import pytest
 
@@ -64,7 +65,28 @@ def test_all_shipped_configs_are_tested():
         "one_obstacle", "one_obstacle_fixed_delta", "one_obstacle_sac", "two_rooms_dubins", "flytrap_big",
         "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian",
         "two_rooms_dubins_swept", "one_obstacle_dual", "one_obstacle_swept_dual", "two_rooms_dubins_dual",
-        "two_rooms_dubins_swept_dual", "two_rooms_dubins_swept_dual_warm"}
+        "two_rooms_dubins_swept_dual", "two_rooms_dubins_swept_dual_warm", "random_maze_point",
+        "one_obstacle_random_goal"}
+
+
+def test_the_random_goal_config_is_the_dual_one_with_random_goals():
+    c = TrainConfig.load(resolve_config("one_obstacle_random_goal"))
+    dual = TrainConfig.load(resolve_config("one_obstacle_dual"))
+    assert c.random_goal and not dual.random_goal
+    assert c.replace(random_goal=False, epochs=dual.epochs) == dual
+
+
+def test_the_map_conditioned_config_draws_maps():
+    c = TrainConfig.load(resolve_config("random_maze_point"))
+    assert c.map_conditioned and c.env_id == "mjrisk/RandomMaze-Point-v0" and c.constraint == "dual"
+    assert c.env_kwargs() == {"maze_size": [8, 12]}
+    for override, message in (("maze_size=[4, 9]", "maze_size"), ("maze_families=['caves']", "maze_families"),
+                              ("maze_families=[1]", "maze_families must be a list of strings"),
+                              ("maze_map='S.G'", "maze_map, start and goal do not apply")):
+        with pytest.raises(ConfigError, match=re.escape(message)):
+            TrainConfig.load(resolve_config("random_maze_point"), [override])
+    with pytest.raises(ConfigError, match="maze_size applies to mjrisk/RandomMaze"):
+        TrainConfig.load(resolve_config("one_obstacle"), ["maze_size=[8, 9]"])
 
 
 @pytest.mark.parametrize(("override", "key"), [

@@ -201,7 +201,7 @@ def test_a_start_or_goal_of_high_risk_is_warned_of():
         gym.make("mjrisk/Maze-Point-v0", maze_map="S..#\n...#\n...G")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        for env_id in mjrisk.env_ids()[:-2]:  # the shipped maps' starts and goals are not near walls
+        for env_id in [i for i in mjrisk.env_ids() if "Maze-" not in i]:  # the shipped maps: clear of walls
             gym.make(env_id)
 
 

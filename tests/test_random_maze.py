@@ -1,0 +1,168 @@
+"""Maps drawn per episode (mjrisk/RandomMaze-*-v0), what the vehicle perceives of them, and planning on a map the
+policy never saw."""
+
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from mjrisk.maze import Maze, MazeError, get_maze
+from mjrisk.mazegen import random_maze
+from mjrisk.perception import Lidar, Route
+from mjrisk.planner import Planner
+from mjrisk.trainer import Trainer
+from tests.test_trainer import tiny
+
+
+# ---------------------------------------------------------------------- perception
+@pytest.mark.parametrize("family", ["rooms", "blocks", "corridors"])
+def test_numpy_rays_read_what_mujoco_rays_read(family):
+    env = gym.make("mjrisk/RandomMaze-Point-v0", maze=random_maze((10, 11), family, 3)).unwrapped
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        obs, _ = env.reset(options={"start": env.maze.sample_free(rng, 0.1)})
+        mj = obs[:env.lidar.rays]
+        np_rays = env.lidar.numpy(env.position[None])[0]
+        # float32 observation of readings up to 4: within a few float32 ulps of 4 (4 * 1.2e-7 each)
+        assert np.allclose(mj, np_rays, rtol=0, atol=2e-6)
+        batched = env.batch_observation(env.position[None], np.zeros(1), np.zeros(1), env.goal)[0]
+        assert np.allclose(obs, batched, rtol=0, atol=2e-6)
+
+
+def test_rays_measure_the_distance_to_the_walls():
+    maze = Maze.from_ascii(".....\n.....\n.....\n.....\n.....", start=(1.0, 2.5), goal=(4.0, 2.5))
+    lidar = Lidar(maze, rays=4, max_range=10.0)
+    # rays along +x, +y, -x, -y from (1, 2.5) in a 5 x 5 open map: the boundary at 4, 2.5, 1, 2.5
+    assert lidar.numpy(np.array([[1.0, 2.5]]))[0] == pytest.approx([4.0, 2.5, 1.0, 2.5])
+    assert Lidar(maze, rays=4, max_range=2.0).numpy(np.array([[1.0, 2.5]]))[0] == pytest.approx([2.0, 2.0, 1.0, 2.0])
+    with pytest.raises(ValueError, match="rays"):
+        Lidar(maze, rays=2)
+    with pytest.raises(ValueError, match="ray_range"):
+        Lidar(maze, max_range=float("nan"))
+
+
+def test_the_route_goes_around_walls_and_never_cuts_a_corner():
+    maze = Maze.from_ascii("""
+.....
+.....
+####.
+.....
+.....
+""", start=(0.5, 0.5), goal=(4.5, 0.5))
+    route = Route(maze, maze.goal, lookahead=1)
+    # from (0, 0) the route runs to column 4, through the gap in row 2, and back: not through the wall row
+    assert math.isinf(route.distance[2, 0]) and route.distance[0, 0] > 8.0
+    assert route.geodesic(np.array([[0.5, 0.5]]))[0] > 2 * 4.0  # the straight line is 4
+    assert route.geodesic_one(0.5, 0.5) == pytest.approx(route.geodesic(np.array([[0.5, 0.5]]))[0])
+    # the diagonal from (1, 3) to (2, 4) would pass the wall's corner at (2, 4): the route steps to (1, 4) first
+    assert route.waypoint(1.5, 3.5) == pytest.approx((1.5, 4.5))
+    # inside the goal's cell, and in a cell beside it, the route is the straight line
+    assert route.geodesic_one(4.2, 1.4) == pytest.approx(math.hypot(0.3, 0.9))
+    rng = np.random.default_rng(1)
+    for _ in range(200):  # the geodesic never undercuts the straight line
+        p = maze.sample_free(rng, 0.1)
+        assert route.geodesic_one(*p) >= math.hypot(p[0] - 4.5, p[1] - 0.5) - 1e-12
+
+
+# ---------------------------------------------------------------------- the environment
+@pytest.mark.parametrize("vehicle", ["Point", "Dubins"])
+def test_random_maze_env_passes_the_checker(vehicle):
+    env = gym.make(f"mjrisk/RandomMaze-{vehicle}-v0", render_mode="rgb_array", width=64, height=64)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped, skip_render_check=False)
+    assert [str(w.message) for w in caught] == []
+
+
+def test_each_reset_draws_a_map_reproducibly():
+    env = gym.make("mjrisk/RandomMaze-Point-v0", maze_size=(8, 10)).unwrapped
+    seen = []
+    for seed in range(12):
+        obs, _ = env.reset(seed=seed)
+        assert env.observation_space.contains(obs)
+        assert all(8 <= side <= 10 for side in env.maze.shape)
+        assert env.maze.region_of(env.position) == env.maze.region_of(env.goal)
+        seen.append((env.maze.to_ascii(), tuple(env.position), tuple(env.goal)))
+    assert len(set(seen)) == 12
+    again = gym.make("mjrisk/RandomMaze-Point-v0", maze_size=(8, 10)).unwrapped
+    for seed, first in enumerate(seen):
+        again.reset(seed=seed)
+        assert (again.maze.to_ascii(), tuple(again.position), tuple(again.goal)) == first
+    names = set()
+    for seed in range(30):
+        env.reset(seed=seed)
+        names.add(env.maze.name.split("-")[0])
+    assert names == {"rooms", "blocks", "corridors"}
+
+
+def test_a_map_given_in_the_options_is_used_for_that_episode():
+    env = gym.make("mjrisk/RandomMaze-Point-v0").unwrapped
+    one = get_maze("OneObstacle")
+    obs, _ = env.reset(seed=0, options={"maze": one})
+    assert env.maze is one and tuple(env.position) == one.start and tuple(env.goal) == one.goal
+    env.reset(seed=0, options={"maze": one, "goal": (8.0, 8.0)})
+    assert tuple(env.goal) == (8.0, 8.0)
+    env.reset(seed=1)
+    assert env.maze is not one  # drawn again
+    with pytest.raises(MazeError, match="must be a mjrisk.maze.Maze or ASCII text"):
+        env.reset(options={"maze": 7})
+
+
+def test_the_reward_is_the_route_length_and_obs_holds_no_position():
+    env = gym.make("mjrisk/RandomMaze-Point-v0", maze=get_maze("TwoRooms")).unwrapped
+    env.reset(seed=0)
+    _, reward, *_ = env.step(np.zeros(2))
+    assert reward == pytest.approx(-env._route.geodesic_one(*env.position))
+    assert env.observation_space.shape == (16 + 4,)  # rays, goal offset, route offset: no coordinates
+
+
+def test_bad_arguments_name_themselves():
+    for kwargs, message in (({"maze_size": (4, 9)}, "maze_size"), ({"maze_size": (9, 8)}, "maze_size"),
+                            ({"maze_families": ("caves",)}, "maze_families"), ({"maze_map": "S.G"}, "maze_map"),
+                            ({"lookahead": 0}, "lookahead"), ({"rays": 1}, "rays")):
+        with pytest.raises((ValueError, TypeError), match=message):
+            gym.make("mjrisk/RandomMaze-Point-v0", **kwargs)
+
+
+# ---------------------------------------------------------------------- training and planning on unseen maps
+@pytest.fixture(scope="module")
+def general(tmp_path_factory):
+    run = tmp_path_factory.mktemp("rm") / "run"
+    config = tiny(env_id="mjrisk/RandomMaze-Point-v0", maze_size=(8, 9), epochs=1, checkpoint_every=1)
+    return Planner.load(Trainer(config, run, quiet=True).train())
+
+
+def test_a_map_conditioned_policy_plans_on_a_map_it_never_saw(general):
+    assert general.map_conditioned and general.random_goal
+    assert general.meta["maze_size"] == [8, 9]
+    maze = get_maze("OneObstacle")
+    with pytest.warns(UserWarning, match="outside the sides 8 to 9"):
+        plan = general.plan(maze=maze, delta=0.2, samples=16)
+    assert general.maze is maze and plan.positions[0].tolist() == list(maze.start)
+    assert plan.certified == (plan.reason == "")
+    if plan.certified:  # re-scored by the environment's exact risk
+        assert plan.state_risk <= 0.2
+    # goal and start of the caller's on that map
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plan = general.plan(start=(1.5, 1.5), goal=(9.5, 9.5), delta=0.3, samples=0, certify=None)
+    assert plan.goal == (9.5, 9.5) and plan.positions[0].tolist() == [1.5, 1.5]
+
+
+def test_planning_on_a_map_refuses_what_cannot_be_planned(general):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(MazeError, match="no route for the vehicle"):
+            general.plan(maze="S.#.G\n..#..", delta=0.1)
+        with pytest.raises(MazeError, match="goal .* inside wall"):
+            general.plan(maze=get_maze("OneObstacle"), goal=(5.5, 5.5), delta=0.1)
+        with pytest.raises(MazeError, match="unknown character"):
+            general.plan(maze="S.x.G", delta=0.1)
+
+
+def test_a_one_map_policy_refuses_another_map():
+    with pytest.raises(ValueError, match="trained on one map"):
+        Planner.pretrained("OneObstacle-Point").plan(maze=get_maze("TwoRooms"), delta=0.1)
