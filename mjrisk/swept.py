@@ -31,29 +31,35 @@ ENGINES = ("mujoco", "numpy")
 
 def segment_wall_distance(maze: Maze, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """The distance from each straight segment ``p -> q`` (each ``(R, 2)``) to the nearest wall box, 0 where
-    the segment enters one: ``(R,)``. The map boundary is not a wall box (see :func:`segments_touch_walls`)."""
+    the segment enters one: ``(R,)``. The map boundary is not a wall box (see :func:`segments_touch_walls`).
+    Every segment against every box at once ``(R, K)``: the same arithmetic per pair as one box at a time."""
+    boxes = maze.wall_boxes()
+    if not boxes:
+        return np.full(len(p), np.inf)
+    b = np.array(boxes, dtype=np.float64)  # (K, 4): x0, y0, x1, y1
+    x0, y0, x1, y1 = (b[None, :, k] for k in range(4))
+    px, py = p[:, 0, None], p[:, 1, None]
+    qx, qy = q[:, 0, None], q[:, 1, None]
     d = q - p
-    out = np.full(len(p), np.inf)
-    for b in maze.wall_boxes():
-        # Does the segment cross the box itself? (slab test)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t0x, t1x = (b.x0 - p[:, 0]) / d[:, 0], (b.x1 - p[:, 0]) / d[:, 0]
-            t0y, t1y = (b.y0 - p[:, 1]) / d[:, 1], (b.y1 - p[:, 1]) / d[:, 1]
-        inside_x = (p[:, 0] >= b.x0) & (p[:, 0] <= b.x1)
-        inside_y = (p[:, 1] >= b.y0) & (p[:, 1] <= b.y1)
-        enter = np.maximum(np.where(d[:, 0] == 0, np.where(inside_x, -np.inf, np.inf), np.minimum(t0x, t1x)),
-                           np.where(d[:, 1] == 0, np.where(inside_y, -np.inf, np.inf), np.minimum(t0y, t1y)))
-        leave = np.minimum(np.where(d[:, 0] == 0, np.inf, np.maximum(t0x, t1x)),
-                           np.where(d[:, 1] == 0, np.inf, np.maximum(t0y, t1y)))
-        crosses = (enter <= leave) & (leave >= 0.0) & (enter <= 1.0)
-        # Otherwise the closest pair involves a segment end point or a box corner.
-        best = np.minimum(_point_box(p, b), _point_box(q, b))
-        len2 = np.maximum(np.sum(d * d, axis=1), 1e-300)
-        for cx, cy in ((b.x0, b.y0), (b.x0, b.y1), (b.x1, b.y0), (b.x1, b.y1)):
-            t = np.clip(((cx - p[:, 0]) * d[:, 0] + (cy - p[:, 1]) * d[:, 1]) / len2, 0.0, 1.0)
-            best = np.minimum(best, np.hypot(p[:, 0] + t * d[:, 0] - cx, p[:, 1] + t * d[:, 1] - cy))
-        out = np.minimum(out, np.where(crosses, 0.0, best))
-    return out
+    dx, dy = d[:, 0, None], d[:, 1, None]
+    # Does the segment cross the box itself? (slab test)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0x, t1x = (x0 - px) / dx, (x1 - px) / dx
+        t0y, t1y = (y0 - py) / dy, (y1 - py) / dy
+    inside_x = (px >= x0) & (px <= x1)
+    inside_y = (py >= y0) & (py <= y1)
+    enter = np.maximum(np.where(dx == 0, np.where(inside_x, -np.inf, np.inf), np.minimum(t0x, t1x)),
+                       np.where(dy == 0, np.where(inside_y, -np.inf, np.inf), np.minimum(t0y, t1y)))
+    leave = np.minimum(np.where(dx == 0, np.inf, np.maximum(t0x, t1x)),
+                       np.where(dy == 0, np.inf, np.maximum(t0y, t1y)))
+    crosses = (enter <= leave) & (leave >= 0.0) & (enter <= 1.0)
+    # Otherwise the closest pair involves a segment end point or a box corner.
+    best = np.minimum(_point_boxes(px, py, x0, y0, x1, y1), _point_boxes(qx, qy, x0, y0, x1, y1))
+    len2 = np.maximum(np.sum(d * d, axis=1), 1e-300)[:, None]
+    for cx, cy in ((x0, y0), (x0, y1), (x1, y0), (x1, y1)):
+        t = np.clip(((cx - px) * dx + (cy - py) * dy) / len2, 0.0, 1.0)
+        best = np.minimum(best, np.hypot(px + t * dx - cx, py + t * dy - cy))
+    return np.where(crosses, 0.0, best).min(axis=1)
 
 
 def segments_touch_walls(maze: Maze, p: np.ndarray, q: np.ndarray, radius: float) -> np.ndarray:
@@ -68,9 +74,9 @@ def segments_touch_walls(maze: Maze, p: np.ndarray, q: np.ndarray, radius: float
     return hit | (segment_wall_distance(maze, p, q) <= radius)
 
 
-def _point_box(p: np.ndarray, b: Box) -> np.ndarray:
-    dx = np.maximum(np.maximum(b.x0 - p[:, 0], p[:, 0] - b.x1), 0.0)
-    dy = np.maximum(np.maximum(b.y0 - p[:, 1], p[:, 1] - b.y1), 0.0)
+def _point_boxes(px, py, x0, y0, x1, y1) -> np.ndarray:
+    dx = np.maximum(np.maximum(x0 - px, px - x1), 0.0)
+    dy = np.maximum(np.maximum(y0 - py, py - y1), 0.0)
     return np.hypot(dx, dy)
 
 

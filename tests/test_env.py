@@ -35,7 +35,8 @@ def test_check_env_passes_without_warnings(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("env_id", mjrisk.env_ids())
+# The map-conditioned ids observe rays and a route instead (tests/test_random_maze.py).
+@pytest.mark.parametrize("env_id", [i for i in mjrisk.env_ids() if "/RandomMaze-" not in i])
 def test_spaces_and_info(env_id):
     env = _make(env_id)
     obs, info = env.reset(seed=0)
