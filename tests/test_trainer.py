@@ -316,5 +316,7 @@ def test_trained_policy_follows_the_remaining_budget_like_the_planner(tmp_path):
         for _ in range(len(plan.actions)):
             actions.append(policy(env, obs))
             obs, *_ = env.step(actions[-1])
-        np.testing.assert_allclose(actions, plan.actions, rtol=1e-6)
+        # The budget reaches the policy from two codings of the same risk (the env's info, ExactRisk.at): a float32
+        # input one ulp apart moves an action by a few ulps of the action box's scale 1, whatever its size.
+        np.testing.assert_allclose(actions, plan.actions, rtol=1e-6, atol=4 * float(np.finfo(np.float32).eps))
     assert policy._remaining != 0.3  # the budget did move
