@@ -31,12 +31,18 @@ import hashlib
 import io
 import json
 import os
+import sys
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 from mjrisk._io import FolderLock, atomic_write_text, is_number, strict_json, write_json
 from mjrisk.config import ConfigError, TrainConfig, parse_value, resolve_config, toml_value
@@ -348,8 +354,10 @@ def _record_attempt(run_dir: Path, node: str) -> None:
 
 
 def _spec(config: Path, grid: dict[str, list[Any]], seeds: Sequence[int]) -> dict[str, Any]:
-    return {"config": str(config.resolve()), "config_text": config.read_text(), "grid": grid,
-            "seeds": [int(s) for s in seeds]}
+    text = config.read_text()
+    if "maze_file" in tomllib.loads(text):  # a path relative to the config's folder: the copy carries the map
+        text = TrainConfig.load(config).to_toml()
+    return {"config": str(config.resolve()), "config_text": text, "grid": grid, "seeds": [int(s) for s in seeds]}
 
 
 def available_cpus() -> int:

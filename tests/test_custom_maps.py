@@ -214,3 +214,15 @@ def test_ira_refuses_what_it_cannot_plan_before_solving(capsys, tmp_path):
     (tmp_path / "m.txt").write_text(MAP)
     assert main(["ira", "--env", "mjrisk/OneObstacle-Point-v0", "--maze-map", str(tmp_path / "m.txt")]) == 2
     assert "applies to mjrisk/Maze-*-v0" in capsys.readouterr().err
+
+
+def test_a_sweep_copies_the_map_of_a_maze_file_not_its_path(tmp_path):
+    from mjrisk.sweep import _spec
+
+    (tmp_path / "room.txt").write_text(MAP)
+    config = write_config(tmp_path, 'env_id = "mjrisk/Maze-Point-v0"\nmaze_file = "room.txt"\nepochs = 2\n')
+    text = _spec(config, {}, [0])["config_text"]
+    copied = TrainConfig.from_toml(text)  # read elsewhere (the sweep's folder, another node): no file needed
+    assert copied.maze_map == MAP and copied.maze_file == "" and copied.epochs == 2
+    plain = write_config(tmp_path, 'epochs = 3\n')
+    assert _spec(plain, {}, [0])["config_text"] == "epochs = 3\n"  # other configs are copied as written
