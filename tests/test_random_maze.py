@@ -129,10 +129,15 @@ def test_bad_arguments_name_themselves():
 
 # ---------------------------------------------------------------------- training and planning on unseen maps
 @pytest.fixture(scope="module")
-def general(tmp_path_factory):
+def general_run(tmp_path_factory):
     run = tmp_path_factory.mktemp("rm") / "run"
     config = tiny(env_id="mjrisk/RandomMaze-Point-v0", maze_size=(8, 9), epochs=1, checkpoint_every=1)
-    return Planner.load(Trainer(config, run, quiet=True).train())
+    return Trainer(config, run, quiet=True).train()
+
+
+@pytest.fixture
+def general(general_run):
+    return Planner.load(general_run)
 
 
 def test_a_map_conditioned_policy_plans_on_a_map_it_never_saw(general):
@@ -166,3 +171,20 @@ def test_planning_on_a_map_refuses_what_cannot_be_planned(general):
 def test_a_one_map_policy_refuses_another_map():
     with pytest.raises(ValueError, match="trained on one map"):
         Planner.pretrained("OneObstacle-Point").plan(maze=get_maze("TwoRooms"), delta=0.1)
+
+
+def test_the_cli_plans_a_map_conditioned_policy_on_a_map_file(general_run, tmp_path, capsys):
+    from mjrisk.cli import main
+
+    (tmp_path / "map.txt").write_text(get_maze("TwoRooms").to_ascii().replace(".", "S", 1)[:-1] + "G")
+    flags = ["--maze-map", str(tmp_path / "map.txt")]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the map is outside the sizes trained on
+        assert main(["eval", str(general_run), *flags, "--deltas", "0.2", "--repeats", "1", "--rollouts", "20"]) == 0
+        out = tmp_path / "v.gif"
+        assert main(["render", "--policy", str(general_run), *flags, "--steps", "3", "--width", "64", "--height",
+                     "64", "--out", str(out)]) == 0
+    assert out.stat().st_size > 0
+    capsys.readouterr()
+    assert main(["eval", "--pretrained", "OneObstacle-Point", *flags]) == 2
+    assert "trained on one map" in capsys.readouterr().err
