@@ -15,7 +15,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mjrisk.maze import MIN_SEPARATION, Maze, MazeError, get_maze
+from mjrisk.maze import MIN_SEPARATION, Maze, as_point, get_maze
 from mjrisk.physics import Mover
 from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, ExactRisk, make_estimator
 from mjrisk.scene import DEFAULT_RADIUS, Scene
@@ -187,7 +187,7 @@ class MazeEnv(gym.Env):
         self._noise_rng, self._risk_rng = (np.random.default_rng(s) for s in
                                            self.np_random.integers(0, 2**63, size=2))
         if goal is not None:
-            goal = self._point(goal, "goal")
+            goal = as_point(goal, "goal")
             self.maze.check_point(goal, what="goal")
         elif self.random_goal:
             goal = self._draw_goal(start)
@@ -195,7 +195,7 @@ class MazeEnv(gym.Env):
             goal = self.maze.goal
         self._gx, self._gy = goal
         if start is not None:
-            start = self._point(start, "start")
+            start = as_point(start, "start")
             self.maze.check_point(start, what="start", radius=self.scene.radius)
         elif self.random_start and self.random_goal:
             start = self.maze.sample_free(self.np_random, self.scene.radius, avoid=goal,
@@ -320,7 +320,7 @@ class MazeEnv(gym.Env):
         or reachable from the start given in the options or the map's, at least MIN_SEPARATION from it."""
         if self.random_start and start is None:
             return self.maze.sample_free(self.np_random, self.scene.radius)
-        origin = self.maze.start if start is None else self._point(start, "start")
+        origin = self.maze.start if start is None else as_point(start, "start")
         return self.maze.sample_free(self.np_random, self.scene.radius, avoid=origin,
                                      avoid_radius=max(self.goal_radius, MIN_SEPARATION), connected_to=origin)
 
@@ -344,14 +344,6 @@ class MazeEnv(gym.Env):
     @property
     def goal(self) -> np.ndarray:
         return np.array([self._gx, self._gy])
-
-    @staticmethod
-    def _point(value: Any, what: str) -> tuple[float, float]:
-        try:
-            x, y = (float(v) for v in value)
-        except (TypeError, ValueError):
-            raise MazeError(f"{what} must be a pair (x, y) of numbers, got {value!r}") from None
-        return (x, y)
 
     def _sync_pose(self) -> None:
         self.mover.data.qpos[self.scene.qpos_x:self.scene.qpos_x + 2] = (self._x, self._y)

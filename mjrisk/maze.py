@@ -307,6 +307,24 @@ class Maze:
         raise MazeError(f"maze {self.name!r}: no free position for a vehicle of radius {radius:g}{where}{apart}")
 
 
+def as_point(value, what: str) -> tuple[float, float]:
+    """``value`` as a pair ``(x, y)`` of floats; a :class:`MazeError` naming ``what`` otherwise."""
+    try:
+        x, y = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise MazeError(f"{what} must be a pair (x, y) of numbers, got {value!r}") from None
+    return (x, y)
+
+
+def as_maze(value, what: str) -> Maze:
+    """``value``, a :class:`Maze` or the ASCII text of one; a :class:`MazeError` naming ``what`` otherwise."""
+    if isinstance(value, Maze):
+        return value
+    if isinstance(value, str):
+        return Maze.from_ascii(value, name="Maze")
+    raise MazeError(f"{what} must be a mjrisk.maze.Maze or ASCII text, got {type(value).__name__}")
+
+
 # ---------------------------------------------------------------------- shipped maps
 _ONE_OBSTACLE = """
 ...........

@@ -49,6 +49,7 @@ from mjrisk.certify import (
     search_tries,
 )
 from mjrisk.checkpoints import ENV_KEYS, CheckpointError, read_policy
+from mjrisk.maze import MazeError, as_maze, as_point
 from mjrisk.paths import distance_to_goal, distances_to_goal
 from mjrisk.risk import execution_risk, execution_risks
 from mjrisk.sac import Policy
@@ -181,7 +182,7 @@ class Planner:
                              "a map-conditioned policy (trained on mjrisk/RandomMaze-*-v0, such as "
                              "Planner.pretrained('RandomMaze-Point'))")
         env = self._planning_env()
-        maze = env._as_maze(maze, "maze")
+        maze = as_maze(maze, "maze")
         if maze is not env.maze:
             env.set_maze(maze)
         lo, hi = self.meta.get("maze_size", (None, None))
@@ -191,23 +192,15 @@ class Planner:
 
     def _check_route(self, start, goal) -> None:
         """A map-conditioned plan needs a route for the vehicle from ``start`` to ``goal`` (default: the map's)."""
-        from mjrisk.maze import MazeError
-
         m = self.maze
         radius = self._planning_env().scene.radius
-        start = m.start if start is None else Planner._pair(start, "start")
-        goal = m.goal if goal is None else Planner._pair(goal, "goal")
+        start = m.start if start is None else as_point(start, "start")
+        goal = m.goal if goal is None else as_point(goal, "goal")
         m.check_point(start, what="start", radius=radius)
         m.check_point(goal, what="goal")
         if m.region_of(start) != m.region_of(goal):
             raise MazeError(f"maze {m.name!r}: no route for the vehicle from the start ({start[0]:g}, {start[1]:g}) "
                             f"to the goal ({goal[0]:g}, {goal[1]:g}): walls separate them")
-
-    @staticmethod
-    def _pair(value, what: str) -> tuple[float, float]:
-        from mjrisk.env import MazeEnv
-
-        return MazeEnv._point(value, what)
 
     @property
     def random_goal(self) -> bool:

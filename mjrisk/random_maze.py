@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 from mjrisk.env import MazeEnv
-from mjrisk.maze import MAX_SIDE, Maze, MazeError
+from mjrisk.maze import MAX_SIDE, Maze, as_maze
 from mjrisk.mazegen import FAMILIES, random_maze
 from mjrisk.perception import DEFAULT_LOOKAHEAD, DEFAULT_RANGE, DEFAULT_RAYS, Lidar, Route
 from mjrisk.scene import WALL_HEIGHT
@@ -88,7 +88,7 @@ class RandomMazeEnv(MazeEnv):
         if isinstance(lookahead, bool) or not isinstance(lookahead, (int, np.integer)) or not 1 <= lookahead <= 16:
             raise ValueError(f"lookahead must be an integer in [1, 16], got {lookahead!r}")
         self.lookahead = int(lookahead)
-        self._fixed = None if maze is None else self._as_maze(maze, "maze")
+        self._fixed = None if maze is None else as_maze(maze, "maze")
         first = self._fixed or random_maze((self.maze_size[0],) * 2, self.maze_families[0], 0)
         super().__init__(first, **kwargs)
         self.lidar = Lidar(self.maze, rays=rays, max_range=ray_range)  # checks rays and ray_range
@@ -103,7 +103,7 @@ class RandomMazeEnv(MazeEnv):
 
     def set_maze(self, maze: Maze | str) -> None:
         """Keep ``maze`` for every episode from the next reset on (how a planner plans on a map it is given)."""
-        self._fixed = self._as_maze(maze, "maze")
+        self._fixed = as_maze(maze, "maze")
         self._use(self._fixed)
 
     def _use(self, maze: Maze) -> None:
@@ -118,7 +118,7 @@ class RandomMazeEnv(MazeEnv):
         options = dict(options or {})
         given = options.pop("maze", None)
         if given is not None:
-            maze, own = self._as_maze(given, "options['maze']"), True
+            maze, own = as_maze(given, "options['maze']"), True
         elif self._fixed is not None:
             maze, own = self._fixed, True
         else:
@@ -179,11 +179,3 @@ class RandomMazeEnv(MazeEnv):
     def _reward(self, dist: float) -> float:
         geodesic = self._sync_route().geodesic_one(self._x, self._y)
         return -geodesic if np.isfinite(geodesic) else -dist
-
-    @staticmethod
-    def _as_maze(value, what: str) -> Maze:
-        if isinstance(value, Maze):
-            return value
-        if isinstance(value, str):
-            return Maze.from_ascii(value, name="Maze")
-        raise MazeError(f"{what} must be a mjrisk.maze.Maze or ASCII text, got {type(value).__name__}")

@@ -22,7 +22,7 @@ import math
 import mujoco
 import numpy as np
 
-from mjrisk.maze import Box, Maze
+from mjrisk.maze import Maze
 from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, PROBE_BLOCK, _as_positions, _check_sigma, probe_model
 from mjrisk.scene import DEFAULT_RADIUS
 
