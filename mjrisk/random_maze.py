@@ -133,6 +133,10 @@ class RandomMazeEnv(MazeEnv):
         obs, info = MazeEnv.reset(self, seed=None, options=options)
         return obs, info
 
+    def _warn_high_risk(self, sigma: float) -> None:
+        if self._fixed is not None:  # a drawn map's start and goal are drawn anew each episode: nothing to warn of
+            super()._warn_high_risk(sigma)
+
     # ------------------------------------------------------------------ observation and reward
     def _sync_route(self) -> Route:
         if not np.array_equal(self._route.goal, self.goal) or self._route.maze is not self.maze:

@@ -119,6 +119,16 @@ def test_the_reward_is_the_route_length_and_obs_holds_no_position():
     assert env.observation_space.shape == (16 + 4,)  # rays, goal offset, route offset: no coordinates
 
 
+def test_a_drawn_map_is_never_warned_of_but_a_given_one_is():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for vehicle in ("Point", "Dubins"):
+            for size in ((5, 5), 8, 20):  # the map made at construction: its start may lie near a wall
+                gym.make(f"mjrisk/RandomMaze-{vehicle}-v0", maze_size=size)
+    with pytest.warns(UserWarning, match="has immediate risk"):
+        gym.make("mjrisk/RandomMaze-Point-v0", maze="S...\n....\n...G")
+
+
 def test_bad_arguments_name_themselves():
     for kwargs, message in (({"maze_size": (4, 9)}, "maze_size"), ({"maze_size": (9, 8)}, "maze_size"),
                             ({"maze_families": ("caves",)}, "maze_families"), ({"maze_map": "S.G"}, "maze_map"),
