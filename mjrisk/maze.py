@@ -316,12 +316,14 @@ def as_point(value, what: str) -> tuple[float, float]:
     return (x, y)
 
 
-def as_maze(value, what: str) -> Maze:
-    """``value``, a :class:`Maze` or the ASCII text of one; a :class:`MazeError` naming ``what`` otherwise."""
+def as_maze(value, what: str, *, start=None, goal=None) -> Maze:
+    """``value``, a :class:`Maze` or the ASCII text of one (``start`` / ``goal`` where it has no ``S`` / ``G``);
+    a :class:`MazeError` naming ``what`` otherwise."""
     if isinstance(value, Maze):
         return value
     if isinstance(value, str):
-        return Maze.from_ascii(value, name="Maze")
+        return Maze.from_ascii(value, name="Maze", start=None if start is None else as_point(start, "start"),
+                               goal=None if goal is None else as_point(goal, "goal"))
     raise MazeError(f"{what} must be a mjrisk.maze.Maze or ASCII text, got {type(value).__name__}")
 
 

@@ -172,8 +172,9 @@ class Planner:
         """The map plans are made on: the policy's own, or the last one given to :meth:`use_maze`."""
         return self._planning_env().maze
 
-    def use_maze(self, maze) -> None:
-        """Plan on ``maze`` from now on (a :class:`~mjrisk.maze.Maze` or ASCII text; map-conditioned policies only).
+    def use_maze(self, maze, *, start=None, goal=None) -> None:
+        """Plan on ``maze`` from now on (a :class:`~mjrisk.maze.Maze`, or ASCII text with ``start`` / ``goal`` where it
+        has no ``S`` / ``G``; map-conditioned policies only).
         A map outside the sizes the policy was trained on gets a warning: its perception is local, so it may plan
         there, and the certificate decides whether it did."""
 
@@ -182,7 +183,7 @@ class Planner:
                              "a map-conditioned policy (trained on mjrisk/RandomMaze-*-v0, such as "
                              "Planner.pretrained('RandomMaze-Point'))")
         env = self._planning_env()
-        maze = as_maze(maze, "maze")
+        maze = as_maze(maze, "maze", start=start, goal=goal)
         if maze is not env.maze:
             env.set_maze(maze)
         lo, hi = self.meta.get("maze_size", (None, None))
@@ -374,7 +375,7 @@ class Planner:
         ceiling = self._ceiling(delta, ceiling)
         t0 = time.perf_counter()
         if maze is not None:
-            self.use_maze(maze)
+            self.use_maze(maze, start=start, goal=goal)
         if self.map_conditioned:
             self._check_route(start, goal)
         note = self.goal_note(goal)

@@ -165,6 +165,10 @@ def test_a_map_conditioned_policy_plans_on_a_map_it_never_saw(general):
         warnings.simplefilter("ignore")
         plan = general.plan(start=(1.5, 1.5), goal=(9.5, 9.5), delta=0.3, samples=0, certify=None)
     assert plan.goal == (9.5, 9.5) and plan.positions[0].tolist() == [1.5, 1.5]
+    with warnings.catch_warnings():  # a map as text without S and G, with the start and goal given
+        warnings.simplefilter("ignore")
+        plan = general.plan(maze=maze.to_ascii(), start=(1.5, 1.5), goal=(9.5, 9.5), delta=0.3, samples=0)
+    assert plan.goal == (9.5, 9.5) and general.maze.to_ascii() == maze.to_ascii()
 
 
 def test_planning_on_a_map_refuses_what_cannot_be_planned(general):
