@@ -197,15 +197,23 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     rows = evaluate_policy(planner, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
                            certify=certify, ceiling=args.ceiling)
     for row in rows:  # mark every risk above its bound
-        row["over_bound"] = ",".join(k for k in ("risk_exact", "risk_closed_loop")
+        row["over_bound"] = ",".join(k for k in ("risk", "risk_exact", "risk_closed_loop")
                                      if row.get(k, 0.0) > row["delta"]) or "-"
     _print_rows(rows, ["delta", "certification", "conditioned_delta", "success", "distance", "plan_time_s",
                        "risk", "risk_exact", "risk_closed_loop", "risk_closed_loop_se", "over_bound"])
     for row in rows:
         if row["reason"]:
             print(f"Delta {row['delta']:g}: {row['certification']}: {row['reason']}")
-    print(f"certify={args.certify}: risk_exact is the paper-way state risk (closed form), risk_closed_loop the "
-          "fraction of noisy closed-loop executions touching a wall (swept disc); over_bound names those > Delta")
+    print("risk: the paper-way state risk 1 - prod(1 - r_b) of the plan's states, 500-sample Monte Carlo r_b; "
+          "risk_exact: the same with the closed-form r_b; risk_closed_loop: the fraction of noisy executions "
+          "whose swept disc touches a wall anywhere on the way (a larger measure: touches between states count); "
+          "over_bound names the columns above Delta.")
+    print({"state": "certify=state: a certified row's risk_exact <= Delta is the certificate; risk may exceed it "
+                    "by Monte Carlo noise, and risk_closed_loop is another measure, which it does not bound.",
+           "closed_loop": "certify=closed_loop: a certified row's risk_closed_loop is bounded (95 %, for the "
+                          "search) on the certificate's own executions; the column is fresh ones, within Delta "
+                          "up to their standard error.",
+           "none": "certify=none: the raw policy's plans; nothing is certified."}[args.certify])
     if args.json:
         _write_json({"env": planner.env_id, "policy": str(args.run or f"pretrained:{args.pretrained}"),
                      "rows": rows}, args.json)
