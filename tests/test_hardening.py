@@ -263,7 +263,7 @@ def test_usage_errors_exit_2_naming_the_argument(argv, capsys):
     (["render", "--env", "mjrisk/Maze-Point-v0"], "--maze-map FILE is required"),
     (["render", "--env", "evil_module:Env"], "not an mjrisk environment"),
     (["render", "--env", "OneObstacle-Point"], "did you mean mjrisk/OneObstacle-Point-v0"),
-    (["ira", "--env", "mjrisk/Maze-Point-v0"], "ira plans on the shipped mazes"),
+    (["ira", "--env", "mjrisk/Maze-Point-v0"], "mjrisk/Maze-Point-v0 needs a map"),
     (["render", "--policy", "pretrained:OneObstacle-Point", "--env", "mjrisk/TwoRooms-Dubins-v0"],
      "was trained on mjrisk/OneObstacle-Point-v0"),
     (["eval", "--pretrained", "OneObstacle-Pont"], "no pretrained policy 'OneObstacle-Pont'"),
