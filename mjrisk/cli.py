@@ -330,7 +330,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
         print(f"{args.policy} at Delta {args.delta}: {policy.status}"
               + (" (a plan sampled from the policy, executed by tracking its path)" if sampled else
                  f", executing with conditioned Delta' = {policy.delta:.4f}" if policy.status == "certified" else
-                 " (the raw policy is shown, not presented as within the bound)" if certify else ""))
+                 " (the raw policy is shown, not presented as within the bound)" if certify else "")
+              + (f"; {policy.plan.reason}" if policy.plan is not None and policy.plan.reason else ""))
         env_id = policy.planner.env_id if args.env is None else args.env
         if env_id != policy.planner.env_id:
             raise ValueError(f"the policy {args.policy} was trained on {policy.planner.env_id}; --env asks for "
