@@ -6,7 +6,9 @@ from pathlib import Path
 
 from mjrisk.env import MazeEnv
 
-README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+ROOT = Path(__file__).resolve().parent.parent
+README = (ROOT / "README.md").read_text()
+ENVIRONMENTS = (ROOT / "docs" / "environments.md").read_text()
 
 
 def test_the_python_example_runs():
@@ -28,13 +30,21 @@ def test_the_certification_example_runs_and_says_what_it_prints():
 
 def test_stated_env_defaults_match_the_code():
     defaults = {k: p.default for k, p in inspect.signature(MazeEnv.__init__).parameters.items()}
-    stated = dict(re.findall(r"`(\w+)` \(`?([\w.\"]+)`?", README))
+    stated = dict(re.findall(r"`(\w+)` \(`?([\w.\"]+)`?", ENVIRONMENTS))
     for key in ("radius", "random_start", "risk_samples", "risk_noise_std", "process_noise_std", "action_noise_std"):
         assert str(defaults[key]) == stated[key], key
-    assert defaults["goal_radius"] is None and "1.2 point / 1.0 Dubins" in README
+    assert defaults["goal_radius"] is None and "1.2 point / 1.0 Dubins" in ENVIRONMENTS
 
 
 def test_quickstart_commands_are_the_ones_ci_runs():
-    ci = (Path(__file__).resolve().parent.parent / ".ci" / "run").read_text()
+    ci = (ROOT / ".ci" / "run").read_text()
     assert 'pip install -e ".[test]" && python -m pytest' in README
     assert "python -m pytest" in ci and "torch==2.13.0" in ci
+
+
+def test_the_readme_is_a_product_page_and_its_links_resolve():
+    assert len(README.splitlines()) <= 150
+    for target in re.findall(r"\]\(([^)#]+)\)", README):  # every relative link and picture is in the tree
+        assert (ROOT / target).exists(), target
+    for page in re.findall(r"^  - [^:]+: (\S+)$", (ROOT / "mkdocs.yml").read_text(), re.M):
+        assert (ROOT / "docs" / page).is_file(), page

@@ -1,0 +1,22 @@
+site_name: mjrisk
+site_description: Risk-bounded motion planning in MuJoCo mazes
+repo_url: https://github.com/cyrushx/risk_sac
+theme:
+  name: material
+nav:
+  - Home: index.md
+  - Environments: environments.md
+  - Any map, any goal: any-map.md
+  - Training: training.md
+  - Certified planning: certified-planning.md
+  - Evaluation, IRA, reproduction: evaluation.md
+  - Speed: speed.md
+  - API reference: api.md
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          options:
+            show_source: false
+            docstring_style: sphinx
