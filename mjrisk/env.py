@@ -15,7 +15,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mjrisk.maze import MIN_SEPARATION, Maze, as_point, get_maze
+from mjrisk.maze import MIN_SEPARATION, Maze, MazeError, as_point, get_maze
 from mjrisk.physics import Mover
 from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, ExactRisk, make_estimator
 from mjrisk.scene import DEFAULT_RADIUS, Scene
@@ -189,6 +189,8 @@ class MazeEnv(gym.Env):
         if goal is not None:
             goal = as_point(goal, "goal")
             self.maze.check_point(goal, what="goal")
+        elif self.random_goal and self.random_start and start is None:
+            start, goal = self._draw_pair()
         elif self.random_goal:
             goal = self._draw_goal(start)
         else:
@@ -197,9 +199,6 @@ class MazeEnv(gym.Env):
         if start is not None:
             start = as_point(start, "start")
             self.maze.check_point(start, what="start", radius=self.scene.radius)
-        elif self.random_start and self.random_goal:
-            start = self.maze.sample_free(self.np_random, self.scene.radius, avoid=goal,
-                                          avoid_radius=max(self.goal_radius, MIN_SEPARATION), connected_to=goal)
         elif self.random_start:
             start = self.maze.sample_free(self.np_random, self.scene.radius, avoid=goal,
                                           avoid_radius=self.goal_radius)
@@ -316,13 +315,25 @@ class MazeEnv(gym.Env):
             self._renderer = None
 
     def _draw_goal(self, start: Any) -> tuple[float, float]:
-        """A goal drawn for ``random_goal``: anywhere a disc fits (a random start is drawn after it, in its region),
-        or reachable from the start given in the options or the map's, at least MIN_SEPARATION from it."""
-        if self.random_start and start is None:
-            return self.maze.sample_free(self.np_random, self.scene.radius)
+        """A goal drawn for ``random_goal``, reachable from the start given in the options or the map's, at least
+        MIN_SEPARATION from it."""
         origin = self.maze.start if start is None else as_point(start, "start")
         return self.maze.sample_free(self.np_random, self.scene.radius, avoid=origin,
                                      avoid_radius=max(self.goal_radius, MIN_SEPARATION), connected_to=origin)
+
+    def _draw_pair(self, goals: int = 20) -> tuple[tuple[float, float], tuple[float, float]]:
+        """``random_start`` and ``random_goal``: a goal anywhere a disc fits, then a start in its region at least
+        MIN_SEPARATION from it; a goal in a region too small for that is drawn again (up to ``goals`` times)."""
+        r, apart = self.scene.radius, max(self.goal_radius, MIN_SEPARATION)
+        for _ in range(goals - 1):
+            goal = self.maze.sample_free(self.np_random, r)
+            try:
+                return self.maze.sample_free(self.np_random, r, avoid=goal, avoid_radius=apart, connected_to=goal,
+                                             max_tries=4096), goal
+            except MazeError:
+                continue
+        goal = self.maze.sample_free(self.np_random, r)  # the last try's error names the map
+        return self.maze.sample_free(self.np_random, r, avoid=goal, avoid_radius=apart, connected_to=goal), goal
 
     def _warn_high_risk(self, sigma: float) -> None:
         """A warning where the map's fixed start or goal carries an immediate risk above :data:`HIGH_RISK` at the

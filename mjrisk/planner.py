@@ -14,6 +14,9 @@ for bounds above Delta where the plan for Delta passed; all at once with the veh
 states re-checked in the environment itself. One forward pass per step serves every sample, and a sample finds
 certified plans where the mean's plan for Delta' = 0 is still over the bound.
 
+A map-conditioned policy (trained on ``mjrisk/RandomMaze-*-v0``) plans on any map: ``plan(maze=...)``, with the same
+certificates, checked on that map.
+
 Executing a plan: a ``"state"`` certificate is about the plan's states: replay ``plan.actions`` open loop, or
 track ``plan.positions``. A ``"closed_loop"`` certificate is about the policy conditioned on
 ``plan.conditioned_delta`` (not the Delta asked for) in the loop: ``planner.act(obs, plan.conditioned_delta)``
@@ -177,7 +180,6 @@ class Planner:
         has no ``S`` / ``G``; map-conditioned policies only).
         A map outside the sizes the policy was trained on gets a warning: its perception is local, so it may plan
         there, and the certificate decides whether it did."""
-
         if not self.map_conditioned:
             raise ValueError(f"maze=: this policy was trained on one map ({self.env_id}); planning on another needs "
                              "a map-conditioned policy (trained on mjrisk/RandomMaze-*-v0, such as "
@@ -266,7 +268,10 @@ class Planner:
         (``training/two_rooms_dubins_swept_dual_warm.toml``: the car on the swept risk with those multipliers,
         started from the state dual run's networks; with its seeds 1 and 2 its raw policy keeps the closed-loop
         bound within 2 se at every Delta 0.05 ... 0.40, and it has closed-loop certified plans at every Delta;
-        ``results/bounds_study_two_rooms_dubins_swept_warm_d0.json``)."""
+        ``results/bounds_study_two_rooms_dubins_swept_warm_d0.json``) and ``RandomMaze-Point``
+        (``training/random_maze_point.toml``: any map and goal, trained on a new procedural map every episode; plan
+        on a map with ``plan(maze=...)``; what it was measured to do on maps it never saw, beside IRA, is in
+        ``results/generalize.json`` and ``docs/any-map.md``)."""
         if not isinstance(name, str) or name not in pretrained_names():  # a name, never a path
             raise KeyError(f"no pretrained policy {name!r}; shipped: {', '.join(pretrained_names()) or 'none'}")
         return cls.load(PRETRAINED_DIR / f"{name}.pt")

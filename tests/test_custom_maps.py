@@ -226,3 +226,13 @@ def test_a_sweep_copies_the_map_of_a_maze_file_not_its_path(tmp_path):
     assert copied.maze_map == MAP and copied.maze_file == "" and copied.epochs == 2
     plain = write_config(tmp_path, 'epochs = 3\n')
     assert _spec(plain, {}, [0])["config_text"] == "epochs = 3\n"  # other configs are copied as written
+
+
+def test_random_goals_skip_regions_too_small_for_a_start():
+    # A 1 x 2 pocket (row 0) beside a large room: a goal drawn there has no start MIN_SEPARATION away in it.
+    text = "..#######\n#########\n.........\n.........\n.........\n........."
+    env = gym.make("mjrisk/Maze-Point-v0", maze_map=text, start=(3.5, 1.5), goal=(4.5, 7.5), random_start=True,
+                   random_goal=True).unwrapped
+    for seed in range(60):
+        env.reset(seed=seed)
+        assert env.maze.region_of(env.position) == env.maze.region_of(env.goal) != env.maze.region_of((0.5, 0.5))
