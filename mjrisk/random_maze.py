@@ -92,7 +92,7 @@ class RandomMazeEnv(MazeEnv):
         first = self._fixed or random_maze((self.maze_size[0],) * 2, self.maze_families[0], 0)
         super().__init__(first, **kwargs)
         self.lidar = Lidar(self.maze, rays=rays, max_range=ray_range)  # checks rays and ray_range
-        self._route = Route(self.maze, self.maze.goal, lookahead=self.lookahead)
+        self._routes, self._routes_of = {}, None  # by goal, for the map self._routes_of
         self._body = self.model.body("vehicle/body").id
         n = self.lidar.rays
         car = self.vehicle.yaw is not None
@@ -139,15 +139,20 @@ class RandomMazeEnv(MazeEnv):
 
     # ------------------------------------------------------------------ observation and reward
     def _sync_route(self) -> Route:
-        if not np.array_equal(self._route.goal, self.goal) or self._route.maze is not self.maze:
-            self._route = Route(self.maze, self.goal, lookahead=self.lookahead)
-        return self._route
+        return self.route((self._gx, self._gy))
 
     def route(self, goal) -> Route:
-        """The route to ``goal`` on the current map (the planners' batched observations use it)."""
-        if np.array_equal(self._route.goal, np.asarray(goal, dtype=np.float64)) and self._route.maze is self.maze:
-            return self._route
-        return Route(self.maze, goal, lookahead=self.lookahead)
+        """The route to ``goal`` on the current map, computed once per map and goal (the episode's, and the few
+        goals the planners' batched observations ask for)."""
+        key = (float(goal[0]), float(goal[1]))
+        if self._routes_of is not self.maze:
+            self._routes, self._routes_of = {}, self.maze
+        route = self._routes.get(key)
+        if route is None:
+            if len(self._routes) >= 8:
+                self._routes.clear()
+            route = self._routes[key] = Route(self.maze, key, lookahead=self.lookahead)
+        return route
 
     def _observation(self) -> np.ndarray:
         """:meth:`batch_observation`'s layout for the vehicle here, with MuJoCo's ray casts (in Python floats: a

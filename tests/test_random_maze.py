@@ -115,7 +115,7 @@ def test_the_reward_is_the_route_length_and_obs_holds_no_position():
     env = gym.make("mjrisk/RandomMaze-Point-v0", maze=get_maze("TwoRooms")).unwrapped
     env.reset(seed=0)
     _, reward, *_ = env.step(np.zeros(2))
-    assert reward == pytest.approx(-env._route.geodesic_one(*env.position))
+    assert reward == pytest.approx(-env.route(env.goal).geodesic_one(*env.position))
     assert env.observation_space.shape == (16 + 4,)  # rays, goal offset, route offset: no coordinates
 
 
