@@ -135,7 +135,10 @@ def score_learned(planner, maze, start, goal, delta, *, rollouts, seed, closed_l
     """The certified state and closed-loop plans on ``maze``, each re-scored by other code."""
     env = planner._planning_env()
     sigma, radius, goal_radius = float(planner.meta["risk_noise_std"]), env.scene.radius, env.goal_radius
-    row = {}
+    raw = planner.plan(start=start, goal=goal, delta=delta, certify=None, maze=maze)  # the policy alone
+    s = score_path(maze, raw.positions, goal=goal, goal_radius=goal_radius, sigma=sigma, radius=radius)
+    row = {"raw_risk_state": s["risk"], "raw_success": s["success"],
+           "raw_within": s["success"] == 1.0 and s["risk"] <= delta}
     for certify in ("state", "closed_loop") if closed_loop else ("state",):
         t0 = time.perf_counter()
         plan = planner.plan(start=start, goal=goal, delta=delta, certify=certify, maze=maze)
@@ -195,7 +198,7 @@ def summarise(rows: list[dict], deltas) -> dict:
     """Rates (where IRA finds a plan, and on every kept pair), distance ratios and planning times."""
     def block(sel):
         ira = [r for r in sel if r["ira_ok"]]
-        out = {"pairs": len(sel), "ira_plans": len(ira),
+        out = {"pairs": len(sel), "ira_plans": len(ira), "raw_within_all_pairs": rate([r["raw_within"] for r in sel]),
                "state_certified_where_ira_plans": rate([r["state_certified"] for r in ira]),
                "cl_certified_where_ira_plans": rate([r.get("cl_certified", False) for r in ira]),
                "state_certified_all_pairs": rate([r["state_certified"] for r in sel]),
@@ -237,6 +240,9 @@ def zero_shot(planner, args, log) -> list[dict]:
                 warnings.simplefilter("ignore")  # a map outside the trained sizes (FlyTrapBig) is warned of
                 row = {"maze": name, "delta": d, **score_learned(planner, maze, maze.start, maze.goal, d,
                                                                  rollouts=args.rollouts, seed=7)}
+            env = planner._planning_env()
+            row |= score_ira(maze, maze.start, maze.goal, d, goal_radius=env.goal_radius, sigma=0.5,
+                             radius=env.scene.radius, rollouts=args.rollouts, seed=7)
             for per_map in PER_MAP.get(name, ()):
                 p = Planner.pretrained(per_map)
                 plan = p.plan(delta=d)
@@ -364,9 +370,17 @@ def main() -> None:
     }
     if "zero_shot" in result:
         zs = result["zero_shot"]
-        result["targets"]["zero_shot"] = {"target": "certified at every shipped maze and Delta",
+        result["targets"]["zero_shot"] = {"target": "certified (state) at every shipped maze and Delta",
                                           "measured": rate([r["state_certified"] for r in zs]),
                                           "met": all(r["state_certified"] for r in zs)}
+        for per_map in PER_MAP["OneObstacle"]:  # certified state distances, both planners', where both certified
+            ratios = [r["state_distance"] / r[f"per_map_{per_map}"] for r in zs
+                      if r["maze"] == "OneObstacle" and r["state_certified"] and r[f"per_map_{per_map}"] == r[
+                          f"per_map_{per_map}"]]
+            worst = max(ratios) if ratios else float("nan")
+            result["targets"][f"zero_shot_distance_vs_{per_map}"] = {
+                "target": "<= 1.05 at every Delta (OneObstacle, certified state plans)",
+                "measured": {"ratios": ratios, "worst": worst}, "met": bool(ratios) and worst <= 1.05}
     if "random_goals" in result:
         rg = result["random_goals"]["certified_and_rescored"]
         result["targets"]["random_goals"] = {"target": ">= 0.95", "measured": rg, "met": rg["rate"] >= 0.95}

@@ -202,3 +202,20 @@ def test_the_cli_plans_a_map_conditioned_policy_on_a_map_file(general_run, tmp_p
     capsys.readouterr()
     assert main(["eval", "--pretrained", "OneObstacle-Point", *flags]) == 2
     assert "trained on one map" in capsys.readouterr().err
+
+
+def test_the_shipped_map_conditioned_policy_plans_certified_on_unseen_maps():
+    planner = Planner.pretrained("RandomMaze-Point")
+    assert planner.map_conditioned and planner.random_goal
+    rng = np.random.default_rng([0x74657374, 0])  # a stream of its own: neither training's nor the benchmark's
+    certified = 0
+    for i, family in enumerate(["rooms", "blocks", "corridors"] * 2):
+        maze = random_maze((10, 10), family, rng, name=f"{family}-{i}")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            plan = planner.plan(maze=maze, delta=0.2)
+        assert plan.certified == (plan.reason == "")
+        if plan.certified:  # re-scored by the environment's exact risk, from its own states
+            certified += 1
+            assert plan.state_risk <= 0.2 and plan.success
+    assert certified >= 4  # what it does on 200 held-out maps is measured in results/generalize.json
