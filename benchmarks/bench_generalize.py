@@ -253,46 +253,64 @@ def zero_shot(planner, args, log) -> list[dict]:
     return rows
 
 
-def random_goals(path: str, args) -> dict:
+def random_goals(path: str, general, args) -> dict:
+    """Random (start, goal) pairs on OneObstacle: the ``random_goal`` policy of ``path`` and, on the same pairs,
+    the map-conditioned ``general`` planner, each certified plan re-scored; and whether IRA plans there."""
     planner = Planner.from_spec(path)
     env = planner._planning_env()
     rng = np.random.default_rng([HELD_OUT, 1])
-    flags = []
+    flags, general_flags, ira_flags, reasons = [], [], [], {}
     for _ in range(args.goal_pairs):
         start, goal = sample_start_goal(env.maze, rng, radius=env.scene.radius)
         for d in args.deltas:
-            plan = planner.plan(start=start, goal=goal, delta=d)
-            s = score_path(env.maze, plan.positions, goal=goal, goal_radius=env.goal_radius)
-            flags.append(plan.certified and s["risk"] <= d)
-    return {"policy": path, "pairs": args.goal_pairs, "certified_and_rescored": rate(flags)}
+            for who, p, out in ((path, planner, flags), ("general", general, general_flags)):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    plan = p.plan(start=start, goal=goal, delta=d, **({"maze": env.maze} if p is general else {}))
+                s = score_path(env.maze, plan.positions, goal=goal, goal_radius=env.goal_radius)
+                out.append(plan.certified and s["risk"] <= d)
+                if not plan.certified:
+                    why = plan.reason.split(" at ")[0]
+                    reasons.setdefault(who, {}).setdefault(why, 0)
+                    reasons[who][why] += 1
+            ira_flags.append(plan_ira(env.maze, d, start=start, goal=goal, n_waypoints=ira_waypoints(
+                env.maze, start, goal), time_limit=5.0, max_iter=15).success)
+    return {"policy": path, "pairs": args.goal_pairs, "deltas": list(args.deltas),
+            "certified_and_rescored": rate(flags), "map_conditioned_certified_and_rescored": rate(general_flags),
+            "ira_plans": rate(ira_flags), "why_not_certified": reasons}
 
 
 def figure(rows, summary, deltas, out: Path) -> None:
+    """Left: by Delta and family, the certified rates on every kept pair (state solid, closed loop dashed) and
+    the rate at which IRA plans (black); where IRA plans, every rate is in the JSON. Right: the distance ratio."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
-    for fam, style in zip(FAMILIES, ("-", "--", ":")):
-        sel = [r for r in rows if r["family"] == fam and r["ira_ok"]]
+    for fam, marker in zip(FAMILIES, ("o", "s", "^")):
+        sel = [r for r in rows if r["family"] == fam]
         if not sel:
             continue
-        for key, colour, label in (("state_certified", "C0", "state"), ("cl_certified", "C1", "closed loop")):
-            ys = [np.mean([r.get(key, False) for r in sel if r["delta"] == d]) if any(r["delta"] == d for r in sel)
-                  else np.nan for d in deltas]
-            a.plot(deltas, ys, style, color=colour, marker="o", label=f"{fam}, {label}")
-    ira = [np.mean([r["ira_ok"] for r in rows if r["delta"] == d]) for d in deltas]
-    a.plot(deltas, ira, color="k", marker="s", label="IRA plans (all kept pairs)")
-    a.set(xlabel="Delta", ylabel="certified rate where IRA plans", ylim=(0, 1.05), title="held-out maps")
-    a.legend(fontsize=7)
+
+        def by_delta(key, sel=sel):
+            return [np.mean([bool(r.get(key, False)) for r in sel if r["delta"] == d]) for d in deltas]
+        n = len({r["map_seed"] for r in sel})
+        a.plot(deltas, by_delta("state_certified"), "-", color="C0", marker=marker, label=f"{fam} ({n} maps), state")
+        a.plot(deltas, by_delta("cl_certified"), "--", color="C1", marker=marker, label=f"{fam}, closed loop")
+        a.plot(deltas, by_delta("ira_ok"), ":", color="k", marker=marker, label=f"{fam}, IRA plans")
+    a.set(xlabel="Delta", ylabel="rate on every kept (map, Delta) pair", ylim=(0, 1.05),
+          title="held-out maps: certified learned plans, and IRA")
+    a.legend(fontsize=6, loc="lower right")
     ratio = [r["state_distance"] / r["ira_distance"] for r in rows if r["ira_ok"] and r["state_certified"]]
     if ratio:
         b.hist(ratio, bins=30, color="C0")
         b.axvline(1.0, color="k", lw=1)
         b.axvline(float(np.median(ratio)), color="C3", lw=1, label=f"median {np.median(ratio):.3f}")
         b.legend()
-    b.set(xlabel="certified state plan distance / IRA's", ylabel="(map, Delta) pairs", title="distance")
+    b.set(xlabel="certified state plan distance / IRA's (same map and Delta)", ylabel="(map, Delta) pairs",
+          title="distance where both plan")
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
@@ -352,7 +370,7 @@ def main() -> None:
     if not args.no_zero_shot:
         result["zero_shot"] = zero_shot(planner, args, log)
     if args.random_goal_policy:
-        result["random_goals"] = random_goals(args.random_goal_policy, args)
+        result["random_goals"] = random_goals(args.random_goal_policy, planner, args)
     s = summary
     result["targets"] = {
         "state_certified_where_ira_plans": {"target": ">= 0.90",
@@ -382,8 +400,9 @@ def main() -> None:
                 "target": "<= 1.05 at every Delta (OneObstacle, certified state plans)",
                 "measured": {"ratios": ratios, "worst": worst}, "met": bool(ratios) and worst <= 1.05}
     if "random_goals" in result:
-        rg = result["random_goals"]["certified_and_rescored"]
-        result["targets"]["random_goals"] = {"target": ">= 0.95", "measured": rg, "met": rg["rate"] >= 0.95}
+        for key in ("certified_and_rescored", "map_conditioned_certified_and_rescored"):
+            rg = result["random_goals"][key]
+            result["targets"][f"random_goals_{key}"] = {"target": ">= 0.95", "measured": rg, "met": rg["rate"] >= 0.95}
     result["wall_time_s"] = time.perf_counter() - t_start
     figure(rows, summary, args.deltas, args.out.with_suffix(".png"))
     finish(result, args.out)
