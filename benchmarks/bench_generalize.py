@@ -316,6 +316,24 @@ def figure(rows, summary, deltas, out: Path) -> None:
     plt.close(fig)
 
 
+def held_out_targets(s: dict) -> dict:
+    """The issue's targets on the held-out maps, from :func:`summarise`'s summary ``s``."""
+    return {
+        "state_certified_where_ira_plans": {"target": ">= 0.90",
+                                            "measured": s["all"]["state_certified_where_ira_plans"],
+                                            "met": s["all"]["state_certified_where_ira_plans"]["rate"] >= 0.90},
+        "cl_certified_where_ira_plans": {"target": ">= 0.75", "measured": s["all"]["cl_certified_where_ira_plans"],
+                                         "met": s["all"]["cl_certified_where_ira_plans"]["rate"] >= 0.75},
+        "rescored_within": {"target": "every certified plan", "measured": s["rescored"],
+                            "met": s["rescored"]["state_within"]["k"] == s["rescored"]["state_within"]["n"]
+                            and s["rescored"]["cl_within_2se"]["k"] == s["rescored"]["cl_within_2se"]["n"]},
+        "distance_ratio_state": {"target": "median <= 1.0", "measured": s["distance_ratio_state"],
+                                 "met": s["distance_ratio_state"]["median"] <= 1.0},
+        "planning_time": {"target": "IRA / certified state >= 10 (medians)", "measured": s["planning_time"],
+                          "met": s["planning_time"]["ira_over_state"] >= 10.0},
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--policy", required=True, help="a map-conditioned run folder, policy.pt or pretrained:NAME")
@@ -340,9 +358,11 @@ def main() -> None:
     planner = Planner.from_spec(args.policy)
     if not planner.map_conditioned:
         parser.error(f"--policy {args.policy}: not a map-conditioned policy ({planner.env_id})")
-    seen = training_maps(Path(args.policy)) if not args.policy.startswith("pretrained:") else None
-    log(f"training drew {len(seen) if seen is not None else 'an unknown number of'} distinct maps")
-    kept, skipped = held_out(planner, args, seen, log)
+    seen = None
+    if args.maps and not args.policy.startswith("pretrained:"):
+        seen = training_maps(Path(args.policy))
+        log(f"training drew {len(seen) if seen is not None else 'an unknown number of'} distinct maps")
+    kept, skipped = held_out(planner, args, seen, log) if args.maps else ([], {})
     rows = []
     for n, (i, family, maze, (start, goal), ira_rows) in enumerate(kept):
         for d in args.deltas:
@@ -354,7 +374,7 @@ def main() -> None:
             rows.append(row)
         if (n + 1) % 10 == 0:
             log(f"planned on {n + 1} of {len(kept)} maps")
-    summary = summarise(rows, args.deltas)
+    summary = summarise(rows, args.deltas) if rows else None
     result = {
         "command": " ".join(["python", "benchmarks/bench_generalize.py"] + sys.argv[1:]),
         "machine": {"platform": platform.platform(), "python": platform.python_version(), "threads": args.threads},
@@ -371,21 +391,7 @@ def main() -> None:
         result["zero_shot"] = zero_shot(planner, args, log)
     if args.random_goal_policy:
         result["random_goals"] = random_goals(args.random_goal_policy, planner, args)
-    s = summary
-    result["targets"] = {
-        "state_certified_where_ira_plans": {"target": ">= 0.90",
-                                            "measured": s["all"]["state_certified_where_ira_plans"],
-                                            "met": s["all"]["state_certified_where_ira_plans"]["rate"] >= 0.90},
-        "cl_certified_where_ira_plans": {"target": ">= 0.75", "measured": s["all"]["cl_certified_where_ira_plans"],
-                                         "met": s["all"]["cl_certified_where_ira_plans"]["rate"] >= 0.75},
-        "rescored_within": {"target": "every certified plan", "measured": s["rescored"],
-                            "met": s["rescored"]["state_within"]["k"] == s["rescored"]["state_within"]["n"]
-                            and s["rescored"]["cl_within_2se"]["k"] == s["rescored"]["cl_within_2se"]["n"]},
-        "distance_ratio_state": {"target": "median <= 1.0", "measured": s["distance_ratio_state"],
-                                 "met": s["distance_ratio_state"]["median"] <= 1.0},
-        "planning_time": {"target": "IRA / certified state >= 10 (medians)", "measured": s["planning_time"],
-                          "met": s["planning_time"]["ira_over_state"] >= 10.0},
-    }
+    result["targets"] = {} if summary is None else held_out_targets(summary)
     if "zero_shot" in result:
         zs = result["zero_shot"]
         result["targets"]["zero_shot"] = {"target": "certified (state) at every shipped maze and Delta",
@@ -404,7 +410,8 @@ def main() -> None:
             rg = result["random_goals"][key]
             result["targets"][f"random_goals_{key}"] = {"target": ">= 0.95", "measured": rg, "met": rg["rate"] >= 0.95}
     result["wall_time_s"] = time.perf_counter() - t_start
-    figure(rows, summary, args.deltas, args.out.with_suffix(".png"))
+    if rows:
+        figure(rows, summary, args.deltas, args.out.with_suffix(".png"))
     finish(result, args.out)
 
 
