@@ -12,6 +12,7 @@ import hashlib
 import json
 import math
 import os
+import stat
 import warnings
 import zipfile
 from pathlib import Path
@@ -70,9 +71,22 @@ def atomic_save(obj: dict[str, Any], path: Path) -> None:
         os.fsync(f.fileno())
 
 
+def check_regular_file(path: Path, what: str = "") -> None:
+    """Raise :class:`CheckpointError` unless ``path`` is (or links to) a regular file; ``FileNotFoundError`` where
+    nothing is there."""
+    mode = os.stat(path).st_mode  # follows symlinks
+    if not stat.S_ISREG(mode):
+        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a folder" if stat.S_ISDIR(mode) else \
+            "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "not a regular file"
+        raise CheckpointError(f"{path}{what}: {kind}, not a regular file; refusing to read it (a FIFO would block "
+                              "forever, a device has no end)")
+
+
 def safe_load(path: Path, expected_format: str) -> dict[str, Any]:
     """Load a ``.pt`` file with ``weights_only=True`` (tensors and plain containers only, no code) and verify its
-    content hash. A file from before content hashes loads with a warning."""
+    content hash. A file from before content hashes loads with a warning. Only a regular file is read (through
+    symlinks): a FIFO would block the reader forever and a device such as /dev/zero has no end."""
+    check_regular_file(path)
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except FileNotFoundError:

@@ -28,7 +28,7 @@ import torch
 from mjrisk import warm_start
 from mjrisk._io import FolderLock, atomic_write_text
 from mjrisk.buffer import ReplayBuffer
-from mjrisk.checkpoints import POLICY_FORMAT, STATE_FORMAT, atomic_save, policy_epoch, safe_load
+from mjrisk.checkpoints import POLICY_FORMAT, STATE_FORMAT, atomic_save, check_regular_file, policy_epoch, safe_load
 from mjrisk.config import TrainConfig
 from mjrisk.cpu import ThreadGovernor
 from mjrisk.sac import RiskSAC
@@ -394,6 +394,7 @@ class Trainer:
         self._episode = env_state["episode"]
         # Rows written after the checkpoint (a run killed between checkpoints) are redone.
         progress = self.run_dir / "progress.csv"
+        check_regular_file(progress)
         with open(progress, newline="") as f:
             rows = [r for r in csv.DictReader(f) if int(r["epoch"]) <= self.epoch]
         buf = io.StringIO()

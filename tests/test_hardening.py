@@ -460,3 +460,24 @@ def test_output_files_are_checked_before_any_work(tmp_path, capsys):
     bench = subprocess.run([sys.executable, "benchmarks/bench_eval.py", "--out", str(tmp_path / "no" / "x.json")],
                            capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent)
     assert bench.returncode == 2 and "argument --out" in bench.stderr and "does not exist" in bench.stderr
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
+def test_policy_and_checkpoint_files_that_are_not_regular_files_are_refused_not_read(tmp_path):
+    # A FIFO blocks a reader forever and /dev/zero never ends (the issue: 24 GB of RSS): each is refused by name,
+    # in a child process with a time-out, so a regression fails here instead of hanging the suite.
+    fifo_run = tmp_path / "fifo"
+    fifo_run.mkdir()
+    os.mkfifo(fifo_run / "policy.pt")
+    zero_run = tmp_path / "zero"
+    zero_run.mkdir()
+    (zero_run / "policy.pt").symlink_to("/dev/zero")
+    for run, kind in ((fifo_run, "a FIFO"), (zero_run, "a device")):
+        code = (f"import mjrisk\ntry:\n    mjrisk.Planner.load({str(run)!r})\n"
+                "except Exception as e:\n    print(type(e).__name__, e)")
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+        assert f"CheckpointError {run / 'policy.pt'}: {kind}, not a regular file" in out.stdout, out.stdout + out.stderr
+    from mjrisk.checkpoints import STATE_FORMAT, CheckpointError, safe_load
+
+    with pytest.raises(CheckpointError, match="a folder, not a regular file"):
+        safe_load(tmp_path, STATE_FORMAT)
