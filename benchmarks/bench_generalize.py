@@ -51,7 +51,10 @@ from mjrisk.planner import Planner
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "generalize.json"
 HELD_OUT = 0x68656C64  # "held": the held-out maps' seed stream, used by nothing else
 DELTAS = (0.05, 0.1, 0.2, 0.3)
-PER_MAP = {"OneObstacle": ("OneObstacle-Point", "OneObstacle-Point-dual")}
+#: The per-map pretrained policies a zero-shot plan is set beside, by vehicle and map.
+PER_MAP = {"point": {"OneObstacle": ("OneObstacle-Point", "OneObstacle-Point-dual")},
+           "dubins": {"TwoRooms": ("TwoRooms-Dubins", "TwoRooms-Dubins-dual")}}
+NO_IRA = {"ira_ok": False, "ira_status": "not run: IRA plans for the point mass"}
 
 
 def clopper_pearson(k: int, n: int, level: float = 0.95) -> list[float]:
@@ -162,7 +165,8 @@ def score_learned(planner, maze, start, goal, delta, *, rollouts, seed, closed_l
 
 # ---------------------------------------------------------------------- the study
 def held_out(planner, args, seen: set[bytes] | None, log):
-    """Held-out maps with a start and goal IRA plans between, and what was skipped on the way."""
+    """Held-out maps with a start and goal IRA plans between, and what was skipped on the way. For the car, which
+    IRA does not plan for, every held-out map with its own start and goal."""
     sizes = planner.meta.get("maze_size", [8, 12])
     families = planner.meta.get("maze_families", list(FAMILIES))
     env = planner._planning_env()
@@ -178,6 +182,9 @@ def held_out(planner, args, seen: set[bytes] | None, log):
             skipped["seen_in_training"] += 1
             continue
         pair, ira_rows = (maze.start, maze.goal), None
+        if env.vehicle.name != "point":
+            kept.append((i - 1, family, maze, pair, {d: dict(NO_IRA) for d in args.deltas}))
+            continue
         for _ in range(args.pair_tries):
             rows = {d: score_ira(maze, *pair, d, goal_radius=env.goal_radius, sigma=0.5, radius=env.scene.radius,
                                  rollouts=args.rollouts, seed=i) for d in args.deltas}
@@ -242,8 +249,9 @@ def zero_shot(planner, args, log) -> list[dict]:
                                                                  rollouts=args.rollouts, seed=7)}
             env = planner._planning_env()
             row |= score_ira(maze, maze.start, maze.goal, d, goal_radius=env.goal_radius, sigma=0.5,
-                             radius=env.scene.radius, rollouts=args.rollouts, seed=7)
-            for per_map in PER_MAP.get(name, ()):
+                             radius=env.scene.radius, rollouts=args.rollouts, seed=7) \
+                if env.vehicle.name == "point" else dict(NO_IRA)
+            for per_map in PER_MAP[env.vehicle.name].get(name, ()):
                 p = Planner.pretrained(per_map)
                 plan = p.plan(delta=d)
                 s = score_path(maze, plan.positions, goal=maze.goal, goal_radius=p._planning_env().goal_radius)
@@ -397,14 +405,21 @@ def main() -> None:
         result["targets"]["zero_shot"] = {"target": "certified (state) at every shipped maze and Delta",
                                           "measured": rate([r["state_certified"] for r in zs]),
                                           "met": all(r["state_certified"] for r in zs)}
-        for per_map in PER_MAP["OneObstacle"]:  # certified state distances, both planners', where both certified
-            ratios = [r["state_distance"] / r[f"per_map_{per_map}"] for r in zs
-                      if r["maze"] == "OneObstacle" and r["state_certified"] and r[f"per_map_{per_map}"] == r[
-                          f"per_map_{per_map}"]]
-            worst = max(ratios) if ratios else float("nan")
-            result["targets"][f"zero_shot_distance_vs_{per_map}"] = {
-                "target": "<= 1.05 at every Delta (OneObstacle, certified state plans)",
-                "measured": {"ratios": ratios, "worst": worst}, "met": bool(ratios) and worst <= 1.05}
+        for name, policies in PER_MAP[planner.vehicle].items():  # certified state distances, where both certified
+            for per_map in policies:
+                ratios = [r["state_distance"] / r[f"per_map_{per_map}"] for r in zs
+                          if r["maze"] == name and r["state_certified"] and r[f"per_map_{per_map}"] == r[
+                              f"per_map_{per_map}"]]
+                worst = max(ratios) if ratios else float("nan")
+                result["targets"][f"zero_shot_distance_vs_{per_map}"] = {
+                    "target": f"<= 1.05 at every Delta ({name}, certified state plans)",
+                    "measured": {"ratios": ratios, "worst": worst}, "met": bool(ratios) and worst <= 1.05}
+    if summary is not None and planner.vehicle != "point":  # the car: no IRA to compare with
+        car = summary["all"]["state_certified_all_pairs"]
+        result["targets"] = {"car_state_certified_all_pairs": {"target": ">= 0.80", "measured": car,
+                                                               "met": car["rate"] >= 0.80},
+                             **{k: v for k, v in result["targets"].items() if not k.endswith("where_ira_plans")
+                                and k not in ("distance_ratio_state", "planning_time")}}
     if "random_goals" in result:
         for key in ("certified_and_rescored", "map_conditioned_certified_and_rescored"):
             rg = result["random_goals"][key]

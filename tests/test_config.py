@@ -66,7 +66,7 @@ def test_all_shipped_configs_are_tested():
         "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian",
         "two_rooms_dubins_swept", "one_obstacle_dual", "one_obstacle_swept_dual", "two_rooms_dubins_dual",
         "two_rooms_dubins_swept_dual", "two_rooms_dubins_swept_dual_warm", "random_maze_point",
-        "one_obstacle_random_goal"}
+        "one_obstacle_random_goal", "random_maze_dubins"}
 
 
 def test_the_random_goal_config_is_the_dual_one_with_random_goals():
