@@ -89,11 +89,10 @@ class RandomMazeEnv(MazeEnv):
             raise ValueError(f"lookahead must be an integer in [1, 16], got {lookahead!r}")
         self.lookahead = int(lookahead)
         self._fixed = None if maze is None else as_maze(maze, "maze")
+        self._rays, self._ray_range = rays, ray_range  # checked by the first Lidar, in _build
         first = self._fixed or random_maze((self.maze_size[0],) * 2, self.maze_families[0], 0)
         super().__init__(first, **kwargs)
-        self.lidar = Lidar(self.maze, rays=rays, max_range=ray_range)  # checks rays and ray_range
         self._routes, self._routes_of = {}, None  # by goal, for the map self._routes_of
-        self._body = self.model.body("vehicle/body").id
         n = self.lidar.rays
         car = self.vehicle.yaw is not None
         low = [-1.0, -1.0, 0.0] * car + [0.0] * n + [-1.0] * 4
@@ -109,8 +108,12 @@ class RandomMazeEnv(MazeEnv):
     def _use(self, maze: Maze) -> None:
         if maze is not self.maze:
             self._build(maze)
-            self.lidar = Lidar(maze, rays=self.lidar.rays, max_range=self.lidar.max_range)
-            self._body = self.model.body("vehicle/body").id
+
+    def _build(self, maze: Maze) -> None:
+        """:meth:`MazeEnv._build`, and the rays against this map's walls."""
+        super()._build(maze)
+        self.lidar = Lidar(self.maze, rays=self._rays, max_range=self._ray_range)
+        self._body = self.model.body("vehicle/body").id
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
