@@ -71,14 +71,14 @@ def atomic_save(obj: dict[str, Any], path: Path) -> None:
         os.fsync(f.fileno())
 
 
-def check_regular_file(path: Path, what: str = "") -> None:
+def check_regular_file(path: Path) -> None:
     """Raise :class:`CheckpointError` unless ``path`` is (or links to) a regular file; ``FileNotFoundError`` where
     nothing is there."""
     mode = os.stat(path).st_mode  # follows symlinks
     if not stat.S_ISREG(mode):
         kind = "a FIFO" if stat.S_ISFIFO(mode) else "a folder" if stat.S_ISDIR(mode) else \
             "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "not a regular file"
-        raise CheckpointError(f"{path}{what}: {kind}, not a regular file; refusing to read it (a FIFO would block "
+        raise CheckpointError(f"{path}: {kind}, not a regular file; refusing to read it (a FIFO would block "
                               "forever, a device has no end)")
 
 

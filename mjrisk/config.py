@@ -244,7 +244,9 @@ class TrainConfig:
     @property
     def map_conditioned(self) -> bool:
         """Whether the run trains on maps drawn per episode (``mjrisk/RandomMaze-*-v0``): a policy for any map."""
-        return "/RandomMaze-" in self.env_id
+        from mjrisk.registration import draws_maps
+
+        return draws_maps(self.env_id)
 
     @property
     def conditioned(self) -> bool:

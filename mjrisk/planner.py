@@ -168,7 +168,9 @@ class Planner:
     @property
     def map_conditioned(self) -> bool:
         """Whether the policy plans on any map (trained on maps drawn per episode, seen through its sensors)."""
-        return "/RandomMaze-" in self.env_id
+        from mjrisk.registration import draws_maps
+
+        return draws_maps(self.env_id)
 
     @property
     def maze(self):

@@ -16,28 +16,17 @@ def env_ids() -> list[str]:
     return ids + [f"mjrisk/Maze-{v}-v0" for v in VEHICLE_IDS] + [f"mjrisk/RandomMaze-{v}-v0" for v in VEHICLE_IDS]
 
 
+def draws_maps(env_id: str) -> bool:
+    """Whether ``env_id`` draws a new map every episode (``mjrisk/RandomMaze-*-v0``): a policy trained there is
+    map-conditioned and plans on any map."""
+    return "/RandomMaze-" in env_id
+
+
 def env_kwargs(env_id: str, *, maze_map: str = "", start=(), goal=(), maze_size=(), maze_families=()) -> dict:
     """The keywords beside ``env_id`` that make a run's or a policy's environment: the map of a ``Maze-*`` id, its
     start and goal where the map has no ``S`` / ``G``; the sizes and families a ``RandomMaze-*`` id draws maps
     from. Checked here, once for every reader (a config, a policy file): a ``ValueError`` names the key at
     fault. Shipped mazes take none of them. Empty values are absent keys."""
-    drawn = {k: v for k, v in (("maze_size", maze_size), ("maze_families", maze_families)) if len(v)}
-    if "/RandomMaze-" in env_id:
-        from mjrisk.random_maze import check_families, check_size
-
-        if maze_map or len(start) or len(goal):
-            raise ValueError(f"maze_map, start and goal do not apply to {env_id}: it draws its maps (plan on a "
-                             "map of your own with Planner.plan(maze=...))")
-        out = {}
-        if "maze_size" in drawn:
-            out["maze_size"] = list(check_size(list(drawn["maze_size"])[0] if len(drawn["maze_size"]) == 1
-                                               else tuple(drawn["maze_size"])))
-        if "maze_families" in drawn:
-            out["maze_families"] = list(check_families(tuple(drawn["maze_families"])))
-        return out
-    if drawn:
-        raise ValueError(f"{', '.join(drawn)} applies to mjrisk/RandomMaze-*-v0 (maps drawn per episode), not {env_id}")
-    custom = "/Maze-" in env_id
     if not isinstance(maze_map, str):
         raise ValueError(f"maze_map must be a str of ASCII rows, got {type(maze_map).__name__}")
     points = {}
@@ -49,7 +38,23 @@ def env_kwargs(env_id: str, *, maze_map: str = "", start=(), goal=(), maze_size=
                 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
             raise ValueError(f"{key} must be a pair [x, y] of numbers (or absent), got {value!r}")
         points[key] = (float(value[0]), float(value[1]))
-    if not custom:
+    drawn = {k: v for k, v in (("maze_size", maze_size), ("maze_families", maze_families)) if len(v)}
+    if draws_maps(env_id):
+        from mjrisk.random_maze import check_families, check_size
+
+        if maze_map or points:
+            raise ValueError(f"maze_map, start and goal do not apply to {env_id}: it draws its maps (plan on a "
+                             "map of your own with Planner.plan(maze=...))")
+        out = {}
+        if "maze_size" in drawn:
+            out["maze_size"] = list(check_size(list(drawn["maze_size"])[0] if len(drawn["maze_size"]) == 1
+                                               else tuple(drawn["maze_size"])))
+        if "maze_families" in drawn:
+            out["maze_families"] = list(check_families(tuple(drawn["maze_families"])))
+        return out
+    if drawn:
+        raise ValueError(f"{', '.join(drawn)} applies to mjrisk/RandomMaze-*-v0 (maps drawn per episode), not {env_id}")
+    if "/Maze-" not in env_id:
         given = [k for k, v in (("maze_map", maze_map), *points.items()) if v]
         if given:
             raise ValueError(f"{', '.join(given)} applies to mjrisk/Maze-*-v0 (a map of your own); {env_id} is a "
