@@ -94,6 +94,14 @@ def strict_json(obj: Any) -> Any:
     return obj
 
 
+def csv_cell(value: Any) -> str:
+    """One CSV field: a float in full precision (``repr``), a value never measured (NaN) as an empty field, as
+    :func:`strict_json` writes ``null``: a ``nan`` token parses as a float that no one measured."""
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(value)
+    return str(value)
+
+
 def write_json(obj: Any, path: str | os.PathLike) -> None:
     """``obj`` as strict, indented JSON (:func:`strict_json`), written atomically."""
     atomic_write_text(json.dumps(strict_json(obj), indent=2, allow_nan=False) + "\n", path)

@@ -35,14 +35,16 @@ class TrainConfig:
     ``mjrisk/Maze-{Point,Dubins}-v0`` with a map of your own (``maze_map`` or ``maze_file``)."""
     maze_map: str = ""
     """The ASCII map of a ``mjrisk/Maze-*-v0`` run, inline (``#`` wall, ``.`` free, ``S`` start, ``G`` goal; a TOML
-    multi-line string). Data, never code; the run's ``config.toml`` and ``policy.pt`` carry it."""
+    multi-line string). Data, never code; the run's ``config.toml`` and ``policy.pt`` carry it. Beside a
+    ``mjrisk/RandomMaze-*-v0`` id: the one map every episode keeps, seen through the same perception (a policy
+    trained on it plans on other maps too)."""
     maze_file: str = ""
     """A text file holding the ASCII map instead of ``maze_map`` (relative to the config file's folder). It is read
     once, when the config is loaded, into ``maze_map``: a run's resolved config holds the map, not the path."""
     start: tuple[float, ...] = ()
-    """The map's fixed start ``[x, y]`` where it has no ``S`` cell (``mjrisk/Maze-*-v0`` only)."""
+    """The map's fixed start ``[x, y]`` where it has no ``S`` cell (with ``maze_map`` only)."""
     goal: tuple[float, ...] = ()
-    """The map's goal ``[x, y]`` where it has no ``G`` cell (``mjrisk/Maze-*-v0`` only)."""
+    """The map's goal ``[x, y]`` where it has no ``G`` cell (with ``maze_map`` only)."""
     maze_size: tuple[int, ...] = ()
     """``mjrisk/RandomMaze-*-v0``: the least and the largest side ``[lo, hi]`` of the maps drawn (empty: the env's
     default, :data:`mjrisk.random_maze.DEFAULT_SIZE`)."""
@@ -243,7 +245,8 @@ class TrainConfig:
 
     @property
     def map_conditioned(self) -> bool:
-        """Whether the run trains on maps drawn per episode (``mjrisk/RandomMaze-*-v0``): a policy for any map."""
+        """Whether the run's policy perceives its map (``mjrisk/RandomMaze-*-v0``): one for any map, trained on
+        maps drawn per episode or on the one ``maze_map``."""
         from mjrisk.registration import draws_maps
 
         return draws_maps(self.env_id)
@@ -356,6 +359,8 @@ def _number(name: str, value: Any, kind: str, source: str) -> int | float:
 
 
 def _validate(c: TrainConfig) -> None:
+    from mjrisk.risk import MIN_SIGMA
+
     def need(ok: bool, key: str, what: str) -> None:
         if not ok:
             raise ConfigError(f"{key} {what}, got {getattr(c, key)!r}")
@@ -408,6 +413,8 @@ def _validate(c: TrainConfig) -> None:
     need(len(c.hidden) > 0 and all(h > 0 for h in c.hidden), "hidden", "must be a non-empty list of sizes > 0")
     for key in ("lr", "risk_lr", "tau", "risk_noise_std"):
         need(math.isfinite(getattr(c, key)) and getattr(c, key) > 0, key, "must be a finite number > 0")
+    need(c.risk_noise_std >= MIN_SIGMA, "risk_noise_std",
+         f"must be >= {MIN_SIGMA:g} (below it the risk is a step the estimators do not resolve)")
     need(0.0 <= c.process_noise_std < math.inf, "process_noise_std", "must be >= 0")
     need(0.0 <= c.gamma <= 1.0, "gamma", "must be in [0, 1]")
     need(c.tau <= 1.0, "tau", "must be in (0, 1]")

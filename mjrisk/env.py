@@ -17,7 +17,7 @@ import numpy as np
 
 from mjrisk.maze import MIN_SEPARATION, Maze, MazeError, as_point, get_maze
 from mjrisk.physics import Mover
-from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, ExactRisk, make_estimator
+from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, ExactRisk, check_samples, check_sigma, make_estimator
 from mjrisk.scene import DEFAULT_RADIUS, Scene
 from mjrisk.swept import SweptRisk
 from mjrisk.vehicles import VEHICLE_TYPES
@@ -29,7 +29,7 @@ HIGH_RISK = 0.3
 
 
 def _nonneg(name: str, value: Any) -> float:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+    if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
     return float(value)
 
@@ -134,8 +134,8 @@ class MazeEnv(gym.Env):
         if self.goal_radius <= 0.0:
             raise ValueError(f"goal_radius must be > 0 (a goal region of no size is never reached), "
                              f"got {goal_radius!r}")
-        if isinstance(risk_samples, bool) or not isinstance(risk_samples, (int, np.integer)) or risk_samples < 1:
-            raise ValueError(f"risk_samples must be a positive integer, got {risk_samples!r}")
+        check_samples(risk_samples)
+        check_sigma(risk_noise_std, "risk_noise_std")
         self.process_noise_std = _nonneg("process_noise_std", process_noise_std)
         self.action_noise_std = _nonneg("action_noise_std", action_noise_std)
         self.random_start, self.random_goal = random_start, random_goal
@@ -153,6 +153,10 @@ class MazeEnv(gym.Env):
         self._renderer = None
         self._build(maze)
         self.maze.check_point(self.maze.start, what="start", radius=self.scene.radius)
+        if not random_goal and self.maze.region_of(self.maze.start) != self.maze.region_of(self.maze.goal):
+            raise MazeError(f"goal {self.maze.goal} cannot be reached from start {self.maze.start} on map "
+                            f"{self.maze.name!r}: walls separate them (give a goal in the start's region, or "
+                            "random_goal=True)")
         self._warn_high_risk(risk_noise_std)
 
         h, w = (float(s) for s in self.maze.shape)
@@ -201,7 +205,7 @@ class MazeEnv(gym.Env):
             self.maze.check_point(start, what="start", radius=self.scene.radius)
         elif self.random_start:
             start = self.maze.sample_free(self.np_random, self.scene.radius, avoid=goal,
-                                          avoid_radius=self.goal_radius)
+                                          avoid_radius=self.goal_radius, connected_to=goal)
         else:
             start = self.maze.start
         self.vehicle.reset()

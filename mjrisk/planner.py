@@ -69,6 +69,9 @@ DEFAULT_MAX_ROLLOUTS = 16000
 SEARCH_RESOLUTION = 16
 #: Plans sampled from the policy's distribution for a ``"state"`` certificate, by default.
 DEFAULT_SAMPLES = 128
+#: Ceilings on what one :meth:`Planner.plan` may ask for: each is far above any use measured (500 executions per
+#: try, 128 samples, 100-step episodes), and keeps a mistyped count an error instead of hours or a memory error.
+MAX_STEPS, MAX_ROLLOUTS, MAX_SAMPLES, MAX_EVALS = 10_000, 1_000_000, 100_000, 64
 #: Bounds above Delta whose mean plans a ``"state"`` certificate draws in its batch, spaced from Delta to the
 #: ceiling as the squares of ``linspace(0, 1)``: denser near Delta, where plans that still pass lie.
 MEAN_LEVELS_ABOVE = 16
@@ -162,8 +165,12 @@ class Planner:
         return {**data, "risk_noise_std": self.meta["risk_noise_std"]}
 
     def make_env(self, **kwargs) -> gym.Env:
-        """A new environment of the policy's (``gym.make``; ``kwargs`` such as ``render_mode`` go to it)."""
-        return gym.make(self.env_id, **{**self.env_kwargs, **kwargs})
+        """A new environment of the policy's (``gym.make``; ``kwargs`` such as ``render_mode`` go to it; a
+        map-conditioned policy's ``maze=`` replaces the map its file carries)."""
+        own = self.env_kwargs
+        if "maze" in kwargs:
+            own = {k: v for k, v in own.items() if k not in ("maze_map", "start", "goal")}
+        return gym.make(self.env_id, **{**own, **kwargs})
 
     @property
     def map_conditioned(self) -> bool:
@@ -372,10 +379,16 @@ class Planner:
         """
         if isinstance(delta, (bool, str)) or not (0.0 <= float(delta) <= 1.0):
             raise ValueError(f"delta must be in [0, 1], got {delta!r}")
-        for name, value, least in (("max_steps", max_steps, 1), ("rollouts", rollouts, 1), ("samples", samples, 0),
-                                   ("max_rollouts", max_rollouts, 1)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
-                raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+        for name, value, least, most in (("max_steps", max_steps, 1, MAX_STEPS), ("samples", samples, 0, MAX_SAMPLES),
+                                         ("rollouts", rollouts, 1, MAX_ROLLOUTS),
+                                         ("max_rollouts", max_rollouts, 1, MAX_ROLLOUTS),
+                                         ("max_evals", max_evals, 1, MAX_EVALS)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not least <= value <= most:
+                raise ValueError(f"{name} must be an integer in [{least}, {most:,}], got {value!r}")
+        if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0.0 < alpha < 1.0:
+            raise ValueError(f"alpha (the certificate's error probability) must be in (0, 1), got {alpha!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**63:
+            raise ValueError(f"seed must be an integer in [0, 2**63), got {seed!r}")
         if certify is not None and certify not in MEASURES:
             raise ValueError(f"certify must be one of {MEASURES} or None, got {certify!r}")
         delta = float(delta)

@@ -72,6 +72,8 @@ class RandomMazeEnv(MazeEnv):
         maze_size: the least and largest side of a drawn map (rows and columns drawn independently), or one side.
         maze_families: the :mod:`mjrisk.mazegen` families drawn from, uniformly.
         maze: one map for every episode (a :class:`~mjrisk.maze.Maze` or ASCII text) instead of drawn ones.
+        maze_map, start, goal: the same as ASCII text, with its start and goal where it has no ``S`` / ``G`` (how
+            a config's ``maze_map`` reaches this env: a perceiving policy trained on one map).
         rays, ray_range, lookahead: the perception (:mod:`mjrisk.perception`).
         random_start, random_goal: on a drawn map its start and goal are always drawn; on a given map (``maze``,
             or ``options["maze"]``) they are its own unless these are set (then drawn as :class:`MazeEnv` does).
@@ -81,9 +83,13 @@ class RandomMazeEnv(MazeEnv):
     def __init__(self, *, maze_size=DEFAULT_SIZE, maze_families=FAMILIES, maze: Maze | str | None = None,
                  rays: int = DEFAULT_RAYS, ray_range: float = DEFAULT_RANGE, lookahead: int = DEFAULT_LOOKAHEAD,
                  **kwargs: Any):
-        for key in ("maze_map", "start", "goal"):
-            if kwargs.get(key) is not None:
-                raise TypeError(f"RandomMazeEnv takes maze= (one map) or draws maps; not {key}=")
+        maze_map, start, goal = (kwargs.pop(k, None) for k in ("maze_map", "start", "goal"))
+        if maze_map is not None:  # the ASCII form of maze=, as a config and a policy file carry it
+            if maze is not None:
+                raise TypeError("RandomMazeEnv takes maze= or maze_map=, not both")
+            maze = as_maze(maze_map, "maze_map", start=start, goal=goal)
+        elif start is not None or goal is not None:
+            raise TypeError("RandomMazeEnv takes start= and goal= only with maze_map= (one map of ASCII text)")
         self.maze_size, self.maze_families = check_size(maze_size), check_families(maze_families)
         if isinstance(lookahead, bool) or not isinstance(lookahead, (int, np.integer)) or not 1 <= lookahead <= 16:
             raise ValueError(f"lookahead must be an integer in [1, 16], got {lookahead!r}")

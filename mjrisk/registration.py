@@ -25,8 +25,9 @@ def draws_maps(env_id: str) -> bool:
 def env_kwargs(env_id: str, *, maze_map: str = "", start=(), goal=(), maze_size=(), maze_families=()) -> dict:
     """The keywords beside ``env_id`` that make a run's or a policy's environment: the map of a ``Maze-*`` id, its
     start and goal where the map has no ``S`` / ``G``; the sizes and families a ``RandomMaze-*`` id draws maps
-    from. Checked here, once for every reader (a config, a policy file): a ``ValueError`` names the key at
-    fault. Shipped mazes take none of them. Empty values are absent keys."""
+    from, or the one map it keeps (``maze_map``, perceived as a drawn map is). Checked here, once for every
+    reader (a config, a policy file): a ``ValueError`` names the key at fault. Shipped mazes take none of them.
+    Empty values are absent keys."""
     if not isinstance(maze_map, str):
         raise ValueError(f"maze_map must be a str of ASCII rows, got {type(maze_map).__name__}")
     points = {}
@@ -42,9 +43,17 @@ def env_kwargs(env_id: str, *, maze_map: str = "", start=(), goal=(), maze_size=
     if draws_maps(env_id):
         from mjrisk.random_maze import check_families, check_size
 
-        if maze_map or points:
-            raise ValueError(f"maze_map, start and goal do not apply to {env_id}: it draws its maps (plan on a "
-                             "map of your own with Planner.plan(maze=...))")
+        if maze_map.strip():  # one map, perceived as a drawn one is: trained there, it still plans anywhere
+            if drawn:
+                raise ValueError(f"{', '.join(drawn)} and maze_map: {env_id} draws maps of those sizes and families, "
+                                 "or keeps the one map given; not both")
+            from mjrisk.maze import Maze
+
+            Maze.from_ascii(maze_map, **points)
+            return {"maze_map": maze_map, **points}
+        if points:
+            raise ValueError(f"{', '.join(points)} applies to {env_id} only with maze_map (one map of your own): "
+                             "on the maps it draws, every episode draws its start and goal")
         out = {}
         if "maze_size" in drawn:
             out["maze_size"] = list(check_size(list(drawn["maze_size"])[0] if len(drawn["maze_size"]) == 1

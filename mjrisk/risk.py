@@ -71,17 +71,46 @@ def probe_model(maze: Maze, name: str, block: int, geom: mujoco.mjtGeom, size: l
     return model, probes
 
 
-def _check_sigma(sigma: float) -> float:
-    if not (isinstance(sigma, (int, float)) and math.isfinite(sigma) and sigma > 0.0):
-        raise ValueError(f"risk noise std (sigma) must be a positive number, got {sigma!r}")
+#: The least noise the estimators resolve: below it the risk is a step function of the position, and the closed
+#: form's ratios (distances over sigma, one over sigma squared) leave the floats (1e-310 gave NaN at breakpoints).
+MIN_SIGMA = 1e-6
+#: The most noisy positions one query draws: each costs 16 bytes per queried position, so a ceiling keeps a
+#: mistyped count a clear error instead of a memory error (10**9 asked 15 GiB at an env's first reset).
+MAX_SAMPLES = 1_000_000
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+
+
+def check_sigma(sigma: float, name: str = "sigma") -> float:
+    """The risk noise std ``sigma``: a finite number of at least :data:`MIN_SIGMA`."""
+    if not (_is_number(sigma) and math.isfinite(sigma) and MIN_SIGMA <= sigma):
+        raise ValueError(f"{name} (the risk noise std) must be a finite number >= {MIN_SIGMA:g} (below it the risk "
+                         f"is a step the estimators do not resolve), got {sigma!r}")
     return float(sigma)
+
+
+def check_radius(radius: float) -> float:
+    """The vehicle's radius for a risk estimate: a number in ``[0, 0.5)`` (a disc narrower than a cell)."""
+    if not (_is_number(radius) and 0.0 <= radius < 0.5):
+        raise ValueError(f"radius must be a number in [0, 0.5) (map units: a disc narrower than a cell), "
+                         f"got {radius!r}")
+    return float(radius)
+
+
+def check_samples(samples: int, name: str = "risk_samples") -> int:
+    """A Monte Carlo sample count: an integer in ``[1, MAX_SAMPLES]``."""
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or not 1 <= samples <= MAX_SAMPLES:
+        raise ValueError(f"{name} must be an integer in [1, {MAX_SAMPLES:,}], got {samples!r}")
+    return int(samples)
 
 
 class ExactRisk:
     """Closed-form immediate risk for axis-aligned walls (see the module docstring for the disc bound)."""
 
     def __init__(self, maze: Maze, *, radius: float = DEFAULT_RADIUS, sigma: float = DEFAULT_SIGMA):
-        self.maze, self.radius, self.sigma = maze, float(radius), _check_sigma(sigma)
+        self.maze, self.radius, self.sigma = maze, check_radius(radius), check_sigma(sigma)
         r = self.radius
         h, w = (float(s) for s in maze.shape)
         grown = [(b.x0 - r, b.y0 - r, b.x1 + r, b.y1 + r) for b in maze.wall_boxes()]
@@ -161,9 +190,8 @@ class MonteCarloRisk:
 
     def __init__(self, maze: Maze, *, radius: float = DEFAULT_RADIUS, sigma: float = DEFAULT_SIGMA,
                  samples: int = DEFAULT_SAMPLES):
-        if not (isinstance(samples, (int, np.integer)) and samples > 0):
-            raise ValueError(f"risk_samples must be a positive integer, got {samples!r}")
-        self.maze, self.radius, self.sigma, self.samples = maze, float(radius), _check_sigma(sigma), int(samples)
+        self.maze, self.radius, self.sigma = maze, check_radius(radius), check_sigma(sigma)
+        self.samples = check_samples(samples)
         self._block = min(self.samples, PROBE_BLOCK)
         self.model, probes = probe_model(maze, "risk-probes", self._block, mujoco.mjtGeom.mjGEOM_SPHERE,
                                          [self.radius, 0, 0])
@@ -223,7 +251,8 @@ def make_estimator(maze: Maze | str, *, method: str = "exact", radius: float = D
     if isinstance(maze, str):
         maze = get_maze(maze)
     key = (maze.name, maze.to_ascii(), maze.start, maze.goal)
-    return _estimator(key, method, float(radius), _check_sigma(sigma), int(samples) if method == "mc" else 0)
+    return _estimator(key, method, check_radius(radius), check_sigma(sigma),
+                      check_samples(samples) if method == "mc" else 0)
 
 
 def immediate_risk(maze: Maze | str, positions: np.ndarray, *, method: str = "exact",

@@ -44,7 +44,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from mjrisk._io import FolderLock, atomic_write_text, is_number, strict_json, write_json
+from mjrisk._io import FolderLock, atomic_write_text, csv_cell, is_number, strict_json, write_json
 from mjrisk.config import ConfigError, TrainConfig, parse_value, resolve_config, toml_value
 
 #: The bounds at which a trial's policy is calibrated (the reproduction's).
@@ -320,7 +320,7 @@ def _write_results(out: Path, spec: dict, rows: list[dict], summary: list[dict])
     fields = list(rows[0]) if rows else []
     writer = csv.DictWriter(buf, fields)
     writer.writeheader()
-    writer.writerows({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()} for r in rows)
+    writer.writerows({k: csv_cell(v) for k, v in r.items()} for r in rows)
     atomic_write_text(buf.getvalue(), out / "sweep.csv")
     table = summary_table(summary, list(spec["grid"]))
     write_json({**spec, "rows": rows, "summary": summary, "table": table}, out / "sweep.json")

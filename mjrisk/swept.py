@@ -23,7 +23,16 @@ import mujoco
 import numpy as np
 
 from mjrisk.maze import Maze
-from mjrisk.risk import DEFAULT_SAMPLES, DEFAULT_SIGMA, PROBE_BLOCK, _as_positions, _check_sigma, probe_model
+from mjrisk.risk import (
+    DEFAULT_SAMPLES,
+    DEFAULT_SIGMA,
+    PROBE_BLOCK,
+    _as_positions,
+    check_radius,
+    check_samples,
+    check_sigma,
+    probe_model,
+)
 from mjrisk.scene import DEFAULT_RADIUS
 
 ENGINES = ("mujoco", "numpy")
@@ -89,12 +98,10 @@ class SweptRisk:
 
     def __init__(self, maze: Maze, *, radius: float = DEFAULT_RADIUS, sigma: float = DEFAULT_SIGMA,
                  samples: int = DEFAULT_SAMPLES, engine: str = "mujoco"):
-        if not (isinstance(samples, (int, np.integer)) and samples > 0):
-            raise ValueError(f"risk_samples must be a positive integer, got {samples!r}")
         if engine not in ENGINES:
             raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
-        self.maze, self.radius, self.sigma = maze, float(radius), _check_sigma(sigma)
-        self.samples, self.engine = int(samples), engine
+        self.maze, self.radius, self.sigma = maze, check_radius(radius), check_sigma(sigma)
+        self.samples, self.engine = check_samples(samples), engine
         h, w = maze.shape
         self._extent = np.array([h, w], dtype=np.float64)
         if engine == "mujoco":

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from mjrisk import warm_start
-from mjrisk._io import FolderLock, atomic_write_text
+from mjrisk._io import FolderLock, atomic_write_text, csv_cell
 from mjrisk.buffer import ReplayBuffer
 from mjrisk.checkpoints import POLICY_FORMAT, STATE_FORMAT, atomic_save, check_regular_file, policy_epoch, safe_load
 from mjrisk.config import TrainConfig
@@ -192,6 +192,11 @@ class Trainer:
         for _ in range(steps):
             a = self._policy_action()
             obs, reward, terminated, truncated, info = self.env.step(self.norm.action(a))
+            if not (math.isfinite(info["risk"]) and math.isfinite(reward)):  # named here, not as a loss later
+                raise TrainingError(
+                    f"the environment returned risk {info['risk']} and reward {reward} at env step "
+                    f"{self.env_steps} (epoch {self.epoch + 1}); training stopped: check the environment's risk "
+                    "model and its noise (risk_noise_std)")
             next_obs = self.norm.obs(obs[:-1]).tolist()
             next_delta = float(obs[-1])
             row = [*ep["obs"], *a.tolist(), reward, *next_obs, float(terminated), ep["delta"], next_delta,
@@ -324,7 +329,7 @@ class Trainer:
 
     def _append_progress(self, row: dict[str, Any]) -> None:
         with open(self.run_dir / "progress.csv", "a", newline="") as f:
-            csv.DictWriter(f, PROGRESS_FIELDS).writerow({k: _fmt(row[k]) for k in PROGRESS_FIELDS})
+            csv.DictWriter(f, PROGRESS_FIELDS).writerow({k: csv_cell(row[k]) for k in PROGRESS_FIELDS})
 
     # ------------------------------------------------------------------ checkpoints
     def export_policy(self) -> dict[str, Any]:
@@ -335,7 +340,7 @@ class Trainer:
                 "constraint": self.config.constraint,
                 "delta_range": [self.config.delta_low, self.config.delta_high], **self.norm.to_meta(),
                 **self.config.env_kwargs()}
-        if self.config.map_conditioned:  # any map, any goal
+        if self.config.map_conditioned and not self.config.maze_map:  # maps drawn per episode: any map, any goal
             meta["random_goal"] = True
         else:
             meta.update(random_goal=self.config.random_goal, trained_goal=list(self.eval_env.unwrapped.maze.goal))
@@ -472,12 +477,6 @@ def _clear_unstarted(run_dir: Path) -> None:
             raise TrainingError(f"{path} is not a regular file written by a run; not touching it")
         if path.is_file():
             path.unlink()
-
-
-def _fmt(value: Any) -> str:
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
 
 
 def _tensorboard(run_dir: Path, purge_step: int | None = None):

@@ -3,10 +3,12 @@ import dataclasses
 import inspect
 import re
 
+import gymnasium as gym
 import pytest
 
 from mjrisk import config as config_module
 from mjrisk.config import ConfigError, TrainConfig, configs_dir, resolve_config
+from mjrisk.maze import get_maze
 
 
 def test_every_key_is_documented_in_the_dataclass():
@@ -69,11 +71,16 @@ def test_all_shipped_configs_are_tested():
         "one_obstacle_random_goal", "random_maze_dubins"}
 
 
-def test_the_random_goal_config_is_the_dual_one_with_random_goals():
+def test_the_random_goal_config_is_the_dual_one_with_random_goals_seen_through_perception():
     c = TrainConfig.load(resolve_config("one_obstacle_random_goal"))
     dual = TrainConfig.load(resolve_config("one_obstacle_dual"))
-    assert c.random_goal and not dual.random_goal
-    assert c.replace(random_goal=False, epochs=dual.epochs) == dual
+    assert c.random_goal and not dual.random_goal and c.map_conditioned
+    one_obstacle = get_maze("OneObstacle")
+    env = gym.make(c.env_id, **c.env_kwargs()).unwrapped
+    assert env.maze.walls.tolist() == one_obstacle.walls.tolist()
+    assert (env.maze.start, env.maze.goal) == (one_obstacle.start, one_obstacle.goal)
+    same = c.replace(random_goal=False, epochs=dual.epochs, env_id=dual.env_id, maze_map="", start=(), goal=())
+    assert same == dual
 
 
 def test_the_map_conditioned_config_draws_maps():
@@ -82,7 +89,8 @@ def test_the_map_conditioned_config_draws_maps():
     assert c.env_kwargs() == {"maze_size": [8, 12]}
     for override, message in (("maze_size=[4, 9]", "maze_size"), ("maze_families=['caves']", "maze_families"),
                               ("maze_families=[1]", "maze_families must be a list of strings"),
-                              ("maze_map='S.G'", "maze_map, start and goal do not apply")):
+                              ("maze_map='S.....G'", "maze_size and maze_map"),
+                              ("start=[1.5, 1.5]", "start applies to mjrisk/RandomMaze-Point-v0 only with maze_map")):
         with pytest.raises(ConfigError, match=re.escape(message)):
             TrainConfig.load(resolve_config("random_maze_point"), [override])
     with pytest.raises(ConfigError, match="maze_size applies to mjrisk/RandomMaze"):

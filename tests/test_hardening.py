@@ -210,7 +210,8 @@ PINCHED = "S#..\n#...\n..#.\n.#.G"
 
 @pytest.mark.parametrize("vehicle", ["Point", "Dubins"])
 def test_no_vehicle_passes_between_walls_that_meet_at_a_corner(vehicle):
-    env = gym.make(f"mjrisk/Maze-{vehicle}-v0", maze_map=PINCHED, process_noise_std=0.5, random_start=True).unwrapped
+    env = gym.make(f"mjrisk/Maze-{vehicle}-v0", maze_map=PINCHED, process_noise_std=0.5, random_start=True,
+                   random_goal=True).unwrapped  # the map's start and goal lie in separate regions
     lab = env.maze.regions()
     assert lab.max() >= 1  # the map has sealed regions
     crossings = 0
@@ -232,11 +233,12 @@ def test_every_consumer_sees_the_corner_seal():
     from mjrisk.swept import segments_touch_walls
 
     maze = Maze.from_ascii("S#\n#G")
-    env = gym.make("mjrisk/Maze-Point-v0", maze_map="S#\n#G").unwrapped
-    env.reset(seed=0)
+    env = gym.make("mjrisk/Maze-Point-v0", maze_map=".#.\n#S.\n..G").unwrapped
+    env.reset(seed=0, options={"start": (0.5, 0.5)})  # the sealed corner cell
     env.step(np.ones(2))
     assert np.all(env.position < 1.0)  # it stops short of the pinch (was [1.58, 1.58])
-    assert len(maze.seal_boxes()) == 1 and len(env.scene.wall_geoms) == len(maze.wall_boxes()) + 4
+    assert len(maze.seal_boxes()) == 1 and len(env.maze.seal_boxes()) == 1
+    assert len(env.scene.wall_geoms) == len(env.maze.wall_boxes()) + 4
     assert segments_touch_walls(maze, np.array([[0.5, 0.5]]), np.array([[1.5, 1.5]]), 0.1).all()
     assert ExactRisk(maze, radius=0.1, sigma=0.05).at(1.0, 1.0) == pytest.approx(1.0)
     assert plan_ira(maze, 0.3, goal_radius=0.3, n_waypoints=4).status != "optimal"

@@ -131,10 +131,46 @@ def test_a_drawn_map_is_never_warned_of_but_a_given_one_is():
 
 def test_bad_arguments_name_themselves():
     for kwargs, message in (({"maze_size": (4, 9)}, "maze_size"), ({"maze_size": (9, 8)}, "maze_size"),
-                            ({"maze_families": ("caves",)}, "maze_families"), ({"maze_map": "S.G"}, "maze_map"),
+                            ({"maze_families": ("caves",)}, "maze_families"),
+                            ({"maze_map": "S.x.G"}, "unknown character"),
+                            ({"maze_map": "S...G", "maze": "S...G"}, "maze= or maze_map=, not both"),
+                            ({"start": (1.5, 1.5)}, "only with maze_map="),
                             ({"lookahead": 0}, "lookahead"), ({"rays": 1}, "rays")):
         with pytest.raises((ValueError, TypeError), match=message):
             gym.make("mjrisk/RandomMaze-Point-v0", **kwargs)
+
+
+def test_maze_map_keeps_one_map_and_draws_goals_on_it():
+    text = get_maze("OneObstacle").to_ascii()
+    env = gym.make("mjrisk/RandomMaze-Point-v0", maze_map=text, start=(2.0, 5.0), goal=(9.0, 5.0),
+                   random_goal=True).unwrapped
+    goals = set()
+    for seed in range(5):
+        obs, _ = env.reset(seed=seed)
+        assert env.maze.to_ascii() == text and env.observation_space.contains(obs)
+        goals.add(tuple(env.goal))
+    assert len(goals) == 5  # drawn per episode, on the one map
+    fixed = gym.make("mjrisk/RandomMaze-Point-v0", maze_map=text, start=(2.0, 5.0), goal=(9.0, 5.0),
+                     random_start=False).unwrapped
+    fixed.reset(seed=3)
+    assert (tuple(fixed.position), tuple(fixed.goal)) == ((2.0, 5.0), (9.0, 5.0))
+
+
+def test_a_policy_trained_on_one_perceived_map_plans_there_and_on_others(tmp_path):
+    text = get_maze("OneObstacle").to_ascii()
+    config = tiny(env_id="mjrisk/RandomMaze-Point-v0", maze_map=text, start=(2.0, 5.0), goal=(9.0, 5.0),
+                  random_goal=True, epochs=1, checkpoint_every=1)
+    planner = Planner.load(Trainer(config, tmp_path / "run", quiet=True).train())
+    assert planner.map_conditioned and planner.random_goal and planner.meta["maze_map"] == text
+    assert planner.maze.to_ascii() == text and planner.goal_note((8.0, 2.0)) == ""
+    plan = planner.plan(goal=(8.0, 2.0), delta=0.2, samples=0, certify=None)
+    assert plan.goal == (8.0, 2.0) and plan.positions[0].tolist() == [2.0, 5.0]
+    two_rooms = get_maze("TwoRooms")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        planner.plan(maze=two_rooms, delta=0.2, samples=0, certify=None)
+    env = planner.make_env(maze=planner.maze).unwrapped  # the map it plans on replaces the one its file carries
+    assert env.maze is two_rooms
 
 
 # ---------------------------------------------------------------------- training and planning on unseen maps

@@ -1,0 +1,128 @@
+"""What is refused before any work: noise below what the estimators resolve, statistics that mean nothing, sizes
+past a documented ceiling, maps whose goal cannot be reached (issue 27, items 4 to 6)."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import mjrisk  # noqa: F401
+from mjrisk.config import ConfigError, TrainConfig, resolve_config
+from mjrisk.maze import MazeError, get_maze
+from mjrisk.planner import MAX_STEPS, Planner
+from mjrisk.risk import MAX_SAMPLES, MIN_SIGMA, ExactRisk, immediate_risk, make_estimator
+from mjrisk.swept import SweptRisk
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return Planner.pretrained("OneObstacle-Point")
+
+
+# ---------------------------------------------------------------------- noise the estimators resolve
+@pytest.mark.parametrize("sigma", [1e-310, 1e-7, True, float("nan"), 0.0])
+def test_noise_below_the_floor_is_refused_by_every_reader(sigma):
+    with pytest.raises(ValueError, match="risk_noise_std"):
+        gym.make("mjrisk/OneObstacle-Point-v0", risk_noise_std=sigma)
+    with pytest.raises(ValueError, match="sigma"):
+        make_estimator("OneObstacle", sigma=sigma)
+    if not isinstance(sigma, bool):
+        with pytest.raises(ConfigError, match="risk_noise_std"):
+            TrainConfig.load(resolve_config("one_obstacle"), [f"risk_noise_std={sigma!r}"])
+
+
+def test_the_closed_form_is_finite_at_the_floor_on_every_breakpoint_and_corner():
+    maze = get_maze("TwoRooms")
+    est = ExactRisk(maze, radius=0.1, sigma=MIN_SIGMA)
+    xs, ys = np.meshgrid(est._xs, est._ys, indexing="ij")  # where the closed form's pieces meet
+    points = np.concatenate([np.stack([xs.ravel(), ys.ravel()], 1), est._corners[:, :2]])
+    assert np.isfinite(est(points)).all()
+    assert all(np.isfinite(est.at(float(x), float(y))) for x, y in points[::7])
+    assert ((est(points) >= 0) & (est(points) <= 1)).all()
+
+
+# ---------------------------------------------------------------------- risk arguments
+@pytest.mark.parametrize(("kwargs", "name"), [
+    ({"radius": -1.0}, "radius"), ({"radius": float("nan")}, "radius"), ({"radius": 5.0}, "radius"),
+    ({"radius": True}, "radius"), ({"method": "mc", "samples": 2.5}, "samples"),
+    ({"method": "mc", "samples": True}, "samples"), ({"method": "mc", "samples": MAX_SAMPLES + 1}, "samples"),
+])
+def test_risk_queries_check_their_arguments(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        immediate_risk("OneObstacle", np.array([[2.0, 2.0]]), rng=np.random.default_rng(0), **kwargs)
+
+
+def test_sample_counts_have_a_ceiling_everywhere_they_allocate():
+    with pytest.raises(ValueError, match=r"risk_samples must be an integer in \[1, 1,000,000\]"):
+        gym.make("mjrisk/OneObstacle-Point-v0", risk_samples=10**9)
+    with pytest.raises(ValueError, match="risk_samples"):
+        SweptRisk(get_maze("OneObstacle"), samples=10**9)
+
+
+# ---------------------------------------------------------------------- plan arguments, before any rollout
+@pytest.mark.parametrize(("kwargs", "name"), [
+    ({"alpha": 1.0}, "alpha"), ({"alpha": 5.0}, "alpha"), ({"alpha": 20.0}, "alpha"), ({"alpha": -1}, "alpha"),
+    ({"alpha": 0.0}, "alpha"), ({"alpha": True}, "alpha"),
+    ({"samples": 10**9}, "samples"), ({"rollouts": 10**9}, "rollouts"), ({"max_rollouts": 10**9}, "max_rollouts"),
+    ({"max_steps": 10**12}, "max_steps"), ({"max_evals": 10**6}, "max_evals"),
+    ({"seed": -1}, "seed"), ({"seed": 2**70}, "seed"), ({"seed": 1.5}, "seed"),
+])
+def test_plan_refuses_statistics_and_sizes_that_mean_nothing(planner, kwargs, name):
+    with pytest.raises(ValueError, match=f"^{name} "):
+        planner.plan(delta=0.2, certify="closed_loop", **kwargs)
+
+
+def test_the_largest_step_count_allowed_still_ends(planner):
+    plan = planner.plan(goal=(0.5, 0.5), delta=0.2, max_steps=MAX_STEPS, certify=None)  # the goal is never reached
+    assert len(plan.positions) <= MAX_STEPS + 1
+
+
+# ---------------------------------------------------------------------- maps
+def test_a_map_whose_goal_cannot_be_reached_from_its_start_is_refused():
+    sealed = "S#...\n##...\n....G"
+    with pytest.raises(MazeError, match=r"goal \(2.5, 4.5\) cannot be reached from start \(0.5, 0.5\)"):
+        gym.make("mjrisk/Maze-Point-v0", maze_map=sealed)
+    gym.make("mjrisk/Maze-Point-v0", maze_map=sealed, random_goal=True)  # goals drawn in the start's region
+
+
+def test_random_starts_are_drawn_where_the_goal_can_be_reached():
+    two_regions = "..#......\n..#......\n###......\n.........\n........G"
+    env = gym.make("mjrisk/Maze-Point-v0", maze_map=two_regions, start=(4.5, 0.5), random_start=True).unwrapped
+    goal_region = env.maze.region_of(env.maze.goal)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for seed in range(40):
+            env.reset(seed=seed)
+            assert env.maze.region_of(tuple(env.position)) == goal_region
+
+
+# ---------------------------------------------------------------------- training on a risk that is not a number
+def test_a_non_finite_risk_stops_training_with_the_cause_named(tmp_path):
+    from mjrisk.trainer import Trainer, TrainingError
+    from tests.test_trainer import tiny
+
+    trainer = Trainer(tiny(epochs=1), tmp_path / "run", quiet=True)
+
+    class NotANumber:  # an estimator gone wrong (what sigma = 1e-310 did at breakpoints before the floor)
+        def at(self, x, y):
+            return float("nan")
+
+    trainer.env.unwrapped.risk = NotANumber()
+    with pytest.raises(TrainingError, match="returned risk nan"):
+        trainer.train()
+
+
+def test_progress_csv_leaves_what_was_never_measured_empty(tmp_path):
+    import csv
+
+    from mjrisk.trainer import Trainer
+    from tests.test_trainer import tiny
+
+    run = Trainer(tiny(epochs=1, steps_per_epoch=5, warmup_steps=0, updates_per_epoch=0), tmp_path / "run",
+                  quiet=True).train()
+    text = (run / "progress.csv").read_text()
+    (row,) = csv.DictReader(text.splitlines())
+    assert "nan" not in text.lower()
+    assert row["train_episodes"] == "0" and row["train_return"] == "" and row["loss_q"] == ""  # no episode, no update
+    assert float(row["eval_return"]) < 0
