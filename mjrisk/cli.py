@@ -95,7 +95,7 @@ def _check_env_id(env_id: str, flag: str = "--env") -> None:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from mjrisk.config import ConfigError, TrainConfig, resolve_config
-    from mjrisk.trainer import Trainer, TrainingError
+    from mjrisk.trainer import TrainingError, open_run
 
     if args.seeds is not None:
         return _train_seeds(args)
@@ -115,7 +115,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         config = TrainConfig.load(run_dir / "config.toml", args.set)
         if args.video:
             _check_video_folder(args.video, "--video")
-        trainer = Trainer(config, run_dir, resume=True)
+        trainer = open_run(config, run_dir)  # stopped before its first checkpoint: started again
     else:
         if args.config is None:
             raise ConfigError("give a CONFIG (a .toml file or a shipped name such as one_obstacle) or --resume")
@@ -125,7 +125,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         run_dir = Path(args.out) if args.out else Path("runs") / f"{path.stem}-seed{config.seed}"
         if args.video:
             _check_video_folder(args.video, "--video", made_here=run_dir)
-        trainer = Trainer(config, run_dir)
+        trainer = open_run(config, run_dir)  # the same command after a kill goes on (a run of another config: refused)
     print(f"training {config.env_id} ({config.algo}, {config.epochs} epochs) into {run_dir}", file=sys.stderr)
     trainer.train()
     print(f"done: {run_dir}/policy.pt, {run_dir}/progress.csv")
@@ -137,15 +137,17 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _train_seeds(args: argparse.Namespace) -> int:
-    """``train CONFIG --seeds 0-2``: one new run folder per seed, ``--jobs`` runs at a time (:mod:`mjrisk.pool`)."""
+    """``train CONFIG --seeds 0-2``: one run folder per seed, ``--jobs`` runs at a time (:mod:`mjrisk.pool`); the
+    same command again finishes what it finds (each seed's run resumed, or started again, :func:`open_run`)."""
     from mjrisk.config import ConfigError, TrainConfig, resolve_config
     from mjrisk.cpu import usable_cpus
     from mjrisk.pool import run_pool, threads_per_job, train_run
     from mjrisk.sweep import parse_seeds
-    from mjrisk.trainer import holds_run
+    from mjrisk.trainer import describe_folder
 
     if args.seed is not None or args.resume is not None or args.video:
-        raise ConfigError("--seeds trains new runs: drop --seed, --resume and --video (render a run afterwards)")
+        raise ConfigError("--seeds trains (or finishes) one run per seed: drop --seed, --resume and --video "
+                          "(render a run afterwards)")
     if args.config is None:
         raise ConfigError("give a CONFIG (a .toml file or a shipped name such as one_obstacle) with --seeds")
     path = resolve_config(args.config)
@@ -157,8 +159,7 @@ def _train_seeds(args: argparse.Namespace) -> int:
     for seed in seeds:
         config = TrainConfig.load(path, list(args.set) + threads + [f"seed={seed}"])
         run_dir = parent / f"{path.stem}-seed{seed}"
-        if holds_run(run_dir):
-            raise ConfigError(f"{run_dir} already holds a run; resume it with --resume {run_dir}, or use another --out")
+        describe_folder(run_dir, config)  # a run of another config there: refused before any seed trains
         calls.append((config, run_dir))
     print(f"training {config.env_id} ({config.algo}, {config.epochs} epochs), seeds {', '.join(map(str, seeds))}, "
           f"{jobs} at a time, into {parent}/{path.stem}-seed<N>", file=sys.stderr)
@@ -374,7 +375,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a .toml file, or a shipped config name (one_obstacle, two_rooms_dubins, ...)")
     p.add_argument("--seed", type=int, default=None, help="overrides the config's seed")
     p.add_argument("--out", default=None,
-                   help="run directory (default runs/<config>-seed<N>); with --seeds, the folder of the runs")
+                   help="run directory (default runs/<config>-seed<N>); with --seeds, the folder of the runs. A "
+                        "folder holding this config's run goes on: resumed from its checkpoint, or started again "
+                        "where it stopped before the first")
     p.add_argument("--seeds", default=None, metavar="SEEDS",
                    help="train several seeds, a range 0-2 or a list 0,3,5, each into <out>/<config>-seed<N> "
                         "(--out default runs), --jobs at a time")

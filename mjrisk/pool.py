@@ -63,7 +63,8 @@ def exit_with_parent(parent: int, every_s: float = 1.0) -> None:
 
 
 def train_run(config: TrainConfig, run_dir: Path) -> Path:
-    """Train ``config`` into the new run folder ``run_dir`` (quietly, as a pool job)."""
-    from mjrisk.trainer import Trainer
+    """Train ``config`` into ``run_dir`` (quietly, as a pool job): a new run, or the one there resumed or started
+    again (:func:`mjrisk.trainer.open_run`)."""
+    from mjrisk.trainer import open_run
 
-    return Trainer(config, run_dir, quiet=True).train()
+    return open_run(config, run_dir, quiet=True).train()

@@ -12,7 +12,7 @@ Both ``.pt`` files are written atomically: a kill at any moment leaves the previ
 from __future__ import annotations
 
 import csv
-import io
+import dataclasses
 import json
 import math
 import sys
@@ -183,8 +183,8 @@ class Trainer:
         if not np.all(np.isfinite(a)):
             raise TrainingError(
                 f"the policy's action became {a.tolist()} at env step {self.env_steps} (epoch {self.epoch + 1}): "
-                f"its weights diverged (last losses: {self._last_losses}); training stopped. The last good "
-                f"checkpoint ({self.run_dir / 'checkpoint.pt'}) is kept; lower the learning rates.")
+                f"its weights diverged (last losses: {self._last_losses}); training stopped. "
+                f"{self._kept_checkpoint()}; lower the learning rates.")
         return a
 
     def _collect(self, steps: int) -> None:
@@ -286,9 +286,8 @@ class Trainer:
                    if c.updates_per_epoch and not math.isfinite(stats[k])]
             if bad:
                 raise TrainingError(
-                    f"{bad[0]} became {stats[bad[0]]} at epoch {self.epoch + 1}; training stopped. The last good "
-                    f"checkpoint ({self.run_dir / 'checkpoint.pt'}) is kept; lower the learning rates or "
-                    "check the environment's rewards.")
+                    f"{bad[0]} became {stats[bad[0]]} at epoch {self.epoch + 1}; training stopped. "
+                    f"{self._kept_checkpoint()}; lower the learning rates or check the environment's rewards.")
             self._last_losses = ", ".join(f"{k} {stats[k]:.4g}" for k in ("loss_q", "loss_er", "loss_pi"))
             row = {"epoch": self.epoch + 1, "env_steps": self.env_steps, "updates": self.updates}
             row.update(self.evaluate())
@@ -332,6 +331,12 @@ class Trainer:
             csv.DictWriter(f, PROGRESS_FIELDS).writerow({k: csv_cell(row[k]) for k in PROGRESS_FIELDS})
 
     # ------------------------------------------------------------------ checkpoints
+    def _kept_checkpoint(self) -> str:
+        path = self.run_dir / "checkpoint.pt"
+        if path.exists():
+            return f"The last good checkpoint ({path}, epoch {policy_epoch(self.run_dir)}) is kept"
+        return "No checkpoint was written yet (the same command starts the run again)"
+
     def export_policy(self) -> dict[str, Any]:
         meta = {"env_id": self.config.env_id, "risk_noise_std": self.config.risk_noise_std,
                 "conditioned": self.config.conditioned, "budget": self.config.budget,
@@ -397,16 +402,7 @@ class Trainer:
         self.env.set_state(env_state["bound"])
         _time_limit(self.env)._elapsed_steps = env_state["elapsed"]
         self._episode = env_state["episode"]
-        # Rows written after the checkpoint (a run killed between checkpoints) are redone.
-        progress = self.run_dir / "progress.csv"
-        check_regular_file(progress)
-        with open(progress, newline="") as f:
-            rows = [r for r in csv.DictReader(f) if int(r["epoch"]) <= self.epoch]
-        buf = io.StringIO()
-        w = csv.DictWriter(buf, PROGRESS_FIELDS, lineterminator="\r\n")
-        w.writeheader()
-        w.writerows(rows)
-        atomic_write_text(buf.getvalue(), progress)
+        reconcile_progress(self.run_dir / "progress.csv", self.epoch)
 
 
 def evaluate_episode(agent: RiskSAC, norm: Normalizer, env: RiskBound, delta: float, *, seed: int,
@@ -443,6 +439,81 @@ def evaluate_episode(agent: RiskSAC, norm: Normalizer, env: RiskBound, delta: fl
     return {"eval_return": ret, "eval_success": float(info["is_success"]), "eval_risk": info["execution_risk"],
             "eval_distance": info["path_length"], "eval_steps": float(steps), "eval_first_touch": first_touch,
             "eval_touched": float(touched)}
+
+
+#: progress.csv is read whole at resume; 1,000 epochs take about 400 KB, so this bounds a file that is not one.
+MAX_PROGRESS_BYTES = 64 * 1024 * 1024
+
+
+def reconcile_progress(path: Path, epoch: int) -> None:
+    """Make ``path`` (a run's ``progress.csv``) hold exactly the rows of epochs ``1..epoch``, the checkpoint's:
+    rows after it (a run killed between checkpoints, a torn last row) are dropped, to be redone. Anything else
+    is refused with a :class:`TrainingError` naming the file and line, and the file is left as it is: a header
+    that is not a progress.csv's, a row of epochs 1..epoch missing, out of order or malformed (continuing would
+    lose rows or keep wrong ones)."""
+    check_regular_file(path)
+    size = path.stat().st_size
+    if size > MAX_PROGRESS_BYTES:
+        raise TrainingError(f"cannot resume: {path} is {size:,} bytes, more than a progress.csv holds "
+                            f"({MAX_PROGRESS_BYTES:,} at most)")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise TrainingError(f"cannot resume: {path} is not UTF-8 text ({err.reason} at byte {err.start})") from None
+    lines = text.splitlines(keepends=True)
+    if not lines or next(csv.reader(lines[:1])) != PROGRESS_FIELDS:
+        raise TrainingError(f"cannot resume: {path} does not begin with a progress.csv header "
+                            f"({','.join(PROGRESS_FIELDS[:3])},...); restore the file or train into a new folder")
+    kept = []
+    for number, line in enumerate(lines[1:epoch + 1], start=2):
+        cells = next(csv.reader([line]), [])
+        whole = line.endswith("\n") and len(cells) == len(PROGRESS_FIELDS)
+        if not (whole and cells[0] == str(len(kept) + 1) and cells[1].isdigit()):
+            raise TrainingError(
+                f"cannot resume: {path}, line {number}, is not epoch {len(kept) + 1}'s row ({line[:60].strip()!r}); "
+                f"the checkpoint is at epoch {epoch}, so rows 1 to {epoch} must be there: restore the file, or "
+                "train into a new folder")
+        kept.append(line)
+    if len(kept) < epoch:
+        raise TrainingError(f"cannot resume: {path} holds the rows of epochs 1 to {len(kept)}, the checkpoint is at "
+                            f"epoch {epoch}: the rows of the epochs after {len(kept)} would be lost; restore the "
+                            "file, or train into a new folder")
+    if len(lines) != epoch + 1:  # rows after the checkpoint: redone
+        atomic_write_text("".join(lines[:1] + kept), path)
+
+
+def describe_folder(run_dir: Path, config: TrainConfig) -> str:
+    """What ``run_dir`` holds for a run of ``config``: ``"new"`` (no run), ``"resume"`` (a checkpoint of the same
+    run, whose epoch count may grow), ``"restart"`` (the same run stopped before its first checkpoint). A run of
+    another config is a :class:`TrainingError` naming the keys that differ."""
+    if not holds_run(run_dir):
+        return "new"
+    saved_path = run_dir / "config.toml"
+    if saved_path.exists():
+        check_regular_file(saved_path)
+        saved = TrainConfig.load(saved_path)
+        if not saved.replace(epochs=config.epochs).same_run(config):
+            differ = [f.name for f in dataclasses.fields(TrainConfig)
+                      if f.name not in ("epochs", "threads") and getattr(saved, f.name) != getattr(config, f.name)]
+            raise TrainingError(f"{run_dir} holds a run of another config (it differs in "
+                                f"{', '.join(sorted(differ))}); train into another --out, or resume it with "
+                                f"--resume {run_dir}")
+    return "resume" if (run_dir / "checkpoint.pt").exists() else "restart"
+
+
+def open_run(config: TrainConfig, run_dir: str | Path, *, quiet: bool = False) -> Trainer:
+    """A :class:`Trainer` for ``config`` in ``run_dir``, whatever the folder holds of it (:func:`describe_folder`):
+    a new run, the run resumed from its checkpoint (extended where ``config`` has more epochs), or the run
+    started again where it stopped before its first checkpoint. What ``mjrisk train`` runs: the same command
+    after a kill, a full disk or a diverged first epoch goes on."""
+    run_dir = Path(run_dir)
+    what = describe_folder(run_dir, config)
+    if not quiet and what != "new":
+        print(f"{run_dir}: " + ("resuming the run from its checkpoint" if what == "resume" else
+                                "the run stopped before its first checkpoint; starting it again"), file=sys.stderr)
+    if what == "resume":
+        return Trainer(config, run_dir, resume=True, quiet=quiet)
+    return Trainer(config, run_dir, quiet=quiet, restart_unstarted=what == "restart")
 
 
 def holds_run(run_dir: Path) -> bool:

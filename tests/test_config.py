@@ -3,12 +3,10 @@ import dataclasses
 import inspect
 import re
 
-import gymnasium as gym
 import pytest
 
 from mjrisk import config as config_module
 from mjrisk.config import ConfigError, TrainConfig, configs_dir, resolve_config
-from mjrisk.maze import get_maze
 
 
 def test_every_key_is_documented_in_the_dataclass():
@@ -71,16 +69,11 @@ def test_all_shipped_configs_are_tested():
         "one_obstacle_random_goal", "random_maze_dubins"}
 
 
-def test_the_random_goal_config_is_the_dual_one_with_random_goals_seen_through_perception():
+def test_the_random_goal_config_is_the_dual_one_with_random_goals():
     c = TrainConfig.load(resolve_config("one_obstacle_random_goal"))
     dual = TrainConfig.load(resolve_config("one_obstacle_dual"))
-    assert c.random_goal and not dual.random_goal and c.map_conditioned
-    one_obstacle = get_maze("OneObstacle")
-    env = gym.make(c.env_id, **c.env_kwargs()).unwrapped
-    assert env.maze.walls.tolist() == one_obstacle.walls.tolist()
-    assert (env.maze.start, env.maze.goal) == (one_obstacle.start, one_obstacle.goal)
-    same = c.replace(random_goal=False, epochs=dual.epochs, env_id=dual.env_id, maze_map="", start=(), goal=())
-    assert same == dual
+    assert c.random_goal and not dual.random_goal
+    assert c.replace(random_goal=False, epochs=dual.epochs) == dual
 
 
 def test_the_map_conditioned_config_draws_maps():

@@ -38,9 +38,9 @@ def test_train_seeds_refuses_before_training_anything(tmp_path, capsys):
     cfg = tmp_path / "tiny.toml"
     cfg.write_text(TrainConfig(**TINY).to_toml())
     out = tmp_path / "runs"
-    Trainer(TrainConfig(**{**TINY, "epochs": 1}, seed=1), out / "tiny-seed1", quiet=True).train()
+    Trainer(TrainConfig(**{**TINY, "epochs": 1, "lr": 1e-3}, seed=1), out / "tiny-seed1", quiet=True).train()
     assert cli.main(["train", str(cfg), "--seeds", "0-1", "--out", str(out)]) == 2
-    assert "tiny-seed1 already holds a run" in capsys.readouterr().err
+    assert "tiny-seed1 holds a run of another config (it differs in lr)" in capsys.readouterr().err
     assert not (out / "tiny-seed0").exists()
     for argv, message in ((["--seeds", "0,1", "--seed", "3"], "drop --seed"),
                           (["--seeds", "1-0"], "--seeds '1-0'"),
