@@ -192,18 +192,22 @@ class Maze:
         corner (the other two cells free). The gap there has zero width, so no disc passes; the square makes
         that hold for the simulator too, whose sub-steps could otherwise hop the pinch (a disc pushed out of
         two walls at once goes to the nearer side)."""
+        return list(self._seal_boxes)
+
+    @functools.cached_property
+    def _seal_boxes(self) -> tuple[Box, ...]:
         w = self.walls
         a, b, c, d = w[:-1, :-1], w[:-1, 1:], w[1:, :-1], w[1:, 1:]
         pinch = (a & d & ~b & ~c) | (b & c & ~a & ~d)
         s = CORNER_SEAL
-        return [Box(i + 1 - s, j + 1 - s, i + 1 + s, j + 1 + s) for i, j in zip(*np.nonzero(pinch))]
+        return tuple(Box(i + 1 - s, j + 1 - s, i + 1 + s, j + 1 + s) for i, j in zip(*np.nonzero(pinch)))
 
     def cell_boxes(self) -> list[Box]:
         """The wall cells merged into few disjoint boxes that cover exactly the wall cells."""
         n_rows, _ = self.shape
         runs_by_row: list[list[tuple[int, int]]] = []
         for i in range(n_rows):
-            row, runs, j = self.walls[i], [], 0
+            row, runs, j = self.walls[i].tolist(), [], 0  # Python bools: numpy scalar reads cost more
             while j < len(row):
                 if row[j]:
                     k = j

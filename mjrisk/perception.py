@@ -123,29 +123,40 @@ class Route:
 
     @staticmethod
     def _dijkstra(walls: np.ndarray, goal_cell: tuple[int, int], goal_offset: float):
+        """Distances to the goal over the cells (8-connected, no corner cut) and each cell's next cell toward it,
+        on Python lists: a numpy scalar read costs more than the arithmetic of a step here."""
         h, w = walls.shape
-        dist = np.full(h * w, np.inf)
-        succ = np.arange(h * w)  # a cell with no route points to itself
+        blocked = walls.ravel().tolist()
+        inf = math.inf
+        dist = [inf] * (h * w)
+        succ = list(range(h * w))  # a cell with no route points to itself
         start = goal_cell[0] * w + goal_cell[1]
         dist[start] = goal_offset
         heap = [(goal_offset, start)]
+        moves = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
         while heap:
             d, k = heapq.heappop(heap)
             if d > dist[k]:
                 continue
             i, j = divmod(k, w)
-            for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)):
+            for di, dj in moves:
                 a, b = i + di, j + dj
-                if not (0 <= a < h and 0 <= b < w) or walls[a, b]:
+                if not (0 <= a < h and 0 <= b < w):
                     continue
-                if di and dj and (walls[i + di, j] or walls[i, j + dj]):
-                    continue  # a diagonal past a wall's corner
-                nd = d + (_DIAGONAL if di and dj else 1.0)
-                if nd < dist[a * w + b]:
-                    dist[a * w + b] = nd
-                    succ[a * w + b] = k
-                    heapq.heappush(heap, (nd, a * w + b))
-        return dist, succ
+                n = a * w + b
+                if blocked[n]:
+                    continue
+                if di and dj:
+                    if blocked[(i + di) * w + j] or blocked[i * w + j + dj]:
+                        continue  # a diagonal past a wall's corner
+                    nd = d + _DIAGONAL
+                else:
+                    nd = d + 1.0
+                if nd < dist[n]:
+                    dist[n] = nd
+                    succ[n] = k
+                    heapq.heappush(heap, (nd, n))
+        return np.array(dist), np.array(succ)
 
     def _cells(self, positions: np.ndarray) -> np.ndarray:
         h, w = self.shape

@@ -26,6 +26,7 @@ VEHICLE_PREFIX = "vehicle/"
 SUBSTEP = 0.1
 
 
+@functools.cache
 def assets_dir() -> Path:
     """The folder of the shipped MJCF files (inside the installed package, or the source checkout)."""
     packaged = Path(__file__).resolve().parent / "assets" / "xml"
