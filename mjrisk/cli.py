@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from mjrisk._io import check_output_file, write_json  # standard library only: no start-up cost
+from mjrisk.limits import MAX_ROLLOUTS, MAX_STEPS
 
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
@@ -47,6 +48,14 @@ def _parsed(text: str, kind, ok, what: str):
 
 def _positive_int(text: str) -> int:
     return _parsed(text, int, lambda v: v >= 1, "a positive integer")
+
+
+def _count(most: int):
+    """An argument type: an integer in ``[1, most]`` (a ceiling far above any use, so a mistyped count is an error
+    instead of hours or a memory error)."""
+    def parse(text: str) -> int:
+        return _parsed(text, int, lambda v: 1 <= v <= most, f"an integer in [1, {most:,}]")
+    return parse
 
 
 def _positive_float(text: str) -> float:
@@ -152,9 +161,15 @@ def _train_seeds(args: argparse.Namespace) -> int:
         raise ConfigError("give a CONFIG (a .toml file or a shipped name such as one_obstacle) with --seeds")
     path = resolve_config(args.config)
     seeds = parse_seeds(args.seeds)
-    jobs = args.jobs or min(len(seeds), usable_cpus())
+    cpus = usable_cpus()
+    pinned = TrainConfig.load(path, list(args.set)).threads  # the config's or --set's: 0 follows the free CPUs
+    if pinned and args.jobs and min(args.jobs, len(seeds)) * pinned > cpus:
+        raise ConfigError(f"--jobs {args.jobs} with threads = {pinned}: {min(args.jobs, len(seeds)) * pinned} torch "
+                          f"threads on {cpus} CPUs oversubscribe them (each job slows badly); give --jobs x threads "
+                          f"<= {cpus}, or drop --jobs")
+    jobs = args.jobs or min(len(seeds), max(1, cpus // pinned) if pinned else cpus)
     parent = Path(args.out) if args.out else Path("runs")
-    threads = [] if any(s.strip().startswith("threads") for s in args.set) else [f"threads={threads_per_job(jobs)}"]
+    threads = [] if pinned else [f"threads={threads_per_job(jobs)}"]
     calls = []
     for seed in seeds:
         config = TrainConfig.load(path, list(args.set) + threads + [f"seed={seed}"])
@@ -381,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", default=None, metavar="SEEDS",
                    help="train several seeds, a range 0-2 or a list 0,3,5, each into <out>/<config>-seed<N> "
                         "(--out default runs), --jobs at a time")
-    p.add_argument("--jobs", type=_positive_int, default=None,
+    p.add_argument("--jobs", type=_count(256), default=None,
                    help="with --seeds: runs at once, each in its own process (default: the CPUs, at most one "
                         "per seed)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -398,8 +413,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run", nargs="?", default=None, help="run directory or policy.pt")
     p.add_argument("--pretrained", default=None, help="a policy shipped with mjrisk, e.g. OneObstacle-Point")
     p.add_argument("--deltas", type=_bound, nargs="+", default=[0.1, 0.2, 0.3], help="risk bounds in [0, 1]")
-    p.add_argument("--repeats", type=_positive_int, default=20, help="planning-time repeats (median, after a warm-up)")
-    p.add_argument("--rollouts", type=_positive_int, default=500, help="closed-loop Monte Carlo rollouts")
+    p.add_argument("--repeats", type=_count(1000), default=20, help="planning-time repeats (median, after a warm-up)")
+    p.add_argument("--rollouts", type=_count(MAX_ROLLOUTS), default=500, help="closed-loop Monte Carlo rollouts")
     p.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo risk and closed-loop noise")
     p.add_argument("--certify", choices=["state", "closed_loop", "none"], default="state",
                    help="plan certification (default state: the plan's exact state risk <= Delta; closed_loop: a "
@@ -425,12 +440,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="plan on the map of this trained run / policy.pt / pretrained:NAME (its start and goal)")
     p.add_argument("--deltas", "--delta", dest="deltas", type=_open_bound, nargs="+", default=[0.2],
                    help="risk bounds in (0, 1), as eval's --deltas")
-    p.add_argument("--waypoints", type=_positive_int, default=10, help="waypoints (steps) of the path")
+    p.add_argument("--waypoints", type=_count(200), default=10, help="waypoints (steps) of the path")
     p.add_argument("--alpha", type=_open_bound, default=0.5, help="IRA's risk reallocation rate, in (0, 1)")
-    p.add_argument("--max-iter", type=_positive_int, default=30, help="IRA iterations at most")
+    p.add_argument("--max-iter", type=_count(1000), default=30, help="IRA iterations at most")
     p.add_argument("--time-limit", type=_positive_float, default=10.0, help="seconds per MILP")
-    p.add_argument("--repeats", type=_positive_int, default=20, help="planning-time repeats (median)")
-    p.add_argument("--rollouts", type=_positive_int, default=500, help="closed-loop Monte Carlo rollouts")
+    p.add_argument("--repeats", type=_count(1000), default=20, help="planning-time repeats (median)")
+    p.add_argument("--rollouts", type=_count(MAX_ROLLOUTS), default=500, help="closed-loop Monte Carlo rollouts")
     p.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo risk and closed-loop noise")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the rows here (JSON)")
     p.set_defaults(func=_cmd_ira)
@@ -438,7 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="train (or reuse runs) and write the paper's tables, figures and videos")
     p.add_argument("--out", required=True, help="output folder (its runs/ are reused or resumed)")
     p.add_argument("--quick", action="store_true", help="reduced budgets: minutes, and every output says so")
-    p.add_argument("--jobs", type=_positive_int, default=None,
+    p.add_argument("--jobs", type=_count(256), default=None,
                    help="train this many runs at once, each in its own process with its share of the CPUs "
                         "(default: the CPUs this process may use; with Ray, as many as the cluster's CPUs)")
     p.add_argument("--ray", action="store_true",
@@ -473,12 +488,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=_video_path, default="rollout.mp4",
                    help="output video, .mp4 or .gif, in a folder that exists")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode (and of a random policy)")
-    p.add_argument("--steps", type=_positive_int, default=None,
+    p.add_argument("--steps", type=_count(MAX_STEPS), default=None,
                    help="stop after this many steps (default: episode end)")
     p.add_argument("--fps", type=_positive_float, default=4.0, help="frames per second")
-    p.add_argument("--width", type=_positive_int, default=480,
+    p.add_argument("--width", type=_count(4096), default=480,
                    help="frame width in pixels (at most 1024, the offscreen buffer)")
-    p.add_argument("--height", type=_positive_int, default=480,
+    p.add_argument("--height", type=_count(4096), default=480,
                    help="frame height in pixels (at most 1024, the offscreen buffer)")
     p.add_argument("--maze-map", default=None,
                    help="ASCII map file: for mjrisk/Maze-*-v0, or the map a map-conditioned policy plans on")
@@ -499,6 +514,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"mjrisk {args.command}: interrupted", file=sys.stderr)
         return 130
+    except MemoryError:
+        print(f"mjrisk {args.command}: error: out of memory (a size asked for more than this machine has; lower "
+              "the counts)", file=sys.stderr)
+        return 2
     except (ValueError, KeyError, OSError, RuntimeError, ImportError, gym.error.Error) as err:
         message = err.args[0] if isinstance(err, KeyError) and err.args else err  # KeyError quotes its text
         print(f"mjrisk {args.command}: error: {message}", file=sys.stderr)

@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mjrisk.limits import MAX_EPOCHS, MAX_EVAL_DELTAS, MAX_STEPS_PER_EPOCH, MIN_SIGMA
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -359,8 +361,6 @@ def _number(name: str, value: Any, kind: str, source: str) -> int | float:
 
 
 def _validate(c: TrainConfig) -> None:
-    from mjrisk.risk import MIN_SIGMA
-
     def need(ok: bool, key: str, what: str) -> None:
         if not ok:
             raise ConfigError(f"{key} {what}, got {getattr(c, key)!r}")
@@ -405,6 +405,10 @@ def _validate(c: TrainConfig) -> None:
          "needs risk_ensemble >= 2 (a spread over members)")
     for key in ("epochs", "steps_per_epoch", "batch_size", "buffer_size", "checkpoint_every"):
         need(getattr(c, key) > 0, key, "must be > 0")
+    need(c.epochs <= MAX_EPOCHS, "epochs", f"must be at most {MAX_EPOCHS:,}")
+    for key in ("steps_per_epoch", "updates_per_epoch", "warmup_steps", "batch_size"):
+        need(getattr(c, key) <= MAX_STEPS_PER_EPOCH, key, f"must be at most {MAX_STEPS_PER_EPOCH:,}")
+    need(len(c.eval_deltas) <= MAX_EVAL_DELTAS, "eval_deltas", f"must hold at most {MAX_EVAL_DELTAS} bounds")
     for key in ("updates_per_epoch", "warmup_steps", "seed", "threads"):
         need(getattr(c, key) >= 0, key, "must be >= 0")
     need(c.seed < 2**63, "seed", "must be < 2**63 (torch's generators take 64-bit seeds)")

@@ -52,6 +52,7 @@ from mjrisk.certify import (
     search_tries,
 )
 from mjrisk.checkpoints import ENV_KEYS, CheckpointError, read_policy
+from mjrisk.limits import MAX_EVALS, MAX_PLAN_SAMPLES, MAX_ROLLOUTS, MAX_STEPS
 from mjrisk.maze import MazeError, as_maze, as_point
 from mjrisk.paths import distance_to_goal, distances_to_goal
 from mjrisk.risk import execution_risk, execution_risks
@@ -69,9 +70,6 @@ DEFAULT_MAX_ROLLOUTS = 16000
 SEARCH_RESOLUTION = 16
 #: Plans sampled from the policy's distribution for a ``"state"`` certificate, by default.
 DEFAULT_SAMPLES = 128
-#: Ceilings on what one :meth:`Planner.plan` may ask for: each is far above any use measured (500 executions per
-#: try, 128 samples, 100-step episodes), and keeps a mistyped count an error instead of hours or a memory error.
-MAX_STEPS, MAX_ROLLOUTS, MAX_SAMPLES, MAX_EVALS = 10_000, 1_000_000, 100_000, 64
 #: Bounds above Delta whose mean plans a ``"state"`` certificate draws in its batch, spaced from Delta to the
 #: ceiling as the squares of ``linspace(0, 1)``: denser near Delta, where plans that still pass lie.
 MEAN_LEVELS_ABOVE = 16
@@ -379,7 +377,8 @@ class Planner:
         """
         if isinstance(delta, (bool, str)) or not (0.0 <= float(delta) <= 1.0):
             raise ValueError(f"delta must be in [0, 1], got {delta!r}")
-        for name, value, least, most in (("max_steps", max_steps, 1, MAX_STEPS), ("samples", samples, 0, MAX_SAMPLES),
+        for name, value, least, most in (("max_steps", max_steps, 1, MAX_STEPS),
+                                         ("samples", samples, 0, MAX_PLAN_SAMPLES),
                                          ("rollouts", rollouts, 1, MAX_ROLLOUTS),
                                          ("max_rollouts", max_rollouts, 1, MAX_ROLLOUTS),
                                          ("max_evals", max_evals, 1, MAX_EVALS)):

@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 from scipy.special import ndtr
 
+from mjrisk.limits import MAX_RISK_SAMPLES, MIN_SIGMA
 from mjrisk.maze import Maze, get_maze
 from mjrisk.scene import DEFAULT_RADIUS, WALL_HEIGHT, add_walls
 
@@ -71,14 +72,6 @@ def probe_model(maze: Maze, name: str, block: int, geom: mujoco.mjtGeom, size: l
     return model, probes
 
 
-#: The least noise the estimators resolve: below it the risk is a step function of the position, and the closed
-#: form's ratios (distances over sigma, one over sigma squared) leave the floats (1e-310 gave NaN at breakpoints).
-MIN_SIGMA = 1e-6
-#: The most noisy positions one query draws: each costs 16 bytes per queried position, so a ceiling keeps a
-#: mistyped count a clear error instead of a memory error (10**9 asked 15 GiB at an env's first reset).
-MAX_SAMPLES = 1_000_000
-
-
 def _is_number(value) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
 
@@ -100,9 +93,9 @@ def check_radius(radius: float) -> float:
 
 
 def check_samples(samples: int, name: str = "risk_samples") -> int:
-    """A Monte Carlo sample count: an integer in ``[1, MAX_SAMPLES]``."""
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or not 1 <= samples <= MAX_SAMPLES:
-        raise ValueError(f"{name} must be an integer in [1, {MAX_SAMPLES:,}], got {samples!r}")
+    """A Monte Carlo sample count: an integer in ``[1, MAX_RISK_SAMPLES]``."""
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or not 1 <= samples <= MAX_RISK_SAMPLES:
+        raise ValueError(f"{name} must be an integer in [1, {MAX_RISK_SAMPLES:,}], got {samples!r}")
     return int(samples)
 
 

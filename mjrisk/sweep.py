@@ -46,6 +46,7 @@ else:  # pragma: no cover
 
 from mjrisk._io import FolderLock, atomic_write_text, csv_cell, is_number, strict_json, write_json
 from mjrisk.config import ConfigError, TrainConfig, parse_value, resolve_config, toml_value
+from mjrisk.limits import MAX_SEEDS
 
 #: The bounds at which a trial's policy is calibrated (the reproduction's).
 CALIBRATION_DELTAS = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)
@@ -125,14 +126,18 @@ def parse_seeds(text: str) -> list[int]:
         for part in text.split(","):
             lo, sep, hi = part.strip().partition("-")
             a, b = int(lo), int(hi) if sep else int(lo)
-            if a < 0 or b < a:
+            if a < 0 or b < a or a >= 2**63 or b >= 2**63:
                 raise ValueError
+            if b - a + 1 > MAX_SEEDS:  # before the list is made: 0-10**12 would not fit in memory
+                raise SweepError(f"--seeds {text[:40]!r}: {b - a + 1:,} seeds, more than {MAX_SEEDS:,}")
             seeds.extend(range(a, b + 1))
     except ValueError:
         raise SweepError(f"--seeds {text!r}: expected a range such as 0-2, or a list such as 0,3,5 (seeds >= 0)") \
             from None
     if len(set(seeds)) != len(seeds):
         raise SweepError(f"--seeds {text!r}: a seed is listed twice")
+    if len(seeds) > MAX_SEEDS:
+        raise SweepError(f"--seeds {text[:40]!r}: {len(seeds):,} seeds, more than {MAX_SEEDS:,}")
     return seeds
 
 

@@ -9,9 +9,10 @@ import pytest
 
 import mjrisk  # noqa: F401
 from mjrisk.config import ConfigError, TrainConfig, resolve_config
+from mjrisk.limits import MAX_RISK_SAMPLES, MAX_STEPS, MIN_SIGMA
 from mjrisk.maze import MazeError, get_maze
-from mjrisk.planner import MAX_STEPS, Planner
-from mjrisk.risk import MAX_SAMPLES, MIN_SIGMA, ExactRisk, immediate_risk, make_estimator
+from mjrisk.planner import Planner
+from mjrisk.risk import ExactRisk, immediate_risk, make_estimator
 from mjrisk.swept import SweptRisk
 
 
@@ -46,7 +47,7 @@ def test_the_closed_form_is_finite_at_the_floor_on_every_breakpoint_and_corner()
 @pytest.mark.parametrize(("kwargs", "name"), [
     ({"radius": -1.0}, "radius"), ({"radius": float("nan")}, "radius"), ({"radius": 5.0}, "radius"),
     ({"radius": True}, "radius"), ({"method": "mc", "samples": 2.5}, "samples"),
-    ({"method": "mc", "samples": True}, "samples"), ({"method": "mc", "samples": MAX_SAMPLES + 1}, "samples"),
+    ({"method": "mc", "samples": True}, "samples"), ({"method": "mc", "samples": MAX_RISK_SAMPLES + 1}, "samples"),
 ])
 def test_risk_queries_check_their_arguments(kwargs, name):
     with pytest.raises(ValueError, match=name):
@@ -126,3 +127,52 @@ def test_progress_csv_leaves_what_was_never_measured_empty(tmp_path):
     assert "nan" not in text.lower()
     assert row["train_episodes"] == "0" and row["train_return"] == "" and row["loss_q"] == ""  # no episode, no update
     assert float(row["eval_return"]) < 0
+
+
+# ---------------------------------------------------------------------- sizes on the command line and in configs
+@pytest.mark.parametrize(("argv", "flag"), [
+    (["eval", "--pretrained", "OneObstacle-Point", "--rollouts", "10000000"], "--rollouts"),
+    (["eval", "--pretrained", "OneObstacle-Point", "--repeats", "1000000000"], "--repeats"),
+    (["ira", "--rollouts", "10000000"], "--rollouts"), (["render", "--steps", "1000000"], "--steps"),
+    (["render", "--width", "100000"], "--width"), (["train", "one_obstacle", "--seeds", "0-4", "--jobs", "100000"],
+                                                   "--jobs"),
+])
+def test_command_line_counts_have_ceilings(argv, flag, capsys):
+    from mjrisk.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"argument {flag}" in err[-1] and "an integer in [1," in err[-1]
+
+
+@pytest.mark.parametrize(("seeds", "message"), [("0-1000000000000", "1,000,000,000,001 seeds, more than 1,000"),
+                                                ("0-100000", "100,001 seeds"), ("0-999,1000-1001", "1,002 seeds")])
+def test_seed_lists_have_a_ceiling_checked_before_the_list_is_made(seeds, message, capsys):
+    from mjrisk.cli import main
+
+    assert main(["train", "one_obstacle", "--seeds", seeds, "--out", "/nonexistent/x"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+
+
+@pytest.mark.parametrize(("override", "key"), [("epochs=1e300", "epochs"), ("epochs=9223372036854775807", "epochs"),
+                                               ("steps_per_epoch=10000000", "steps_per_epoch"),
+                                               ("eval_deltas=" + repr([0.1] * 100), "eval_deltas")])
+def test_config_sizes_have_ceilings(override, key):
+    with pytest.raises(ConfigError, match=key):
+        TrainConfig.load(resolve_config("one_obstacle"), [override])
+
+
+def test_running_out_of_memory_is_one_line(monkeypatch, capsys):
+    from mjrisk import cli
+
+    def exhausted(args):
+        raise MemoryError
+
+    monkeypatch.setattr(cli, "_cmd_scenes", exhausted)
+    assert cli.main(["scenes"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["mjrisk scenes: error: out of memory (a size asked for more than this machine has; lower the "
+                   "counts)"]

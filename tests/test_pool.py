@@ -108,3 +108,19 @@ def test_a_worker_ends_when_its_parent_is_killed(tmp_path):
     finally:
         if parent.poll() is None:
             parent.kill()
+
+
+def test_seeds_with_pinned_threads_never_oversubscribe(tmp_path, capsys, monkeypatch):
+    from mjrisk.cpu import usable_cpus
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TrainConfig(**TINY).to_toml())
+    cpus = usable_cpus()
+    argv = ["train", str(cfg), "--seeds", "0-3", "--out", str(tmp_path / "runs"), "--set", f"threads={cpus}"]
+    assert cli.main([*argv, "--jobs", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--jobs 2 with threads" in err[0] and "oversubscribe" in err[0]
+    seen = {}
+    monkeypatch.setattr(pool, "run_pool", lambda fn, calls, jobs, on_done=None: seen.update(jobs=jobs, calls=calls))
+    assert cli.main(argv) == 0  # without --jobs: as many at once as the CPUs hold at that thread count
+    assert seen["jobs"] == 1 and all(config.threads == cpus for config, _ in seen["calls"])

@@ -1,0 +1,28 @@
+"""The documented ceilings and floors of mjrisk's inputs, in one place (standard library only).
+
+Each ceiling is far above any use measured, and turns a mistyped size into a clear error before any work, instead
+of hours of running or a memory error; each floor is where a computation stops meaning what it says. Readers
+import them from here: :mod:`mjrisk.planner`, :mod:`mjrisk.risk`, :mod:`mjrisk.config` and the command line.
+"""
+
+#: The least risk noise std the estimators resolve: below it the risk is a step function of the position, and
+#: the closed form's ratios (distances over sigma, one over sigma squared) leave the floats (1e-310 gave NaN).
+MIN_SIGMA = 1e-6
+#: Monte Carlo positions drawn per queried position (16 bytes each per query): 10**9 asked 15 GiB at a reset.
+MAX_RISK_SAMPLES = 1_000_000
+#: Steps of one planned rollout (episodes are 100 steps).
+MAX_STEPS = 10_000
+#: Closed-loop executions of one certificate test or evaluation (500 by default; each holds its path: at 100
+#: steps, 100,000 executions take 160 MB).
+MAX_ROLLOUTS = 100_000
+#: Plans sampled for one "state" certificate (128 by default).
+MAX_PLAN_SAMPLES = 100_000
+#: Tries of one certification search (8 by default).
+MAX_EVALS = 64
+#: Seeds of one ``train --seeds`` or sweep.
+MAX_SEEDS = 1_000
+#: Training epochs, steps per epoch and updates per epoch of one run (the longest shipped run: 1,000 x 200).
+MAX_EPOCHS = 1_000_000
+MAX_STEPS_PER_EPOCH = 1_000_000
+#: Risk bounds evaluated per epoch (3 by default).
+MAX_EVAL_DELTAS = 64
