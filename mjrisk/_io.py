@@ -44,6 +44,12 @@ def _target(path: Path) -> Path:
     return real
 
 
+def shown(value: Any, limit: int = 120) -> str:
+    """``repr(value)`` for an error message, cut to about ``limit`` characters (a 50 MB value is not echoed)."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text):,} characters)"
+
+
 def is_number(v: object) -> bool:
     """An int or float from JSON, not a bool (which JSON's true and false become)."""
     return isinstance(v, (int, float)) and not isinstance(v, bool)
@@ -55,6 +61,8 @@ def check_output_file(path: str | os.PathLike, what: str = "") -> Path:
     path, prefix = Path(path), f"{what}: " if what else ""
     if not path.parent.is_dir():
         raise NotADirectoryError(f"{prefix}{path}: the folder {str(path.parent)!r} does not exist")
+    if not os.access(path.parent, os.W_OK):  # a read-only file system or folder: said before the work
+        raise PermissionError(f"{prefix}{path}: the folder {str(path.parent)!r} cannot be written")
     try:
         _target(path)
     except NotRegularFile as err:
@@ -115,9 +123,9 @@ class FolderLock:
     def __init__(self, folder: str | os.PathLike):
         import fcntl
 
+        self._fd: int | None = None  # first: __del__ of a lock whose folder could not be made releases nothing
         self.path = Path(folder) / ".lock"
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fd: int | None = None
         # Never through a link, and only a regular file of its own: the lock truncates what it opens.
         flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK
         try:

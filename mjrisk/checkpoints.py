@@ -192,6 +192,8 @@ def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     for key, allowed in POLICY_CHOICES.items():
         if key in meta and meta[key] not in allowed:  # risk_model and constraint: absent in older files
             raise CheckpointError(f"{path}: policy metadata {key!r} must be one of {allowed}, got {meta[key]!r}")
+    if meta["epoch"] < 0:
+        raise CheckpointError(f"{path}: policy metadata 'epoch' must be >= 0, got {meta['epoch']!r}")
     _check_shapes(path, meta)
     low_high = meta.get("delta_range")  # absent in older files
     if low_high is not None and not (isinstance(low_high, list) and len(low_high) == 2

@@ -9,7 +9,7 @@ import signal
 import sys
 from pathlib import Path
 
-from mjrisk._io import check_output_file, write_json  # standard library only: no start-up cost
+from mjrisk._io import check_output_file, shown, write_json  # standard library only: no start-up cost
 from mjrisk.limits import MAX_ROLLOUTS, MAX_STEPS
 
 
@@ -42,12 +42,20 @@ def _parsed(text: str, kind, ok, what: str):
     except ValueError:
         value = None
     if value is None or not ok(value):
-        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be {what}, got {shown(text)}")
     return value
 
 
 def _positive_int(text: str) -> int:
     return _parsed(text, int, lambda v: v >= 1, "a positive integer")
+
+
+def _fps(text: str) -> float:
+    return _parsed(text, float, lambda v: 0.1 <= v <= 240.0, "a frame rate in [0.1, 240]")
+
+
+def _seed(text: str) -> int:
+    return _parsed(text, int, lambda v: 0 <= v < 2**63, "an integer in [0, 2**63)")
 
 
 def _count(most: int):
@@ -90,6 +98,8 @@ def _check_video_folder(video: str, flag: str, *, made_here: Path | None = None)
     folder = Path(video).parent
     if not folder.is_dir() and (made_here is None or folder.resolve() != made_here.resolve()):
         raise ValueError(f"{flag} {video}: the folder {str(folder)!r} does not exist")
+    if folder.is_dir():
+        check_output_file(video, flag)  # writable, and not a folder, FIFO or device
 
 
 def _check_env_id(env_id: str, flag: str = "--env") -> None:
@@ -99,7 +109,7 @@ def _check_env_id(env_id: str, flag: str = "--env") -> None:
     if env_id not in mjrisk.env_ids():
         hint = f" (did you mean mjrisk/{env_id}-v0?)" if f"mjrisk/{env_id}-v0" in mjrisk.env_ids() else \
             f" (did you mean mjrisk/{env_id}?)" if f"mjrisk/{env_id}" in mjrisk.env_ids() else ""
-        raise ValueError(f"{flag} {env_id!r} is not an mjrisk environment{hint}; see `mjrisk scenes`")
+        raise ValueError(f"{flag} {shown(env_id)} is not an mjrisk environment{hint}; see `mjrisk scenes`")
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -388,7 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train risk-conditioned (or plain) SAC from a TOML config")
     p.add_argument("config", nargs="?", default=None,
                    help="a .toml file, or a shipped config name (one_obstacle, two_rooms_dubins, ...)")
-    p.add_argument("--seed", type=int, default=None, help="overrides the config's seed")
+    p.add_argument("--seed", type=_seed, default=None, help="overrides the config's seed")
     p.add_argument("--out", default=None,
                    help="run directory (default runs/<config>-seed<N>); with --seeds, the folder of the runs. A "
                         "folder holding this config's run goes on: resumed from its checkpoint, or started again "
@@ -415,7 +425,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--deltas", type=_bound, nargs="+", default=[0.1, 0.2, 0.3], help="risk bounds in [0, 1]")
     p.add_argument("--repeats", type=_count(1000), default=20, help="planning-time repeats (median, after a warm-up)")
     p.add_argument("--rollouts", type=_count(MAX_ROLLOUTS), default=500, help="closed-loop Monte Carlo rollouts")
-    p.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo risk and closed-loop noise")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the Monte Carlo risk and closed-loop noise")
     p.add_argument("--certify", choices=["state", "closed_loop", "none"], default="state",
                    help="plan certification (default state: the plan's exact state risk <= Delta; closed_loop: a "
                         "Clopper-Pearson bound on closed-loop touches <= Delta, 95%% for the whole search; none: "
@@ -446,7 +456,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=_positive_float, default=10.0, help="seconds per MILP")
     p.add_argument("--repeats", type=_count(1000), default=20, help="planning-time repeats (median)")
     p.add_argument("--rollouts", type=_count(MAX_ROLLOUTS), default=500, help="closed-loop Monte Carlo rollouts")
-    p.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo risk and closed-loop noise")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the Monte Carlo risk and closed-loop noise")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the rows here (JSON)")
     p.set_defaults(func=_cmd_ira)
 
@@ -487,10 +497,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "none: the raw policy)")
     p.add_argument("--out", type=_video_path, default="rollout.mp4",
                    help="output video, .mp4 or .gif, in a folder that exists")
-    p.add_argument("--seed", type=int, default=0, help="seed of the episode (and of a random policy)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the episode (and of a random policy)")
     p.add_argument("--steps", type=_count(MAX_STEPS), default=None,
                    help="stop after this many steps (default: episode end)")
-    p.add_argument("--fps", type=_positive_float, default=4.0, help="frames per second")
+    p.add_argument("--fps", type=_fps, default=4.0, help="frames per second, in [0.1, 240]")
     p.add_argument("--width", type=_count(4096), default=480,
                    help="frame width in pixels (at most 1024, the offscreen buffer)")
     p.add_argument("--height", type=_count(4096), default=480,

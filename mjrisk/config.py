@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mjrisk._io import shown
 from mjrisk.limits import MAX_EPOCHS, MAX_EVAL_DELTAS, MAX_STEPS_PER_EPOCH, MIN_SIGMA
 
 if sys.version_info >= (3, 11):
@@ -363,7 +364,7 @@ def _number(name: str, value: Any, kind: str, source: str) -> int | float:
 def _validate(c: TrainConfig) -> None:
     def need(ok: bool, key: str, what: str) -> None:
         if not ok:
-            raise ConfigError(f"{key} {what}, got {getattr(c, key)!r}")
+            raise ConfigError(f"{key} {what}, got {shown(getattr(c, key))}")
 
     import gymnasium as gym
 

@@ -34,6 +34,12 @@ def _nonneg(name: str, value: Any) -> float:
     return float(value)
 
 
+#: The smallest vehicle radius (map units): below it MuJoCo's mass and inertia of the vehicle vanish.
+MIN_RADIUS = 0.01
+#: The largest rendered frame side (pixels).
+MAX_FRAME = 4096
+
+
 class MazeEnv(gym.Env):
     """A point mass or Dubins car in a maze with physical walls and a per-step immediate risk.
 
@@ -113,7 +119,8 @@ class MazeEnv(gym.Env):
         height: int = 480,
     ):
         if maze_map is not None:
-            maze = Maze.from_ascii(maze_map, name="Maze", start=start, goal=goal)
+            maze = Maze.from_ascii(maze_map, name="Maze", start=None if start is None else as_point(start, "start"),
+                                   goal=None if goal is None else as_point(goal, "goal"))
         elif start is not None or goal is not None:
             raise ValueError("start= and goal= place the start and goal of a maze_map; a shipped maze has its "
                              "own (move them per episode with reset(options={'start': ..., 'goal': ...}))")
@@ -128,6 +135,12 @@ class MazeEnv(gym.Env):
         for key, value in (("random_start", random_start), ("random_goal", random_goal)):
             if not isinstance(value, bool):
                 raise ValueError(f"{key} must be a bool, got {value!r}")
+        if isinstance(radius, bool) or not (isinstance(radius, (int, float)) and MIN_RADIUS <= radius < 0.5):
+            raise ValueError(f"radius must be a number in [{MIN_RADIUS:g}, 0.5) (map units; a smaller disc has no "
+                             f"mass MuJoCo can move), got {radius!r}")
+        for key, value in (("width", width), ("height", height)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value <= MAX_FRAME:
+                raise ValueError(f"{key} must be an integer in [1, {MAX_FRAME}] (pixels), got {value!r}")
         self.vehicle = VEHICLE_TYPES[vehicle]()
         self.goal_radius = (self.vehicle.default_goal_radius if goal_radius is None
                             else _nonneg("goal_radius", goal_radius))
@@ -151,6 +164,9 @@ class MazeEnv(gym.Env):
         self.risk_model, self.risk_method = risk_model, risk_method
         self._radius, self._risk_noise_std, self._risk_samples = radius, risk_noise_std, risk_samples
         self._renderer = None
+        if self.goal_radius > max(maze.shape):
+            raise ValueError(f"goal_radius must be at most the map's extent ({max(maze.shape)} units), got "
+                             f"{goal_radius!r}")
         self._build(maze)
         self.maze.check_point(self.maze.start, what="start", radius=self.scene.radius)
         if not random_goal and self.maze.region_of(self.maze.start) != self.maze.region_of(self.maze.goal):

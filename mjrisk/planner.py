@@ -60,6 +60,8 @@ from mjrisk.sac import Policy
 from mjrisk.wrappers import remaining_budget
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+#: The largest weight magnitude a policy file may hold (trained networks here stay under 100).
+MAX_WEIGHT = 1e6
 #: Closed-loop executions per certification try, by default, and at most (when the first test is close).
 DEFAULT_ROLLOUTS = 500
 DEFAULT_MAX_ROLLOUTS = 16000
@@ -243,7 +245,17 @@ class Planner:
         except (RuntimeError, TypeError) as err:
             raise CheckpointError(f"{path}: the weights do not fit the network its metadata describes: {err}") \
                 from None
-        return cls(policy, meta)
+        worst = max((float(t.abs().max()) if t.numel() else 0.0 for t in policy.state_dict().values()), default=0.0)
+        if not worst <= MAX_WEIGHT:  # NaN fails the comparison
+            raise CheckpointError(f"{path}: weights of magnitude {worst:g} (a trained network's stay far below "
+                                  f"{MAX_WEIGHT:g}); the file is damaged or not a trained policy")
+        planner = cls(policy, meta)
+        space = planner._planning_env().observation_space.shape[0], planner._planning_env().action_space.shape[0]
+        if space != (meta["obs_dim"], meta["act_dim"]):
+            raise CheckpointError(f"{path}: its metadata says {meta['env_id']} with observations of "
+                                  f"{meta['obs_dim']} and actions of {meta['act_dim']}, but that environment has "
+                                  f"{space[0]} and {space[1]}: the metadata does not describe these weights")
+        return planner
 
     @classmethod
     def from_spec(cls, spec: str | Path) -> Planner:
