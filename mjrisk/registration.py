@@ -78,14 +78,19 @@ def env_kwargs(env_id: str, *, maze_map: str = "", start=(), goal=(), maze_size=
 
 
 def register_envs() -> None:
+    """Register every id. gymnasium's passive env checker is off for them: the full checker
+    (``gymnasium.utils.env_checker.check_env``) passes on every id in the tests, and the passive one of gymnasium
+    1.4.0 breaks an env whose first ``reset`` raised (a start inside a wall, say): it marks the reset checked
+    before it runs, keeps no data, and every later first ``step`` raises ``TypeError: cannot unpack non-iterable
+    NoneType object``, even after a good reset."""
     for v, vehicle in VEHICLE_IDS.items():
         for name in MAPS:
             env_id = f"mjrisk/{name}-{v}-v0"
             if env_id not in gym.registry:
                 gym.register(id=env_id, entry_point="mjrisk.env:MazeEnv", max_episode_steps=MAX_EPISODE_STEPS,
-                             kwargs={"maze": name, "vehicle": vehicle})
+                             kwargs={"maze": name, "vehicle": vehicle}, disable_env_checker=True)
         for env_id, entry in ((f"mjrisk/Maze-{v}-v0", "mjrisk.env:CustomMazeEnv"),
                               (f"mjrisk/RandomMaze-{v}-v0", "mjrisk.random_maze:RandomMazeEnv")):
             if env_id not in gym.registry:
                 gym.register(id=env_id, entry_point=entry, max_episode_steps=MAX_EPISODE_STEPS,
-                             kwargs={"vehicle": vehicle})
+                             kwargs={"vehicle": vehicle}, disable_env_checker=True)

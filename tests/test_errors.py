@@ -109,3 +109,16 @@ def test_a_huge_value_is_not_echoed_back_whole(capsys):
         assert main(["render", "--env", "x" * 1_000_000, "--steps", "1"]) == 2
     err = capsys.readouterr().err
     assert len(err) < 1000 and "1,000,002 characters" in err
+
+
+def test_a_reset_that_raised_leaves_the_env_usable():
+    """gymnasium 1.4.0's passive checker broke every later first step after a first reset that raised."""
+    import numpy as np
+
+    for env_id in ("mjrisk/OneObstacle-Point-v0", "mjrisk/Maze-Point-v0", "mjrisk/RandomMaze-Point-v0"):
+        kwargs = {"maze_map": "S.........\n.........G"} if "/Maze-" in env_id else {}
+        env = gym.make(env_id, **kwargs)
+        with pytest.raises(MazeError):
+            env.reset(seed=0, options={"start": (-5.0, 0.5)})
+        env.reset(seed=0)
+        assert np.isfinite(env.step(env.action_space.sample())[1])
