@@ -153,14 +153,14 @@ class Trial:
     conditioned_delta: float
     risk: float  # under the measure: exact state risk, or the closed-loop touch fraction
     risk_upper: float  # what is tested against Delta: the risk itself (state) or its upper confidence bound
-    success: bool  # the nominal plan reaches the goal, touching no wall on the way
+    reached_clear: bool  # the nominal plan reaches the goal, touching no wall on the way (Plan.success: the goal)
     rollouts: int = 0  # closed-loop executions behind ``risk`` (0 for the state measure)
     # Its touches exceeded the most with which the test could still pass or be retested (decided_count): the
     # executions stopped there, so ``risk`` and ``risk_upper`` are lower bounds (the try failed either way).
     stopped: bool = False
 
     def passes(self, delta: float) -> bool:
-        return self.success and self.risk_upper <= delta
+        return self.reached_clear and self.risk_upper <= delta
 
 
 @dataclasses.dataclass(frozen=True)

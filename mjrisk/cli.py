@@ -281,9 +281,14 @@ def _cmd_ira(args: argparse.Namespace) -> int:
     env_data = env_kwargs(args.env, **env_data)  # a Maze-* id needs a map; a shipped one takes none
     print(f"IRA on {args.env}: solving MILPs (iterative risk allocation) for Delta {args.deltas}, {args.repeats} "
           "timed repeats each ...", file=sys.stderr)
+    def progress(row: dict) -> None:
+        done = f"{row['status']}, {row['iterations']} iterations" + (
+            f", distance {row['distance']:.3f}, {row['plan_time_s']:.3f} s a plan" if "distance" in row else "")
+        print(f"  Delta {row['delta']:g}: {done}", file=sys.stderr, flush=True)
+
     rows = evaluate_ira(args.env, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
                         n_waypoints=args.waypoints, alpha=args.alpha, max_iter=args.max_iter,
-                        time_limit=args.time_limit, env_kwargs=env_data)
+                        time_limit=args.time_limit, env_kwargs=env_data, on_row=progress)
     _print_rows(rows, ["delta", "status", "iterations", "distance", "plan_time_s", "risk", "risk_exact",
                        "risk_closed_loop"])
     if args.json:

@@ -10,7 +10,7 @@ collision (what the paper-way risk measures). :func:`policy_controller` puts a t
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -108,6 +108,24 @@ def closed_loop_risk(maze: Maze, controller, *, rollouts: int = 500, **kw) -> di
             "closed_loop_success": float(out.reached.mean()), "rollouts": float(rollouts)}
 
 
+@dataclasses.dataclass(frozen=True)
+class Controller:
+    """A batched closed-loop controller, what :meth:`mjrisk.Planner.executor` returns and :func:`simulate` (and
+    :func:`closed_loop_risk`) runs: ``controller(indices (L,), positions (L, 2), headings (L,), speeds (L,),
+    step) -> actions (L, A)`` for the ``L`` rollouts still running (their indices among all), in the vehicle's
+    action units. ``vehicle`` is the vehicle it steers (``"point"`` or ``"dubins"``; :func:`simulate` refuses
+    another), ``kind`` what steers it (``"policy"``: a trained policy conditioned on a bound; ``"tracker"``: a
+    waypoint tracker of a path) and ``description`` the same in words."""
+
+    act: Callable[..., np.ndarray]
+    vehicle: str
+    kind: str
+    description: str
+
+    def __call__(self, idx, pos, theta, speed, step) -> np.ndarray:
+        return self.act(idx, pos, theta, speed, step)
+
+
 def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, rollouts: int,
                       exact: ExactRisk | None = None, generator=None, mean: np.ndarray | None = None,
                       observe=None):
@@ -142,8 +160,9 @@ def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, ro
         if not rows.all():  # the generator draws for the sampled rollouts alone, as it would without the others
             actions[~rows] = planner.sample(obs[~rows], bounds[~rows], generator)
         return actions
-    controller.vehicle = vehicle
-    return controller
+    bound = f"{float(np.min(delta)):.4g}" if np.ndim(delta) == 0 or np.ptp(delta) == 0 else "one bound per rollout"
+    return Controller(controller, vehicle, "policy", f"the policy conditioned on Delta' = {bound}, steering to "
+                      f"({g[0]:g}, {g[1]:g})")
 
 
 def waypoint_tracker(waypoints: np.ndarray, vehicle: str = "point"):
@@ -165,5 +184,4 @@ def waypoint_tracker(waypoints: np.ndarray, vehicle: str = "point"):
         turn = np.where(dist > 1e-9, np.arctan2(np.sin(turn), np.cos(turn)), 0.0)  # standing still: keep heading
         accel = dist - speed
         return np.clip(np.stack([turn, accel], axis=1), DubinsCar.action_low, DubinsCar.action_high)
-    tracker.vehicle = vehicle
-    return tracker
+    return Controller(tracker, vehicle, "tracker", f"a tracker of {len(wp)} waypoints")

@@ -198,10 +198,12 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
 
 
 def evaluate_ira(env_id: str, deltas: Sequence[float], *, repeats: int = 20, rollouts: int = 500, seed: int = 0,
-                 sigma: float = 0.5, env_kwargs: dict | None = None, **ira_kwargs) -> list[dict[str, float]]:
+                 sigma: float = 0.5, env_kwargs: dict | None = None, on_row=None,
+                 **ira_kwargs) -> list[dict[str, float]]:
     """Score IRA at each bound with the same scorer; its waypoints are also checked densely along each segment,
     and its closed-loop risk uses a tracker that steers to the next waypoint each step. ``env_kwargs``: the map
-    of a ``mjrisk/Maze-*-v0`` id (``maze_map``, ``start``, ``goal``)."""
+    of a ``mjrisk/Maze-*-v0`` id (``maze_map``, ``start``, ``goal``). ``on_row(row)`` is called as each bound's
+    row is done (progress)."""
     import gymnasium as gym
 
     from mjrisk.ira import plan_ira
@@ -217,6 +219,8 @@ def evaluate_ira(env_id: str, deltas: Sequence[float], *, repeats: int = 20, rol
         row = {"method": "ira", "delta": float(d), "status": result.status, "iterations": result.iterations}
         if not result.success:
             rows.append(row | {"success": 0.0})
+            if on_row is not None:
+                on_row(rows[-1])
             continue
         wp = result.waypoints
         row.update(_paper_way(env, wp, sigma, rng))
@@ -227,4 +231,6 @@ def evaluate_ira(env_id: str, deltas: Sequence[float], *, repeats: int = 20, rol
 
         row.update(closed_loop_scores(env, lambda wp=wp: waypoint_tracker(wp), wp[0], sigma, rollouts, seed, d))
         rows.append(row)
+        if on_row is not None:
+            on_row(row)
     return rows

@@ -91,7 +91,7 @@ class Plan:
     positions: np.ndarray  # (T + 1, 2) from the start
     actions: np.ndarray  # (T, act_dim) in the environment's units
     risks: np.ndarray  # (T,) exact immediate risk of each reached state
-    success: bool
+    success: bool  # the plan reaches the goal circle (it may touch a wall: the certificate's trial says whether)
     wall_time_s: float  # the whole planning call, certification included
     delta: float  # the bound asked for
     goal: tuple[float, float] = (0.0, 0.0)
@@ -272,18 +272,18 @@ class Planner:
         (``training/one_obstacle_lambda100.toml``, which holds low bounds that the paper's config exceeds) and
         ``OneObstacle-Point-swept`` (``training/one_obstacle_swept.toml``: trained on the swept risk with process
         noise; with its seeds 1 and 2 it has closed-loop certified plans at every Delta 0.05 ... 0.40, shorter
-        than IRA's; ``results/bounds_study_one_obstacle_ceiling.json``) and ``OneObstacle-Point-dual``
+        than IRA's; ``results/archive/bounds_study_one_obstacle_ceiling.json``) and ``OneObstacle-Point-dual``
         (``training/one_obstacle_dual.toml``: multipliers that follow the measured risk; its raw plans, like
         those of seeds 1 and 2, keep the state bound at every Delta 0.05 ... 0.40, at 0.89 Delta on average over
-        the three; ``results/bounds_study_one_obstacle_dual.json``) and ``OneObstacle-Point-swept-dual``
+        the three; ``results/bounds_study_one_obstacle_rescue.json``) and ``OneObstacle-Point-swept-dual``
         (``training/one_obstacle_swept_dual.toml``: the swept risk with those multipliers, on bounds from 0; with
         its seeds 1 and 2 its raw policy keeps the closed-loop bound within 2 se at every Delta, and it has
         closed-loop certified plans at every Delta 0.05 ... 0.40, shorter than IRA's;
-        ``results/bounds_study_one_obstacle_d0.json``) and ``TwoRooms-Dubins-dual``
+        ``results/bounds_study_one_obstacle_rescue.json``) and ``TwoRooms-Dubins-dual``
         (``training/two_rooms_dubins_dual.toml``: the car with those multipliers on the state risk, bounds from
         0, capped at 400; its raw plans, like those of seeds 1 and 2, keep the state bound at every Delta 0.05 ...
         0.40, and with them it has closed-loop certified plans at every Delta 0.05 ... 0.40;
-        ``results/bounds_study_two_rooms_dubins_retest.json``) and ``TwoRooms-Dubins-swept-dual-warm``
+        ``results/bounds_study_two_rooms_dubins_rescue.json``) and ``TwoRooms-Dubins-swept-dual-warm``
         (``training/two_rooms_dubins_swept_dual_warm.toml``: the car on the swept risk with those multipliers,
         started from the state dual run's networks; with its seeds 1 and 2 its raw policy keeps the closed-loop
         bound within 2 se at every Delta 0.05 ... 0.40, and it has closed-loop certified plans at every Delta;
@@ -342,9 +342,11 @@ class Planner:
                                  observe=env.batch_observation)
 
     def executor(self, plan: Plan, *, rollouts: int = DEFAULT_ROLLOUTS):
-        """The batched controller that executes ``plan`` in closed loop: the policy conditioned on
-        ``plan.conditioned_delta`` for a plan drawn from the policy's mean (what a ``"closed_loop"`` certificate
-        is about), a waypoint tracker of ``plan.positions`` for a sampled plan (a path, as IRA's is executed)."""
+        """The :class:`~mjrisk.closed_loop.Controller` that executes ``plan`` in closed loop, as its certificate
+        assumed: the policy conditioned on ``plan.conditioned_delta`` for a plan drawn from the policy's mean
+        (what a ``"closed_loop"`` certificate is about), a waypoint tracker of ``plan.positions`` for a sampled
+        plan (a path, as IRA's is executed). Run it with :func:`mjrisk.closed_loop.simulate` (``rollouts`` at
+        once) or one step at a time; ``docs/certified-planning.md`` shows how."""
         from mjrisk.closed_loop import waypoint_tracker
 
         if plan.sampled:
@@ -440,7 +442,7 @@ class Planner:
 
         def rescue(path: dict, trial: Trial) -> Trial | None:
             """Where no try passed on its first executions: the try tested again on more (retest_stage)."""
-            if trial.stopped or not trial.success or trial.conditioned_delta > delta:
+            if trial.stopped or not trial.reached_clear or trial.conditioned_delta > delta:
                 return None  # decided, or a try above delta (made only after a pass)
             again = self._closed_loop_trial(path, trial.conditioned_delta, delta, stages, level, max_steps, seed,
                                             stop_when_decided=True, after=trial)

@@ -243,9 +243,14 @@ def test_a_sampled_plan_is_executed_by_tracking_its_path(planner):
     plan = planner.plan(delta=0.2)
     assert plan.sampled
     env = planner._planning_env()
-    out = simulate(env.maze, planner.executor(plan), start=plan.positions[0], goal=plan.goal,
+    executor = planner.executor(plan)
+    assert (executor.kind, executor.vehicle) == ("tracker", "point") and "waypoints" in executor.description
+    out = simulate(env.maze, executor, start=plan.positions[0], goal=plan.goal,
                    goal_radius=plan.goal_radius, sigma=0.0, rollouts=3, max_steps=len(plan.actions))
     assert out.reached.all() and np.allclose(out.positions[0, :len(plan.positions)], plan.positions)
+    mean = planner.plan(delta=0.2, certify=None)  # the raw plan: the policy's mean
+    policy = planner.executor(mean)
+    assert policy.kind == "policy" and f"{mean.conditioned_delta:.4g}" in policy.description
 
 
 def test_the_car_tracker_follows_a_path_the_car_can_drive():

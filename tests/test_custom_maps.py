@@ -102,7 +102,7 @@ def test_a_map_larger_than_max_side_is_refused():
 
 
 # ---------------------------------------------------------------------- training and planning on it
-def test_a_custom_map_trains_and_its_policy_file_carries_the_map(tmp_path):
+def test_a_custom_map_trains_and_its_policy_file_carries_the_map(tmp_path, capsys):
     run = Trainer(custom(epochs=1, checkpoint_every=1), tmp_path / "run", quiet=True).train()
     meta = json.loads(torch.load(run / "policy.pt", weights_only=True)["meta"])
     assert meta["env_id"] == "mjrisk/Maze-Point-v0" and meta["maze_map"] == MAP
@@ -114,7 +114,9 @@ def test_a_custom_map_trains_and_its_policy_file_carries_the_map(tmp_path):
     assert plan.status in ("certified", "no certified plan")
     assert plan.certified == (plan.reason == "")
     assert main(["eval", str(run), "--deltas", "0.2", "--repeats", "1", "--rollouts", "20"]) == 0
+    capsys.readouterr()
     assert main(["ira", "--policy", str(run), "--deltas", "0.2", "--repeats", "1", "--rollouts", "20"]) in (0, 1)
+    assert "  Delta 0.2: " in capsys.readouterr().err  # progress as each bound is done
     out = tmp_path / "v.gif"
     assert main(["render", "--policy", str(run), "--goal", "8", "2", "--steps", "3", "--width", "64", "--height",
                  "64", "--out", str(out), "--certify", "none"]) == 0
