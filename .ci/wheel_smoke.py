@@ -6,13 +6,13 @@ import sys
 import gymnasium as gym
 
 import mjrisk
-from mjrisk.scene import assets_dir
+from mjrisk.sim.scene import assets_dir
 
 here = pathlib.Path(mjrisk.__file__).resolve().parent
 assert "site-packages" in str(here), f"mjrisk imported from {here}, not from the installed wheel"
 assert assets_dir() == here / "assets" / "xml", assets_dir()
 assert (assets_dir() / "point.xml").is_file() and (assets_dir() / "one_obstacle_point.xml").is_file()
-from mjrisk.planner import Planner, pretrained_names  # noqa: E402
+from mjrisk.plan.planner import Planner, pretrained_names  # noqa: E402
 
 assert "OneObstacle-Point" in pretrained_names(), pretrained_names()
 assert Planner.pretrained("OneObstacle-Point").plan(delta=0.2).success

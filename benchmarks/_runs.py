@@ -8,8 +8,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from mjrisk.config import TrainConfig
-from mjrisk.trainer import Trainer, make_env
+from mjrisk.learn.config import TrainConfig
+from mjrisk.learn.trainer import Trainer, make_env
 
 
 @contextlib.contextmanager

@@ -25,8 +25,8 @@ import numpy as np
 from _report import finish, output_file
 
 import mjrisk
-import mjrisk.mazegen
-from mjrisk.risk import MonteCarloRisk
+import mjrisk.sim.mazegen
+from mjrisk.risk.state import MonteCarloRisk
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "bench_env.json"
 
@@ -68,7 +68,7 @@ def main() -> None:
         "TwoRooms-Dubins exact": gym.make("mjrisk/TwoRooms-Dubins-v0"),
         "OneObstacle-Point mc (500 samples)": gym.make("mjrisk/OneObstacle-Point-v0", risk_method="mc"),
         # The map-conditioned env: one map (its rays and route on every step) and a new map every episode.
-        "RandomMaze-Point, one map": gym.make("mjrisk/RandomMaze-Point-v0", maze=mjrisk.mazegen.random_maze(
+        "RandomMaze-Point, one map": gym.make("mjrisk/RandomMaze-Point-v0", maze=mjrisk.sim.mazegen.random_maze(
             (10, 10), "rooms", 0)),
         "RandomMaze-Point, a new map per episode": gym.make("mjrisk/RandomMaze-Point-v0"),
     }

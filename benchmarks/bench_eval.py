@@ -29,10 +29,10 @@ import torch
 from _report import finish, output_file
 
 import mjrisk  # noqa: F401
-from mjrisk.closed_loop import closed_loop_risk
-from mjrisk.evaluation import median_time
-from mjrisk.ira import plan_ira
-from mjrisk.planner import Planner
+from mjrisk.experiments.evaluation import median_time
+from mjrisk.plan.closed_loop import closed_loop_risk
+from mjrisk.plan.ira import plan_ira
+from mjrisk.plan.planner import Planner
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "bench_eval.json"
 DELTAS = (0.1, 0.2, 0.3)

@@ -12,8 +12,8 @@
    IRA gets ``ceil(route length) + 3`` waypoints (10 to 24).
 2. On every kept map and Delta: IRA, the learned planner's certified "state" plan and certified "closed_loop"
    plan. Every certified plan is re-scored by other code: the state plan's exact paper-way risk by
-   :func:`mjrisk.evaluation.score_path` (<= Delta), the closed-loop plan on ``--rescore-rollouts`` fresh noisy
-   executions (within Delta + 2 se). IRA's plans are scored by the same code.
+   :func:`mjrisk.experiments.evaluation.score_path` (<= Delta), the closed-loop plan on ``--rescore-rollouts``
+   fresh noisy executions (within Delta + 2 se). IRA's plans are scored by the same code.
 3. Zero shot on the shipped mazes at the paper's start and goal; beside the per-map policies where mjrisk ships
    one (OneObstacle-Point, OneObstacle-Point-dual).
 4. With ``--random-goal-policy``: that OneObstacle policy (``random_goal = true``) at random (start, goal) pairs.
@@ -40,13 +40,13 @@ from _report import finish, output_file
 from scipy.stats import beta
 
 import mjrisk  # noqa: F401  (registers the ids)
-from mjrisk.closed_loop import closed_loop_risk, waypoint_tracker
-from mjrisk.evaluation import score_path
-from mjrisk.ira import plan_ira
-from mjrisk.maze import MAPS, get_maze
-from mjrisk.mazegen import FAMILIES, random_maze, sample_start_goal
-from mjrisk.perception import Route
-from mjrisk.planner import Planner
+from mjrisk.experiments.evaluation import score_path
+from mjrisk.plan.closed_loop import closed_loop_risk, waypoint_tracker
+from mjrisk.plan.ira import plan_ira
+from mjrisk.plan.planner import Planner
+from mjrisk.sim.maze import MAPS, get_maze
+from mjrisk.sim.mazegen import FAMILIES, random_maze, sample_start_goal
+from mjrisk.sim.perception import Route
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "generalize.json"
 HELD_OUT = 0x68656C64  # "held": the held-out maps' seed stream, used by nothing else
@@ -77,8 +77,8 @@ def training_maps(run_dir: Path) -> set[bytes] | None:
     """The walls of every map the run's training drew, replayed from its seed: the training env's resets (one
     per finished episode, and the one running), the evaluation env's reset and the dual probes' resets. ``None``
     where ``run_dir`` is not a run folder."""
-    from mjrisk.config import TrainConfig
-    from mjrisk.trainer import make_env
+    from mjrisk.learn.config import TrainConfig
+    from mjrisk.learn.trainer import make_env
 
     if not (run_dir / "config.toml").is_file() or not (run_dir / "progress.csv").is_file():
         return None
@@ -102,7 +102,7 @@ def training_maps(run_dir: Path) -> set[bytes] | None:
     evaluation = make_env(config, train=False)
     evaluation.reset(seed=config.seed)
     add(evaluation)
-    if config.constraint == "dual":  # mjrisk.trainer.Trainer._dual_step's probe seeds
+    if config.constraint == "dual":  # mjrisk.learn.trainer.Trainer._dual_step's probe seeds
         probe = make_env(config.replace(random_start=False), train=True)
         for e in range(epoch):
             rng = np.random.default_rng([config.seed, e])

@@ -11,7 +11,7 @@ not the trainer's code. Measured in the same run, at the same total threads:
 - ``sequential``: the trainer's own update, one seed, ``--threads`` threads (K seeds one after another run at
   this rate);
 - ``batched K``: the prototype with K agents, total agent-updates per second;
-- ``pool``: the trainer's update in ``--threads`` processes of one thread each, at once (:mod:`mjrisk.pool`).
+- ``pool``: the trainer's update in ``--threads`` processes of one thread each, at once (:mod:`mjrisk.learn.pool`).
 
 Target (issue 11): K = 3 batched >= 2x sequential. Writes ``results/bench_seeds.json``.
 """
@@ -30,9 +30,9 @@ import torch
 import torch.nn.functional as F
 from _report import finish, output_file
 
-from mjrisk.config import TrainConfig, resolve_config
-from mjrisk.cpu import usable_cpus
-from mjrisk.sac import ensemble_mlp
+from mjrisk.learn.config import TrainConfig, resolve_config
+from mjrisk.learn.cpu import usable_cpus
+from mjrisk.learn.sac import ensemble_mlp
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "bench_seeds.json"
 B, OBS, ACT, HIDDEN = 256, 6, 2, (256, 256)
@@ -124,7 +124,7 @@ def batched_rate(k: int, updates: int, threads: int) -> float:
 
 
 def trainer_rate(updates: int, threads: int, barrier=None) -> float:
-    from mjrisk.trainer import Trainer
+    from mjrisk.learn.trainer import Trainer
 
     config = TrainConfig.load(resolve_config("one_obstacle"), [f"threads={threads}", "epochs=1"])
     with tempfile.TemporaryDirectory() as tmp:

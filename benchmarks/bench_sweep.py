@@ -4,10 +4,11 @@ side on this machine, and what the full studies would take on N nodes.
     python benchmarks/bench_sweep.py [--runs 4] [--epochs 20] [--workers 2]
 
 Both sides train ``--runs`` OneObstacle runs (the paper's config, ``--epochs`` epochs each, seeds 0, 1, ...)
-``--workers`` at a time with one torch thread each, into fresh folders: ``mjrisk.reproduce._train_all`` with a
-process pool of ``--workers`` (the default), then with ``ray="local"`` (a local Ray started with ``--workers``
-CPUs, one task per run, :func:`mjrisk.sweep.run_tasks`). The two must write the same ``progress.csv`` (checked);
-the wall times give Ray's overhead. From the measured seconds per epoch per CPU, the estimate for the full
+``--workers`` at a time with one torch thread each, into fresh folders:
+``mjrisk.experiments.reproduce._train_all`` with a process pool of ``--workers`` (the default), then with
+``ray="local"`` (a local Ray started with ``--workers`` CPUs, one task per run,
+:func:`mjrisk.experiments.sweep.run_tasks`). The two must write the same ``progress.csv`` (checked); the wall
+times give Ray's overhead. From the measured seconds per epoch per CPU, the estimate for the full
 reproduction (every training task of ``mjrisk reproduce``) and the lambda_er x seeds study (3 x 3 runs of
 ``one_obstacle``) on ``N`` nodes of ``--workers`` CPUs: ``epochs x s/epoch / (N x CPUs)``, times Ray's measured
 overhead ratio, and never less than the longest single run (runs are not split). Writes
@@ -25,8 +26,8 @@ from pathlib import Path
 
 from _report import finish, output_file
 
-import mjrisk.reproduce as repro
-from mjrisk.trainer import DETERMINISTIC_FIELDS
+import mjrisk.experiments.reproduce as repro
+from mjrisk.learn.trainer import DETERMINISTIC_FIELDS
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 

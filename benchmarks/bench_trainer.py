@@ -42,9 +42,9 @@ from _report import finish, output_file
 from _roofline import roofline
 
 import mjrisk
-from mjrisk.config import TrainConfig, resolve_config
-from mjrisk.cpu import usable_cpus
-from mjrisk.trainer import Trainer
+from mjrisk.learn.config import TrainConfig, resolve_config
+from mjrisk.learn.cpu import usable_cpus
+from mjrisk.learn.trainer import Trainer
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "bench_trainer.json"
 ENV_ID = "mjrisk/OneObstacle-Point-v0"

@@ -6,7 +6,7 @@ IRA and the reference planner, over Delta = 0.05, 0.10, ..., 0.40 from each scen
         --group swept=runs/one_obstacle_swept-seed{0,1,2} [--rollouts 500] [--threads 1]
 
 Every group's runs must share one environment; a study may mix environments (each gets its own rows). A run
-may be ``pretrained:NAME``. Rows come from :func:`mjrisk.tradeoff.tradeoff_rows` (one scorer for every
+may be ``pretrained:NAME``. Rows come from :func:`mjrisk.experiments.tradeoff.tradeoff_rows` (one scorer for every
 planner: the fair distance, the exact state risk, the closed-loop risk with fresh noise). Writes
 ``results/bounds_study.json`` and ``results/bounds_tradeoff.png``, and prints each target, met or not:
 
@@ -35,10 +35,10 @@ import numpy as np
 import torch
 from _report import finish, output_file
 
-from mjrisk import figures
-from mjrisk.planner import Planner
-from mjrisk.reproduce import CALIBRATION_DELTAS as DELTAS
-from mjrisk.tradeoff import summarise, tradeoff_rows
+from mjrisk.experiments import figures
+from mjrisk.experiments.reproduce import CALIBRATION_DELTAS as DELTAS
+from mjrisk.experiments.tradeoff import summarise, tradeoff_rows
+from mjrisk.plan.planner import Planner
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 

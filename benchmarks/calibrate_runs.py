@@ -14,7 +14,7 @@
 A sweep folder (``mjrisk sweep``) stands for its trials' run folders; its own ``sweep.json`` already has the
 exact-risk calibration per trial, and this adds the closed-loop and critic figures.
 
-For each run, at Delta in {0.05, 0.10, ..., 0.40} from the scene's fixed start (mjrisk.evaluation):
+For each run, at Delta in {0.05, 0.10, ..., 0.40} from the scene's fixed start (mjrisk.experiments.evaluation):
 the exact execution risk of the planned path, its distance, the closed-loop Monte Carlo risk (500 noisy
 rollouts; swept, and at the reached states only), and the run's own risk critic at the start
 (``critic_risk``). Runs are grouped by environment and the value of ``--key``; each group reports the
@@ -33,11 +33,11 @@ import torch
 from _report import output_file
 
 from mjrisk._io import write_json
-from mjrisk.config import TrainConfig
-from mjrisk.evaluation import bound_summary, critic_risk, evaluate_policy
-from mjrisk.planner import Planner
-from mjrisk.reproduce import CALIBRATION_DELTAS as DELTAS
-from mjrisk.sweep import SPEC_FILE
+from mjrisk.experiments.evaluation import bound_summary, critic_risk, evaluate_policy
+from mjrisk.experiments.reproduce import CALIBRATION_DELTAS as DELTAS
+from mjrisk.experiments.sweep import SPEC_FILE
+from mjrisk.learn.config import TrainConfig
+from mjrisk.plan.planner import Planner
 
 FIELDS = ("risk_exact", "risk", "risk_closed_loop", "risk_closed_loop_states", "distance", "success")
 

@@ -2,14 +2,14 @@
 
     python benchmarks/certificate_power.py [--reps 2000] [--out results/certificate_power.json]
 
-One try of the closed-loop certificate (:mod:`mjrisk.certify`) whose executions touch a wall with probability
-``p``, tested against ``delta`` on 500 executions and retested where :func:`mjrisk.certify.retest_stage` names
+One try of the closed-loop certificate (:mod:`mjrisk.plan.certify`) whose executions touch a wall with probability
+``p``, tested against ``delta`` on 500 executions and retested where :func:`mjrisk.plan.certify.retest_stage` names
 a later stage: touches are drawn as binomials, stage by stage (cumulative), as the planner's rescue draws them.
 For each ``(delta, p)``, the fraction of ``--reps`` tests that pass and their mean executions, under two rules:
 
 - ``quadrupling``: stages 500, 2,000, 8,000, 16,000, each test at level ``0.05 / (8 x 4)`` (the rule before the
   eighth session: ``max_evals = 8`` tries);
-- ``doubling``: stages 500, 1,000, ... 16,000, each test at ``0.05 / (6 x 6)`` (:func:`mjrisk.certify.
+- ``doubling``: stages 500, 1,000, ... 16,000, each test at ``0.05 / (6 x 6)`` (:func:`mjrisk.plan.certify.
   search_tries` counts 6 tries for the planner's closed-loop search).
 
 Target: at every ``(delta, p)`` the doubling grid passes no less often (within 2 standard errors) and needs no
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from _report import finish, output_file
 
-from mjrisk.certify import clopper_pearson_upper, retest_stage, rollout_stages, search_tries
+from mjrisk.plan.certify import clopper_pearson_upper, retest_stage, rollout_stages, search_tries
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "certificate_power.json"
 CASES = {0.05: (0.02, 0.03, 0.04), 0.1: (0.03, 0.05, 0.07, 0.081, 0.09), 0.2: (0.1, 0.15, 0.18)}

@@ -8,7 +8,7 @@ folder is copied, never written), at each bound and each start (the scene's fixe
 random free points): the critic's estimate ``Q_er(s_0, pi(s_0), Delta)`` (what the policy sees, pessimistic over
 an ensemble) against the mean first-touch sum of ``--episodes`` deterministic episodes with the training noise
 (an unbiased estimate of the closed-loop risk where ``process_noise_std = risk_noise_std``;
-:func:`mjrisk.trainer.evaluate_episode`). It tells a critic that misprices the risk from a policy that keeps a
+:func:`mjrisk.learn.trainer.evaluate_episode`). It tells a critic that misprices the risk from a policy that keeps a
 risk its critic prices right.
 
 Target (a check, not a goal): at the fixed start, the critic within 3 standard errors of the measured risk.
@@ -24,7 +24,7 @@ import torch
 from _report import finish, output_file
 from _runs import last_agent
 
-from mjrisk.trainer import Trainer, evaluate_episode
+from mjrisk.learn.trainer import Trainer, evaluate_episode
 
 
 def critic_estimate(trainer: Trainer, obs: np.ndarray, delta: float) -> float:

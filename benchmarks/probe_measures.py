@@ -27,7 +27,7 @@ import torch
 from _report import finish, output_file
 from _runs import last_agent
 
-from mjrisk.trainer import evaluate_episode
+from mjrisk.learn.trainer import evaluate_episode
 
 
 def probe_rows(agent, norm, env, delta: float, probes: int, seed: int) -> np.ndarray:

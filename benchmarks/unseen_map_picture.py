@@ -20,9 +20,9 @@ from bench_generalize import HELD_OUT
 
 import mjrisk  # noqa: F401  (registers the ids)
 from mjrisk._io import atomic_path
-from mjrisk.mazegen import random_maze
-from mjrisk.planner import Planner
-from mjrisk.rendering import caption
+from mjrisk.envs.rendering import caption
+from mjrisk.plan.planner import Planner
+from mjrisk.sim.mazegen import random_maze
 
 OUT = Path(__file__).resolve().parent.parent / "docs" / "images" / "unseen_map.png"
 

@@ -7,12 +7,12 @@ from mjrisk import _gl
 
 _gl.configure()  # before mujoco is imported anywhere below
 
-from mjrisk.env import CustomMazeEnv, MazeEnv  # noqa: E402
-from mjrisk.maze import MAPS, Maze, MazeError, get_maze  # noqa: E402
-from mjrisk.registration import env_ids, register_envs  # noqa: E402
-from mjrisk.risk import ExactRisk, MonteCarloRisk, execution_risk, immediate_risk, make_estimator  # noqa: E402
-from mjrisk.scene import Scene, build_model, build_spec  # noqa: E402
-from mjrisk.wrappers import RiskBound  # noqa: E402
+from mjrisk.envs.env import CustomMazeEnv, MazeEnv  # noqa: E402
+from mjrisk.envs.registration import env_ids, register_envs  # noqa: E402
+from mjrisk.envs.wrappers import RiskBound  # noqa: E402
+from mjrisk.risk.state import ExactRisk, MonteCarloRisk, execution_risk, immediate_risk, make_estimator  # noqa: E402
+from mjrisk.sim.maze import MAPS, Maze, MazeError, get_maze  # noqa: E402
+from mjrisk.sim.scene import Scene, build_model, build_spec  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -22,7 +22,7 @@ register_envs()
 def __getattr__(name: str):
     # The planner needs torch; import it only when asked, so the environments stay light to import.
     if name in ("Plan", "Planner"):
-        from mjrisk import planner
+        from mjrisk.plan import planner
 
         return getattr(planner, name)
     raise AttributeError(f"module 'mjrisk' has no attribute {name!r}")

@@ -15,8 +15,8 @@ from mjrisk.limits import MAX_ROLLOUTS, MAX_STEPS
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
     import mjrisk
-    from mjrisk.maze import MAPS, get_maze
-    from mjrisk.vehicles import VEHICLE_TYPES
+    from mjrisk.sim.maze import MAPS, get_maze
+    from mjrisk.sim.vehicles import VEHICLE_TYPES
 
     print("mazes:")
     for name in MAPS:
@@ -113,8 +113,8 @@ def _check_env_id(env_id: str, flag: str = "--env") -> None:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from mjrisk.config import ConfigError, TrainConfig, resolve_config
-    from mjrisk.trainer import TrainingError, open_run
+    from mjrisk.learn.config import ConfigError, TrainConfig, resolve_config
+    from mjrisk.learn.trainer import TrainingError, open_run
 
     if args.seeds is not None:
         return _train_seeds(args)
@@ -156,13 +156,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _train_seeds(args: argparse.Namespace) -> int:
-    """``train CONFIG --seeds 0-2``: one run folder per seed, ``--jobs`` runs at a time (:mod:`mjrisk.pool`); the
+    """``train CONFIG --seeds 0-2``: one run folder per seed, ``--jobs`` runs at a time (:mod:`mjrisk.learn.pool`); the
     same command again finishes what it finds (each seed's run resumed, or started again, :func:`open_run`)."""
-    from mjrisk.config import ConfigError, TrainConfig, resolve_config
-    from mjrisk.cpu import usable_cpus
-    from mjrisk.pool import run_pool, threads_per_job, train_run
-    from mjrisk.sweep import parse_seeds
-    from mjrisk.trainer import describe_folder
+    from mjrisk.experiments.sweep import parse_seeds
+    from mjrisk.learn.config import ConfigError, TrainConfig, resolve_config
+    from mjrisk.learn.cpu import usable_cpus
+    from mjrisk.learn.pool import run_pool, threads_per_job, train_run
+    from mjrisk.learn.trainer import describe_folder
 
     if args.seed is not None or args.resume is not None or args.video:
         raise ConfigError("--seeds trains (or finishes) one run per seed: drop --seed, --resume and --video "
@@ -209,8 +209,8 @@ def _write_json(obj, path: str) -> None:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
-    from mjrisk.evaluation import evaluate_policy
-    from mjrisk.planner import Planner
+    from mjrisk.experiments.evaluation import evaluate_policy
+    from mjrisk.plan.planner import Planner
 
     if (args.run is None) == (args.pretrained is None):
         raise ValueError("give a run directory / policy.pt, or --pretrained NAME (one of them)")
@@ -248,7 +248,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 def _read_map(name: str) -> str:
     """The text of ``--maze-map FILE`` (a regular file of UTF-8 text, bounded in size)."""
-    from mjrisk.config import read_maze_file
+    from mjrisk.learn.config import read_maze_file
 
     return read_maze_file(name, source="", key="--maze-map")
 
@@ -257,12 +257,12 @@ DEFAULT_IRA_ENV = "mjrisk/OneObstacle-Point-v0"
 
 
 def _cmd_ira(args: argparse.Namespace) -> int:
-    from mjrisk.evaluation import evaluate_ira
-    from mjrisk.registration import env_kwargs
+    from mjrisk.envs.registration import env_kwargs
+    from mjrisk.experiments.evaluation import evaluate_ira
 
     env_data = {}
     if args.policy is not None:  # the map (and its start and goal) of a trained run
-        from mjrisk.planner import Planner
+        from mjrisk.plan.planner import Planner
 
         if args.maze_map is not None or args.env != DEFAULT_IRA_ENV:
             raise ValueError("--policy: IRA plans on the policy's own map; drop --env and --maze-map")
@@ -297,8 +297,8 @@ def _cmd_ira(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from mjrisk.cpu import usable_cpus
-    from mjrisk.reproduce import reproduce
+    from mjrisk.experiments.reproduce import reproduce
+    from mjrisk.learn.cpu import usable_cpus
 
     ray = args.address if args.address else "local" if args.ray else None
     jobs = args.jobs if args.jobs or ray is not None else usable_cpus()  # Ray: the cluster's CPUs by default
@@ -308,7 +308,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from mjrisk.sweep import parse_grid, parse_seeds, sweep
+    from mjrisk.experiments.sweep import parse_grid, parse_seeds, sweep
 
     grid, seeds = parse_grid(args.grid), parse_seeds(args.seeds)
 
@@ -327,9 +327,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import mjrisk  # noqa: F401  (registers the ids)
-    from mjrisk.policies import POLICIES
-    from mjrisk.rendering import record_rollout, write_video
-    from mjrisk.risk import execution_risk
+    from mjrisk.envs.rendering import record_rollout, write_video
+    from mjrisk.plan.policies import POLICIES
+    from mjrisk.risk.state import execution_risk
 
     _check_video_folder(args.out, "--out")
     kwargs = {"render_mode": "rgb_array", "width": args.width, "height": args.height}
@@ -347,10 +347,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
         env = gym.make(args.env, **kwargs)
         policy = POLICIES[args.policy](env.unwrapped, seed=args.seed)
     else:
-        from mjrisk.policies import TrainedPolicy
+        from mjrisk.plan.policies import TrainedPolicy
 
         if not args.policy.startswith("pretrained:") and not Path(args.policy).exists():
-            from mjrisk.planner import pretrained_names
+            from mjrisk.plan.planner import pretrained_names
 
             raise ValueError(f"--policy {args.policy!r}: not {', '.join(POLICIES)}, pretrained:NAME ("
                              f"{', '.join(pretrained_names())}) or a run folder / policy.pt that exists")

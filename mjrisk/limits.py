@@ -2,7 +2,8 @@
 
 Each ceiling is far above any use measured, and turns a mistyped size into a clear error before any work, instead
 of hours of running or a memory error; each floor is where a computation stops meaning what it says. Readers
-import them from here: :mod:`mjrisk.planner`, :mod:`mjrisk.risk`, :mod:`mjrisk.config` and the command line.
+import them from here: :mod:`mjrisk.plan.planner`, :mod:`mjrisk.risk.state`, :mod:`mjrisk.learn.config` and the
+command line.
 """
 
 #: The least risk noise std the estimators resolve: below it the risk is a step function of the position, and

@@ -1,5 +1,5 @@
-"""Certified planning (mjrisk.certify, Planner.plan(certify=...)), the fair distance (mjrisk.paths), the swept
-disc (mjrisk.swept) and the refusal of policy files that name foreign environments (mjrisk.checkpoints)."""
+"""Certified planning (mjrisk.plan.certify, Planner.plan(certify=...)), the fair distance (mjrisk.plan.paths), the swept
+disc (mjrisk.risk.swept) and the refusal of policy files that name foreign environments (mjrisk.learn.checkpoints)."""
 
 import json
 import math
@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 import mjrisk
-from mjrisk.certify import (
+from mjrisk.learn.checkpoints import POLICY_FORMAT, CheckpointError, atomic_save, safe_load
+from mjrisk.plan.certify import (
     CERTIFIED,
     NOT_CERTIFIED,
     UNCERTIFIED,
@@ -22,11 +23,10 @@ from mjrisk.certify import (
     search_conditioning,
     search_tries,
 )
-from mjrisk.checkpoints import POLICY_FORMAT, CheckpointError, atomic_save, safe_load
-from mjrisk.maze import Maze, get_maze
-from mjrisk.paths import distance_to_goal, distances_to_goal, goal_entry
-from mjrisk.planner import PRETRAINED_DIR, Planner
-from mjrisk.swept import SweptRisk, segments_touch_walls
+from mjrisk.plan.paths import distance_to_goal, distances_to_goal, goal_entry
+from mjrisk.plan.planner import PRETRAINED_DIR, Planner
+from mjrisk.risk.swept import SweptRisk, segments_touch_walls
+from mjrisk.sim.maze import Maze, get_maze
 
 
 # ---------------------------------------------------------------------- Clopper-Pearson
@@ -238,7 +238,7 @@ def test_sampled_plans_certify_a_bound_that_the_policys_mean_cannot_keep(planner
 
 
 def test_a_sampled_plan_is_executed_by_tracking_its_path(planner):
-    from mjrisk.closed_loop import simulate
+    from mjrisk.plan.closed_loop import simulate
 
     plan = planner.plan(delta=0.2)
     assert plan.sampled
@@ -254,7 +254,7 @@ def test_a_sampled_plan_is_executed_by_tracking_its_path(planner):
 
 
 def test_the_car_tracker_follows_a_path_the_car_can_drive():
-    from mjrisk.closed_loop import simulate, waypoint_tracker
+    from mjrisk.plan.closed_loop import simulate, waypoint_tracker
 
     maze = get_maze("TwoRooms")
     rng = np.random.default_rng(0)
@@ -276,7 +276,7 @@ def test_the_car_tracker_follows_a_path_the_car_can_drive():
 def test_a_controller_for_one_vehicle_is_not_simulated_as_the_other():
     """The car's controller executed as the point mass touched a wall in every execution, silently: the
     controllers made by mjrisk say which vehicle they steer, and simulate refuses the other."""
-    from mjrisk.closed_loop import closed_loop_risk, simulate, waypoint_tracker
+    from mjrisk.plan.closed_loop import closed_loop_risk, simulate, waypoint_tracker
 
     maze = get_maze("TwoRooms")
     kw = dict(start=maze.start, goal=maze.goal, goal_radius=0.5, sigma=0.5, rollouts=10)
@@ -479,7 +479,7 @@ def test_a_closed_loop_try_stopped_when_decided_decides_as_the_whole_try(planner
 def test_simulate_stops_every_rollout_once_the_touches_exceed_the_limit():
     maze = get_maze("OneObstacle")
     kw = dict(start=maze.start, goal=maze.goal, goal_radius=0.5, sigma=0.5, rollouts=300, max_steps=40)
-    from mjrisk.closed_loop import simulate
+    from mjrisk.plan.closed_loop import simulate
 
     def toward_goal(idx, pos, theta, speed, step):
         return np.clip(np.asarray(maze.goal) - pos, -1.0, 1.0)
@@ -652,7 +652,7 @@ def test_a_planner_says_what_it_is(planner):
 def test_a_trained_policy_executes_its_sampled_certified_plan(name, delta):
     import gymnasium as gym
 
-    from mjrisk.policies import TrainedPolicy
+    from mjrisk.plan.policies import TrainedPolicy
 
     policy = TrainedPolicy(f"pretrained:{name}", delta, certify="state")
     assert policy.plan.certified and policy.plan.sampled  # measured: a sample is shorter than the mean's plan

@@ -5,8 +5,8 @@ import re
 
 import pytest
 
-from mjrisk import config as config_module
-from mjrisk.config import ConfigError, TrainConfig, configs_dir, resolve_config
+from mjrisk.learn import config as config_module
+from mjrisk.learn.config import ConfigError, TrainConfig, configs_dir, resolve_config
 
 
 def test_every_key_is_documented_in_the_dataclass():

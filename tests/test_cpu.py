@@ -16,9 +16,9 @@ import sys
 import pytest
 import torch
 
-from mjrisk import cpu
-from mjrisk.config import ConfigError, TrainConfig
-from mjrisk.trainer import DETERMINISTIC_FIELDS, Trainer
+from mjrisk.learn import cpu
+from mjrisk.learn.config import ConfigError, TrainConfig
+from mjrisk.learn.trainer import DETERMINISTIC_FIELDS, Trainer
 
 # The paper's network and batch sizes (MKL threads only products this large), few updates.
 FULL_SIZE = dict(epochs=2, steps_per_epoch=50, updates_per_epoch=5, warmup_steps=256, eval_deltas=(0.2,),
@@ -50,7 +50,7 @@ def test_usable_cpus_follows_the_affinity_mask():
 
 @pytest.mark.skipif(affinity() < 2, reason="needs 2 CPUs")
 def test_a_run_gives_the_same_results_with_1_and_2_threads_where_the_probe_says_so(tmp_path):
-    """In this process (the strict mode mjrisk.cpu asks for, unless MKL_CBWR was set before): runs with 1 and 2
+    """In this process (the strict mode mjrisk.learn.cpu asks for, unless MKL_CBWR was set before): runs with 1 and 2
     threads agree exactly where the probe says results do not depend on the count, and differ where it says
     they do (there the governor keeps one count). Which it is, is the hardware's answer; the next test checks
     the probe against a fresh process's runs."""
@@ -65,9 +65,9 @@ def test_a_run_gives_the_same_results_with_1_and_2_threads_where_the_probe_says_
 _PROBE_AND_RUNS = """
 import ast, sys
 from pathlib import Path
-from mjrisk import cpu
-from mjrisk.config import TrainConfig
-from mjrisk.trainer import Trainer
+from mjrisk.learn import cpu
+from mjrisk.learn.config import TrainConfig
+from mjrisk.learn.trainer import Trainer
 out, n, size = Path(sys.argv[1]), int(sys.argv[2]), ast.literal_eval(sys.argv[3])
 governor = cpu.ThreadGovernor(0)
 print(cpu.thread_invariant(n), governor.fixed)
@@ -80,7 +80,7 @@ for threads in (1, n):
 @pytest.mark.parametrize("mkl_cbwr", [
     "AUTO",  # MKL's default kernels: chosen by thread count on some CPUs (an Intel Xeon), not on others
     "COMPATIBLE",  # MKL's generic code path, as it runs on some other CPUs: here the results may not depend on it
-    None,  # this process's own mode: the strict mode mjrisk.cpu asks for (AUTO,STRICT), unless set before
+    None,  # this process's own mode: the strict mode mjrisk.learn.cpu asks for (AUTO,STRICT), unless set before
 ])
 def test_the_probe_agrees_with_a_direct_measurement(tmp_path, mkl_cbwr):
     """The probe says results do not depend on the thread count exactly where two real runs with 1 and with n
@@ -96,7 +96,7 @@ def test_the_probe_agrees_with_a_direct_measurement(tmp_path, mkl_cbwr):
     assert probed == measured, f"MKL_CBWR={env['MKL_CBWR']}: the probe says {probed}, two runs say {measured}"
     keeps_one = cpus == 1 or cpu._busy_seconds() is None or not measured
     assert fixed == (cpus if keeps_one else None)
-    if mkl_cbwr is None:  # mjrisk.cpu's strict mode took in this process as in a fresh one that starts with it
+    if mkl_cbwr is None:  # mjrisk.learn.cpu's strict mode took in this process as in a fresh one that starts with it
         assert cpu.thread_invariant(n) == measured
 
 

@@ -12,12 +12,12 @@ import pytest
 import torch
 
 import mjrisk
-from mjrisk.checkpoints import POLICY_FORMAT, CheckpointError, atomic_save
 from mjrisk.cli import main
-from mjrisk.config import MAX_MAZE_FILE_BYTES, ConfigError, TrainConfig
-from mjrisk.maze import MAX_SIDE, MIN_SEPARATION, Maze, MazeError
-from mjrisk.planner import Planner, _reason
-from mjrisk.trainer import Trainer
+from mjrisk.learn.checkpoints import POLICY_FORMAT, CheckpointError, atomic_save
+from mjrisk.learn.config import MAX_MAZE_FILE_BYTES, ConfigError, TrainConfig
+from mjrisk.learn.trainer import Trainer
+from mjrisk.plan.planner import Planner, _reason
+from mjrisk.sim.maze import MAX_SIDE, MIN_SEPARATION, Maze, MazeError
 from tests.test_trainer import TINY
 
 MAP = """
@@ -219,7 +219,7 @@ def test_ira_refuses_what_it_cannot_plan_before_solving(capsys, tmp_path):
 
 
 def test_a_sweep_copies_the_map_of_a_maze_file_not_its_path(tmp_path):
-    from mjrisk.sweep import _spec
+    from mjrisk.experiments.sweep import _spec
 
     (tmp_path / "room.txt").write_text(MAP)
     config = write_config(tmp_path, 'env_id = "mjrisk/Maze-Point-v0"\nmaze_file = "room.txt"\nepochs = 2\n')

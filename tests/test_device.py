@@ -5,9 +5,9 @@ import csv
 import pytest
 import torch
 
-from mjrisk.config import ConfigError, TrainConfig
-from mjrisk.planner import Planner
-from mjrisk.trainer import DETERMINISTIC_FIELDS, Trainer, TrainingError
+from mjrisk.learn.config import ConfigError, TrainConfig
+from mjrisk.learn.trainer import DETERMINISTIC_FIELDS, Trainer, TrainingError
+from mjrisk.plan.planner import Planner
 
 TINY = dict(epochs=3, steps_per_epoch=40, updates_per_epoch=10, warmup_steps=40, batch_size=32, hidden=(32, 32),
             eval_deltas=(0.1, 0.3), checkpoint_every=2, buffer_size=1000)

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 import torch
 
-from mjrisk.config import ConfigError
-from mjrisk.dual import BinnedMultiplier
-from mjrisk.sac import RiskSAC
-from mjrisk.trainer import Trainer, evaluate_episode
+from mjrisk.learn.config import ConfigError
+from mjrisk.learn.dual import BinnedMultiplier
+from mjrisk.learn.sac import RiskSAC
+from mjrisk.learn.trainer import Trainer, evaluate_episode
 from tests.test_sac import _fixed_risk_critic, _random_batch
 from tests.test_trainer import rows, tiny
 
@@ -97,7 +97,7 @@ def test_trainer_probes_from_the_start_and_moves_the_knots(tmp_path):
 
 
 def test_probes_run_from_the_fixed_start_with_the_training_noise_at_bounds_in_each_stratum(tmp_path, monkeypatch):
-    import mjrisk.trainer as trainer_module
+    import mjrisk.learn.trainer as trainer_module
 
     seen = []
     real = trainer_module.evaluate_episode
@@ -134,7 +134,7 @@ def test_config_checks_the_probe_settings():
 def test_more_probes_a_bound_move_the_knots_by_their_mean_risk(tmp_path, monkeypatch):
     """dual_probes = 3: each stratum runs 3 probes at one bound, with their own noise, and the knots move by
     the excess of the mean of their measure (here the first-touch sum)."""
-    import mjrisk.trainer as trainer_module
+    import mjrisk.learn.trainer as trainer_module
 
     probes, ascents = [], []
     real = trainer_module.evaluate_episode
@@ -218,8 +218,8 @@ def test_the_exported_policy_is_the_running_average_of_the_epochs_weights(tmp_pa
 
 
 def test_critic_risk_of_an_averaging_run_scores_the_exported_policy(tmp_path):
-    from mjrisk.evaluation import critic_risk
-    from mjrisk.planner import Planner
+    from mjrisk.experiments.evaluation import critic_risk
+    from mjrisk.plan.planner import Planner
 
     trainer = Trainer(tiny(policy_average=10), tmp_path / "run", quiet=True)
     trainer.train()
@@ -248,7 +248,7 @@ def test_an_averaging_run_resumes_exactly(tmp_path):
 ])
 def test_the_shipped_dual_policies_keep_the_state_bound_without_certification(name, vehicle, delta_low, floor):
     """Their raw plans from the fixed start stay within Delta at every bound 0.05 ... 0.40, using most of it."""
-    from mjrisk.planner import Planner
+    from mjrisk.plan.planner import Planner
 
     planner = Planner.pretrained(name)
     assert planner.meta["constraint"] == "dual" and planner.delta_range == (delta_low, 0.4)
@@ -266,8 +266,8 @@ def test_the_shipped_swept_dual_policies_keep_closed_loop_bounds(name):
     lowest bound asked of it, 0.05."""
     import numpy as np
 
-    from mjrisk.closed_loop import closed_loop_risk
-    from mjrisk.planner import Planner
+    from mjrisk.plan.closed_loop import closed_loop_risk
+    from mjrisk.plan.planner import Planner
 
     planner = Planner.pretrained(name)
     assert planner.meta["risk_model"] == "swept" and planner.delta_range == (0.0, 0.4)
@@ -286,7 +286,7 @@ def test_the_shipped_car_dual_policy_has_a_closed_loop_certificate_at_the_lowest
     """At input 0 it touched a wall in 0.036 of 16,000 closed-loop executions (bounds study: 0.033 to 0.043 over
     the config's 3 seeds, against 0.042 to 0.049 with the multipliers' cap at 100): under 0.05 by enough for
     16,000 executions to show it, which 500 cannot."""
-    from mjrisk.planner import Planner
+    from mjrisk.plan.planner import Planner
 
     planner = Planner.pretrained("TwoRooms-Dubins-dual")
     plan = planner.plan(delta=0.05, certify="closed_loop")

@@ -6,8 +6,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import mjrisk
-from mjrisk.env import MazeEnv
-from mjrisk.maze import MazeError
+from mjrisk.envs.env import MazeEnv
+from mjrisk.sim.maze import MazeError
 
 # S and G clear of the walls: a fixed start or goal of high immediate risk is warned of (tests/test_custom_maps.py).
 CUSTOM_MAP = """
@@ -264,7 +264,7 @@ def _swept_risks(risk_method, samples, seed=0):
 
 
 def test_swept_risk_model_agrees_between_mujoco_and_numpy_and_with_a_fresh_estimate():
-    from mjrisk.swept import segments_touch_walls
+    from mjrisk.risk.swept import segments_touch_walls
 
     starts, ends, mj, env = _swept_risks("mc", 2000)
     _, _, npy, _ = _swept_risks("numpy", 2000)

@@ -11,9 +11,9 @@ import pytest
 import torch
 
 import mjrisk  # noqa: F401
-from mjrisk.checkpoints import POLICY_FORMAT, CheckpointError, atomic_save, safe_load
-from mjrisk.maze import MazeError
-from mjrisk.planner import PRETRAINED_DIR, Planner
+from mjrisk.learn.checkpoints import POLICY_FORMAT, CheckpointError, atomic_save, safe_load
+from mjrisk.plan.planner import PRETRAINED_DIR, Planner
+from mjrisk.sim.maze import MazeError
 
 
 # ---------------------------------------------------------------------- env keywords

@@ -1,13 +1,13 @@
-"""The reference planner (mjrisk.frontier): checked, shortest-found paths that keep the state risk bound."""
+"""The reference planner (mjrisk.plan.frontier): checked, shortest-found paths that keep the state risk bound."""
 
 import numpy as np
 import pytest
 
-from mjrisk.frontier import plan_reference
-from mjrisk.maze import Maze
-from mjrisk.paths import distance_to_goal
-from mjrisk.risk import ExactRisk, execution_risk
-from mjrisk.swept import segments_touch_walls
+from mjrisk.plan.frontier import plan_reference
+from mjrisk.plan.paths import distance_to_goal
+from mjrisk.risk.state import ExactRisk, execution_risk
+from mjrisk.risk.swept import segments_touch_walls
+from mjrisk.sim.maze import Maze
 
 MAP = Maze.from_ascii("""
 S.....

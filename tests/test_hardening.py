@@ -18,9 +18,9 @@ import torch
 
 import mjrisk  # noqa: F401
 from mjrisk._io import FolderInUse, FolderLock, NotRegularFile, atomic_write_text, write_json
-from mjrisk.checkpoints import POLICY_FORMAT, CheckpointError, UnsafeCheckpoint, atomic_save, safe_load
-from mjrisk.ira import plan_ira
-from mjrisk.planner import PRETRAINED_DIR, Planner
+from mjrisk.learn.checkpoints import POLICY_FORMAT, CheckpointError, UnsafeCheckpoint, atomic_save, safe_load
+from mjrisk.plan.ira import plan_ira
+from mjrisk.plan.planner import PRETRAINED_DIR, Planner
 
 
 # ---------------------------------------------------------------------- content hashes
@@ -114,8 +114,8 @@ def test_a_second_writer_of_a_run_folder_is_refused(tmp_path):
 
 
 def test_the_trainer_holds_its_folder_and_cleans_stale_temporaries(tmp_path):
-    from mjrisk.config import TrainConfig
-    from mjrisk.trainer import Trainer
+    from mjrisk.learn.config import TrainConfig
+    from mjrisk.learn.trainer import Trainer
 
     config = TrainConfig(epochs=2, steps_per_epoch=20, updates_per_epoch=2, warmup_steps=20, batch_size=8,
                          hidden=(8,), checkpoint_every=1, threads=1)
@@ -228,9 +228,9 @@ def test_no_vehicle_passes_between_walls_that_meet_at_a_corner(vehicle):
 
 
 def test_every_consumer_sees_the_corner_seal():
-    from mjrisk.maze import Maze
-    from mjrisk.risk import ExactRisk
-    from mjrisk.swept import segments_touch_walls
+    from mjrisk.risk.state import ExactRisk
+    from mjrisk.risk.swept import segments_touch_walls
+    from mjrisk.sim.maze import Maze
 
     maze = Maze.from_ascii("S#\n#G")
     env = gym.make("mjrisk/Maze-Point-v0", maze_map=".#.\n#S.\n..G").unwrapped
@@ -288,8 +288,8 @@ def test_env_arguments_are_checked(kwargs, name):
 
 
 def test_more_silent_acceptances_are_refused():
-    from mjrisk.buffer import ReplayBuffer
-    from mjrisk.config import ConfigError, TrainConfig
+    from mjrisk.learn.buffer import ReplayBuffer
+    from mjrisk.learn.config import ConfigError, TrainConfig
 
     env = gym.make("mjrisk/OneObstacle-Point-v0").unwrapped
     env.reset(seed=0)
@@ -311,15 +311,15 @@ def test_more_silent_acceptances_are_refused():
         planner.plan(delta=0.2, max_steps=0)
     with pytest.raises(ValueError, match="delta"):
         planner.act(np.zeros((1, 4)), 5.0)
-    from mjrisk.policies import TrainedPolicy
+    from mjrisk.plan.policies import TrainedPolicy
 
     with pytest.raises(ValueError, match="delta"):
         TrainedPolicy("pretrained:OneObstacle-Point", 5)
 
 
 def test_divergence_is_reported_as_divergence(tmp_path):
-    from mjrisk.config import TrainConfig
-    from mjrisk.trainer import Trainer, TrainingError
+    from mjrisk.learn.config import TrainConfig
+    from mjrisk.learn.trainer import Trainer, TrainingError
 
     config = TrainConfig(epochs=3, steps_per_epoch=20, updates_per_epoch=5, warmup_steps=20, batch_size=8,
                          hidden=(8,), lr=1e30, risk_lr=1e30, threads=1)
@@ -329,7 +329,7 @@ def test_divergence_is_reported_as_divergence(tmp_path):
 
 @pytest.mark.parametrize("env_id", ["mjrisk/OneObstacle-Point-v0", "mjrisk/FlyTrapBig-Point-v0"])
 def test_the_collision_flag_sees_every_touch_the_exact_swept_test_sees(env_id):
-    from mjrisk.swept import segments_touch_walls
+    from mjrisk.risk.swept import segments_touch_walls
 
     env = gym.make(env_id, process_noise_std=0.5, random_start=True).unwrapped
     misses = steps = 0
@@ -350,8 +350,8 @@ def test_the_collision_flag_sees_every_touch_the_exact_swept_test_sees(env_id):
 def test_ira_builds_its_milp_sparse_and_says_why_it_is_infeasible():
     from scipy import sparse
 
-    from mjrisk.ira import _Problem
-    from mjrisk.maze import Maze, get_maze
+    from mjrisk.plan.ira import _Problem
+    from mjrisk.sim.maze import Maze, get_maze
 
     maze = get_maze("FlyTrapBig")
     prob = _Problem(maze, maze.start, maze.goal, n_waypoints=50, radius=0.1, v_max=1.0, goal_radius=1.2, n_polygon=16)
@@ -371,7 +371,7 @@ def test_a_misspelt_policy_lists_what_is_accepted(capsys, tmp_path):
 
 
 def test_reproduce_checks_for_matplotlib_before_any_work(tmp_path, monkeypatch):
-    from mjrisk import reproduce as repro
+    from mjrisk.experiments import reproduce as repro
 
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib now raises ImportError
     with pytest.raises(ImportError, match=r"mjrisk\[repro\]"):
@@ -479,7 +479,7 @@ def test_policy_and_checkpoint_files_that_are_not_regular_files_are_refused_not_
                 "except Exception as e:\n    print(type(e).__name__, e)")
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
         assert f"CheckpointError {run / 'policy.pt'}: {kind}, not a regular file" in out.stdout, out.stdout + out.stderr
-    from mjrisk.checkpoints import STATE_FORMAT, CheckpointError, safe_load
+    from mjrisk.learn.checkpoints import STATE_FORMAT, CheckpointError, safe_load
 
     with pytest.raises(CheckpointError, match="a folder, not a regular file"):
         safe_load(tmp_path, STATE_FORMAT)

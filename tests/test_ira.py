@@ -2,12 +2,12 @@ import numpy as np
 import pytest
 
 from mjrisk import cli
-from mjrisk.closed_loop import closed_loop_risk
-from mjrisk.evaluation import score_path
-from mjrisk.ira import plan_ira
-from mjrisk.maze import Maze, get_maze
-from mjrisk.risk import ExactRisk
-from mjrisk.swept import segments_touch_walls
+from mjrisk.experiments.evaluation import score_path
+from mjrisk.plan.closed_loop import closed_loop_risk
+from mjrisk.plan.ira import plan_ira
+from mjrisk.risk.state import ExactRisk
+from mjrisk.risk.swept import segments_touch_walls
+from mjrisk.sim.maze import Maze, get_maze
 
 EMPTY = Maze.from_ascii("\n".join(["." * 11] * 11), name="Empty", start=(2.0, 5.0), goal=(9.0, 5.0))
 
@@ -119,7 +119,7 @@ def test_cli_ira_and_eval(tmp_path, capsys):
 
 
 def test_random_start_summary_by_hand():
-    from mjrisk.evaluation import random_start_summary
+    from mjrisk.experiments.evaluation import random_start_summary
 
     scored = [(None, {"success": 1.0, "risk": 0.1, "distance": 4.0, "certified": 1.0}),
               (None, {"success": 1.0, "risk": 0.3, "distance": 6.0, "certified": 0.0}),
@@ -131,7 +131,7 @@ def test_random_start_summary_by_hand():
 
 
 def test_bound_summary_by_hand():
-    from mjrisk.evaluation import bound_summary
+    from mjrisk.experiments.evaluation import bound_summary
 
     s = bound_summary([[0.05, 0.3], [0.15, 0.1]], [0.1, 0.2])  # mean 0.10, 0.20: on the bound, not over it
     assert s["violations"] == 0 and s["violations_per_seed"] == [1, 1]

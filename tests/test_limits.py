@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 import mjrisk  # noqa: F401
-from mjrisk.config import ConfigError, TrainConfig, resolve_config
+from mjrisk.learn.config import ConfigError, TrainConfig, resolve_config
 from mjrisk.limits import MAX_RISK_SAMPLES, MAX_STEPS, MIN_SIGMA
-from mjrisk.maze import MazeError, get_maze
-from mjrisk.planner import Planner
-from mjrisk.risk import ExactRisk, immediate_risk, make_estimator
-from mjrisk.swept import SweptRisk
+from mjrisk.plan.planner import Planner
+from mjrisk.risk.state import ExactRisk, immediate_risk, make_estimator
+from mjrisk.risk.swept import SweptRisk
+from mjrisk.sim.maze import MazeError, get_maze
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +100,7 @@ def test_random_starts_are_drawn_where_the_goal_can_be_reached():
 
 # ---------------------------------------------------------------------- training on a risk that is not a number
 def test_a_non_finite_risk_stops_training_with_the_cause_named(tmp_path):
-    from mjrisk.trainer import Trainer, TrainingError
+    from mjrisk.learn.trainer import Trainer, TrainingError
     from tests.test_trainer import tiny
 
     trainer = Trainer(tiny(epochs=1), tmp_path / "run", quiet=True)
@@ -117,7 +117,7 @@ def test_a_non_finite_risk_stops_training_with_the_cause_named(tmp_path):
 def test_progress_csv_leaves_what_was_never_measured_empty(tmp_path):
     import csv
 
-    from mjrisk.trainer import Trainer
+    from mjrisk.learn.trainer import Trainer
     from tests.test_trainer import tiny
 
     run = Trainer(tiny(epochs=1, steps_per_epoch=5, warmup_steps=0, updates_per_epoch=0), tmp_path / "run",

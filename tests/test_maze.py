@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from mjrisk.maze import MAPS, Maze, MazeError, get_maze
+from mjrisk.sim.maze import MAPS, Maze, MazeError, get_maze
 
 from .conftest import MAZE_NAMES
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from mjrisk import mazegen
-from mjrisk.maze import Maze, MazeError
-from mjrisk.mazegen import FAMILIES, MAX_SIDE, MIN_SIDE, random_maze, sample_start_goal
+from mjrisk.sim import mazegen
+from mjrisk.sim.maze import Maze, MazeError
+from mjrisk.sim.mazegen import FAMILIES, MAX_SIDE, MIN_SIDE, random_maze, sample_start_goal
 
 SHAPES = [(5, 5), (11, 11), (8, 13), (20, 7), (64, 64)]
 RADIUS = 0.1

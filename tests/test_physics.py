@@ -4,10 +4,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjrisk.maze import get_maze
-from mjrisk.physics import Mover
-from mjrisk.scene import VEHICLE_PREFIX, Scene, build_spec
-from mjrisk.vehicles import DubinsCar
+from mjrisk.sim.maze import get_maze
+from mjrisk.sim.physics import Mover
+from mjrisk.sim.scene import VEHICLE_PREFIX, Scene, build_spec
+from mjrisk.sim.vehicles import DubinsCar
 
 from .conftest import MAZE_NAMES
 
@@ -128,8 +128,8 @@ def test_scalar_segment_distance_agrees_with_the_batched_one(name, rng):
     """The mover's scalar segment-to-box distance (its per-step hot path) and the batched one that the closed
     loop and the swept risk use are two codings of one function: they must agree to rounding, crossings and
     axis-parallel segments included."""
-    from mjrisk.physics import _segment_box_distance
-    from mjrisk.swept import segment_wall_distance
+    from mjrisk.risk.swept import segment_wall_distance
+    from mjrisk.sim.physics import _segment_box_distance
 
     maze = get_maze(name)
     h, w = maze.shape

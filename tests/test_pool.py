@@ -4,9 +4,10 @@ import csv
 
 import pytest
 
-from mjrisk import cli, pool
-from mjrisk.config import TrainConfig
-from mjrisk.trainer import DETERMINISTIC_FIELDS, Trainer
+from mjrisk import cli
+from mjrisk.learn import pool
+from mjrisk.learn.config import TrainConfig
+from mjrisk.learn.trainer import DETERMINISTIC_FIELDS, Trainer
 
 TINY = dict(epochs=3, steps_per_epoch=40, updates_per_epoch=10, warmup_steps=40, batch_size=32, hidden=(32, 32),
             eval_deltas=(0.1, 0.3), checkpoint_every=2, buffer_size=1000)
@@ -63,7 +64,7 @@ def test_run_pool_returns_in_order_and_raises_the_first_failure():
 
 _ORPHAN_PARENT = """
 import os, sys, time
-from mjrisk import pool
+from mjrisk.learn import pool
 
 def hang(path):
     with open(path, "w") as f:
@@ -111,7 +112,7 @@ def test_a_worker_ends_when_its_parent_is_killed(tmp_path):
 
 
 def test_seeds_with_pinned_threads_never_oversubscribe(tmp_path, capsys, monkeypatch):
-    from mjrisk.cpu import usable_cpus
+    from mjrisk.learn.cpu import usable_cpus
 
     cfg = tmp_path / "tiny.toml"
     cfg.write_text(TrainConfig(**TINY).to_toml())

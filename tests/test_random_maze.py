@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from mjrisk.maze import Maze, MazeError, get_maze
-from mjrisk.mazegen import random_maze
-from mjrisk.perception import Lidar, Route
-from mjrisk.planner import Planner
-from mjrisk.trainer import Trainer
+from mjrisk.learn.trainer import Trainer
+from mjrisk.plan.planner import Planner
+from mjrisk.sim.maze import Maze, MazeError, get_maze
+from mjrisk.sim.mazegen import random_maze
+from mjrisk.sim.perception import Lidar, Route
 from tests.test_trainer import tiny
 
 
@@ -107,7 +107,7 @@ def test_a_map_given_in_the_options_is_used_for_that_episode():
     assert tuple(env.goal) == (8.0, 8.0)
     env.reset(seed=1)
     assert env.maze is not one  # drawn again
-    with pytest.raises(MazeError, match="must be a mjrisk.maze.Maze or ASCII text"):
+    with pytest.raises(MazeError, match="must be a mjrisk.sim.maze.Maze or ASCII text"):
         env.reset(options={"maze": 7})
 
 

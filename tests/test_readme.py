@@ -4,7 +4,7 @@ import inspect
 import re
 from pathlib import Path
 
-from mjrisk.env import MazeEnv
+from mjrisk.envs.env import MazeEnv
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()

@@ -6,8 +6,9 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from mjrisk import _gl, rendering
-from mjrisk.rendering import OffscreenRenderer, RenderingUnavailable, write_video
+from mjrisk import _gl
+from mjrisk.envs import rendering
+from mjrisk.envs.rendering import OffscreenRenderer, RenderingUnavailable, write_video
 
 SIZE = 240
 
@@ -196,8 +197,8 @@ def test_the_car_marker_shows_its_heading():
 
 
 def test_rollout_frames_are_captioned_with_delta_step_and_risk():
-    from mjrisk.policies import StraightPolicy
-    from mjrisk.rendering import record_rollout
+    from mjrisk.envs.rendering import record_rollout
+    from mjrisk.plan.policies import StraightPolicy
 
     env = gym.make("mjrisk/OneObstacle-Point-v0", render_mode="rgb_array", width=480, height=480)
     frames, _, steps, _ = record_rollout(env, StraightPolicy(env.unwrapped), seed=0, max_steps=3, delta=0.2)

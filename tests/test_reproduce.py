@@ -3,8 +3,8 @@ import json
 import imageio.v3 as iio
 import pytest
 
-from mjrisk import reproduce as repro
-from mjrisk.tables import mean_rows, table_md
+from mjrisk.experiments import reproduce as repro
+from mjrisk.experiments.tables import mean_rows, table_md
 
 TINY = repro.Budget(True, 1, 1, {"one_obstacle": 2, "two_rooms_dubins": 2, "flytrap_big": 1,
                                  "one_obstacle_fixed_delta": 1, "one_obstacle_sac": 1, "one_obstacle_dual": 2,
@@ -85,7 +85,7 @@ def test_the_tradeoff_scores_every_planner_with_one_scorer(out):
 
 def test_the_tradeoff_figure_is_drawn_again_from_its_json(tmp_path):
     """What a user does with tradeoff.json: plot its summaries, where a planner with no plan at a bound has null."""
-    from mjrisk import figures
+    from mjrisk.experiments import figures
 
     rows = [{"planner": p, "delta": d, "distance": dist, "risk_state": rs, "risk_closed_loop": rc}
             for p, d, dist, rs, rc in (("IRA", 0.1, 7.9, 0.02, 0.03), ("IRA", 0.2, 7.5, 0.04, 0.07),
@@ -97,7 +97,7 @@ def test_the_tradeoff_figure_is_drawn_again_from_its_json(tmp_path):
 
 
 def test_critic_risk_needs_a_risk_critic(out):
-    from mjrisk.evaluation import critic_risk
+    from mjrisk.experiments.evaluation import critic_risk
 
     with pytest.raises(ValueError, match="'sac' run: it has no risk critic"):
         critic_risk(out / "runs" / "one_obstacle_sac-seed0", [0.2])
@@ -125,7 +125,7 @@ def test_a_run_is_reused_with_another_thread_count_but_not_with_another_config(o
 def test_parallel_training_jobs(tmp_path):
     runs = repro._train_all([("one_obstacle", 0), ("one_obstacle_sac", 1)], tmp_path, TINY, repro.Stages(2), 2)
     assert [r.name for r in runs] == ["one_obstacle-seed0", "one_obstacle_sac-seed1"]
-    from mjrisk.config import TrainConfig
+    from mjrisk.learn.config import TrainConfig
 
     assert all(TrainConfig.load(r / "config.toml").threads == 1 for r in runs)
     assert all((r / "policy.pt").exists() for r in runs)
@@ -147,9 +147,9 @@ def test_critic_risk_reads_the_trainers_critic(out):
     import numpy as np
     import torch
 
-    from mjrisk.config import TrainConfig
-    from mjrisk.evaluation import critic_risk
-    from mjrisk.trainer import Trainer
+    from mjrisk.experiments.evaluation import critic_risk
+    from mjrisk.learn.config import TrainConfig
+    from mjrisk.learn.trainer import Trainer
 
     run = out / "runs" / "one_obstacle-seed0"
     trainer = Trainer(TrainConfig.load(run / "config.toml"), run, resume=True, quiet=True)

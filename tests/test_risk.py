@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.stats import binom, norm
 
-from mjrisk.maze import Maze, get_maze
-from mjrisk.risk import ExactRisk, MonteCarloRisk, execution_risk, immediate_risk, make_estimator
+from mjrisk.risk.state import ExactRisk, MonteCarloRisk, execution_risk, immediate_risk, make_estimator
+from mjrisk.sim.maze import Maze, get_maze
 
 from .conftest import MAZE_NAMES
 

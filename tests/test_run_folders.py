@@ -6,8 +6,8 @@ import csv
 import pytest
 
 from mjrisk import cli
-from mjrisk.config import TrainConfig
-from mjrisk.trainer import PROGRESS_FIELDS, Trainer, TrainingError, reconcile_progress
+from mjrisk.learn.config import TrainConfig
+from mjrisk.learn.trainer import PROGRESS_FIELDS, Trainer, TrainingError, reconcile_progress
 from tests.test_trainer import rows, tiny
 
 

@@ -4,8 +4,8 @@ import pytest
 import torch
 from torch import distributions as D
 
-from mjrisk.buffer import ReplayBuffer
-from mjrisk.sac import Batch, EnsembleLinear, Policy, RiskSAC
+from mjrisk.learn.buffer import ReplayBuffer
+from mjrisk.learn.sac import Batch, EnsembleLinear, Policy, RiskSAC
 
 
 def test_ensemble_linear_equals_separate_linears():

@@ -4,8 +4,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjrisk.maze import Maze, get_maze
-from mjrisk.scene import VEHICLE_PREFIX, Scene, assets_dir, build_model, build_spec, scene_filename
+from mjrisk.sim.maze import Maze, get_maze
+from mjrisk.sim.scene import VEHICLE_PREFIX, Scene, assets_dir, build_model, build_spec, scene_filename
 
 from .conftest import MAZE_NAMES, VEHICLES
 

@@ -1,4 +1,4 @@
-"""Sweeps (mjrisk.sweep): the grid, one trial as an ordinary run, and trials on a local Ray instance, with a
+"""Sweeps (mjrisk.experiments.sweep): the grid, one trial as an ordinary run, and trials on a local Ray instance, with a
 worker killed mid-run."""
 
 import csv
@@ -10,9 +10,9 @@ import time
 
 import pytest
 
-from mjrisk.config import TrainConfig
-from mjrisk.sweep import SweepError, TrialSpec, parse_grid, parse_seeds, plan_trials, run_trial
-from mjrisk.trainer import DETERMINISTIC_FIELDS, Trainer
+from mjrisk.experiments.sweep import SweepError, TrialSpec, parse_grid, parse_seeds, plan_trials, run_trial
+from mjrisk.learn.config import TrainConfig
+from mjrisk.learn.trainer import DETERMINISTIC_FIELDS, Trainer
 
 TINY = """env_id = "mjrisk/OneObstacle-Point-v0"
 algo = "risk_sac"
@@ -66,7 +66,7 @@ def test_grid_and_seeds_parse_and_refuse_what_they_cannot_run(tiny):
 
 
 def test_trial_folders_stay_apart_when_values_differ_only_in_punctuation(tiny, monkeypatch):
-    from mjrisk import sweep as sweep_module
+    from mjrisk.experiments import sweep as sweep_module
 
     names = {sweep_module._trial_name({"eval_deltas": v}, 0) for v in ([0.1, 0.2], [0.12], "a b", "a_b", "a/b")}
     assert len(names) == 5 and all("/" not in n and " " not in n for n in names)
@@ -120,7 +120,7 @@ def local_ray():
 
 
 def test_a_sweep_on_local_ray_writes_the_rows_of_ordinary_runs(local_ray, tiny, tmp_path):
-    from mjrisk.sweep import sweep
+    from mjrisk.experiments.sweep import sweep
 
     grid, out = parse_grid(["lambda_er=10,30"]), tmp_path / "sweep"
     sweep(tiny, grid, [0, 1], out, quiet=True)
@@ -146,7 +146,7 @@ def test_a_sweep_on_local_ray_writes_the_rows_of_ordinary_runs(local_ray, tiny, 
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     # Files read back are data, checked: a foreign calibration or attempts record is made again, a foreign
     # spec is a clear error naming it (before: an AttributeError, or a JSON message naming no file).
-    from mjrisk.sweep import SPEC_FILE, _record_attempt, calibration
+    from mjrisk.experiments.sweep import SPEC_FILE, _record_attempt, calibration
 
     run_dir = out / "trials" / rows[0]["trial"]
     kept = json.loads((run_dir / "calibration.json").read_text())
@@ -165,7 +165,7 @@ def test_a_sweep_on_local_ray_writes_the_rows_of_ordinary_runs(local_ray, tiny, 
 
 
 def test_a_trial_whose_worker_is_killed_restarts_and_ends_as_an_uninterrupted_run(local_ray, tmp_path):
-    from mjrisk.sweep import sweep
+    from mjrisk.experiments.sweep import sweep
 
     config = tmp_path / "six.toml"
     config.write_text(TINY.format(epochs=6))
@@ -198,7 +198,7 @@ def test_a_trial_whose_worker_is_killed_restarts_and_ends_as_an_uninterrupted_ru
 
 
 def test_the_reproductions_training_on_ray_writes_what_the_process_pool_writes(local_ray, tmp_path):
-    import mjrisk.reproduce as repro
+    import mjrisk.experiments.reproduce as repro
     from tests.test_reproduce import TINY as BUDGET
 
     tasks = [("one_obstacle", 0), ("one_obstacle_sac", 1)]
@@ -210,7 +210,7 @@ def test_the_reproductions_training_on_ray_writes_what_the_process_pool_writes(l
 
 
 def test_a_session_already_started_is_used_and_another_address_refused(local_ray):
-    from mjrisk.sweep import run_tasks
+    from mjrisk.experiments.sweep import run_tasks
 
     here = local_ray.get_runtime_context().gcs_address
     for address in (None, "auto", here):  # this process's session: no second one is started
@@ -232,7 +232,7 @@ def _meets_the_next(folder: str, i: int, wait: float) -> bool:
 
 
 def test_tasks_on_ray_run_at_most_max_concurrent_at_once(local_ray, tmp_path):
-    from mjrisk.sweep import run_tasks
+    from mjrisk.experiments.sweep import run_tasks
 
     capped, free = tmp_path / "capped", tmp_path / "free"
     capped.mkdir(), free.mkdir()
@@ -243,7 +243,7 @@ def test_tasks_on_ray_run_at_most_max_concurrent_at_once(local_ray, tmp_path):
 
 
 def test_max_concurrent_is_checked():
-    from mjrisk.sweep import run_tasks
+    from mjrisk.experiments.sweep import run_tasks
 
     with pytest.raises(ValueError, match="max_concurrent"):
         run_tasks(abs, [(1,)], max_concurrent=0)

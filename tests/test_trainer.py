@@ -8,10 +8,10 @@ import pytest
 import torch
 
 from mjrisk import cli
-from mjrisk.checkpoints import CheckpointError, UnsafeCheckpoint
-from mjrisk.config import TrainConfig
-from mjrisk.planner import Planner
-from mjrisk.trainer import DETERMINISTIC_FIELDS, PROGRESS_FIELDS, Trainer, TrainingError
+from mjrisk.learn.checkpoints import CheckpointError, UnsafeCheckpoint
+from mjrisk.learn.config import TrainConfig
+from mjrisk.learn.trainer import DETERMINISTIC_FIELDS, PROGRESS_FIELDS, Trainer, TrainingError
+from mjrisk.plan.planner import Planner
 
 TINY = dict(epochs=4, steps_per_epoch=40, updates_per_epoch=10, warmup_steps=40, batch_size=32, hidden=(32, 32),
             eval_deltas=(0.1, 0.3), checkpoint_every=2, buffer_size=1000)
@@ -89,7 +89,7 @@ def test_a_run_is_never_shortened_nor_resumed_with_other_changes(tmp_path):
 
 
 def test_a_buffer_that_overwrote_rows_cannot_grow():
-    from mjrisk.buffer import ReplayBuffer
+    from mjrisk.learn.buffer import ReplayBuffer
 
     small = ReplayBuffer(3, 2, 2)
     for _ in range(4):  # the fourth row overwrote the first
@@ -232,7 +232,7 @@ class _Stream:
 
 @pytest.mark.parametrize("tty", [True, False])
 def test_progress_bar_on_a_terminal_log_lines_otherwise(tty):
-    from mjrisk.trainer import Progress
+    from mjrisk.learn.trainer import Progress
 
     stream = _Stream(tty)
     bar = Progress(40, stream=stream)
@@ -246,7 +246,7 @@ def test_progress_bar_on_a_terminal_log_lines_otherwise(tty):
 
 
 def test_tensorboard_events_when_available(tmp_path, monkeypatch):
-    from mjrisk import trainer as trainer_module
+    from mjrisk.learn import trainer as trainer_module
 
     scalars = []
 
@@ -273,7 +273,7 @@ def test_tensorboard_events_when_available(tmp_path, monkeypatch):
 
 
 def test_pretrained_policies_ship_with_the_package(tmp_path, capsys):
-    from mjrisk.planner import PRETRAINED_DIR, pretrained_names
+    from mjrisk.plan.planner import PRETRAINED_DIR, pretrained_names
 
     assert "OneObstacle-Point" in pretrained_names()
     planner = Planner.pretrained("OneObstacle-Point")
@@ -303,8 +303,8 @@ def test_trained_policy_follows_the_remaining_budget_like_the_planner(tmp_path):
     import gymnasium as gym
     import numpy as np
 
-    from mjrisk.planner import Planner
-    from mjrisk.policies import TrainedPolicy
+    from mjrisk.plan.planner import Planner
+    from mjrisk.plan.policies import TrainedPolicy
 
     run = Trainer(tiny(budget="remaining"), tmp_path / "run", quiet=True).train()
     plan = Planner.load(run).plan(delta=0.3, max_steps=6)

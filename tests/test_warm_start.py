@@ -1,12 +1,12 @@
-"""A run that starts from another run's networks (``init_from``, :mod:`mjrisk.warm_start`)."""
+"""A run that starts from another run's networks (``init_from``, :mod:`mjrisk.learn.warm_start`)."""
 
 import pytest
 import torch
 
-from mjrisk import warm_start
-from mjrisk.checkpoints import CheckpointError
-from mjrisk.config import ConfigError, TrainConfig
-from mjrisk.trainer import Trainer
+from mjrisk.learn import warm_start
+from mjrisk.learn.checkpoints import CheckpointError
+from mjrisk.learn.config import ConfigError, TrainConfig
+from mjrisk.learn.trainer import Trainer
 from tests.test_trainer import tiny as tiny_run
 
 
@@ -87,7 +87,7 @@ def test_the_seed_is_substituted_as_text_never_formatted(tmp_path):
 
 
 def test_a_source_whose_agent_is_not_tensors_is_refused(source, tmp_path):
-    from mjrisk.checkpoints import atomic_save, safe_load
+    from mjrisk.learn.checkpoints import atomic_save, safe_load
 
     state = safe_load(source / "checkpoint.pt", "mjrisk-train-state-v1")
     state["agent"] = {k: v.tolist() for k, v in state["agent"].items()}  # a well-formed file, the wrong contents

@@ -2,8 +2,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from mjrisk.risk import execution_risk
-from mjrisk.wrappers import RiskBound
+from mjrisk.envs.wrappers import RiskBound
+from mjrisk.risk.state import execution_risk
 
 
 def _env(**kwargs):
@@ -83,7 +83,7 @@ def test_works_with_vector_envs():
 
 
 def test_remaining_budget_on_floats_and_arrays():
-    from mjrisk.wrappers import remaining_budget
+    from mjrisk.envs.wrappers import remaining_budget
 
     assert remaining_budget(0.3, 0.1) == pytest.approx(0.2 / 0.9)
     assert remaining_budget(0.1, 0.3) == 0.0 and remaining_budget(0.3, 1.0) == 0.0

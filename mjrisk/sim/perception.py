@@ -1,0 +1,223 @@
+"""What a map-conditioned policy sees of a map it may never have met: range readings and a route.
+
+- **Range readings** (a lidar): ``rays`` distances from the vehicle's centre to the nearest wall along directions
+  ``2 pi k / rays`` in the world frame, cut at ``max_range``. The environment casts them with MuJoCo
+  (``mujoco.mj_multiRay`` against the wall geoms, :meth:`Lidar.mujoco`); the batched planners cast the same rays
+  against the same wall boxes in numpy (:meth:`Lidar.numpy`, a slab test), and a test holds the two equal.
+- **A route** (:class:`Route`): the shortest path over the map's free cells to the goal (8-connected, a diagonal
+  only where both cells beside it are free, so it never cuts a wall's corner), computed once per map and goal.
+  The policy sees the point ``lookahead`` cells ahead on it, relative to the vehicle; the environment's reward is
+  the route's length from the vehicle (a geodesic distance), so reward and route agree where walls stand between
+  the vehicle and the goal. A global route as an input is what lifted lidar navigation on unseen maps from
+  91.5 % to 98.9 % success in "Beyond Specialization" (2026); the route knows nothing of risk: keeping the bound
+  is the policy's (and the certificate's) part.
+
+Both are computed from the wall boxes every other consumer shares (:meth:`mjrisk.sim.maze.Maze.wall_boxes`).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import mujoco
+import numpy as np
+
+from mjrisk.sim.maze import Maze
+
+DEFAULT_RAYS = 16
+DEFAULT_RANGE = 4.0
+DEFAULT_LOOKAHEAD = 3
+_DIAGONAL = math.sqrt(2.0)
+
+
+def _boxes(maze: Maze) -> np.ndarray:
+    """The wall boxes and the four boundary boxes ``(K, 4)``: ``x0, y0, x1, y1``."""
+    boxes = maze.wall_boxes() + list(maze.boundary_boxes().values())
+    return np.array([tuple(b) for b in boxes], dtype=np.float64).reshape(-1, 4)
+
+
+class Lidar:
+    """``rays`` range readings in the world frame, cut at ``max_range``, against the walls of ``maze``."""
+
+    def __init__(self, maze: Maze, *, rays: int = DEFAULT_RAYS, max_range: float = DEFAULT_RANGE):
+        if isinstance(rays, bool) or not isinstance(rays, (int, np.integer)) or not 3 <= rays <= 256:
+            raise ValueError(f"rays must be an integer in [3, 256], got {rays!r}")
+        if not (isinstance(max_range, (int, float)) and math.isfinite(max_range) and max_range > 0):
+            raise ValueError(f"ray_range must be a finite number > 0, got {max_range!r}")
+        self.rays, self.max_range = int(rays), float(max_range)
+        angles = 2.0 * np.pi * np.arange(self.rays) / self.rays
+        self.directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)  # (R, 2)
+        self._boxes = _boxes(maze)
+        with np.errstate(divide="ignore"):
+            self._inv = 1.0 / self.directions  # +-inf along an axis: the slab test handles it
+        self._vec3 = np.concatenate([self.directions, np.zeros((self.rays, 1))], axis=1).ravel()
+        self._geomid = np.zeros(self.rays, dtype=np.int32)
+        self._dist = np.zeros(self.rays, dtype=np.float64)
+
+    def numpy(self, positions: np.ndarray) -> np.ndarray:
+        """Readings ``(B, R)`` from positions ``(B, 2)``: the nearest entry of each ray into a wall box."""
+        p = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        b = self._boxes
+        with np.errstate(invalid="ignore"):  # 0 * inf where a ray runs along a box's face: treated as a miss
+            tx0 = (b[None, None, :, 0] - p[:, None, None, 0]) * self._inv[None, :, None, 0]
+            tx1 = (b[None, None, :, 2] - p[:, None, None, 0]) * self._inv[None, :, None, 0]
+            ty0 = (b[None, None, :, 1] - p[:, None, None, 1]) * self._inv[None, :, None, 1]
+            ty1 = (b[None, None, :, 3] - p[:, None, None, 1]) * self._inv[None, :, None, 1]
+            near = np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1))
+            far = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
+            hit = (far >= np.maximum(near, 0.0)) & np.isfinite(near)
+        t = np.where(hit, np.maximum(near, 0.0), np.inf).min(axis=2)
+        return np.minimum(t, self.max_range)
+
+    def mujoco(self, model: mujoco.MjModel, data: mujoco.MjData, position, height: float, exclude_body: int
+               ) -> np.ndarray:
+        """Readings ``(R,)`` cast by MuJoCo from ``position`` at ``height`` (above the floor, below the walls' tops),
+        ignoring the vehicle's body ``exclude_body``."""
+        pnt = np.array([position[0], position[1], height], dtype=np.float64)
+        try:  # mujoco >= 3.4 takes the normals' buffer
+            mujoco.mj_multiRay(model, data, pnt, self._vec3, None, 1, exclude_body, self._geomid, self._dist, None,
+                               self.rays, self.max_range)
+        except TypeError:
+            mujoco.mj_multiRay(model, data, pnt, self._vec3, None, 1, exclude_body, self._geomid, self._dist,
+                               self.rays, self.max_range)
+        return np.where(self._geomid >= 0, np.minimum(self._dist, self.max_range), self.max_range)
+
+
+class Route:
+    """The shortest routes over the free cells of ``maze`` to ``goal``, with the point ``lookahead`` cells ahead.
+
+    ``distance[i, j]`` is the route's length from the centre of cell ``(i, j)`` to the goal (``inf`` where no
+    route is: a wall cell, or another region); :meth:`waypoints` and :meth:`geodesic` read tables made here, so
+    a step costs a lookup."""
+
+    def __init__(self, maze: Maze, goal, *, lookahead: int = DEFAULT_LOOKAHEAD):
+        self.maze, self.goal = maze, np.asarray(goal, dtype=np.float64)
+        h, w = maze.shape
+        self.shape = (h, w)
+        gi, gj = maze.cell_of(tuple(self.goal))
+        gi, gj = min(max(gi, 0), h - 1), min(max(gj, 0), w - 1)
+        self.goal_cell = (gi, gj)
+        centre = np.stack(np.meshgrid(np.arange(h) + 0.5, np.arange(w) + 0.5, indexing="ij"), axis=-1)
+        self.centres = centre.reshape(-1, 2)
+        dist, succ = self._dijkstra(maze.walls, (gi, gj), float(np.hypot(*(centre[gi, gj] - self.goal))))
+        self.distance = dist.reshape(h, w)
+        self._succ = succ
+        # The point `lookahead` steps along the route from each cell (the goal itself once the route reaches it).
+        cell = np.arange(h * w)
+        for _ in range(int(lookahead)):
+            cell = succ[cell]
+        ahead = self.centres[cell].copy()
+        goal_idx = gi * w + gj
+        reached = np.zeros(h * w, dtype=bool)
+        c = np.arange(h * w)
+        for _ in range(int(lookahead) + 1):
+            reached |= c == goal_idx
+            c = succ[c]
+        ahead[reached] = self.goal
+        self._ahead = ahead
+        # The same tables as Python lists: one vehicle's step reads them without numpy's per-call cost.
+        self._ahead_list = ahead.tolist()
+        self._distance_list = self.distance.tolist()
+        self._free_list = (~maze.walls).tolist()
+
+    @staticmethod
+    def _dijkstra(walls: np.ndarray, goal_cell: tuple[int, int], goal_offset: float):
+        """Distances to the goal over the cells (8-connected, no corner cut) and each cell's next cell toward it,
+        on Python lists: a numpy scalar read costs more than the arithmetic of a step here."""
+        h, w = walls.shape
+        blocked = walls.ravel().tolist()
+        inf = math.inf
+        dist = [inf] * (h * w)
+        succ = list(range(h * w))  # a cell with no route points to itself
+        start = goal_cell[0] * w + goal_cell[1]
+        dist[start] = goal_offset
+        heap = [(goal_offset, start)]
+        moves = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
+        while heap:
+            d, k = heapq.heappop(heap)
+            if d > dist[k]:
+                continue
+            i, j = divmod(k, w)
+            for di, dj in moves:
+                a, b = i + di, j + dj
+                if not (0 <= a < h and 0 <= b < w):
+                    continue
+                n = a * w + b
+                if blocked[n]:
+                    continue
+                if di and dj:
+                    if blocked[(i + di) * w + j] or blocked[i * w + j + dj]:
+                        continue  # a diagonal past a wall's corner
+                    nd = d + _DIAGONAL
+                else:
+                    nd = d + 1.0
+                if nd < dist[n]:
+                    dist[n] = nd
+                    succ[n] = k
+                    heapq.heappush(heap, (nd, n))
+        return np.array(dist), np.array(succ)
+
+    def _cells(self, positions: np.ndarray) -> np.ndarray:
+        h, w = self.shape
+        p = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        i = np.clip(np.floor(p[:, 0]).astype(np.int64), 0, h - 1)
+        j = np.clip(np.floor(p[:, 1]).astype(np.int64), 0, w - 1)
+        return i * w + j
+
+    def waypoints(self, positions: np.ndarray) -> np.ndarray:
+        """The point ``lookahead`` cells ahead on the route from each position's cell ``(B, 2)``."""
+        return self._ahead[self._cells(positions)]
+
+    def waypoint(self, x: float, y: float) -> tuple[float, float]:
+        """:meth:`waypoints` of one position."""
+        h, w = self.shape
+        i, j = min(max(int(math.floor(x)), 0), h - 1), min(max(int(math.floor(y)), 0), w - 1)
+        wx, wy = self._ahead_list[i * w + j]
+        return wx, wy
+
+    def geodesic_one(self, x: float, y: float) -> float:
+        """:meth:`geodesic` of one position (the same rule, in Python)."""
+        h, w = self.shape
+        i, j = min(max(int(math.floor(x)), 0), h - 1), min(max(int(math.floor(y)), 0), w - 1)
+        free, dist = self._free_list, self._distance_list
+        gi, gj = self.goal_cell
+        best = math.inf
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                a, b = i + di, j + dj
+                if not (0 <= a < h and 0 <= b < w) or not free[a][b]:
+                    continue
+                if di and dj and not (free[i + di][j] and free[i][j + dj]):
+                    continue
+                if a == gi and b == gj:
+                    via = math.hypot(x - self.goal[0], y - self.goal[1])
+                else:
+                    via = math.hypot(x - a - 0.5, y - b - 0.5) + dist[a][b]
+                best = min(best, via)
+        return best
+
+    def geodesic(self, positions: np.ndarray) -> np.ndarray:
+        """The route's length from each position ``(B,)``: straight to the goal where the goal's cell is the
+        position's or one beside it, else to the centre of the best cell in view (the position's, or one beside
+        it that no wall corner hides) and on along its route. ``inf`` where the goal's region is not the
+        position's."""
+        p = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        h, w = self.shape
+        k = self._cells(p)
+        i, j = np.divmod(k, w)
+        walls = self.maze.walls
+        best = np.full(len(p), np.inf)
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                a, b = i + di, j + dj
+                ok = (a >= 0) & (a < h) & (b >= 0) & (b < w)
+                a, b = np.clip(a, 0, h - 1), np.clip(b, 0, w - 1)
+                ok &= ~walls[a, b]
+                if di and dj:
+                    ok &= ~walls[np.clip(i + di, 0, h - 1), j] & ~walls[i, np.clip(j + dj, 0, w - 1)]
+                via = np.where((a == self.goal_cell[0]) & (b == self.goal_cell[1]),
+                               np.hypot(p[:, 0] - self.goal[0], p[:, 1] - self.goal[1]),  # the goal in view
+                               np.hypot(p[:, 0] - (a + 0.5), p[:, 1] - (b + 0.5)) + self.distance[a, b])
+                best = np.where(ok, np.minimum(best, via), best)
+        return best
