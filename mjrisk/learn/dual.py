@@ -1,40 +1,11 @@
 """Lagrange multipliers over the risk bound, raised and lowered by the risk that probe episodes measure.
 
-``constraint = "dual"`` (:mod:`mjrisk.learn.sac`) holds the bound with ``lambda(Delta) * (Q_er - Delta)`` in the policy
-loss, where ``lambda(Delta)`` is piecewise linear over ``bins`` knots spread evenly over the training range of
-Delta. The multipliers are the dual variables of the paper's constraint ``er(s_0 | pi, Delta) <= Delta`` at the
-start ``s_0``, one constraint per bound. Their ascent step uses execution risks measured by probe episodes
-(``1 - prod(1 - r_t)`` over the states they visit; every epoch the trainer runs ``bins`` of them from the fixed
-start, at bounds drawn in equal strata of the training range), not the risk critic. A critic that over- or
-under-estimates the risk therefore cannot hold the policy away from its bound for long: a measured excess raises
-the multiplier, a measured slack lowers it.
-
-Why probes from the start, not the training episodes: those start anywhere in the free space (how the paper
-trains), and most starts have no wall near their shortest path. Their risks, near 0, would lower every multiplier
-whatever the policy does from the start that the bound is about.
-
-``aim`` below 1 aims the probes' risk at ``aim * Delta``, a margin for what one probe a bound cannot see (the
-noise of a closed-loop probe, the bounds between the knots). No aim is below 0.01 (a bound of 0 has no relative
-excess): a training range from 0 (``delta_low = 0``) puts the lowest knot at a bound of 0, aimed at 0.01, where the
-policy learns the least risk it can take. A closed-loop certificate at a low bound needs that input.
-
-The ascent follows the gradient of ``sum_i lambda(Delta_i) * e_i`` with respect to the knots: episode ``i`` moves
-the two knots around its Delta in proportion to its interpolation weights, by ``lr * e_i``. The error is the
-episode's relative excess over its aim, ``e_i = (risk_i - a_i) / a_i`` with ``a_i = aim * Delta_i``, clipped to
-``[-1, 1]``: a risk can exceed its aim by far more than it can fall short of it (``risk_i >= 0``). Early in training
-nearly every probe ends in a wall: at a bound of 0.05, a risk near 1 is a relative excess of 19, while the largest
-slack is 1, so unclipped, each such epoch would take nineteen slack ones to undo. Clipped, an excess moves a knot
-no faster than a slack does; near the fixed point, where the risks sit at their aim, the clip does not act. A knot
-stays in ``[0, maximum]``.
-
-Where single probes' risks are skewed, the clip acts near the fixed point too: most probes pass clear of the walls
-and a few touch one, so the clip cuts the few large excesses and not the many slacks, and the multipliers come to
-hold the probes' median risk near the aim while their mean, which the bound is about, stays above it. On the car's
-swept dual run (seed 1 at 800 epochs, 1,000 probes at Delta = 0.05, aim 0.045) the probes' median risk was 0.047
-and their mean 0.121 (``benchmarks/probe_measures.py``). The trainer's ``dual_probes = k`` runs ``k`` probes a
-stratum at one bound and passes their mean risk to :meth:`BinnedMultiplier.ascend`: the mean of ``k`` is less
-skewed, and the fixed point moves toward the mean as ``k`` grows. What a probe measures is the trainer's
-``dual_measure`` (:class:`mjrisk.learn.config.TrainConfig`).
+``constraint = "dual"`` holds the bound with ``lambda(Delta) * (Q_er - Delta)`` in the policy loss, with
+``lambda(Delta)`` piecewise linear over knots spread over the training range of Delta: the dual variables of the
+paper's constraint at the start, one per bound, ascended on the execution risks of probe episodes from the fixed
+start (not on the critic), each error a relative excess over ``aim * Delta`` clipped to ``[-1, 1]``. Why probes
+from the start, the aim, the clip and what ``dual_probes`` changes: ``docs/training.md`` ("The dual
+multipliers").
 """
 
 from __future__ import annotations

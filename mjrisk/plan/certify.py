@@ -1,53 +1,12 @@
 """Certified plans: a plan presented as within the bound Delta is within it by a check, not by hope.
 
-A risk-conditioned policy takes its bound as an input, and nothing in training forces the plan it draws for
-Delta to keep Delta. The input is a knob, though: a lower conditioning bound Delta' gives a more careful plan.
-:func:`search_conditioning` finds a Delta' in ``[0, Delta]`` whose plan passes a risk test against Delta, with a
-bounded number of tries, and :class:`mjrisk.Planner` returns that plan. Where the plan for Delta passes with
-room to spare, the search also looks above Delta (up to a *ceiling*, by default 1): a policy that stays well
-under its input is then conditioned higher, and its plan is often shorter, but only a plan that passes the same
-test against Delta is returned. Two tests (the *measures*):
-
-- ``"state"``: the plan's exact paper-way execution risk ``1 - prod(1 - r_b(s_t))`` over its states (closed
-  form, :class:`mjrisk.risk.ExactRisk`, which never underestimates a disc's risk) is at most Delta.
-- ``"closed_loop"``: the policy, conditioned on Delta', is executed ``N`` times under the risk model's noise
-  (:func:`mjrisk.plan.closed_loop.closed_loop_risk`, swept disc); with ``k`` executions touching a wall, the
-  one-sided Clopper-Pearson upper confidence bound on the touch probability (:func:`clopper_pearson_upper`)
-  is at most Delta. A search tests several candidates, so each test runs at level ``1 - alpha / (tries x
-  stages)`` (Bonferroni over the most tests the search may make, retests below included; ``tries`` is what
-  :func:`search_tries` counts for the search's arguments): the chance that the search presents a plan whose
-  touch probability exceeds Delta is at most ``alpha`` (5 %), not ``alpha`` per test. It is a statement about
-  executing the *policy* with Delta' in the loop, not about replaying the nominal path.
-
-  A plan whose touch probability sits just under Delta needs many executions to show it: with 500, a true
-  0.03 gives an upper bound near 0.05. So a try whose bound fails is retested on more executions where they
-  could show it: at the first of ``2N``, ``4N``, ... ``max_rollouts`` (:func:`rollout_stages`) where a touch
-  probability that its executions so far have not ruled out (their 84 % lower confidence bound, about one
-  standard error under the fraction seen: :func:`retest_stage`) would give a bound under Delta, each test on
-  every execution so far. Not the fraction itself: against 0.05, a fraction of 23 in 500 or more could not
-  pass at any stage up to 16,000, and 500 executions of a true 0.042 touch that often about a third of the
-  time (36 %); the lower bound retests up to 27 in 500, which a true 0.042 exceeds 8 % of the time.
-  Retests rescue a search that would otherwise certify nothing, and cost planning time (a try on 16,000
-  executions takes about 30 times as long as one on 500), so they come after the search
-  (:func:`search_conditioning`'s ``rescue``): only where no try passed on its first executions, the likeliest
-  try first, until one passes. A search whose plan for Delta sits just under Delta then returns a plan for a
-  lower Delta' that shows its bound on 500 executions, not the plan for Delta after 16,000. Each of
-  the at most ``tries x stages`` tests runs at level ``1 - alpha / (tries x stages)``, so the union bound
-  still holds the whole search to ``alpha``.
-
-  A try stops early once it is decided: touches only grow as its executions go on, so once they exceed the
-  most with which the test could still pass or be retested (:func:`decided_count`), the try fails whatever
-  the rest do, and its executions stop there (:attr:`Trial.stopped`; its risk is then a lower bound). The
-  planner stops only the tries at or below Delta, where the search reads no more than whether a try passed;
-  above Delta a failing try's risk places the next try, so those run to the end.
-
-Either test also requires the nominal plan to reach the goal without touching a wall on the way (the environment
-lets a vehicle slide along a wall, and the state risk counts states only). Risk need not be monotone in Delta'; the
-search keeps the best certified plan seen, not the last one tried, and reports whether the tries were monotone.
-
-For the ``"state"`` measure the planner also draws plans from the policy's own action distribution
-(:meth:`mjrisk.Planner.plan`'s ``samples``) and keeps the shortest that passes the same test: the state
-certificate is about a path's states, whichever way the path was drawn.
+:func:`search_conditioning` finds a conditioning bound Delta' (in ``[0, Delta]``, and above Delta up to a ceiling
+where the plan for Delta passes with room to spare) whose plan passes a risk test against Delta, in a bounded
+number of tries. The tests (measures): ``"state"``, the plan's exact paper-way execution risk at most Delta; and
+``"closed_loop"``, a Clopper-Pearson upper bound on the touch probability of the policy executed with Delta' in
+the loop at most Delta, each test at level ``1 - alpha / (tries x stages)`` so the whole search holds ``alpha``.
+What each promises, the retests and the early stops: ``docs/certified-planning.md`` ("How the search
+certifies").
 """
 
 from __future__ import annotations

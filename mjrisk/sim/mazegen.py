@@ -1,39 +1,10 @@
 """Procedural maze maps, for training and testing a map-conditioned planner.
 
-:func:`random_maze` draws a map of one family, then a start and a goal on it (:func:`sample_start_goal`):
-
-- ``"rooms"``: the map split into 2 to 4 rooms (recursive splits, like the paper's TwoRooms and FourRooms) by
-  wall lines one cell thick, each with one or two doors :data:`DOOR_WIDTHS` (3 to 4) cells wide. A new wall
-  never ends in a door of an older one, so every door opens its full width on both sides.
-- ``"blocks"``: scattered rectangular blocks of 1 x 1 to 3 x 3 cells over about 10 to 25 % of the map. Two
-  blocks are :data:`BLOCK_GAP` (3) or more cells apart, and a block either touches the map edge or keeps that
-  gap from it.
-- ``"corridors"``: a perfect maze (recursive backtracker on a coarse grid) whose corridors are
-  :data:`CORRIDOR_WIDTH` (3) cells wide and whose walls are 1 cell thick, plus a few extra openings so that it
-  has loops. A side that does not fit the lattice exactly has some of its corridors widened (a free 1-cell
-  margin along the edge would be a 1-wide passage).
-
-The passage rule: the vehicles are discs of radius 0.1 whose position is uncertain with std 0.5 per axis
-(:mod:`mjrisk.risk.state`). A disc on the centre line of a 1-cell passage is 0.4 (0.8 std) from each wall, so about
-40 % of its noisy copies touch one: a planner bounded at a few per cent could never use it; in a 2-cell one
-0.9 (1.8 std), an immediate risk of about 0.07 a state, still too much for a 0.05 bound (measured while this
-module was written: no 11 x 11 map of 2-wide corridors had a route of execution risk under 0.05, and 17 to 30 %
-of 2-wide rooms and blocks maps did); in a 3-cell one 1.4 (2.8 std), about 0.005 a state. Every family
-therefore keeps its passages (doors, corridors, gaps between blocks or along the map edge) 3 or more cells wide
-by default (a test keeps them at least 2 wide for any setting: no free cell lies between walls on opposite
-sides, nor in a 1-wide slot between staggered walls). Lower the constants for harder maps.
-
-Connectivity: every map is one region (:meth:`~mjrisk.sim.maze.Maze.regions`): each room split adds a door
-between its two sides, blocks never touch each other nor cut off a corner, and the corridor maze is a
-spanning tree of its grid. A map that still was not one region, or had no start and goal pair, is drawn again.
-
-Reproducibility: ``rng`` is a :class:`numpy.random.Generator`, an int seed or ``None`` (fresh entropy); one
-seed gives the same walls, start and goal on every run (numpy's generator, drawn in a fixed order).
-
-Cost (medians of the process time over 3000 draws, on a 2-core Xeon shared with other work): an 11 x 11 map's
-walls take 0.07 ms (rooms), 0.19 ms (blocks) and 0.13 ms (corridors); a whole :func:`random_maze`, start and
-goal drawn by rejection sampling against the wall boxes, 0.34, 0.50 and 0.45 ms. A 64 x 64 map takes about
-1 ms (rooms), 10 ms (blocks) and 6 ms (corridors).
+:func:`random_maze` draws a map of one family (``"rooms"`` with doors, scattered ``"blocks"``, ``"corridors"`` of
+a perfect maze with loops), then a start and a goal on it (:func:`sample_start_goal`). Every map is one region,
+its passages :data:`DOOR_WIDTHS`, :data:`CORRIDOR_WIDTH` and :data:`BLOCK_GAP` cells wide (3 or more: a
+narrower passage has too high a risk for a bound of a few per cent), and one seed gives the same map on every
+run. The families, the passage rule and what a draw costs: ``docs/any-map.md`` ("How maps are drawn").
 """
 
 from __future__ import annotations
