@@ -65,6 +65,16 @@ def test_grid_and_seeds_parse_and_refuse_what_they_cannot_run(tiny):
         plan_trials(tiny, parse_grid(["lambda_er=-1"]), [0])
 
 
+def test_a_warm_start_source_that_is_not_there_is_refused_before_ray_starts(tiny, tmp_path):
+    """Before: each such trial failed on every one of its three retries, 541 lines with 8 tracebacks."""
+    with pytest.raises(SweepError, match="init_from 'a/b': .* is not a run's training state"):
+        plan_trials(tiny, parse_grid(["init_from=a/b,a_b"]), [0], tmp_path / "sweep")
+    source = tmp_path / "sweep" / "trials" / "src"
+    source.mkdir(parents=True)
+    (source / "checkpoint.pt").write_bytes(b"x")  # there: its content is checked when the trial starts
+    assert len(plan_trials(tiny, parse_grid(["init_from=src"]), [0], tmp_path / "sweep")) == 1
+
+
 def test_trial_folders_stay_apart_when_values_differ_only_in_punctuation(tiny, monkeypatch):
     from mjrisk.experiments import sweep as sweep_module
 
@@ -207,6 +217,13 @@ def test_the_reproductions_training_on_ray_writes_what_the_process_pool_writes(l
     assert [r.name for r in on_ray] == [r.name for r in pooled] == ["one_obstacle-seed0", "one_obstacle_sac-seed1"]
     for a, b in zip(on_ray, pooled):
         assert _progress(a) == _progress(b) and TrainConfig.load(a / "config.toml").threads == 1
+
+
+def test_more_cpus_per_trial_than_any_node_has_is_refused_not_left_pending(local_ray, tiny, tmp_path):
+    from mjrisk.experiments.sweep import sweep
+
+    with pytest.raises(SweepError, match="--cpus-per-trial 1000: the cluster's largest node has 2 CPUs"):
+        sweep(tiny, parse_grid(["lambda_er=10"]), [0], tmp_path / "sweep", cpus_per_trial=1000, quiet=True)
 
 
 def test_a_session_already_started_is_used_and_another_address_refused(local_ray):

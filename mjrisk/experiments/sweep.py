@@ -141,8 +141,12 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def plan_trials(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int]) -> list[TrialSpec]:
-    """Every (grid point, seed), each checked as a config before anything runs."""
+def plan_trials(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int],
+                out: Path | None = None) -> list[TrialSpec]:
+    """Every (grid point, seed), each checked as a config before anything runs; with the sweep's folder ``out``,
+    an ``init_from`` source must be a file there already (a trial that cannot start would fail on every retry)."""
+    from mjrisk.learn.warm_start import source_path
+
     path = resolve_config(config)
     points: list[dict[str, Any]] = [{}]
     for key, values in grid.items():
@@ -156,9 +160,14 @@ def plan_trials(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[
                                  f"trials/{trial.name}; give the grid values that differ in more than punctuation")
             named[trial.name] = trial.overrides
             try:
-                TrainConfig.load(path, trial.overrides)
+                cfg = TrainConfig.load(path, trial.overrides)
             except ConfigError as err:
                 raise SweepError(f"trial {trial.name}: {err}") from None
+            if out is not None and cfg.init_from:
+                source = source_path(cfg, Path(out) / "trials" / trial.name)
+                if not source.is_file():
+                    raise SweepError(f"trial {trial.name}: init_from {cfg.init_from!r}: {source} is not a run's "
+                                     "training state (checkpoint.pt); train that run first")
             trials.append(trial)
     return trials
 
@@ -390,8 +399,8 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
                                        or max_concurrent < 1):
         raise ValueError(f"max_concurrent must be a positive integer, got {max_concurrent!r}")
     path = resolve_config(config)
-    trials = plan_trials(path, grid, seeds)
     out = Path(out).resolve()
+    trials = plan_trials(path, grid, seeds, out)
     spec = _spec(path, grid, seeds)
     out.mkdir(parents=True, exist_ok=True)
     lock = FolderLock(out)
@@ -419,6 +428,11 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
         # otherwise return as if done and suggest its own way to resume.
         os.environ.setdefault("TUNE_DISABLE_SIGINT_HANDLER", "1")
         with _ray_session(ray, address):
+            largest = max((float(n.get("Resources", {}).get("CPU", 0.0)) for n in ray.nodes() if n.get("Alive")),
+                          default=0.0)
+            if cpus_per_trial > largest:  # Tune would hold such trials pending for ever
+                raise SweepError(f"--cpus-per-trial {cpus_per_trial}: the cluster's largest node has {largest:g} "
+                                 "CPUs, so no trial could ever start")
             params = {"trial": tune.grid_search([{"name": t.name, "values": t.values} for t in trials]),
                       "out": str(out), "config": str(out / CONFIG_FILE), "threads": cpus_per_trial}
             tuner = tune.Tuner(
