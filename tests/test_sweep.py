@@ -264,3 +264,41 @@ def test_max_concurrent_is_checked():
 
     with pytest.raises(ValueError, match="max_concurrent"):
         run_tasks(abs, [(1,)], max_concurrent=0)
+
+
+@pytest.mark.parametrize("address", ["256.0.0.1:1", "host:0", "host", "a b:1", "10.0.0.5:99999"])
+def test_an_impossible_address_is_refused_before_anything_is_written(address, tiny, tmp_path):
+    from mjrisk.experiments.sweep import check_address, sweep
+
+    with pytest.raises(SweepError, match="expected HOST:PORT"):
+        check_address(address)
+    pytest.importorskip("ray")
+    with pytest.raises(SweepError, match="expected HOST:PORT"):
+        sweep(tiny, parse_grid(["lambda_er=10"]), [0], tmp_path / "sweep", address=address, quiet=True)
+    assert not (tmp_path / "sweep").exists()  # no sweep_spec.json left behind
+    for fine in ("10.0.0.5:6379", "localhost:6379", "[::1]:6379", "head-1.example.org:6379"):
+        assert check_address(fine) == fine
+
+
+def test_sigterm_unwinds_a_sweep_like_ctrl_c(tmp_path):
+    """Before: Ray's own SIGTERM handler printed a stack dump and exited 1."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("ray")
+    pytest.importorskip("ray.tune")
+    config = tmp_path / "slow.toml"
+    config.write_text(TINY.format(epochs=200))
+    proc = subprocess.Popen([sys.executable, "-m", "mjrisk.cli", "sweep", str(config), "--grid", "lambda_er=10",
+                             "--seeds", "0", "--out", str(tmp_path / "sweep")], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list((tmp_path / "sweep").glob("trials/*/progress.csv")):
+        time.sleep(0.5)  # a trial is training: Ray and Tune are up
+    proc.send_signal(signal.SIGTERM)
+    try:
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "mjrisk sweep: interrupted", err
+    assert "Traceback" not in err

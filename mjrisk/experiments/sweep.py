@@ -29,9 +29,12 @@ import csv
 import dataclasses
 import hashlib
 import io
+import ipaddress
 import json
 import os
+import signal
 import sys
+import threading
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -398,6 +401,8 @@ def sweep(config: str | Path, grid: dict[str, list[Any]], seeds: Sequence[int], 
     if max_concurrent is not None and (isinstance(max_concurrent, bool) or not isinstance(max_concurrent, int)
                                        or max_concurrent < 1):
         raise ValueError(f"max_concurrent must be a positive integer, got {max_concurrent!r}")
+    if address not in (None, "auto"):
+        check_address(address)  # before anything is written
     path = resolve_config(config)
     out = Path(out).resolve()
     trials = plan_trials(path, grid, seeds, out)
@@ -505,12 +510,38 @@ def _ray_session(ray, address: str | None):
                              f"{address!r} would be ignored: call ray.shutdown() first, or pass no address")
         yield
         return
+    if address not in (None, "auto"):
+        check_address(address)
     kw = {"address": address} if address else {"num_cpus": available_cpus(), "include_dashboard": False}
+    handler = signal.getsignal(signal.SIGTERM)
     ray.init(logging_level="ERROR", log_to_driver=False, **kw)
+    if threading.current_thread() is threading.main_thread() and callable(handler):
+        signal.signal(signal.SIGTERM, handler)  # ray.init's own handler prints a stack dump and exits 1
     try:
         yield
     finally:
         ray.shutdown()
+
+
+def check_address(address: str) -> str:
+    """``HOST:PORT`` of a Ray cluster, checked before Ray tries it (an impossible address was retried for
+    minutes): a port in 1..65535, and a host that is a valid IP address or a host name."""
+    host, sep, port = str(address).rpartition(":")
+    host = host.strip("[]")  # [::1]:6379
+    if host.replace(".", "").isdigit() or ":" in host:
+        try:
+            ipaddress.ip_address(host)
+            valid_host = True
+        except ValueError:
+            valid_host = False
+    else:
+        labels = host.split(".")
+        valid_host = bool(host) and all(label and len(label) <= 63 and label.replace("-", "").isalnum()
+                                        for label in labels)
+    if not (sep and port.isdigit() and 1 <= int(port) <= 65535 and valid_host):
+        raise SweepError(f"--address {str(address)[:80]!r}: expected HOST:PORT of a Ray cluster (a valid IP address "
+                         "or host name, a port in 1 to 65535), e.g. 10.0.0.5:6379")
+    return address
 
 
 def _next_attempt(out: Path) -> int:
