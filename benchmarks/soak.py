@@ -39,14 +39,10 @@ def _rss_mb() -> float:
 
 def soak(env_id: str, steps: int, seed: int = 0) -> dict:
     kwargs = {"process_noise_std": 0.5, "random_start": True}
-    if "/Maze-" in env_id:
-        kwargs["maze_map"] = PINCHED
+    if "/Maze-" in env_id:  # its start and goal lie in separate regions: goals drawn, starts in their regions
+        kwargs.update(maze_map=PINCHED, random_goal=True)
     env = gym.make(env_id, **kwargs).unwrapped
     env.action_space.seed(seed)
-    maze = env.maze
-    lab = maze.regions()
-    h, w = maze.shape
-    boxes = maze.wall_boxes()
     nan = escapes = crossings = 0
     t0 = time.perf_counter()
     episode = 0
@@ -55,6 +51,8 @@ def soak(env_id: str, steps: int, seed: int = 0) -> dict:
         if done:
             env.reset(seed=seed * 1_000_003 + episode)
             episode += 1
+            maze = env.maze  # a RandomMaze env draws a new map at every reset
+            lab, (h, w), boxes = maze.regions(), maze.shape, maze.wall_boxes()
             region = lab[tuple(min(int(v), n - 1) for v, n in zip(env.position, maze.shape))]
             t = 0
         obs, reward, terminated, _, info = env.step(env.action_space.sample())
