@@ -152,6 +152,8 @@ def main() -> None:
 
     trainers = {"mjrisk risk_sac": mjrisk_run("risk_sac", args.threads), "mjrisk sac": mjrisk_run("sac", args.threads),
                 "sb3 SAC": baseline_run("sb3", args.threads), "sbx SAC (reference)": baseline_run("sbx", args.threads)}
+    for run in trainers.values():  # warm-up: imports, first-call costs, JIT caches
+        run(200)
     rates: dict[str, list[float]] = {k: [] for k in trainers}
     for r in range(args.repeats):
         for name, run in trainers.items():
