@@ -13,6 +13,7 @@ import contextlib
 import errno
 import json
 import math
+import numbers
 import os
 import stat
 import tempfile
@@ -51,8 +52,8 @@ def shown(value: Any, limit: int = 120) -> str:
 
 
 def is_number(v: object) -> bool:
-    """An int or float from JSON, not a bool (which JSON's true and false become)."""
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+    """A real number (an int or float, from JSON or numpy), not a bool (which JSON's true and false become)."""
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)  # numpy registers its scalars (not np.bool_)
 
 
 def check_output_file(path: str | os.PathLike, what: str = "") -> Path:

@@ -34,8 +34,6 @@ def _nonneg(name: str, value: Any) -> float:
     return float(value)
 
 
-#: The smallest vehicle radius (map units): below it MuJoCo's mass and inertia of the vehicle vanish.
-MIN_RADIUS = 0.01
 #: The largest rendered frame side (pixels).
 MAX_FRAME = 4096
 
@@ -135,9 +133,6 @@ class MazeEnv(gym.Env):
         for key, value in (("random_start", random_start), ("random_goal", random_goal)):
             if not isinstance(value, bool):
                 raise ValueError(f"{key} must be a bool, got {value!r}")
-        if isinstance(radius, bool) or not (isinstance(radius, (int, float)) and MIN_RADIUS <= radius < 0.5):
-            raise ValueError(f"radius must be a number in [{MIN_RADIUS:g}, 0.5) (map units; a smaller disc has no "
-                             f"mass MuJoCo can move), got {radius!r}")
         for key, value in (("width", width), ("height", height)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value <= MAX_FRAME:
                 raise ValueError(f"{key} must be an integer in [1, {MAX_FRAME}] (pixels), got {value!r}")

@@ -481,6 +481,8 @@ def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], *, address: str | 
         import ray
     except ImportError:
         raise ImportError("running on Ray needs it: pip install 'mjrisk[ray]'") from None
+    if address not in (None, "auto"):
+        check_address(address)
     with _ray_session(ray, address):
         remote = ray.remote(num_cpus=cpus_per_task, max_retries=max_retries)(fn)
         waiting = list(enumerate(tasks))[::-1]  # popped from the end: in the order of tasks
@@ -510,8 +512,6 @@ def _ray_session(ray, address: str | None):
                              f"{address!r} would be ignored: call ray.shutdown() first, or pass no address")
         yield
         return
-    if address not in (None, "auto"):
-        check_address(address)
     kw = {"address": address} if address else {"num_cpus": available_cpus(), "include_dashboard": False}
     handler = signal.getsignal(signal.SIGTERM)
     ray.init(logging_level="ERROR", log_to_driver=False, **kw)

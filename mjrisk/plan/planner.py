@@ -250,7 +250,8 @@ class Planner:
             raise CheckpointError(f"{path}: weights of magnitude {worst:g} (a trained network's stay far below "
                                   f"{MAX_WEIGHT:g}); the file is damaged or not a trained policy")
         planner = cls(policy, meta)
-        space = planner._planning_env().observation_space.shape[0], planner._planning_env().action_space.shape[0]
+        env = planner._planning_env()
+        space = env.observation_space.shape[0], env.action_space.shape[0]
         if space != (meta["obs_dim"], meta["act_dim"]):
             raise CheckpointError(f"{path}: its metadata says {meta['env_id']} with observations of "
                                   f"{meta['obs_dim']} and actions of {meta['act_dim']}, but that environment has "

@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 from scipy.special import ndtr
 
+from mjrisk._io import is_number
 from mjrisk.limits import MAX_RISK_SAMPLES, MIN_SIGMA
 from mjrisk.sim.maze import Maze, get_maze
 from mjrisk.sim.scene import DEFAULT_RADIUS, WALL_HEIGHT, add_walls
@@ -72,13 +73,9 @@ def probe_model(maze: Maze, name: str, block: int, geom: mujoco.mjtGeom, size: l
     return model, probes
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-
-
 def check_sigma(sigma: float, name: str = "sigma") -> float:
     """The risk noise std ``sigma``: a finite number of at least :data:`MIN_SIGMA`."""
-    if not (_is_number(sigma) and math.isfinite(sigma) and MIN_SIGMA <= sigma):
+    if not (is_number(sigma) and math.isfinite(sigma) and MIN_SIGMA <= sigma):
         raise ValueError(f"{name} (the risk noise std) must be a finite number >= {MIN_SIGMA:g} (below it the risk "
                          f"is a step the estimators do not resolve), got {sigma!r}")
     return float(sigma)
@@ -86,7 +83,7 @@ def check_sigma(sigma: float, name: str = "sigma") -> float:
 
 def check_radius(radius: float) -> float:
     """The vehicle's radius for a risk estimate: a number in ``[0, 0.5)`` (a disc narrower than a cell)."""
-    if not (_is_number(radius) and 0.0 <= radius < 0.5):
+    if not (is_number(radius) and 0.0 <= radius < 0.5):
         raise ValueError(f"radius must be a number in [0, 0.5) (map units: a disc narrower than a cell), "
                          f"got {radius!r}")
     return float(radius)

@@ -15,11 +15,13 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mjrisk._io import atomic_write_text
+from mjrisk._io import atomic_write_text, is_number
 from mjrisk.sim.maze import MAPS, Box, Maze, get_maze
 
 VEHICLES = ("point", "dubins")
 DEFAULT_RADIUS = 0.1
+#: The smallest vehicle radius (map units): below it MuJoCo's mass and inertia of the vehicle vanish.
+MIN_RADIUS = 0.01
 WALL_HEIGHT = 1.0
 VEHICLE_PREFIX = "vehicle/"
 #: Nominal sub-step of one environment step (see :mod:`mjrisk.sim.physics`); also the MJCF timestep.
@@ -44,8 +46,9 @@ def scene_filename(maze_name: str, vehicle: str) -> str:
 def _check_vehicle(vehicle: str, radius: float) -> None:
     if vehicle not in VEHICLES:
         raise ValueError(f"unknown vehicle {vehicle!r}; choose one of {', '.join(VEHICLES)}")
-    if not (isinstance(radius, (int, float)) and 0.0 < radius < 0.5 * WALL_HEIGHT):
-        raise ValueError(f"radius must be a number in (0, {0.5 * WALL_HEIGHT:g}), got {radius!r}")
+    if not (is_number(radius) and MIN_RADIUS <= radius < 0.5 * WALL_HEIGHT):
+        raise ValueError(f"radius must be a number in [{MIN_RADIUS:g}, {0.5 * WALL_HEIGHT:g}) (map units; a smaller "
+                         f"disc has no mass MuJoCo can move), got {radius!r}")
 
 
 def vehicle_spec(vehicle: str, radius: float = DEFAULT_RADIUS) -> mujoco.MjSpec:
