@@ -93,6 +93,8 @@ class MazeEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1.0 / STEP_DURATION)}
+    #: Whether the risk estimators of a map are cached (shared by the envs of one map).
+    _cache_estimators = True
 
     def __init__(
         self,
@@ -308,7 +310,8 @@ class MazeEnv(gym.Env):
     # ------------------------------------------------------------------ helpers
     def _build(self, maze: Maze) -> None:
         """Everything that depends on the map: the compiled scene, the mover, the risk estimators."""
-        self.scene = Scene.create(maze, self.vehicle.name, radius=self._radius, goal_radius=self.goal_radius)
+        model_before = getattr(self, "model", None)
+        self.scene, data = self._new_scene(maze)
         self.maze = self.scene.maze
         extent = float(max(self.maze.shape))
         for name, value in (("process_noise_std", self.process_noise_std), ("action_noise_std", self.action_noise_std)):
@@ -318,16 +321,21 @@ class MazeEnv(gym.Env):
         # The state estimator (exact closed form for the state model) scores positions in both models.
         sigma, samples = self._risk_noise_std, self._risk_samples
         self.risk = make_estimator(self.maze, method=self.risk_method if self.risk_model == "state" else "exact",
-                                   radius=self.scene.radius, sigma=sigma, samples=samples)
+                                   radius=self.scene.radius, sigma=sigma, samples=samples,
+                                   cache=self._cache_estimators)
         self.swept = (SweptRisk(self.maze, radius=self.scene.radius, sigma=sigma, samples=samples,
                                 engine="mujoco" if self.risk_method == "mc" else "numpy")
                       if self.risk_model == "swept" else None)
-        self.mover = Mover(self.scene)
+        self.mover = Mover(self.scene, data)
         self.model, self.data = self.scene.model, self.mover.data
         self._sites = {name: self.model.site(name).id for name in ("start", "goal", "goal_center")}
-        if self._renderer is not None:  # it holds the old model's context
+        if self._renderer is not None and self.model is not model_before:  # it holds the old model's context
             self._renderer.close()
             self._renderer = None
+
+    def _new_scene(self, maze: Maze) -> tuple[Scene, mujoco.MjData | None]:
+        """The compiled scene of ``maze`` and the ``MjData`` to move in (``None``: a new one)."""
+        return Scene.create(maze, self.vehicle.name, radius=self._radius, goal_radius=self.goal_radius), None
 
     def _draw_goal(self, start: Any) -> tuple[float, float]:
         """A goal drawn for ``random_goal``, reachable from the start given in the options or the map's, at least

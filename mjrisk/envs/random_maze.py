@@ -24,6 +24,7 @@ from mjrisk.sim.maze import MAX_SIDE, Maze, as_maze
 from mjrisk.sim.mazegen import FAMILIES, random_maze
 from mjrisk.sim.perception import DEFAULT_LOOKAHEAD, DEFAULT_RANGE, DEFAULT_RAYS, Lidar, Route
 from mjrisk.sim.scene import WALL_HEIGHT
+from mjrisk.sim.slots import SlotScenes
 
 #: The goal's offset is seen up to this distance (farther, only its direction).
 GOAL_SCALE = 10.0
@@ -80,6 +81,8 @@ class RandomMazeEnv(MazeEnv):
         The other keywords are :class:`MazeEnv`'s.
     """
 
+    _cache_estimators = False  # a map drawn per episode is never met again
+
     def __init__(self, *, maze_size=DEFAULT_SIZE, maze_families=FAMILIES, maze: Maze | str | None = None,
                  rays: int = DEFAULT_RAYS, ray_range: float = DEFAULT_RANGE, lookahead: int = DEFAULT_LOOKAHEAD,
                  **kwargs: Any):
@@ -114,6 +117,12 @@ class RandomMazeEnv(MazeEnv):
     def _use(self, maze: Maze) -> None:
         if maze is not self.maze:
             self._build(maze)
+
+    def _new_scene(self, maze: Maze):
+        """A scene from this env's :class:`~mjrisk.sim.slots.SlotScenes`: a new map without a compile."""
+        if getattr(self, "_slots", None) is None:
+            self._slots = SlotScenes(self.vehicle.name, radius=self._radius, goal_radius=self.goal_radius)
+        return self._slots.scene(maze)
 
     def _build(self, maze: Maze) -> None:
         """:meth:`MazeEnv._build`, and the rays against this map's walls."""

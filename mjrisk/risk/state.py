@@ -234,12 +234,18 @@ def _estimator(maze_key: tuple, method: str, radius: float, sigma: float, sample
 
 
 def make_estimator(maze: Maze | str, *, method: str = "exact", radius: float = DEFAULT_RADIUS,
-                   sigma: float = DEFAULT_SIGMA, samples: int = DEFAULT_SAMPLES) -> ExactRisk | MonteCarloRisk:
-    """A (cached) risk estimator for ``maze``; ``method`` is ``"exact"`` or ``"mc"``."""
+                   sigma: float = DEFAULT_SIGMA, samples: int = DEFAULT_SAMPLES,
+                   cache: bool = True) -> ExactRisk | MonteCarloRisk:
+    """A risk estimator for ``maze``; ``method`` is ``"exact"`` or ``"mc"``. Cached per map and sizes unless
+    ``cache`` is false (a map drawn per episode, never met again)."""
     if method not in ("exact", "mc"):
         raise ValueError(f"risk_method must be 'exact' or 'mc', got {method!r}")
     if isinstance(maze, str):
         maze = get_maze(maze)
+    if not cache:
+        if method == "exact":
+            return ExactRisk(maze, radius=radius, sigma=sigma)
+        return MonteCarloRisk(maze, radius=radius, sigma=sigma, samples=samples)
     key = (maze.name, maze.to_ascii(), maze.start, maze.goal)
     return _estimator(key, method, check_radius(radius), check_sigma(sigma),
                       check_samples(samples) if method == "mc" else 0)

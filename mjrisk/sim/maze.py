@@ -131,6 +131,15 @@ class Maze:
                 raise MazeError(f"maze_map has no '{ch}' cell and no {what}= was given")
         return cls(name=name, walls=walls, start=points["start"], goal=points["goal"])
 
+    def with_points(self, start: tuple[float, float], goal: tuple[float, float]) -> Maze:
+        """The same walls with another start and goal, sharing what has been computed of the walls (their boxes
+        and regions: a map is immutable)."""
+        other = Maze(name=self.name, walls=self.walls, start=start, goal=goal)
+        for key in ("_wall_boxes", "_seal_boxes", "_regions", "_box_array"):
+            if key in self.__dict__:
+                other.__dict__[key] = self.__dict__[key]
+        return other
+
     def to_ascii(self) -> str:
         """The map as ASCII (walls and free cells only; start and goal are not drawn)."""
         return "\n".join("".join(WALL if w else FREE for w in row) for row in self.walls)
@@ -244,11 +253,23 @@ class Maze:
         h, w = self.shape
         best = np.minimum.reduce([p[..., 0], h - p[..., 0], p[..., 1], w - p[..., 1]])
         best = np.maximum(best, 0.0)
-        for b in self.wall_boxes():
-            dx = np.maximum(np.maximum(b.x0 - p[..., 0], p[..., 0] - b.x1), 0.0)
-            dy = np.maximum(np.maximum(b.y0 - p[..., 1], p[..., 1] - b.y1), 0.0)
-            best = np.minimum(best, np.hypot(dx, dy))
+        b = self._box_array  # (K, 4): x0, y0, x1, y1, against every point at once
+        if len(b):
+            x, y = p[..., 0][..., None], p[..., 1][..., None]
+            dx = np.maximum(np.maximum(b[:, 0] - x, x - b[:, 2]), 0.0)
+            dy = np.maximum(np.maximum(b[:, 1] - y, y - b[:, 3]), 0.0)
+            best = np.minimum(best, np.hypot(dx, dy).min(axis=-1))
         return best
+
+    def wall_array(self) -> np.ndarray:
+        """:meth:`wall_boxes` as a read-only array ``(K, 4)`` of ``x0, y0, x1, y1``."""
+        return self._box_array
+
+    @functools.cached_property
+    def _box_array(self) -> np.ndarray:
+        boxes = np.array(self._wall_boxes, dtype=np.float64).reshape(-1, 4)
+        boxes.setflags(write=False)
+        return boxes
 
     def disc_collides(self, points: np.ndarray, radius: float) -> np.ndarray:
         """Whether a disc of ``radius`` centred at each point ``(..., 2)`` touches a wall or leaves the map."""

@@ -9,6 +9,7 @@ run. The families, the passage rule and what a draw costs: ``docs/any-map.md`` (
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -64,10 +65,10 @@ def random_maze(shape: tuple[int, int] = (11, 11), family: str = "rooms",
         anywhere = np.argwhere(~walls)[0] + 0.5  # a free cell, until the start and goal are drawn
         maze = Maze(name=name, walls=walls, start=anywhere, goal=anywhere)
         try:
-            start, goal = sample_start_goal(maze, rng, radius=radius, min_separation=min_separation)
+            start, goal = _sample_start_goal(maze, rng, radius, min_separation, 20, one_region=True)
         except MazeError:
             continue
-        return Maze(name=name, walls=walls, start=start, goal=goal)
+        return maze.with_points(start, goal)
     raise MazeError(f"no {family!r} map of shape {rows}x{cols} with a start and goal more than {min_separation:g} "
                     f"apart (radius {radius:g}) in {MAX_ATTEMPTS} attempts")
 
@@ -88,10 +89,15 @@ def sample_start_goal(maze: Maze, rng: np.random.Generator | int | None, *, radi
     _check_separation(min_separation)
     if not _is_int(max_tries) or max_tries < 1:
         raise MazeError(f"max_tries must be a positive int, got {max_tries!r}")
-    rng = _as_rng(rng)
+    # one region: then every free position is connected to the start
+    return _sample_start_goal(maze, _as_rng(rng), radius, min_separation, int(max_tries),
+                              one_region=_n_regions(maze.walls) == 1)
+
+
+def _sample_start_goal(maze: Maze, rng: np.random.Generator, radius: float, min_separation: float, max_tries: int,
+                       *, one_region: bool) -> tuple[tuple[float, float], tuple[float, float]]:
     diagonal = math.hypot(*maze.shape)  # no two positions on the map are farther apart
-    tries = int(max_tries) if min_separation < diagonal else 0
-    one_region = _n_regions(maze.walls) == 1  # then every free position is connected to the start
+    tries = max_tries if min_separation < diagonal else 0
     for _ in range(tries):
         try:
             start = maze.sample_free(rng, radius, max_tries=START_TRIES)
@@ -108,7 +114,10 @@ def sample_start_goal(maze: Maze, rng: np.random.Generator | int | None, *, radi
 def _n_regions(walls: np.ndarray) -> int:
     """The number of regions of :meth:`~mjrisk.sim.maze.Maze.regions` (free cells joined across shared edges),
     counted by :func:`scipy.ndimage.label` in a fraction of the time."""
-    return int(ndimage.label(~walls)[1])
+    return int(ndimage.label(~walls, structure=_EDGES)[1])
+
+
+_EDGES = ndimage.generate_binary_structure(2, 1)  # cells that share an edge
 
 
 # ---------------------------------------------------------------------- arguments
@@ -255,12 +264,15 @@ def _block_spot(near: np.ndarray, bh: int, bw: int, rows: np.ndarray, cols: np.n
     return i, j
 
 
+@functools.lru_cache(maxsize=1024)
 def _edge_ok(side: int, size: int) -> np.ndarray:
     """For each start of a block of ``size`` along a side: whether its gap to each end is 0 or >= BLOCK_GAP
     (it touches the map edge or leaves a passage 2 cells wide)."""
     before = np.arange(side - size + 1)
     after = side - size - before
-    return ((before == 0) | (before >= BLOCK_GAP)) & ((after == 0) | (after >= BLOCK_GAP))
+    ok = ((before == 0) | (before >= BLOCK_GAP)) & ((after == 0) | (after >= BLOCK_GAP))
+    ok.setflags(write=False)  # cached: shared by every map of this side
+    return ok
 
 
 # ---------------------------------------------------------------------- corridors

@@ -124,39 +124,46 @@ class Route:
     @staticmethod
     def _dijkstra(walls: np.ndarray, goal_cell: tuple[int, int], goal_offset: float):
         """Distances to the goal over the cells (8-connected, no corner cut) and each cell's next cell toward it,
-        on Python lists: a numpy scalar read costs more than the arithmetic of a step here."""
+        on Python lists (a numpy scalar read costs more than the arithmetic of a step here), over the grid padded
+        with a ring of wall so that no move needs a bounds check."""
         h, w = walls.shape
-        blocked = walls.ravel().tolist()
+        pw = w + 2  # the padded row length; padded index (i + 1) * pw + j + 1 orders cells as i * w + j does
+        blocked = [True] * (pw * (h + 2))
+        for i, row in enumerate(walls.tolist()):
+            blocked[(i + 1) * pw + 1:(i + 1) * pw + 1 + w] = row
         inf = math.inf
-        dist = [inf] * (h * w)
-        succ = list(range(h * w))  # a cell with no route points to itself
-        start = goal_cell[0] * w + goal_cell[1]
+        dist = [inf] * len(blocked)
+        succ = list(range(len(blocked)))  # a cell with no route points to itself
+        start = (goal_cell[0] + 1) * pw + goal_cell[1] + 1
         dist[start] = goal_offset
         heap = [(goal_offset, start)]
-        moves = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
+        straight = (pw, -pw, 1, -1)
+        # (move, and the two cells beside a diagonal that must be free): (1, 1), (1, -1), (-1, 1), (-1, -1)
+        diagonal = ((pw + 1, pw, 1), (pw - 1, pw, -1), (-pw + 1, -pw, 1), (-pw - 1, -pw, -1))
         while heap:
             d, k = heapq.heappop(heap)
             if d > dist[k]:
                 continue
-            i, j = divmod(k, w)
-            for di, dj in moves:
-                a, b = i + di, j + dj
-                if not (0 <= a < h and 0 <= b < w):
-                    continue
-                n = a * w + b
-                if blocked[n]:
-                    continue
-                if di and dj:
-                    if blocked[(i + di) * w + j] or blocked[i * w + j + dj]:
-                        continue  # a diagonal past a wall's corner
-                    nd = d + _DIAGONAL
-                else:
-                    nd = d + 1.0
+            nd = d + 1.0
+            for move in straight:
+                n = k + move
+                if not blocked[n] and nd < dist[n]:
+                    dist[n] = nd
+                    succ[n] = k
+                    heapq.heappush(heap, (nd, n))
+            nd = d + _DIAGONAL
+            for move, side_a, side_b in diagonal:
+                n = k + move
+                if blocked[n] or blocked[k + side_a] or blocked[k + side_b]:
+                    continue  # a wall, or a diagonal past a wall's corner
                 if nd < dist[n]:
                     dist[n] = nd
                     succ[n] = k
                     heapq.heappush(heap, (nd, n))
-        return np.array(dist), np.array(succ)
+        inner = np.arange(h)[:, None] * pw + np.arange(w)[None, :] + pw + 1  # padded index of each cell
+        dist_a, succ_a = np.array(dist)[inner].ravel(), np.array(succ)[inner].ravel()
+        succ_a = (succ_a // pw - 1) * w + succ_a % pw - 1  # back to unpadded indices
+        return dist_a, succ_a
 
     def _cells(self, positions: np.ndarray) -> np.ndarray:
         h, w = self.shape
