@@ -117,9 +117,14 @@ class ExactRisk:
             free &= ~(((mx > x0) & (mx < x1))[:, None] & ((my > y0) & (my < y1))[None, :])
         self._xs, self._ys, self._free = xs, ys, free.astype(np.float64)
         # free mass = diff(cx) @ free @ diff(cy) = cx @ G @ cy with G = Dx^T free Dy (D: difference matrices).
-        dx = np.diff(np.eye(len(xs)), axis=0)
-        dy = np.diff(np.eye(len(ys)), axis=0)
-        self._gram = dx.T @ self._free @ dy
+        # D^T F for D = diff(eye(n), axis=0) is F shifted down one row minus F: no matrix products.
+        f = self._free
+        rows = np.zeros((len(xs), f.shape[1]))
+        rows[1:] += f
+        rows[:-1] -= f  # Dx^T free
+        self._gram = np.zeros((len(xs), len(ys)))
+        self._gram[:, 1:] += rows
+        self._gram[:, :-1] -= rows  # (Dx^T free) Dy
         self._xs_scaled, self._ys_scaled = xs / self.sigma, ys / self.sigma
         self._xs_list, self._ys_list = xs.tolist(), ys.tolist()
         self._gram_rows = self._gram.tolist() if self._gram.size <= SMALL_GRAM else None

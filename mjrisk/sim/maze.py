@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -28,6 +29,10 @@ MAX_SIDE = 64
 
 #: The least distance between a start and a goal drawn together (``random_goal``, :mod:`mjrisk.sim.mazegen`).
 MIN_SEPARATION = 3.0
+
+
+#: Candidates :meth:`Maze.sample_free` tests one at a time before testing the rest of a batch at once.
+_FIRST_ONE_BY_ONE = 4
 
 
 class MazeError(ValueError):
@@ -135,7 +140,7 @@ class Maze:
         """The same walls with another start and goal, sharing what has been computed of the walls (their boxes
         and regions: a map is immutable)."""
         other = Maze(name=self.name, walls=self.walls, start=start, goal=goal)
-        for key in ("_wall_boxes", "_seal_boxes", "_regions", "_box_array"):
+        for key in ("_wall_boxes", "_seal_boxes", "_regions", "_box_array", "_box_list"):
             if key in self.__dict__:
                 other.__dict__[key] = self.__dict__[key]
         return other
@@ -271,6 +276,20 @@ class Maze:
         boxes.setflags(write=False)
         return boxes
 
+    def _disc_fits(self, x: float, y: float, radius: float) -> bool:
+        """``not disc_collides`` of one point, in Python floats (the same tests, box by box)."""
+        h, w = self.shape
+        if min(x, h - x, y, w - y) <= radius:
+            return False
+        for x0, y0, x1, y1 in self._box_list:
+            if math.hypot(max(x0 - x, x - x1, 0.0), max(y0 - y, y - y1, 0.0)) <= radius:
+                return False
+        return True
+
+    @functools.cached_property
+    def _box_list(self) -> list[tuple[float, float, float, float]]:
+        return [tuple(b) for b in self._wall_boxes]
+
     def disc_collides(self, points: np.ndarray, radius: float) -> np.ndarray:
         """Whether a disc of ``radius`` centred at each point ``(..., 2)`` touches a wall or leaves the map."""
         return self.clearance(points) <= radius
@@ -318,6 +337,16 @@ class Maze:
         region = None if connected_to is None else self.region_of(connected_to)
         for _ in range(max_tries // 64 + 1):
             cand = rng.uniform((radius, radius), (h - radius, w - radius), size=(64, 2))
+            # The first few candidates one at a time in Python (on most maps the first fits), the rest at once:
+            # either way the first candidate that passes every test is the one returned.
+            for x, y in cand[:_FIRST_ONE_BY_ONE].tolist():
+                if avoid is not None and not math.hypot(x - avoid[0], y - avoid[1]) > avoid_radius:
+                    continue
+                if region is not None and self._regions[min(int(x), h - 1), min(int(y), w - 1)] != region:
+                    continue
+                if self._disc_fits(x, y, radius):
+                    return (x, y)
+            cand = cand[_FIRST_ONE_BY_ONE:]
             ok = ~self.disc_collides(cand, radius)
             if avoid is not None:
                 ok &= np.hypot(cand[:, 0] - avoid[0], cand[:, 1] - avoid[1]) > avoid_radius

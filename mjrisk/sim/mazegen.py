@@ -232,27 +232,31 @@ def _blocks(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
     target, most = rng.uniform(*BLOCK_COVER) * h * w, BLOCK_COVER[1] * h * w
     edges = {(bh, bw): (_edge_ok(h, bh), _edge_ok(w, bw)) for bh in BLOCK_SIZES for bw in BLOCK_SIZES}
     sizes, covered, g = list(edges), 0, BLOCK_GAP
+    near_rows = near.tolist()  # the same, as Python lists: the random tries read it cell by cell
     while covered < target and sizes:
         bh, bw = sizes[rng.integers(len(sizes))]
-        spot = _block_spot(near, bh, bw, *edges[bh, bw], rng) if covered + bh * bw <= most else None
+        spot = _block_spot(near, near_rows, bh, bw, *edges[bh, bw], rng) if covered + bh * bw <= most else None
         if spot is None:  # the free space only shrinks: this size never fits again
             sizes.remove((bh, bw))
             continue
         i, j = spot
         walls[i:i + bh, j:j + bw] = True
         near[max(i - g, 0):i + bh + g, max(j - g, 0):j + bw + g] = True
+        for row in near_rows[max(i - g, 0):i + bh + g]:
+            row[max(j - g, 0):j + bw + g] = [True] * len(row[max(j - g, 0):j + bw + g])
         covered += bh * bw
     return walls
 
 
-def _block_spot(near: np.ndarray, bh: int, bw: int, rows: np.ndarray, cols: np.ndarray,
-                rng: np.random.Generator) -> tuple[int, int] | None:
+def _block_spot(near: np.ndarray, near_rows: list[list[bool]], bh: int, bw: int, rows: np.ndarray,
+                cols: np.ndarray, rng: np.random.Generator) -> tuple[int, int] | None:
     """A top-left cell for a ``bh x bw`` block, drawn uniformly among those clear of the other blocks' margins
     (``near``) whose row and column the edge rule allows (``rows``, ``cols``: :func:`_edge_ok`); ``None``
     where there is none. A few random tries first (cheap while the map is sparse), then the exact set."""
+    n_rows, n_cols = len(rows), len(cols)
     for u, v in rng.random((BLOCK_TRIES, 2)).tolist():
-        i, j = int(u * len(rows)), int(v * len(cols))
-        if rows[i] and cols[j] and not near[i:i + bh, j:j + bw].any():
+        i, j = int(u * n_rows), int(v * n_cols)
+        if rows[i] and cols[j] and not any(any(row[j:j + bw]) for row in near_rows[i:i + bh]):
             return i, j
     s = np.zeros((near.shape[0] + 1, near.shape[1] + 1), dtype=np.int32)
     s[1:, 1:] = near.cumsum(0).cumsum(1)

@@ -17,6 +17,7 @@ Both are computed from the wall boxes every other consumer shares (:meth:`mjrisk
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 
@@ -84,6 +85,14 @@ class Lidar:
         return np.where(self._geomid >= 0, np.minimum(self._dist, self.max_range), self.max_range)
 
 
+@functools.lru_cache(maxsize=64)
+def _centres(h: int, w: int) -> np.ndarray:
+    """The centres of the cells of an ``h x w`` map, row-major ``(h * w, 2)``, read-only (shared by its routes)."""
+    centre = np.stack(np.meshgrid(np.arange(h) + 0.5, np.arange(w) + 0.5, indexing="ij"), axis=-1).reshape(-1, 2)
+    centre.setflags(write=False)
+    return centre
+
+
 class Route:
     """The shortest routes over the free cells of ``maze`` to ``goal``, with the point ``lookahead`` cells ahead.
 
@@ -98,9 +107,9 @@ class Route:
         gi, gj = maze.cell_of(tuple(self.goal))
         gi, gj = min(max(gi, 0), h - 1), min(max(gj, 0), w - 1)
         self.goal_cell = (gi, gj)
-        centre = np.stack(np.meshgrid(np.arange(h) + 0.5, np.arange(w) + 0.5, indexing="ij"), axis=-1)
-        self.centres = centre.reshape(-1, 2)
-        dist, succ = self._dijkstra(maze.walls, (gi, gj), float(np.hypot(*(centre[gi, gj] - self.goal))))
+        self.centres = _centres(h, w)
+        offset = float(np.hypot(gi + 0.5 - self.goal[0], gj + 0.5 - self.goal[1]))
+        dist, succ = self._dijkstra(maze.walls, (gi, gj), offset)
         self.distance = dist.reshape(h, w)
         self._succ = succ
         # The point `lookahead` steps along the route from each cell (the goal itself once the route reaches it).
@@ -140,26 +149,25 @@ class Route:
         straight = (pw, -pw, 1, -1)
         # (move, and the two cells beside a diagonal that must be free): (1, 1), (1, -1), (-1, 1), (-1, -1)
         diagonal = ((pw + 1, pw, 1), (pw - 1, pw, -1), (-pw + 1, -pw, 1), (-pw - 1, -pw, -1))
+        pop, push = heapq.heappop, heapq.heappush
         while heap:
-            d, k = heapq.heappop(heap)
+            d, k = pop(heap)
             if d > dist[k]:
                 continue
             nd = d + 1.0
             for move in straight:
                 n = k + move
-                if not blocked[n] and nd < dist[n]:
+                if nd < dist[n] and not blocked[n]:
                     dist[n] = nd
                     succ[n] = k
-                    heapq.heappush(heap, (nd, n))
+                    push(heap, (nd, n))
             nd = d + _DIAGONAL
             for move, side_a, side_b in diagonal:
                 n = k + move
-                if blocked[n] or blocked[k + side_a] or blocked[k + side_b]:
-                    continue  # a wall, or a diagonal past a wall's corner
-                if nd < dist[n]:
-                    dist[n] = nd
+                if nd < dist[n] and not (blocked[n] or blocked[k + side_a] or blocked[k + side_b]):
+                    dist[n] = nd  # (a diagonal past a wall's corner is no move)
                     succ[n] = k
-                    heapq.heappush(heap, (nd, n))
+                    push(heap, (nd, n))
         inner = np.arange(h)[:, None] * pw + np.arange(w)[None, :] + pw + 1  # padded index of each cell
         dist_a, succ_a = np.array(dist)[inner].ravel(), np.array(succ)[inner].ravel()
         succ_a = (succ_a // pw - 1) * w + succ_a % pw - 1  # back to unpadded indices
