@@ -228,44 +228,59 @@ def _blocks(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
     largest fraction)."""
     h, w = shape
     walls = np.zeros(shape, dtype=bool)
-    near = np.zeros(shape, dtype=bool)  # within BLOCK_GAP cells (Chebyshev) of a block
+    margins = _Margins(shape)
     target, most = rng.uniform(*BLOCK_COVER) * h * w, BLOCK_COVER[1] * h * w
     edges = {(bh, bw): (_edge_ok(h, bh), _edge_ok(w, bw)) for bh in BLOCK_SIZES for bw in BLOCK_SIZES}
-    sizes, covered, g = list(edges), 0, BLOCK_GAP
-    near_rows = near.tolist()  # the same, as Python lists: the random tries read it cell by cell
+    sizes, covered = list(edges), 0
     while covered < target and sizes:
         bh, bw = sizes[rng.integers(len(sizes))]
-        spot = _block_spot(near, near_rows, bh, bw, *edges[bh, bw], rng) if covered + bh * bw <= most else None
+        spot = margins.spot(bh, bw, *edges[bh, bw], rng) if covered + bh * bw <= most else None
         if spot is None:  # the free space only shrinks: this size never fits again
             sizes.remove((bh, bw))
             continue
         i, j = spot
         walls[i:i + bh, j:j + bw] = True
-        near[max(i - g, 0):i + bh + g, max(j - g, 0):j + bw + g] = True
-        for row in near_rows[max(i - g, 0):i + bh + g]:
-            row[max(j - g, 0):j + bw + g] = [True] * len(row[max(j - g, 0):j + bw + g])
+        margins.mark(i, j, bh, bw)
         covered += bh * bw
     return walls
 
 
-def _block_spot(near: np.ndarray, near_rows: list[list[bool]], bh: int, bw: int, rows: np.ndarray,
-                cols: np.ndarray, rng: np.random.Generator) -> tuple[int, int] | None:
-    """A top-left cell for a ``bh x bw`` block, drawn uniformly among those clear of the other blocks' margins
-    (``near``) whose row and column the edge rule allows (``rows``, ``cols``: :func:`_edge_ok`); ``None``
-    where there is none. A few random tries first (cheap while the map is sparse), then the exact set."""
-    n_rows, n_cols = len(rows), len(cols)
-    for u, v in rng.random((BLOCK_TRIES, 2)).tolist():
-        i, j = int(u * n_rows), int(v * n_cols)
-        if rows[i] and cols[j] and not any(any(row[j:j + bw]) for row in near_rows[i:i + bh]):
-            return i, j
-    s = np.zeros((near.shape[0] + 1, near.shape[1] + 1), dtype=np.int32)
-    s[1:, 1:] = near.cumsum(0).cumsum(1)
-    clear = (s[bh:, bw:] - s[:-bh, bw:] - s[bh:, :-bw] + s[:-bh, :-bw]) == 0
-    spots = np.flatnonzero(clear & rows[:, None] & cols[None, :])
-    if len(spots) == 0:
-        return None
-    i, j = divmod(int(spots[rng.integers(len(spots))]), len(cols))
-    return i, j
+class _Margins:
+    """The cells within :data:`BLOCK_GAP` (Chebyshev) of a placed block, where no other block may go."""
+
+    def __init__(self, shape: tuple[int, int]):
+        self.near = np.zeros(shape, dtype=bool)
+        self.rows = self.near.tolist()  # the same as Python lists: the random tries read it cell by cell
+        self._integral: np.ndarray | None = None  # of `near`, computed when first needed after a change
+
+    def mark(self, i: int, j: int, bh: int, bw: int) -> None:
+        g = BLOCK_GAP
+        r0, c0 = max(i - g, 0), max(j - g, 0)
+        self.near[r0:i + bh + g, c0:j + bw + g] = True
+        for row in self.rows[r0:i + bh + g]:
+            row[c0:j + bw + g] = [True] * len(row[c0:j + bw + g])
+        self._integral = None
+
+    def spot(self, bh: int, bw: int, rows: np.ndarray, cols: np.ndarray,
+             rng: np.random.Generator) -> tuple[int, int] | None:
+        """A top-left cell for a ``bh x bw`` block, drawn uniformly among those clear of the margins whose row
+        and column the edge rule allows (``rows``, ``cols``: :func:`_edge_ok`); ``None`` where there is none. A
+        few random tries first (cheap while the map is sparse), then the exact set."""
+        n_rows, n_cols = len(rows), len(cols)
+        for u, v in rng.random((BLOCK_TRIES, 2)).tolist():
+            i, j = int(u * n_rows), int(v * n_cols)
+            if rows[i] and cols[j] and not any(any(row[j:j + bw]) for row in self.rows[i:i + bh]):
+                return i, j
+        if self._integral is None:
+            s = self._integral = np.zeros((self.near.shape[0] + 1, self.near.shape[1] + 1), dtype=np.int32)
+            s[1:, 1:] = self.near.cumsum(0).cumsum(1)
+        s = self._integral
+        clear = (s[bh:, bw:] - s[:-bh, bw:] - s[bh:, :-bw] + s[:-bh, :-bw]) == 0
+        spots = np.flatnonzero(clear & rows[:, None] & cols[None, :])
+        if len(spots) == 0:
+            return None
+        i, j = divmod(int(spots[rng.integers(len(spots))]), n_cols)
+        return i, j
 
 
 @functools.lru_cache(maxsize=1024)
