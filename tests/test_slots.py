@@ -17,7 +17,8 @@ from mjrisk.sim.slots import MIN_CAPACITY, SlotScenes
 def _maps():
     """Maps of a few shapes, one shape several times in a row (slots parked and reused), and one with more wall
     boxes than a shape's first capacity (the slots grow)."""
-    maps = [random_maze((10, 10), FAMILIES[k % 3], k) for k in range(6)]
+    maps = [random_maze((8, 8), "rooms", 10)]  # the first shape small: the next ones reach past its bounds
+    maps += [random_maze((12, 12), FAMILIES[k % 3], k) for k in range(6)]
     maps += [random_maze((8, 12), "blocks", 7), random_maze((12, 9), "corridors", 8)]
     checker = np.zeros((13, 13), dtype=bool)
     checker[1::2, 1::2] = True  # 36 separate blocks: 36 boxes
@@ -45,7 +46,7 @@ def test_contacts_rays_and_motion_equal_a_compiled_scene(vehicle):
             assert a.move_xy(*p, *v) == b.move_xy(*p, *v)
 
 
-def test_a_shape_compiles_once_and_parks_what_a_map_does_not_use():
+def test_one_model_serves_every_shape_and_parks_what_a_map_does_not_use():
     slots = SlotScenes()
     first = random_maze((10, 10), "blocks", 1)
     fewer = next(m for k in range(2, 50) for m in [random_maze((10, 10), "rooms", k)]
@@ -61,8 +62,14 @@ def test_a_shape_compiles_once_and_parks_what_a_map_does_not_use():
     assert (m.geom_pos[parked, 2] < 0).all()  # below the floor: no ray above it meets them
     assert set(scene_b.wall_geoms.tolist()) == set(range(slot, slot + n)) | {
         m.geom(f"boundary_{s}").id for s in ("xlo", "xhi", "ylo", "yhi")}
-    other, _ = slots.scene(random_maze((9, 11), "rooms", 3))
-    assert other.model is not m  # another shape, another model
+    other = random_maze((9, 12), "rooms", 3)
+    scene_c, _ = slots.scene(other)
+    assert scene_c.model is m  # another shape, the same model: its shape's fields rewritten
+    compiled = Scene.create(other).model
+    for field in ("cam_pos", "light_pos", "mat_texrepeat"):
+        np.testing.assert_array_equal(getattr(m, field), getattr(compiled, field))
+    assert m.stat.extent == compiled.stat.extent
+    np.testing.assert_array_equal(m.stat.center, compiled.stat.center)
 
 
 class _CompilingRandomMaze(RandomMazeEnv):
@@ -93,14 +100,20 @@ def test_episodes_on_drawn_maps_equal_those_of_compiled_scenes(vehicle):
         np.testing.assert_array_equal(x, y)
 
 
-def test_frames_follow_the_map_on_one_renderer():
-    env = gym.make("mjrisk/RandomMaze-Point-v0", render_mode="rgb_array", width=96, height=96).unwrapped
+def test_frames_equal_those_of_compiled_scenes_and_one_renderer_serves_a_shape():
+    kwargs = {"render_mode": "rgb_array", "width": 96, "height": 96}
+    slotted = gym.make("mjrisk/RandomMaze-Point-v0", **kwargs).unwrapped
+    compiled = _CompilingRandomMaze(vehicle="point", **kwargs)
     a, b = random_maze((10, 10), "rooms", 1), random_maze((10, 10), "blocks", 2)
     frames, renderers = [], []
-    for maze in (a, b, a):
-        env.reset(seed=0, options={"maze": maze})
-        frames.append(env.render().astype(int))
-        renderers.append(env._renderer)
-    assert renderers[0] is renderers[1] is renderers[2]  # kept across maps of one shape: they share a model
-    np.testing.assert_array_equal(frames[0], frames[2])
-    assert np.abs(frames[0] - frames[1]).sum(axis=2).astype(bool).mean() > 0.02  # the walls moved
+    for maze in (random_maze((8, 8), "rooms", 0), a, b, a, random_maze((12, 9), "corridors", 3)):
+        pair = []
+        for env in (slotted, compiled):
+            env.reset(seed=0, options={"maze": maze})
+            pair.append(env.render().astype(int))
+        np.testing.assert_array_equal(*pair)
+        frames.append(pair[0])
+        renderers.append(slotted._renderer)
+    assert renderers[1] is renderers[2] is renderers[3]  # kept across maps of one shape (they share a model)
+    assert renderers[0] is not renderers[1] and renderers[3] is not renderers[4]  # a new one for a new shape
+    assert np.abs(frames[1] - frames[2]).sum(axis=2).astype(bool).mean() > 0.02  # the walls moved

@@ -310,7 +310,7 @@ class MazeEnv(gym.Env):
     # ------------------------------------------------------------------ helpers
     def _build(self, maze: Maze) -> None:
         """Everything that depends on the map: the compiled scene, the mover, the risk estimators."""
-        model_before = getattr(self, "model", None)
+        model_before, shape_before = getattr(self, "model", None), getattr(getattr(self, "maze", None), "shape", None)
         self.scene, data = self._new_scene(maze)
         self.maze = self.scene.maze
         extent = float(max(self.maze.shape))
@@ -329,7 +329,9 @@ class MazeEnv(gym.Env):
         self.mover = Mover(self.scene, data)
         self.model, self.data = self.scene.model, self.mover.data
         self._sites = {name: self.model.site(name).id for name in ("start", "goal", "goal_center")}
-        if self._renderer is not None and self.model is not model_before:  # it holds the old model's context
+        # A renderer's GL context holds what the model was at its start (textures, and the extent that scales the
+        # clipping and shadow planes): a new one for a new model or a model rewritten for another map shape.
+        if self._renderer is not None and (self.model is not model_before or self.maze.shape != shape_before):
             self._renderer.close()
             self._renderer = None
 

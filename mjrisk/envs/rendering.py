@@ -74,10 +74,15 @@ class OffscreenRenderer:
             atexit.register(_close_open_renderers)
             _exit_hook_registered = True
         self.camera = camera
-        self._model = model
-        cam = model.camera(camera)
-        # World units per pixel on the floor, seen from the top camera (its height and vertical field of view).
-        self._unit_per_px = 2.0 * float(cam.pos[2]) * math.tan(math.radians(float(cam.fovy[0]) / 2)) / height
+        self._model, self._height = model, height
+        self._camera_id = model.camera(camera).id
+
+    @property
+    def _unit_per_px(self) -> float:
+        """World units per pixel on the floor, seen from the camera (its height and vertical field of view; read
+        at each frame: a model whose map is rewritten in place moves its camera)."""
+        m, cam = self._model, self._camera_id
+        return 2.0 * float(m.cam_pos[cam, 2]) * math.tan(math.radians(float(m.cam_fovy[cam]) / 2)) / self._height
 
     def render(self, data: mujoco.MjData, *, trail: Sequence[tuple[float, float]] = (),
                vehicle: tuple[float, float, float | None] | None = None) -> np.ndarray:
