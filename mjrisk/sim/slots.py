@@ -13,7 +13,8 @@ What MuJoCo computes from those fields at run time is what a compiled scene of t
 body bounds from ``geom_aabb`` / ``geom_rbound`` each call, ``mj_kinematics`` places every geom, ray casts and the
 renderer read the same fields. The one structure built at compile time, the world body's bounding-volume tree,
 would be stale, so this model runs with the midphase off (all pairs of the vehicle's body against the world's, a
-few dozen boxes), and its root box (which ray casts test first) is made to hold any map. A test holds contacts, ray readings, whole rollouts and rendered frames equal to those of
+few dozen boxes), and the tree's root box (which ray casts test first) is made to hold any map. A test holds
+contacts, ray readings, whole rollouts and rendered frames equal to those of
 :meth:`~mjrisk.sim.scene.Scene.create`.
 """
 
