@@ -32,6 +32,14 @@ def test_numpy_rays_read_what_mujoco_rays_read(family):
         assert np.allclose(obs, batched, rtol=0, atol=2e-6)
 
 
+def test_rays_moved_to_another_map_read_what_new_rays_read():
+    a, b = random_maze((10, 10), "rooms", 1), random_maze((12, 9), "blocks", 2)
+    moved, fresh = Lidar(a, rays=12, max_range=3.0).on(b), Lidar(b, rays=12, max_range=3.0)
+    points = np.random.default_rng(0).uniform(0.0, b.shape, size=(200, 2))
+    np.testing.assert_array_equal(moved.numpy(points), fresh.numpy(points))
+    assert (moved.rays, moved.max_range) == (12, 3.0)
+
+
 def test_rays_measure_the_distance_to_the_walls():
     maze = Maze.from_ascii(".....\n.....\n.....\n.....\n.....", start=(1.0, 2.5), goal=(4.0, 2.5))
     lidar = Lidar(maze, rays=4, max_range=10.0)

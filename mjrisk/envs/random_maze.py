@@ -127,7 +127,9 @@ class RandomMazeEnv(MazeEnv):
     def _build(self, maze: Maze) -> None:
         """:meth:`MazeEnv._build`, and the rays against this map's walls."""
         super()._build(maze)
-        self.lidar = Lidar(self.maze, rays=self._rays, max_range=self._ray_range)
+        previous = getattr(self, "lidar", None)
+        self.lidar = (Lidar(self.maze, rays=self._rays, max_range=self._ray_range) if previous is None
+                      else previous.on(self.maze))
         self._body = self.model.body("vehicle/body").id
 
     # ------------------------------------------------------------------ gymnasium API

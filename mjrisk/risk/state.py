@@ -112,9 +112,11 @@ class ExactRisk:
         xs = np.unique(np.clip([lo_x, hi_x] + [v for g in grown for v in (g[0], g[2])], lo_x, hi_x))
         ys = np.unique(np.clip([lo_y, hi_y] + [v for g in grown for v in (g[1], g[3])], lo_y, hi_y))
         mx, my = 0.5 * (xs[1:] + xs[:-1]), 0.5 * (ys[1:] + ys[:-1])
-        free = np.ones((len(mx), len(my)), dtype=bool)
-        for x0, y0, x1, y1 in grown:
-            free &= ~(((mx > x0) & (mx < x1))[:, None] & ((my > y0) & (my < y1))[None, :])
+        # A midpoint cell is free unless it lies inside a grown box (all boxes at once).
+        g = np.array(grown, dtype=np.float64).reshape(-1, 4)
+        in_x = (mx[None, :] > g[:, :1]) & (mx[None, :] < g[:, 2:3])  # (K, nx)
+        in_y = (my[None, :] > g[:, 1:2]) & (my[None, :] < g[:, 3:4])  # (K, ny)
+        free = ~(in_x[:, :, None] & in_y[:, None, :]).any(axis=0)
         self._xs, self._ys, self._free = xs, ys, free.astype(np.float64)
         # free mass = diff(cx) @ free @ diff(cy) = cx @ G @ cy with G = Dx^T free Dy (D: difference matrices).
         # D^T F for D = diff(eye(n), axis=0) is F shifted down one row minus F: no matrix products.

@@ -34,8 +34,8 @@ _DIAGONAL = math.sqrt(2.0)
 
 def _boxes(maze: Maze) -> np.ndarray:
     """The wall boxes and the four boundary boxes ``(K, 4)``: ``x0, y0, x1, y1``."""
-    boxes = maze.wall_boxes() + list(maze.boundary_boxes().values())
-    return np.array([tuple(b) for b in boxes], dtype=np.float64).reshape(-1, 4)
+    boundary = np.array([tuple(b) for b in maze.boundary_boxes().values()], dtype=np.float64)
+    return np.concatenate([maze.wall_array(), boundary])
 
 
 class Lidar:
@@ -55,6 +55,14 @@ class Lidar:
         self._vec3 = np.concatenate([self.directions, np.zeros((self.rays, 1))], axis=1).ravel()
         self._geomid = np.zeros(self.rays, dtype=np.int32)
         self._dist = np.zeros(self.rays, dtype=np.float64)
+
+    def on(self, maze: Maze) -> Lidar:
+        """The same rays against the walls of another map (what a new map per episode needs)."""
+        other = object.__new__(Lidar)
+        other.__dict__.update(self.__dict__)
+        other._boxes = _boxes(maze)
+        other._geomid, other._dist = np.zeros_like(self._geomid), np.zeros_like(self._dist)
+        return other
 
     def numpy(self, positions: np.ndarray) -> np.ndarray:
         """Readings ``(B, R)`` from positions ``(B, 2)``: the nearest entry of each ray into a wall box."""

@@ -105,6 +105,10 @@ class SlotScenes:
         self._shaped_geoms = [model.geom(name).id for name in _SHAPED_GEOMS]
         self._boundary = self._shaped_geoms[1:]
         self._sites = tuple(model.site(name).id for name in ("start", "goal", "goal_center"))
+        # Persistent views of the fields a map writes (each attribute access makes a new one).
+        self._views = (model.geom_pos, model.geom_size, model.geom_aabb, model.geom_rbound, model.geom_contype,
+                       model.geom_conaffinity)
+        self._site_pos = model.site_pos
         self._vehicle_geom = model.geom("vehicle/collision").id
         self._qpos_x = int(model.joint("vehicle/x").qposadr[0])
         self._shape, self._used = None, 0  # scene() writes the shape's fields (the compile's own extent counts
@@ -133,31 +137,34 @@ class SlotScenes:
             self._shape_of(shape).write(m, self._shaped_geoms)
             self._shape = shape
         half_h = 0.5 * WALL_HEIGHT
+        pos, size, aabb, rbound, contype, conaffinity = self._views
         used = slice(lo, lo + n)
-        m.geom_pos[used] = np.stack([0.5 * (boxes[:, 0] + boxes[:, 2]), 0.5 * (boxes[:, 1] + boxes[:, 3]),
-                                     np.full(n, half_h)], axis=1)
-        size = np.stack([0.5 * (boxes[:, 2] - boxes[:, 0]), 0.5 * (boxes[:, 3] - boxes[:, 1]), np.full(n, half_h)],
-                        axis=1)
-        m.geom_size[used] = size
-        m.geom_aabb[used, :3] = 0.0
-        m.geom_aabb[used, 3:] = size
-        m.geom_rbound[used] = np.sqrt((size ** 2).sum(axis=1))
-        m.geom_contype[used] = 1
-        m.geom_conaffinity[used] = 1
-        if n < self._used:  # park the slots the previous map used and this one does not
+        half = 0.5 * (boxes[:, 2:] - boxes[:, :2])
+        pos[used, :2] = 0.5 * (boxes[:, :2] + boxes[:, 2:])
+        pos[used, 2] = half_h
+        size[used, :2] = half
+        size[used, 2] = half_h
+        aabb[used, :3] = 0.0
+        aabb[used, 3:5] = half
+        aabb[used, 5] = half_h
+        rbound[used] = np.sqrt(half[:, 0] ** 2 + half[:, 1] ** 2 + half_h ** 2)
+        if n > self._used:  # slots parked until now
+            contype[lo + self._used:lo + n] = 1
+            conaffinity[lo + self._used:lo + n] = 1
+        elif n < self._used:  # park the slots the previous map used and this one does not
             parked = slice(lo + n, lo + self._used)
-            m.geom_pos[parked] = (0.5 * shape[0], 0.5 * shape[1], -_PARK_DEPTH)
-            m.geom_size[parked] = _PARK_SIZE
-            m.geom_aabb[parked, :3] = 0.0
-            m.geom_aabb[parked, 3:] = _PARK_SIZE
-            m.geom_rbound[parked] = math.sqrt(3.0) * _PARK_SIZE
-            m.geom_contype[parked] = 0
-            m.geom_conaffinity[parked] = 0
+            pos[parked] = (0.5 * shape[0], 0.5 * shape[1], -_PARK_DEPTH)
+            size[parked] = _PARK_SIZE
+            aabb[parked, :3] = 0.0
+            aabb[parked, 3:] = _PARK_SIZE
+            rbound[parked] = math.sqrt(3.0) * _PARK_SIZE
+            contype[parked] = 0
+            conaffinity[parked] = 0
         self._used = n
         start, goal, goal_center = self._sites
-        m.site_pos[start, :2] = maze.start
-        m.site_pos[goal, :2] = maze.goal
-        m.site_pos[goal_center, :2] = maze.goal
+        self._site_pos[start, :2] = maze.start
+        self._site_pos[goal, :2] = maze.goal
+        self._site_pos[goal_center, :2] = maze.goal
         mujoco.mj_resetData(m, self.data)
         mujoco.mj_kinematics(m, self.data)
         walls = np.concatenate([np.arange(lo, lo + n), self._boundary]).astype(np.int64)
