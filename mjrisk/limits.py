@@ -18,6 +18,8 @@ MAX_STEPS = 10_000
 MAX_ROLLOUTS = 100_000
 #: Plans sampled for one "state" certificate (128 by default).
 MAX_PLAN_SAMPLES = 100_000
+#: Batches of sampled plans one state certificate may draw (4 by default).
+MAX_SAMPLE_BATCHES = 64
 #: Tries of one certification search (8 by default).
 MAX_EVALS = 64
 #: Seeds of one ``train --seeds`` or sweep.

@@ -4,6 +4,7 @@ disc (mjrisk.risk.swept) and the refusal of policy files that name foreign envir
 import json
 import math
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -235,6 +236,27 @@ def test_sampled_plans_certify_a_bound_that_the_policys_mean_cannot_keep(planner
     assert np.array_equal(plan.actions, planner.plan(delta=0.05).actions)  # seeded: the same plan
     assert planner.plan(delta=0.02).certified
     assert planner.plan(delta=0.01).status == NOT_CERTIFIED
+
+
+def test_more_batches_are_drawn_only_where_no_plan_passed():
+    # Found by search (seeded maps): one batch of 128 samples holds no plan within 0.05 here, the second does.
+    general = Planner.pretrained("RandomMaze-Point")
+    ascii_map = "...##.....|..........|..........|........##|........##|........##|..........|###.......|" \
+                "###.......|###....###"
+    maze = Maze.from_ascii(ascii_map.replace("|", "\n"), start=(7.595989623256776, 9.125715453019913),
+                           goal=(1.328269389709603, 5.406936483516427))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a drawn map's own start and goal near walls
+        one = general.plan(maze=maze, delta=0.05, sample_batches=1)
+        more = general.plan(maze=maze, delta=0.05)
+    assert one.status == NOT_CERTIFIED and not one.sampled
+    assert more.certified and more.sampled and more.state_risk <= 0.05 and more.success
+    # An easy bound is found in the first batch: more batches change nothing there.
+    easy = general.plan(maze=maze, delta=0.3, sample_batches=1)
+    assert easy.certified and np.array_equal(easy.actions, general.plan(maze=maze, delta=0.3).actions)
+    for bad in (0, 65, 2.0, True):
+        with pytest.raises(ValueError, match="sample_batches"):
+            general.plan(maze=maze, delta=0.2, sample_batches=bad)
 
 
 def test_a_sampled_plan_is_executed_by_tracking_its_path(planner):

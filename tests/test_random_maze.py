@@ -248,8 +248,9 @@ def test_the_cli_plans_a_map_conditioned_policy_on_a_map_file(general_run, tmp_p
     assert "trained on one map" in capsys.readouterr().err
 
 
-def test_the_shipped_map_conditioned_policy_plans_certified_on_unseen_maps():
-    planner = Planner.pretrained("RandomMaze-Point")
+@pytest.mark.parametrize("name", ["RandomMaze-Point", "RandomMaze-Dubins"])
+def test_the_shipped_map_conditioned_policies_plan_certified_on_unseen_maps(name):
+    planner = Planner.pretrained(name)
     assert planner.map_conditioned and planner.random_goal
     rng = np.random.default_rng([0x74657374, 0])  # a stream of its own: neither training's nor the benchmark's
     certified = 0
@@ -262,4 +263,4 @@ def test_the_shipped_map_conditioned_policy_plans_certified_on_unseen_maps():
         if plan.certified:  # re-scored by the environment's exact risk, from its own states
             certified += 1
             assert plan.state_risk <= 0.2 and plan.success
-    assert certified >= 4  # what it does on 200 held-out maps is measured in results/generalize.json
+    assert certified >= 4  # what each does on 200 held-out maps: results/generalize.json, generalize_dubins.json

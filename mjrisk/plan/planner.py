@@ -39,7 +39,7 @@ import torch
 from mjrisk.envs.wrappers import remaining_budget
 from mjrisk.learn.checkpoints import ENV_KEYS, CheckpointError, read_policy
 from mjrisk.learn.sac import Policy
-from mjrisk.limits import MAX_EVALS, MAX_PLAN_SAMPLES, MAX_ROLLOUTS, MAX_STEPS
+from mjrisk.limits import MAX_EVALS, MAX_PLAN_SAMPLES, MAX_ROLLOUTS, MAX_SAMPLE_BATCHES, MAX_STEPS
 from mjrisk.plan.certify import (
     CERTIFIED,
     DEFAULT_ALPHA,
@@ -77,6 +77,9 @@ DEFAULT_SAMPLES = 128
 MEAN_LEVELS_ABOVE = 16
 #: Conditioning bounds the samples are spread over: ``linspace(0, Delta, SAMPLE_LEVELS)``.
 SAMPLE_LEVELS = 4
+#: Batches a ``"state"`` certificate draws in all, by default, while none of its plans passes: a plan that is
+#: hard to find costs more tries, one that is easy costs none (the first batch's plan is returned).
+DEFAULT_SAMPLE_BATCHES = 4
 
 
 def pretrained_names() -> list[str]:
@@ -359,7 +362,7 @@ class Planner:
              delta: float = 0.2, *, certify: str | None = "state", max_steps: int = 100,
              rollouts: int = DEFAULT_ROLLOUTS, alpha: float = DEFAULT_ALPHA, max_evals: int = DEFAULT_MAX_EVALS,
              samples: int = DEFAULT_SAMPLES, seed: int = 0, max_rollouts: int = DEFAULT_MAX_ROLLOUTS,
-             ceiling: float | None = None, maze=None) -> Plan:
+             ceiling: float | None = None, maze=None, sample_batches: int = DEFAULT_SAMPLE_BATCHES) -> Plan:
         """Roll the policy out from ``start`` (default: the scene's) to ``goal`` under bound ``delta``.
 
         ``maze``: for a map-conditioned policy (:attr:`map_conditioned`, trained on ``mjrisk/RandomMaze-*-v0``), the
@@ -386,7 +389,9 @@ class Planner:
         keeps every try within ``[0, delta]``. ``"state"`` also samples ``samples`` plans from the policy's
         distribution (seeded by ``seed``; ``samples=0`` turns sampling off) and returns the shortest plan that
         passes, of the search's and the batch's (the 4 shortest plans of the batch that pass its test are
-        replayed in the environment, and the first that passes there counts).
+        replayed in the environment, and the first that passes there counts). Where nothing passed, a new batch
+        is drawn (fresh noise from the same seeded stream), up to ``sample_batches`` batches in all: the test is
+        exact, so more tries find more plans without weakening it.
         ``None``: the raw plan for ``delta``, scored with the exact state risk but not checked. ``plan.status``
         says which it is.
         """
@@ -396,7 +401,8 @@ class Planner:
                                          ("samples", samples, 0, MAX_PLAN_SAMPLES),
                                          ("rollouts", rollouts, 1, MAX_ROLLOUTS),
                                          ("max_rollouts", max_rollouts, 1, MAX_ROLLOUTS),
-                                         ("max_evals", max_evals, 1, MAX_EVALS)):
+                                         ("max_evals", max_evals, 1, MAX_EVALS),
+                                         ("sample_batches", sample_batches, 1, MAX_SAMPLE_BATCHES)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not least <= value <= most:
                 raise ValueError(f"{name} must be an integer in [{least}, {most:,}], got {value!r}")
         if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0.0 < alpha < 1.0:
@@ -465,8 +471,14 @@ class Planner:
         if certify == "state" and (samples or len(above)):
             shortest = distance_to_goal(path["positions"], path["goal"], path["goal_radius"]) if found.certified \
                 else np.inf
-            better = self._batched_plan(paths[delta], delta, samples, above, max_steps, seed,
+            generator = torch.Generator().manual_seed(int(seed))
+            better = self._batched_plan(paths[delta], delta, samples, above, max_steps, generator,
                                         shorter_than=shortest)
+            for _ in range(sample_batches - 1 if samples and not found.certified else 0):
+                if better is not None:
+                    break
+                better = self._batched_plan(paths[delta], delta, samples, np.empty(0), max_steps, generator,
+                                            shorter_than=shortest)
             if better is not None:
                 (path, trial), status, sampled = better, CERTIFIED, True
         return self._plan(path, delta, t0, measure=certify, risk=trial.risk, risk_upper=trial.risk_upper,
@@ -541,7 +553,8 @@ class Planner:
                 "state_risk": execution_risk(risks), "goal": tuple(env.goal.tolist()), "goal_radius": env.goal_radius}
 
     def _batched_plan(self, first: dict, delta: float, samples: int, above: np.ndarray, max_steps: int,
-                      seed: int, *, shorter_than: float, checks: int = 4) -> tuple[dict, Trial] | None:
+                      generator: torch.Generator, *, shorter_than: float, checks: int = 4
+                      ) -> tuple[dict, Trial] | None:
         """The shortest of ``samples`` plans drawn from the policy's distribution and of the mean's plans for
         the bounds ``above`` (above ``delta``) that keeps ``delta`` (exact state risk) and is shorter than
         ``shorter_than``, or ``None``.
@@ -559,7 +572,6 @@ class Planner:
         start, goal = first["positions"][0], first["goal"]
         conditioning = np.concatenate([np.resize(np.linspace(0.0, delta, SAMPLE_LEVELS), samples), above])
         mean = np.arange(len(conditioning)) >= samples
-        generator = torch.Generator().manual_seed(int(seed))
         controller = policy_controller(self, conditioning, goal=goal, vehicle=env.vehicle.name,
                                        rollouts=len(conditioning), exact=env.risk, generator=generator, mean=mean,
                                        observe=env.batch_observation)
