@@ -3,10 +3,10 @@
 Each :meth:`RandomMazeEnv.reset` draws a map from :mod:`mjrisk.sim.mazegen` (a family and a size, both uniform) with
 a start and a goal that are connected for the vehicle, writes its walls into the env's one compiled scene
 (:mod:`mjrisk.sim.slots`: no compile per map; ``env.model`` and ``env.data`` are rewritten in place, so they describe
-the current map only), and computes the route to the goal (:class:`mjrisk.sim.perception.Route`). ``reset(options={"maze": ...})`` takes a map
-of the caller's (a :class:`~mjrisk.sim.maze.Maze` or ASCII text) for the episode, with its start and goal unless
-``start`` / ``goal`` are given too; ``maze=`` at construction keeps one map for every episode (how the planner
-plans on a map it is given).
+the current map only), and computes the route to the goal (:class:`mjrisk.sim.perception.Route`).
+``reset(options={"maze": ...})`` takes a map of the caller's (a :class:`~mjrisk.sim.maze.Maze` or ASCII text) for
+the episode, with its start and goal unless ``start`` / ``goal`` are given too; ``maze=`` at construction keeps one
+map for every episode (how the planner plans on a map it is given).
 
 The observation holds nothing of where the map is, only what the vehicle could sense of it; see
 :class:`RandomMazeEnv` for the layout.
