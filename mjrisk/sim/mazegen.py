@@ -39,6 +39,8 @@ BLOCK_TRIES = 8
 #: Candidate positions :func:`sample_start_goal` tries per start, and for its goal.
 START_TRIES = 4096
 GOAL_TRIES = 4096
+#: Starts :func:`sample_start_goal` tries, by default, before it says no pair was found.
+PAIR_TRIES = 20
 
 
 # ---------------------------------------------------------------------- public API
@@ -65,7 +67,7 @@ def random_maze(shape: tuple[int, int] = (11, 11), family: str = "rooms",
         anywhere = np.argwhere(~walls)[0] + 0.5  # a free cell, until the start and goal are drawn
         maze = Maze(name=name, walls=walls, start=anywhere, goal=anywhere)
         try:
-            start, goal = _sample_start_goal(maze, rng, radius, min_separation, 20, one_region=True)
+            start, goal = _sample_start_goal(maze, rng, radius, min_separation, PAIR_TRIES, one_region=True)
         except MazeError:
             continue
         return maze.with_points(start, goal)
@@ -74,7 +76,7 @@ def random_maze(shape: tuple[int, int] = (11, 11), family: str = "rooms",
 
 
 def sample_start_goal(maze: Maze, rng: np.random.Generator | int | None, *, radius: float = DEFAULT_RADIUS,
-                      min_separation: float = MIN_SEPARATION, max_tries: int = 20,
+                      min_separation: float = MIN_SEPARATION, max_tries: int = PAIR_TRIES,
                       ) -> tuple[tuple[float, float], tuple[float, float]]:
     """A start and a goal where a disc of ``radius`` fits (:meth:`~mjrisk.sim.maze.Maze.sample_free`), in one region
     of :meth:`~mjrisk.sim.maze.Maze.regions` (a disc of radius < 0.5 passes every edge two free cells share, so
