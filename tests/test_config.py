@@ -7,6 +7,7 @@ import pytest
 
 from mjrisk.learn import config as config_module
 from mjrisk.learn.config import ConfigError, TrainConfig, configs_dir, resolve_config
+from mjrisk.sim.maze import get_maze
 
 
 def test_every_key_is_documented_in_the_dataclass():
@@ -66,7 +67,7 @@ def test_all_shipped_configs_are_tested():
         "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian",
         "two_rooms_dubins_swept", "one_obstacle_dual", "one_obstacle_swept_dual", "two_rooms_dubins_dual",
         "two_rooms_dubins_swept_dual", "two_rooms_dubins_swept_dual_warm", "random_maze_point",
-        "one_obstacle_random_goal", "random_maze_dubins"}
+        "one_obstacle_random_goal", "random_maze_dubins", "one_obstacle_random_goal_warm"}
 
 
 def test_the_random_goal_config_is_the_dual_one_with_random_goals():
@@ -74,6 +75,16 @@ def test_the_random_goal_config_is_the_dual_one_with_random_goals():
     dual = TrainConfig.load(resolve_config("one_obstacle_dual"))
     assert c.random_goal and not dual.random_goal
     assert c.replace(random_goal=False, epochs=dual.epochs) == dual
+
+
+def test_the_warm_random_goal_config_fine_tunes_the_map_conditioned_run_on_one_map():
+    c = TrainConfig.load(resolve_config("one_obstacle_random_goal_warm"))
+    general = TrainConfig.load(resolve_config("random_maze_point"))
+    assert c.init_from == "random_maze_point-seed{seed}" and c.random_goal and c.random_start
+    assert c.maze_map.strip() == get_maze("OneObstacle").to_ascii() and (c.start, c.goal) == ((2.0, 5.0), (9.0, 5.0))
+    for key in ("env_id", "algo", "hidden", "budget", "risk_ensemble", "constraint", "lambda_er", "dual_aim",
+                "delta_low", "delta_high", "lagrange_max"):  # what a warm start needs the same, and the constraint
+        assert getattr(c, key) == getattr(general, key), key
 
 
 def test_the_map_conditioned_config_draws_maps():
