@@ -56,6 +56,14 @@ def is_number(v: object) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool)  # numpy registers its scalars (not np.bool_)
 
 
+def check_unit(value: object, name: str, what: str = "") -> float:
+    """``value``, a real number in ``[0, 1]`` (a risk bound: never a bool, a string, a complex number, an array or
+    ``None``), as a float; a ``ValueError`` naming ``name`` otherwise."""
+    if not (is_number(value) and 0.0 <= float(value) <= 1.0):  # NaN fails the comparison
+        raise ValueError(f"{name}{f' ({what})' if what else ''} must be a number in [0, 1], got {shown(value)}")
+    return float(value)
+
+
 def check_output_file(path: str | os.PathLike, what: str = "") -> Path:
     """Before any work: ``path`` can be written (its folder exists; it is not a folder, FIFO or device). Errors
     start with ``what`` (a flag, say) where given. Returns the path."""
@@ -71,6 +79,15 @@ def check_output_file(path: str | os.PathLike, what: str = "") -> Path:
     return path
 
 
+def _flush_to_disk(path: str) -> None:
+    """``fsync`` the file: a write-back error (a full disk seen late, as on network file systems) is raised here."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[str]:
     """Yields a temporary path (same folder, same suffix) to write; it replaces ``path`` on success."""
@@ -80,6 +97,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[str]:
     os.close(fd)
     try:
         yield tmp
+        _flush_to_disk(tmp)  # a write the disk could not take fails here, before the old file is replaced
         _usual_permissions(tmp)
         os.replace(tmp, path)
     finally:
@@ -118,42 +136,66 @@ def write_json(obj: Any, path: str | os.PathLike) -> None:
 
 class FolderLock:
     """An exclusive OS lock (``flock``) on ``folder/.lock``, held while one process writes the folder; it dies with
-    its process, so a killed writer leaves no stale lock. A second holder is refused with :class:`FolderInUse`
-    naming the process that holds it."""
+    its process, so a killed writer leaves no stale lock, and :meth:`release` removes the file, so a writer that
+    stopped (finished, failed or interrupted) leaves nothing behind. A second holder is refused with
+    :class:`FolderInUse` naming the process that holds it."""
 
     def __init__(self, folder: str | os.PathLike):
-        import fcntl
-
         self._fd: int | None = None  # first: __del__ of a lock whose folder could not be made releases nothing
         self.path = Path(folder) / ".lock"
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        while not self._acquire():  # the file we locked was removed by the holder before us: lock the new one
+            pass
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+
+    def _acquire(self) -> bool:
+        """Open and lock ``.lock``; ``False`` where the name no longer is the file locked (a holder that released
+        it removed it after we opened it), ``FolderInUse`` where another process holds it."""
+        import fcntl
+
         # Never through a link, and only a regular file of its own: the lock truncates what it opens.
         flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK
         try:
-            self._fd = os.open(self.path, flags, 0o644)
+            fd = os.open(self.path, flags, 0o644)
         except OSError as e:
             if e.errno not in (errno.ELOOP, errno.EISDIR, errno.ENXIO):  # permissions, a full disk: as they are
                 raise
             raise NotRegularFile(f"refusing to lock {self.path}: it is not a regular file ({e.strerror})") from None
-        info = os.fstat(self._fd)
+        info = os.fstat(fd)
         if not stat.S_ISREG(info.st_mode) or info.st_nlink > 1:  # a hard link would truncate the other name too
-            os.close(self._fd)
-            self._fd = None
+            os.close(fd)
             raise NotRegularFile(f"refusing to lock {self.path}: it is not a regular file of its own"
                                  + (" (a hard link)" if stat.S_ISREG(info.st_mode) else ""))
         try:
-            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            holder = os.pread(self._fd, 64, 0).decode(errors="replace").strip() or "unknown"
-            os.close(self._fd)
-            self._fd = None
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
             raise FolderInUse(f"{self.path.parent} is in use by another process (pid {holder}); one writer per run "
                               "folder: wait for it to finish or stop it") from None
-        os.ftruncate(self._fd, 0)
-        os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+        if not self._names(fd):
+            os.close(fd)
+            return False
+        self._fd = fd
+        return True
+
+    def _names(self, fd: int) -> bool:
+        """Whether ``.lock`` is still the file open as ``fd``."""
+        try:
+            now = os.stat(self.path, follow_symlinks=False)
+        except FileNotFoundError:
+            return False
+        info = os.fstat(fd)
+        return (now.st_dev, now.st_ino) == (info.st_dev, info.st_ino)
 
     def release(self) -> None:
+        """Remove ``.lock`` and release the lock (idempotent). The file goes first, while it is held: a process
+        that opened it meanwhile finds, once it locks it, that the name is gone, and locks a new file."""
         if self._fd is not None:
+            if self._names(self._fd):
+                with contextlib.suppress(OSError):  # a folder removed or read-only: the flock still goes
+                    os.unlink(self.path)
             os.close(self._fd)  # closing the descriptor releases the flock
             self._fd = None
 

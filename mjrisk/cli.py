@@ -7,6 +7,7 @@ import json
 import math
 import signal
 import sys
+import threading
 from pathlib import Path
 
 from mjrisk._io import check_output_file, shown, write_json  # standard library only: no start-up cost
@@ -100,6 +101,19 @@ def _check_video_folder(video: str, flag: str, *, made_here: Path | None = None)
         raise ValueError(f"{flag} {video}: the folder {str(folder)!r} does not exist")
     if folder.is_dir():
         check_output_file(video, flag)  # writable, and not a folder, FIFO or device
+
+
+def _check_map_flag(env_id: str, maze_map: str | None) -> None:
+    """``--maze-map`` against the kind of ``env_id``, in the words every command uses: a custom maze
+    (``Maze-*``) needs one, a drawn-map env (``RandomMaze-*``) keeps one for every episode or draws a map per
+    episode, a shipped maze has its own."""
+    from mjrisk.envs.registration import draws_maps
+
+    if "/Maze-" in env_id and maze_map is None:
+        raise ValueError(f"{env_id} needs a map: --maze-map FILE (a custom ASCII maze)")
+    if "/Maze-" not in env_id and not draws_maps(env_id) and maze_map is not None:
+        raise ValueError(f"--maze-map applies to mjrisk/Maze-*-v0 (a custom maze) and mjrisk/RandomMaze-*-v0 (drawn "
+                         f"maps, or the one given); {env_id} is a shipped maze with its own map")
 
 
 def _check_env_id(env_id: str, flag: str = "--env") -> None:
@@ -210,15 +224,21 @@ def _write_json(obj, path: str) -> None:
 
 def _cmd_eval(args: argparse.Namespace) -> int:
     from mjrisk.experiments.evaluation import evaluate_policy
-    from mjrisk.plan.planner import Planner
+    from mjrisk.plan.planner import DRAWN_MAP_SEED, Planner
 
     if (args.run is None) == (args.pretrained is None):
         raise ValueError("give a run directory / policy.pt, or --pretrained NAME (one of them)")
     if args.json:
         check_output_file(args.json, "--json")  # before minutes of evaluation, not after
     planner = Planner.load(args.run) if args.run is not None else Planner.pretrained(args.pretrained)
-    if args.maze_map is not None:
-        planner.use_maze(_read_map(args.maze_map))  # a map-conditioned policy only; it says so otherwise
+    if args.maze_map is not None:  # a map-conditioned policy only; it says so otherwise
+        planner.use_maze(_read_map(args.maze_map), start=args.start, goal=args.goal)
+    elif args.start is not None or args.goal is not None:
+        raise ValueError("--start and --goal place the start and goal on --maze-map FILE (a map-conditioned policy "
+                         "plans on it); give the map too")
+    elif planner.map_conditioned:
+        print(f"{planner.env_id} plans on any map; without --maze-map, on the one its env draws with seed "
+              f"{DRAWN_MAP_SEED}: {_where(planner.maze)}", file=sys.stderr)
     certify = None if args.certify == "none" else args.certify
     rows = evaluate_policy(planner, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
                            certify=certify, ceiling=args.ceiling)
@@ -242,8 +262,19 @@ def _cmd_eval(args: argparse.Namespace) -> int:
            "none": "certify=none: the raw policy's plans; nothing is certified."}[args.certify])
     if args.json:
         _write_json({"env": planner.env_id, "policy": str(args.run or f"pretrained:{args.pretrained}"),
-                     "rows": rows}, args.json)
+                     "maze": _maze_record(planner.maze), "rows": rows}, args.json)
     return 0
+
+
+def _where(maze) -> str:
+    """A map in a line: its name, size, start and goal."""
+    return (f"{maze.name}, {maze.shape[0]} x {maze.shape[1]} cells, start ({maze.start[0]:.3f}, {maze.start[1]:.3f}), "
+            f"goal ({maze.goal[0]:.3f}, {maze.goal[1]:.3f})")
+
+
+def _maze_record(maze) -> dict:
+    """The map an answer was planned and scored on, as data: a reader can rebuild it (``Maze.from_ascii``)."""
+    return {"name": maze.name, "map": maze.to_ascii(), "start": list(maze.start), "goal": list(maze.goal)}
 
 
 def _read_map(name: str) -> str:
@@ -268,11 +299,23 @@ def _cmd_ira(args: argparse.Namespace) -> int:
             raise ValueError("--policy: IRA plans on the policy's own map; drop --env and --maze-map")
         planner = Planner.from_spec(args.policy)
         args.env, env_data = planner.env_id, {k: v for k, v in planner.env_kwargs.items() if k != "risk_noise_std"}
+        if planner.map_conditioned:  # the map the policy plans on, never the env's placeholder
+            maze = planner.maze
+            env_data = {"maze_map": maze.to_ascii(), "start": maze.start, "goal": maze.goal}
+            print(f"IRA on the map {args.policy} plans on: {_where(maze)}", file=sys.stderr)
     _check_env_id(args.env)
+    if args.policy is None:
+        _check_map_flag(args.env, args.maze_map)
     if "-Point-" not in args.env:
         raise ValueError(f"--env {args.env}: IRA plans for the point mass only (a *-Point-v0 id)")
     if args.json:
         check_output_file(args.json, "--json")
+    from mjrisk.envs.registration import draws_maps
+
+    if draws_maps(args.env) and args.policy is None and args.maze_map is None:
+        raise ValueError(f"--env {args.env} draws a new map every episode, and IRA plans on one: give --maze-map "
+                         "FILE (the map it plans on), or --policy pretrained:RandomMaze-Point for the map that "
+                         "policy plans on")
     if args.maze_map is not None:
         env_data["maze_map"] = _read_map(args.maze_map)
     for key in ("start", "goal"):
@@ -312,10 +355,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     grid, seeds = parse_grid(args.grid), parse_seeds(args.seeds)
 
-    def stop(signum, frame):  # a SIGTERM unwinds like Ctrl-C: locks released, the Ray started here stopped
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, stop)
     out = sweep(args.config, grid, seeds, args.out, address=args.address, max_concurrent=args.max_concurrent,
                 resume=args.resume, cpus_per_trial=args.cpus_per_trial)
     print(json.loads((out / "sweep.json").read_text())["table"], end="")
@@ -335,11 +374,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     kwargs = {"render_mode": "rgb_array", "width": args.width, "height": args.height}
     if args.env is not None:
         _check_env_id(args.env)
-        custom = "/Maze-" in args.env
-        if custom and args.maze_map is None:
-            raise ValueError(f"--maze-map FILE is required for {args.env} (a custom ASCII maze)")
-        if not custom and args.maze_map is not None:
-            raise ValueError(f"--maze-map applies to mjrisk/Maze-*-v0 only; {args.env} is a shipped maze")
+        _check_map_flag(args.env, args.maze_map)
     if args.maze_map is not None:
         kwargs["maze_map"] = _read_map(args.maze_map)
     if args.policy in POLICIES:
@@ -440,13 +475,19 @@ def build_parser() -> argparse.ArgumentParser:
                         "the plan for Delta passes (default 1; 0: never above Delta)")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the rows here (JSON)")
     p.add_argument("--maze-map", default=None, metavar="FILE",
-                   help="a map-conditioned policy (RandomMaze-*) plans on this ASCII map, at its S and G")
+                   help="a map-conditioned policy (RandomMaze-*) plans on this ASCII map, at its S and G (or "
+                        "--start, --goal)")
+    p.add_argument("--start", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
+                   help="with --maze-map: the start, where the map has no S (or in place of it)")
+    p.add_argument("--goal", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
+                   help="with --maze-map: the goal, where the map has no G (or in place of it)")
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("ira", help="plan with the IRA chance-constrained MILP baseline (point mass)")
     p.add_argument("--env", default=DEFAULT_IRA_ENV,
                    help="a point-mass environment id (see `mjrisk scenes`); mjrisk/Maze-Point-v0 with --maze-map")
-    p.add_argument("--maze-map", default=None, help="ASCII map file, for mjrisk/Maze-Point-v0")
+    p.add_argument("--maze-map", default=None,
+                   help="ASCII map file: for mjrisk/Maze-Point-v0, or the one map mjrisk/RandomMaze-Point-v0 keeps")
     p.add_argument("--start", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
                    help="the start, where the map has no S")
     p.add_argument("--goal", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
@@ -511,7 +552,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--height", type=_count(4096), default=480,
                    help="frame height in pixels (at most 1024, the offscreen buffer)")
     p.add_argument("--maze-map", default=None,
-                   help="ASCII map file: for mjrisk/Maze-*-v0, or the map a map-conditioned policy plans on")
+                   help="ASCII map file: for mjrisk/Maze-*-v0, the one map mjrisk/RandomMaze-*-v0 keeps, or the map a "
+                        "map-conditioned policy plans on")
     p.add_argument("--start", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
                    help="the episode's start (default: the map's)")
     p.add_argument("--goal", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
@@ -524,6 +566,12 @@ def main(argv: list[str] | None = None) -> int:
     import gymnasium as gym
 
     args = build_parser().parse_args(argv)
+
+    def stop(signum, frame):  # a SIGTERM unwinds like Ctrl-C: temporaries removed, locks released, Ray stopped
+        raise KeyboardInterrupt
+
+    main_thread = threading.current_thread() is threading.main_thread()  # only there can a handler be set
+    previous = signal.signal(signal.SIGTERM, stop) if main_thread else None
     try:
         return args.func(args)
     except KeyboardInterrupt:
@@ -537,6 +585,9 @@ def main(argv: list[str] | None = None) -> int:
         message = err.args[0] if isinstance(err, KeyError) and err.args else err  # KeyError quotes its text
         print(f"mjrisk {args.command}: error: {message}", file=sys.stderr)
         return 2
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)  # main() called from Python leaves the caller's handler as it was
 
 
 if __name__ == "__main__":

@@ -233,8 +233,10 @@ def test_every_consumer_sees_the_corner_seal():
     from mjrisk.sim.maze import Maze
 
     maze = Maze.from_ascii("S#\n#G")
-    env = gym.make("mjrisk/Maze-Point-v0", maze_map=".#.\n#S.\n..G").unwrapped
-    env.reset(seed=0, options={"start": (0.5, 0.5)})  # the sealed corner cell
+    env = gym.make("mjrisk/Maze-Point-v0", maze_map=".#.\n#S.\n..G", goal_radius=0.1).unwrapped
+    with pytest.raises(ValueError, match="walls separate them"):  # the seal cuts the corner cell off the goal
+        env.reset(seed=0, options={"start": (0.5, 0.5)})
+    env.reset(seed=0, options={"start": (0.5, 0.5), "goal": (0.2, 0.2)})  # the sealed corner cell
     env.step(np.ones(2))
     assert np.all(env.position < 1.0)  # it stops short of the pinch (was [1.58, 1.58])
     assert len(maze.seal_boxes()) == 1 and len(env.maze.seal_boxes()) == 1
@@ -262,7 +264,7 @@ def test_usage_errors_exit_2_naming_the_argument(argv, capsys):
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["render", "--env", "mjrisk/Maze-Point-v0"], "--maze-map FILE is required"),
+    (["render", "--env", "mjrisk/Maze-Point-v0"], "needs a map: --maze-map FILE"),
     (["render", "--env", "evil_module:Env"], "not an mjrisk environment"),
     (["render", "--env", "OneObstacle-Point"], "did you mean mjrisk/OneObstacle-Point-v0"),
     (["ira", "--env", "mjrisk/Maze-Point-v0"], "mjrisk/Maze-Point-v0 needs a map"),

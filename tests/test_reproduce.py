@@ -33,7 +33,7 @@ def test_quick_reproduction_writes_every_output(out):
                  "two_rooms_dubins_rollout_quick.mp4", "flytrap_big_rollout_quick.mp4", "tradeoff.json",
                  "tradeoff.png"):
         assert name in names
-    assert not [n for n in names if n.startswith(".") and n != ".lock"]  # no temporary files left; the lock stays
+    assert not [n for n in names if n.startswith(".")]  # no temporary files left, nor the writer's lock
     for name in sorted(n for n in names if n.endswith(".json")):  # strict JSON: no NaN tokens (IRA has no
         text = (out / name).read_text()                             # conditioning bound; a column may have no plans)
         json.loads(text, parse_constant=lambda token, name=name: pytest.fail(f"{name}: {token}"))
@@ -210,4 +210,4 @@ def test_a_second_reproduction_into_the_same_folder_is_refused_at_once(tmp_path)
             repro.reproduce(tmp_path, quick=True)
     finally:
         lock.release()
-    assert [p.name for p in tmp_path.iterdir()] == [".lock"]  # nothing trained, nothing written
+    assert list(tmp_path.iterdir()) == []  # nothing trained, nothing written (the lock gone with its holder)

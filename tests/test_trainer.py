@@ -29,7 +29,7 @@ def rows(run_dir, fields=DETERMINISTIC_FIELDS):
 def test_tiny_run_writes_its_outputs(tmp_path):
     run = Trainer(tiny(), tmp_path / "run", quiet=True).train()
     assert sorted(p.name for p in run.iterdir() if not p.name.startswith("tb")) == [
-        ".lock", "checkpoint.pt", "config.toml", "policy.pt", "progress.csv"]  # .lock: the writer's lock file
+        "checkpoint.pt", "config.toml", "policy.pt", "progress.csv"]  # no .lock: the writer removed it when done
     assert TrainConfig.load(run / "config.toml") == tiny()
     table = rows(run, PROGRESS_FIELDS)
     assert [int(r["epoch"]) for r in table] == [1, 2, 3, 4]
@@ -42,7 +42,7 @@ def test_tiny_run_writes_its_outputs(tmp_path):
     meta = json.loads(blob["meta"])
     assert blob["format"] == "mjrisk-policy-v1" and meta["env_id"] == tiny().env_id
     assert meta["delta_range"] == [tiny().delta_low, tiny().delta_high]  # the certification search's ceiling
-    assert not [p for p in run.iterdir() if p.name.startswith(".") and p.name != ".lock"]  # no temporaries
+    assert not [p for p in run.iterdir() if p.name.startswith(".")]  # no temporaries, no lock
 
 
 def test_same_seed_same_progress(tmp_path):
@@ -152,7 +152,7 @@ def test_a_crash_while_saving_leaves_the_previous_checkpoint(tmp_path, monkeypat
     with pytest.raises(KeyboardInterrupt):
         trainer.train()
     assert (tmp_path / "run" / "checkpoint.pt").read_bytes() == good
-    assert not [p for p in (tmp_path / "run").iterdir() if p.name.startswith(".") and p.name != ".lock"]
+    assert not [p for p in (tmp_path / "run").iterdir() if p.name.startswith(".")]  # nor the lock
 
 
 class _Evil:

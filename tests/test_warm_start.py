@@ -77,7 +77,8 @@ def test_a_missing_or_foreign_source_is_refused(source, tmp_path):
     with pytest.raises(ConfigError, match="is not a run's training state"):
         Trainer(tiny(init_from="nowhere-seed{seed}"), tmp_path / "warm", quiet=True)
     assert not (tmp_path / "warm").exists()
-    with pytest.raises(CheckpointError, match="not an mjrisk mjrisk-train-state-v1 file"):
+    with pytest.raises(ConfigError, match=r"init_from '.*policy.pt': .*not an mjrisk training state \(checkpoint.pt\): "
+                                          r"it is an mjrisk policy file \(policy.pt\)"):
         Trainer(tiny(init_from=str(source / "policy.pt")), tmp_path / "warm", quiet=True)
 
 

@@ -162,14 +162,14 @@ class MazeEnv(gym.Env):
         self._radius, self._risk_noise_std, self._risk_samples = radius, risk_noise_std, risk_samples
         self._renderer = None
         if self.goal_radius > max(maze.shape):
-            raise ValueError(f"goal_radius must be at most the map's extent ({max(maze.shape)} units), got "
-                             f"{goal_radius!r}")
+            given = (f"got {goal_radius!r}" if goal_radius is not None else
+                     f"the {self.vehicle.name}'s default is {self.goal_radius:g}: give a smaller goal_radius, or a "
+                     "larger map")
+            raise ValueError(f"goal_radius must be at most the map's extent ({max(maze.shape)} units); {given}")
         self._build(maze)
         self.maze.check_point(self.maze.start, what="start", radius=self.scene.radius)
-        if not random_goal and self.maze.region_of(self.maze.start) != self.maze.region_of(self.maze.goal):
-            raise MazeError(f"goal {self.maze.goal} cannot be reached from start {self.maze.start} on map "
-                            f"{self.maze.name!r}: walls separate them (give a goal in the start's region, or "
-                            "random_goal=True)")
+        if not random_goal:
+            self._check_reachable(self.maze.start, self.maze.goal)
         self._warn_high_risk(risk_noise_std)
 
         h, w = (float(s) for s in self.maze.shape)
@@ -221,6 +221,7 @@ class MazeEnv(gym.Env):
                                           avoid_radius=self.goal_radius, connected_to=goal)
         else:
             start = self.maze.start
+        self._check_reachable(start, goal)
         self.vehicle.reset()
         self._x, self._y = float(start[0]), float(start[1])
         # The frame marks this episode's start and goal, wherever options or random starts put them.
@@ -338,6 +339,14 @@ class MazeEnv(gym.Env):
     def _new_scene(self, maze: Maze) -> tuple[Scene, mujoco.MjData | None]:
         """The compiled scene of ``maze`` and the ``MjData`` to move in (``None``: a new one)."""
         return Scene.create(maze, self.vehicle.name, radius=self._radius, goal_radius=self.goal_radius), None
+
+    def _check_reachable(self, start, goal) -> None:
+        """A :class:`MazeError` where walls separate ``goal`` from ``start`` (regions of the map: the vehicle could
+        never reach it), at construction and at every reset alike."""
+        if self.maze.region_of(start) != self.maze.region_of(goal):
+            raise MazeError(f"goal ({goal[0]:g}, {goal[1]:g}) cannot be reached from start ({start[0]:g}, "
+                            f"{start[1]:g}) on map {self.maze.name!r}: walls separate them (give a goal in the "
+                            "start's region, or random_goal=True)")
 
     def _draw_goal(self, start: Any) -> tuple[float, float]:
         """A goal drawn for ``random_goal``, reachable from the start given in the options or the map's, at least

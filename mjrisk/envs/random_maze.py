@@ -71,8 +71,9 @@ class RandomMazeEnv(MazeEnv):
     Actions, termination, ``info`` and the risk models are :class:`MazeEnv`'s.
 
     Args:
-        maze_size: the least and largest side of a drawn map (rows and columns drawn independently), or one side.
-        maze_families: the :mod:`mjrisk.sim.mazegen` families drawn from, uniformly.
+        maze_size: the least and largest side of a drawn map (rows and columns drawn independently), or one side
+            (default :data:`DEFAULT_SIZE`; not with ``maze``, which keeps one map).
+        maze_families: the :mod:`mjrisk.sim.mazegen` families drawn from, uniformly (default all).
         maze: one map for every episode (a :class:`~mjrisk.sim.maze.Maze` or ASCII text) instead of drawn ones.
         maze_map, start, goal: the same as ASCII text, with its start and goal where it has no ``S`` / ``G`` (how
             a config's ``maze_map`` reaches this env: a perceiving policy trained on one map).
@@ -84,7 +85,7 @@ class RandomMazeEnv(MazeEnv):
 
     _cache_estimators = False  # a map drawn per episode is never met again
 
-    def __init__(self, *, maze_size=DEFAULT_SIZE, maze_families=FAMILIES, maze: Maze | str | None = None,
+    def __init__(self, *, maze_size=None, maze_families=None, maze: Maze | str | None = None,
                  rays: int = DEFAULT_RAYS, ray_range: float = DEFAULT_RANGE, lookahead: int = DEFAULT_LOOKAHEAD,
                  **kwargs: Any):
         maze_map, start, goal = (kwargs.pop(k, None) for k in ("maze_map", "start", "goal"))
@@ -94,7 +95,13 @@ class RandomMazeEnv(MazeEnv):
             maze = as_maze(maze_map, "maze_map", start=start, goal=goal)
         elif start is not None or goal is not None:
             raise TypeError("RandomMazeEnv takes start= and goal= only with maze_map= (one map of ASCII text)")
-        self.maze_size, self.maze_families = check_size(maze_size), check_families(maze_families)
+        if maze is not None and (maze_size is not None or maze_families is not None):
+            given = ", ".join(k for k, v in (("maze_size", maze_size), ("maze_families", maze_families))
+                              if v is not None)
+            raise ValueError(f"{given} and a map of your own (maze= or maze_map=): {given} choose the maps the env "
+                             "draws, and a map given is kept for every episode; drop one of them")
+        self.maze_size = check_size(DEFAULT_SIZE if maze_size is None else maze_size)
+        self.maze_families = check_families(FAMILIES if maze_families is None else maze_families)
         if isinstance(lookahead, bool) or not isinstance(lookahead, (int, np.integer)) or not 1 <= lookahead <= 16:
             raise ValueError(f"lookahead must be an integer in [1, 16], got {lookahead!r}")
         self.lookahead = int(lookahead)
@@ -109,6 +116,11 @@ class RandomMazeEnv(MazeEnv):
         high = [1.0, 1.0, 1.0] * car + [self.lidar.max_range] * n + [1.0] * 4
         self.observation_space = gym.spaces.Box(np.array(low, np.float32), np.array(high, np.float32),
                                                 dtype=np.float32)
+
+    @property
+    def fixed_maze(self) -> Maze | None:
+        """The one map kept for every episode (``maze=`` or :meth:`set_maze`); ``None`` where each draws one."""
+        return self._fixed
 
     def set_maze(self, maze: Maze | str) -> None:
         """Keep ``maze`` for every episode from the next reset on (how a planner plans on a map it is given)."""
@@ -138,8 +150,8 @@ class RandomMazeEnv(MazeEnv):
         gym.Env.reset(self, seed=seed)  # seeds np_random once: the map, then the start and goal, are drawn from it
         options = dict(options or {})
         given = options.pop("maze", None)
-        if given is not None:
-            maze, own = as_maze(given, "options['maze']"), True
+        if given is not None:  # its start and goal: the options' where given (a map without S / G needs them)
+            maze, own = as_maze(given, "options['maze']", start=options.get("start"), goal=options.get("goal")), True
         elif self._fixed is not None:
             maze, own = self._fixed, True
         else:
@@ -147,12 +159,17 @@ class RandomMazeEnv(MazeEnv):
             family = self.maze_families[int(self.np_random.integers(len(self.maze_families)))]
             maze, own = random_maze(size, family, self.np_random, radius=self._radius), False
         self._use(maze)
+        self._drawn = not own  # one region by construction (mjrisk.sim.mazegen): nothing to check at the reset
         if not (own and self.random_start):
             options.setdefault("start", maze.start)
         if not (own and self.random_goal):
             options.setdefault("goal", maze.goal)
         obs, info = MazeEnv.reset(self, seed=None, options=options)
         return obs, info
+
+    def _check_reachable(self, start, goal) -> None:
+        if not getattr(self, "_drawn", False):
+            super()._check_reachable(start, goal)
 
     def _warn_high_risk(self, sigma: float) -> None:
         if self._fixed is not None:  # a drawn map's start and goal are drawn anew each episode: nothing to warn of

@@ -132,9 +132,8 @@ class OffscreenRenderer:
 
 def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, *, fps: float = 4.0) -> Path:
     """Write frames to ``path`` (``.mp4`` through ffmpeg, or ``.gif``), atomically: a temporary file in the
-    same folder is renamed over ``path`` only when complete, so a failure leaves no partial video."""
-    import imageio.v3 as iio
-
+    same folder is renamed over ``path`` only when the writer finished cleanly, so a failure (a full disk, a
+    killed encoder) leaves the previous file as it was and raises :class:`OSError` saying why."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".mp4", ".gif"):
@@ -142,12 +141,56 @@ def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, *, fps: f
     frames = [np.asarray(f) for f in frames]
     if not frames:
         raise ValueError("no frames to write")
-    with atomic_path(path) as tmp:
-        if suffix == ".mp4":
-            iio.imwrite(tmp, np.stack(frames), extension=".mp4", plugin="FFMPEG", fps=fps, macro_block_size=8)
-        else:
-            iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
+    try:
+        with atomic_path(path) as tmp:
+            if suffix == ".mp4":
+                _encode_mp4(np.stack(frames), tmp, fps=fps)
+            else:
+                _encode_gif(frames, tmp, fps=fps)
+    except OSError as err:
+        why = err.strerror or str(err)
+        raise OSError(f"writing {path} failed ({why}); the previous file, if any, is unchanged") from None
     return path
+
+
+def _encode_gif(frames: list[np.ndarray], tmp: str, *, fps: float) -> None:
+    """``frames`` to a looping GIF at ``tmp`` with Pillow (directly: imageio's writer, after a failed write,
+    tried the write again when it was collected and printed the error a second time)."""
+    from PIL import Image
+
+    images = [Image.fromarray(np.ascontiguousarray(f, dtype=np.uint8)) for f in frames]
+    images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=1000.0 / fps, loop=0)
+
+
+#: H.264 constant rate factor of the videos (imageio's default quality, 5 of 10).
+MP4_CRF = 25
+#: Frame sides are rounded up to a multiple of this (what H.264 players expect), by scaling.
+MACRO_BLOCK = 8
+
+
+def _encode_mp4(frames: np.ndarray, tmp: str, *, fps: float) -> None:
+    """``frames`` ``(T, H, W, 3)`` uint8 to an H.264 mp4 at ``tmp`` by imageio's ffmpeg, whose exit status is
+    checked (imageio's writer ignores it: a full disk left a truncated file without its index, and no error)."""
+    import subprocess
+    from fractions import Fraction
+
+    import imageio_ffmpeg
+
+    _, h, w, _ = frames.shape
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-f", "rawvideo", "-vcodec", "rawvideo", "-s", f"{w}x{h}",
+           "-pix_fmt", "rgb24", "-r", str(Fraction(fps).limit_denominator()), "-i", "-", "-an",
+           "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", str(MP4_CRF)]
+    if w % MACRO_BLOCK or h % MACRO_BLOCK:
+        up = [-(-side // MACRO_BLOCK) * MACRO_BLOCK for side in (w, h)]
+        cmd += ["-vf", f"scale={up[0]}:{up[1]}"]
+    cmd += ["-v", "error", "-f", "mp4", tmp]
+    done = subprocess.run(cmd, input=np.ascontiguousarray(frames, dtype=np.uint8).tobytes(),
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    if done.returncode != 0:
+        lines = done.stderr.decode(errors="replace").strip().splitlines()
+        why = lines[-1] if lines else f"ffmpeg was stopped by signal {-done.returncode}" if done.returncode < 0 \
+            else f"ffmpeg exited with status {done.returncode}"
+        raise OSError(why)
 
 
 def _add_segment(scene, a, b, width: float, rgba: np.ndarray) -> bool:

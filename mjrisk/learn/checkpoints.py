@@ -24,6 +24,8 @@ from mjrisk._io import atomic_path, is_number
 
 POLICY_FORMAT = "mjrisk-policy-v1"
 STATE_FORMAT = "mjrisk-train-state-v1"
+#: What each format is, in the words of an error message.
+FORMAT_NAMES = {POLICY_FORMAT: "policy file (policy.pt)", STATE_FORMAT: "training state (checkpoint.pt)"}
 
 
 class CheckpointError(RuntimeError):
@@ -106,7 +108,9 @@ def safe_load(path: Path, expected_format: str) -> dict[str, Any]:
         raise CheckpointError(f"{path}: damaged or not a torch file (its contents cannot be read: "
                               f"{detail[:200] or type(err).__name__}); nothing in it was executed") from None
     if not isinstance(obj, dict) or obj.get("format") != expected_format:
-        raise CheckpointError(f"{path}: not an mjrisk {expected_format} file")
+        found = obj.get("format") if isinstance(obj, dict) else None
+        what = f": it is an mjrisk {FORMAT_NAMES[found]}" if found in FORMAT_NAMES else ""
+        raise CheckpointError(f"{path}: not an mjrisk {FORMAT_NAMES[expected_format]}{what}")
     stored = obj.pop("sha256", None)
     if stored is None:
         warnings.warn(f"{path} has no content hash (written by an older mjrisk): its integrity cannot be "

@@ -155,14 +155,19 @@ class Trainer:
                 print(f"starting from the networks of {source['path']} (epoch {source['epoch']}, sha256 "
                       f"{source['sha256'][:12]})", file=sys.stderr)
         self._lock: FolderLock | None = FolderLock(self.run_dir)  # one writer per run folder
-        _remove_stale_temporaries(self.run_dir)
-        if restart_unstarted and not resume and not (self.run_dir / "checkpoint.pt").exists():
-            _clear_unstarted(self.run_dir)  # under the lock: no live writer owns these files
-        if resume:
-            self._load_checkpoint()
-        else:
-            self._start_run_dir()
-            self._begin_episode(self.env.reset(seed=config.seed)[0])
+        try:
+            _remove_stale_temporaries(self.run_dir)
+            if restart_unstarted and not resume and not (self.run_dir / "checkpoint.pt").exists():
+                _clear_unstarted(self.run_dir)  # under the lock: no live writer owns these files
+            if resume:
+                self._load_checkpoint()
+            else:
+                self._start_run_dir()
+                self._begin_episode(self.env.reset(seed=config.seed)[0])
+        except BaseException:  # a full disk, a damaged checkpoint, Ctrl-C: the folder is left without our lock
+            self._lock.release()
+            self._lock = None
+            raise
 
     # ------------------------------------------------------------------ run directory
     def _start_run_dir(self) -> None:

@@ -45,7 +45,11 @@ def load(agent: torch.nn.Module, config: TrainConfig, run_dir: Path) -> dict[str
     if not path.is_file():
         raise ConfigError(f"init_from {config.init_from!r}: {path} is not a run's training state (checkpoint.pt): "
                           "train that run first (a relative path is relative to the folder that holds this run)")
-    state = safe_load(path, STATE_FORMAT)
+    try:
+        state = safe_load(path, STATE_FORMAT)
+    except CheckpointError as err:  # a policy file, another file: said of init_from, which named it
+        raise ConfigError(f"init_from {config.init_from!r}: {err} (a warm start reads a run's training state: "
+                          "its folder or its checkpoint.pt)") from None
     try:
         source = TrainConfig.from_toml(state["config"], source=f"{path} (its config)")
         weights, epoch = state["agent"], state["epoch"]

@@ -54,6 +54,11 @@ def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[f
     if made_for is not None and made_for != vehicle:
         raise ValueError(f"the controller steers the {made_for!r} vehicle, but simulate was asked to move the "
                          f"{vehicle!r} one; pass vehicle={made_for!r}")
+    sized = getattr(controller, "rollouts", None)
+    if sized is not None and sized != rollouts:
+        raise ValueError(f"the controller was made for {sized} executions, and simulate was asked for {rollouts}: "
+                         f"make it for as many (planner.executor(plan, rollouts={rollouts})) or pass "
+                         f"rollouts={sized}")
     rng = np.random.default_rng() if rng is None else rng
     pos = np.tile(np.asarray(start, dtype=np.float64), (rollouts, 1))
     car = DubinsCar
@@ -115,12 +120,14 @@ class Controller:
     step) -> actions (L, A)`` for the ``L`` rollouts still running (their indices among all), in the vehicle's
     action units. ``vehicle`` is the vehicle it steers (``"point"`` or ``"dubins"``; :func:`simulate` refuses
     another), ``kind`` what steers it (``"policy"``: a trained policy conditioned on a bound; ``"tracker"``: a
-    waypoint tracker of a path) and ``description`` the same in words."""
+    waypoint tracker of a path) and ``description`` the same in words. ``rollouts``: the executions it keeps
+    state for (a policy's remaining budgets; :func:`simulate` refuses another count), ``None`` for any."""
 
     act: Callable[..., np.ndarray]
     vehicle: str
     kind: str
     description: str
+    rollouts: int | None = None
 
     def __call__(self, idx, pos, theta, speed, step) -> np.ndarray:
         return self.act(idx, pos, theta, speed, step)
@@ -162,7 +169,7 @@ def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, ro
         return actions
     bound = f"{float(np.min(delta)):.4g}" if np.ndim(delta) == 0 or np.ptp(delta) == 0 else "one bound per rollout"
     return Controller(controller, vehicle, "policy", f"the policy conditioned on Delta' = {bound}, steering to "
-                      f"({g[0]:g}, {g[1]:g})")
+                      f"({g[0]:g}, {g[1]:g})", rollouts=rollouts)
 
 
 def waypoint_tracker(waypoints: np.ndarray, vehicle: str = "point"):

@@ -21,7 +21,9 @@ stop when the cost changes by less than ``tol``, when no (or every) constraint i
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import threading
 import time
 
 import numpy as np
@@ -29,7 +31,7 @@ from scipy import sparse
 from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.stats import norm
 
-from mjrisk.sim.maze import Box, Maze, get_maze
+from mjrisk.sim.maze import Box, Maze, as_maze
 
 TIE_BREAK = 1e-4
 
@@ -230,6 +232,30 @@ def _check_arguments(**kw) -> None:
     number("max_iter", 1, open_low=False, integer=True)
 
 
+def _interruptible(solve):
+    """``solve()``, run where Ctrl-C (and SIGTERM, which the command line turns into it) stops the wait at once:
+    HiGHS releases the GIL, so in the main thread the MILP runs in a daemon thread, joined a tenth of a second at a
+    time (scipy's ``milp`` takes no interrupt callback; a solve left behind ends at its ``time_limit``, or with
+    the process). Elsewhere it is called directly."""
+    if threading.current_thread() is not threading.main_thread():
+        return solve()
+    out: dict = {}
+
+    def run():
+        try:
+            out["result"] = solve()
+        except BaseException as err:  # noqa: BLE001 (handed to the caller's thread)
+            out["error"] = err
+
+    worker = threading.Thread(target=run, name="mjrisk-ira-milp", daemon=True)
+    worker.start()
+    while worker.is_alive():
+        worker.join(0.1)
+    if "error" in out:
+        raise out["error"]
+    return out["result"]
+
+
 def plan_ira(maze: Maze | str, delta: float, *, start=None, goal=None, n_waypoints: int = 10, sigma: float = 0.5,
              radius: float = 0.1, v_max: float = 1.0, goal_radius: float = 1.2, n_polygon: int = 16,
              alpha: float = 0.5, tol: float = 1e-3, max_iter: int = 30, time_limit: float = 10.0,
@@ -240,8 +266,7 @@ def plan_ira(maze: Maze | str, delta: float, *, start=None, goal=None, n_waypoin
     noise sigma 0.5, the point mass's goal radius 1.2. An infeasible MILP or a time limit is reported in
     ``status`` and never returned as a path.
     """
-    if isinstance(maze, str):
-        maze = get_maze(maze)
+    maze = as_maze(maze, "maze", start=start, goal=goal)  # a Maze, a shipped maze's name or ASCII text
     _check_arguments(delta=delta, sigma=sigma, radius=radius, v_max=v_max, goal_radius=goal_radius,
                      n_polygon=n_polygon, alpha=alpha, tol=tol, max_iter=max_iter, time_limit=time_limit,
                      active_slack=active_slack, n_waypoints=n_waypoints)
@@ -259,8 +284,8 @@ def plan_ira(maze: Maze | str, delta: float, *, start=None, goal=None, n_waypoin
         margins = sigma * norm.ppf(1.0 - np.clip(alloc, 1e-12, 0.5))
         c, cons, bounds, integrality = prob.build(margins)
         s0 = time.perf_counter()
-        res = milp(c, constraints=cons, bounds=bounds, integrality=integrality,
-                   options={"time_limit": time_limit, "disp": False})
+        res = _interruptible(functools.partial(milp, c, constraints=cons, bounds=bounds, integrality=integrality,
+                                               options={"time_limit": time_limit, "disp": False}))
         solve_time += time.perf_counter() - s0
         if res.status == 2:
             status = "infeasible" + (f": {_why_infeasible(prob)}" if best is None else "")

@@ -36,6 +36,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from mjrisk._io import check_unit
 from mjrisk.envs.wrappers import remaining_budget
 from mjrisk.learn.checkpoints import ENV_KEYS, CheckpointError, read_policy
 from mjrisk.learn.sac import Policy
@@ -57,7 +58,7 @@ from mjrisk.plan.certify import (
 )
 from mjrisk.plan.paths import distance_to_goal, distances_to_goal
 from mjrisk.risk.state import execution_risk, execution_risks
-from mjrisk.sim.maze import MazeError, as_maze, as_point
+from mjrisk.sim.maze import Maze, MazeError, as_maze, as_point
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 #: The largest weight magnitude a policy file may hold (trained networks here stay under 100).
@@ -80,6 +81,8 @@ SAMPLE_LEVELS = 4
 #: Batches a ``"state"`` certificate draws in all, by default, while none of its plans passes: a plan that is
 #: hard to find costs more tries, one that is easy costs none (the first batch's plan is returned).
 DEFAULT_SAMPLE_BATCHES = 4
+#: The seed of the map a map-conditioned planner plans on until it is given one (:attr:`Planner.maze`).
+DRAWN_MAP_SEED = 0
 
 
 def pretrained_names() -> list[str]:
@@ -108,11 +111,16 @@ class Plan:
     monotone: bool = True  # whether the tried risks never fell as the conditioning bound grew
     sampled: bool = False  # found by the batched search (a sample, or the mean above Delta): track its path
     reason: str = ""  # why no plan is certified (and a goal the policy was not trained for); "" otherwise
+    # ``risk`` is from a closed-loop test stopped once its touches decided it (Trial.stopped): a lower bound on
+    # what all its executions would have shown, not an estimate of the risk
+    risk_stopped: bool = False
 
     def __str__(self) -> str:
         why = f" ({self.reason})" if self.reason else ""
-        return (f"{self.status}{why}: Delta {self.delta:g}, {self.measure} risk {self.risk:.4f}, "
-                f"distance {self.distance:.3f}, reached the goal: {self.success}")
+        risk = (f"{self.measure} risk at least {self.risk:.4f} (its test stopped once the touches decided it)"
+                if self.risk_stopped else f"{self.measure} risk {self.risk:.4f}")
+        return (f"{self.status}{why}: Delta {self.delta:g}, {risk}, distance {self.distance:.3f}, reached the goal: "
+                f"{self.success}")
 
     @property
     def certified(self) -> bool:
@@ -168,11 +176,17 @@ class Planner:
         return {**data, "risk_noise_std": self.meta["risk_noise_std"]}
 
     def make_env(self, **kwargs) -> gym.Env:
-        """A new environment of the policy's (``gym.make``; ``kwargs`` such as ``render_mode`` go to it; a
-        map-conditioned policy's ``maze=`` replaces the map its file carries)."""
+        """A new environment of the policy's (``gym.make``; ``kwargs`` such as ``render_mode`` go to it). A
+        map-conditioned policy's environment keeps the map plans are made on (:attr:`maze`) for every episode,
+        so what is planned and what is scored or rendered is one map; ``maze=`` gives another."""
+        if self.map_conditioned and "maze" not in kwargs:
+            kwargs["maze"] = self.maze
+        return self._new_env(**kwargs)
+
+    def _new_env(self, **kwargs) -> gym.Env:
         own = self.env_kwargs
-        if "maze" in kwargs:
-            own = {k: v for k, v in own.items() if k not in ("maze_map", "start", "goal")}
+        if "maze" in kwargs:  # one map for every episode: what the file says of its map or of the maps drawn goes
+            own = {k: v for k, v in own.items() if k not in ENV_KEYS}
         return gym.make(self.env_id, **{**own, **kwargs})
 
     @property
@@ -184,7 +198,9 @@ class Planner:
 
     @property
     def maze(self):
-        """The map plans are made on: the policy's own, or the last one given to :meth:`use_maze`."""
+        """The map plans are made on: the policy's own, or the last one given to :meth:`use_maze`. A
+        map-conditioned policy whose file carries no map (trained on maps drawn per episode) plans, until it is
+        given one, on the map its environment draws with seed :data:`DRAWN_MAP_SEED` (its name says so)."""
         return self._planning_env().maze
 
     def use_maze(self, maze, *, start=None, goal=None) -> None:
@@ -395,8 +411,7 @@ class Planner:
         ``None``: the raw plan for ``delta``, scored with the exact state risk but not checked. ``plan.status``
         says which it is.
         """
-        if isinstance(delta, (bool, str)) or not (0.0 <= float(delta) <= 1.0):
-            raise ValueError(f"delta must be in [0, 1], got {delta!r}")
+        delta = check_unit(delta, "delta", "the risk bound")
         for name, value, least, most in (("max_steps", max_steps, 1, MAX_STEPS),
                                          ("samples", samples, 0, MAX_PLAN_SAMPLES),
                                          ("rollouts", rollouts, 1, MAX_ROLLOUTS),
@@ -482,7 +497,8 @@ class Planner:
             if better is not None:
                 (path, trial), status, sampled = better, CERTIFIED, True
         return self._plan(path, delta, t0, measure=certify, risk=trial.risk, risk_upper=trial.risk_upper,
-                          conditioned_delta=trial.conditioned_delta, status=status, trials=found.trials,
+                          risk_stopped=trial.stopped, conditioned_delta=trial.conditioned_delta, status=status,
+                          trials=found.trials,
                           monotone=found.monotone, sampled=sampled,
                           reason=note if status == CERTIFIED else _reason(list(paths.values()), note))
 
@@ -497,14 +513,18 @@ class Planner:
         """The largest conditioning bound a certification search may try: ``max(delta, ceiling)``, ``ceiling``
         by default 1 (the input's whole range) for a risk-conditioned policy, ``delta`` for a plain one."""
         if ceiling is None:
-            ceiling = 1.0 if self.conditioned else delta
-        elif isinstance(ceiling, (bool, str)) or not (0.0 <= float(ceiling) <= 1.0):
-            raise ValueError(f"ceiling must be in [0, 1], got {ceiling!r}")
-        return max(delta, float(ceiling))
+            return max(delta, 1.0 if self.conditioned else delta)
+        return max(delta, check_unit(ceiling, "ceiling", "the largest conditioning bound"))
 
     def _planning_env(self):
         if self._env is None:
-            self._env = self.make_env().unwrapped
+            env = self._new_env().unwrapped
+            if self.map_conditioned and env.fixed_maze is None:  # one definite map, never the env's placeholder
+                env.reset(seed=DRAWN_MAP_SEED)
+                drawn = env.maze
+                env.set_maze(Maze(name=f"{drawn.name} (drawn with seed {DRAWN_MAP_SEED})", walls=drawn.walls,
+                                  start=drawn.start, goal=drawn.goal))
+            self._env = env
         return self._env
 
     def _rollout(self, start, goal, delta: float, max_steps: int) -> dict:

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from mjrisk._io import check_unit
 from mjrisk.envs.env import MazeEnv
 from mjrisk.envs.wrappers import remaining_budget
 
@@ -60,10 +61,9 @@ class TrainedPolicy:
 
         self.planner = Planner.from_spec(path)
         if maze is not None:  # a map-conditioned policy's map (a one-map policy refuses it by name)
-            self.planner.use_maze(maze)
-        if isinstance(delta, (bool, str)) or not (0.0 <= float(delta) <= 1.0):
-            raise ValueError(f"delta must be a risk bound in [0, 1], got {delta!r}")
-        self.delta, self.plan, self.status = float(delta), None, "uncertified"
+            self.planner.use_maze(maze, start=start, goal=goal)  # a map without S / G takes them from here
+        delta = check_unit(delta, "delta", "the risk bound")
+        self.delta, self.plan, self.status = delta, None, "uncertified"
         if certify is not None:
             self.plan = self.planner.plan(start=start, goal=goal, delta=delta, certify=certify)
             self.status = self.plan.status

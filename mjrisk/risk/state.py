@@ -30,7 +30,7 @@ from scipy.special import ndtr
 
 from mjrisk._io import is_number
 from mjrisk.limits import MAX_RISK_SAMPLES, MIN_SIGMA
-from mjrisk.sim.maze import Maze, get_maze
+from mjrisk.sim.maze import Maze, as_maze
 from mjrisk.sim.scene import DEFAULT_RADIUS, WALL_HEIGHT, add_walls
 
 DEFAULT_SIGMA = 0.5
@@ -247,8 +247,7 @@ def make_estimator(maze: Maze | str, *, method: str = "exact", radius: float = D
     ``cache`` is false (a map drawn per episode, never met again)."""
     if method not in ("exact", "mc"):
         raise ValueError(f"risk_method must be 'exact' or 'mc', got {method!r}")
-    if isinstance(maze, str):
-        maze = get_maze(maze)
+    maze = as_maze(maze, "maze")  # a Maze, a shipped maze's name or ASCII text
     if not cache:
         if method == "exact":
             return ExactRisk(maze, radius=radius, sigma=sigma)

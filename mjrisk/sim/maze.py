@@ -14,6 +14,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from mjrisk._io import is_number, shown
+
 WALL, FREE, START, GOAL = "#", ".", "S", "G"
 _ALLOWED = {WALL, FREE, START, GOAL}
 
@@ -74,8 +76,8 @@ class Maze:
             raise MazeError(f"maze {self.name!r}: a map has 1 to {MAX_SIDE} rows and columns, got shape {walls.shape}")
         walls.setflags(write=False)
         object.__setattr__(self, "walls", walls)
-        object.__setattr__(self, "start", (float(self.start[0]), float(self.start[1])))
-        object.__setattr__(self, "goal", (float(self.goal[0]), float(self.goal[1])))
+        object.__setattr__(self, "start", as_point(self.start, "start"))
+        object.__setattr__(self, "goal", as_point(self.goal, "goal"))
         for what, point in (("start", self.start), ("goal", self.goal)):
             self.check_point(point, what=what)
 
@@ -362,19 +364,26 @@ class Maze:
 
 
 def as_point(value, what: str) -> tuple[float, float]:
-    """``value`` as a pair ``(x, y)`` of floats; a :class:`MazeError` naming ``what`` otherwise."""
-    try:
-        x, y = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise MazeError(f"{what} must be a pair (x, y) of numbers, got {value!r}") from None
-    return (x, y)
+    """``value``, a pair ``(x, y)`` of real numbers (a tuple, list or array of two; never a string, whose
+    characters would read as digits, nor bools), as floats; a :class:`MazeError` naming ``what`` otherwise."""
+    pair = list(value) if isinstance(value, (tuple, list, np.ndarray)) and np.ndim(value) == 1 else None
+    if pair is None or len(pair) != 2 or not all(is_number(v) for v in pair):
+        raise MazeError(f"{what} must be a pair (x, y) of numbers, got {shown(value)}")
+    return (float(pair[0]), float(pair[1]))
 
 
 def as_maze(value, what: str, *, start=None, goal=None) -> Maze:
-    """``value``, a :class:`Maze` or the ASCII text of one (``start`` / ``goal`` where it has no ``S`` / ``G``);
-    a :class:`MazeError` naming ``what`` otherwise."""
+    """``value``, a :class:`Maze`, a shipped maze's name (:data:`MAPS`, with ``start`` / ``goal`` in place of its
+    own where given) or the ASCII text of one (``start`` / ``goal`` where it has no ``S`` / ``G``); a
+    :class:`MazeError` naming ``what`` otherwise. Every reader of a map takes these three alike."""
     if isinstance(value, Maze):
         return value
+    if isinstance(value, str) and value in MAPS:
+        maze = get_maze(value)
+        if start is None and goal is None:
+            return maze
+        return maze.with_points(maze.start if start is None else as_point(start, "start"),
+                                maze.goal if goal is None else as_point(goal, "goal"))
     if isinstance(value, str):
         return Maze.from_ascii(value, name="Maze", start=None if start is None else as_point(start, "start"),
                                goal=None if goal is None else as_point(goal, "goal"))
