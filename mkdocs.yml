@@ -1,6 +1,5 @@
 site_name: mjrisk
 site_description: Risk-bounded motion planning in MuJoCo mazes
-repo_url: https://github.com/cyrushx/risk_sac
 theme:
   name: material
 nav:

@@ -5,8 +5,9 @@
 
 The map is drawn from the held-out stream of ``bench_generalize.py`` (never a training map's seed stream): the
 first seed from ``--seed`` on whose plan is certified "state" at ``--delta`` and goes round a wall (longer than
-1.3 times the straight line). The plan is replayed in the environment and drawn with its trail; the caption
-gives the bound, the plan's exact state risk and its distance.
+1.3 times the straight line). The map is written beside the picture (``unseen_map.txt``) and
+the picture drawn by ``mjrisk render --out FILE.png`` (the command is printed): the map, the plan, the bound, the
+certificate's verdict, the plan's exact state risk and its distance.
 """
 
 from __future__ import annotations
@@ -19,8 +20,8 @@ import numpy as np
 from bench_generalize import HELD_OUT
 
 import mjrisk  # noqa: F401  (registers the ids)
-from mjrisk._io import atomic_path
-from mjrisk.envs.rendering import caption
+from mjrisk import cli
+from mjrisk._io import atomic_write_text
 from mjrisk.plan.planner import Planner
 from mjrisk.sim.mazegen import random_maze
 
@@ -49,19 +50,16 @@ def main() -> None:
     else:
         raise SystemExit(f"no certified plan round a wall at Delta {args.delta} on seeds {args.seed} to {seed}")
     print(f"held-out map seed {seed}: {plan}")
-    env = planner.make_env(maze=maze, render_mode="rgb_array", width=480, height=480).unwrapped
-    env.reset(seed=0, options={"start": tuple(plan.positions[0]), "goal": plan.goal})
-    for a in plan.actions:
-        env.step(a)
-    frame = caption(env.render(), f"unseen map, Delta {args.delta:g}: certified, state risk {plan.risk:.3f}, "
-                                  f"distance {plan.distance:.2f}")
-    env.close()
-    from PIL import Image
-
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(args.out) as tmp:
-        Image.fromarray(frame).save(tmp, format="PNG", optimize=True)
-    print(f"wrote {args.out}")
+    map_file = args.out.with_suffix(".txt")
+    atomic_write_text(maze.to_ascii() + "\n", map_file)
+    # The picture is what `mjrisk render` draws of the plan: the command a reader can run on the map file.
+    argv = ["render", "--policy", args.policy, "--maze-map", str(map_file), "--start", *map(repr, maze.start),
+            "--goal", *map(repr, maze.goal), "--delta", repr(args.delta), "--out", str(args.out)]
+    print("mjrisk " + " ".join(argv))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        raise SystemExit(cli.main(argv))
 
 
 if __name__ == "__main__":

@@ -86,11 +86,16 @@ def _open_bound(text: str) -> float:
 VIDEO_SUFFIXES = (".mp4", ".gif")
 
 
-def _video_path(text: str) -> str:
-    path = Path(text)
-    if path.suffix.lower() not in VIDEO_SUFFIXES:
-        raise argparse.ArgumentTypeError(f"must end in {' or '.join(VIDEO_SUFFIXES)}, got {text!r}")
-    return text
+def _output_path(*suffixes: str):
+    """An argument type: a path ending in one of ``suffixes``."""
+    def parse(text: str) -> str:
+        if Path(text).suffix.lower() not in suffixes:
+            raise argparse.ArgumentTypeError(f"must end in {' or '.join(suffixes)}, got {text!r}")
+        return text
+    return parse
+
+
+_video_path = _output_path(*VIDEO_SUFFIXES)
 
 
 def _check_video_folder(video: str, flag: str, *, made_here: Path | None = None) -> None:
@@ -366,7 +371,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import mjrisk  # noqa: F401  (registers the ids)
-    from mjrisk.envs.rendering import record_rollout, write_video
+    from mjrisk.envs.rendering import record_rollout, write_image, write_video
     from mjrisk.plan.policies import POLICIES
     from mjrisk.risk.state import execution_risk
 
@@ -409,15 +414,38 @@ def _cmd_render(args: argparse.Namespace) -> int:
         label = "" if certify is None and policy.status == "uncertified" else \
             "certified" if policy.status == "certified" else "NOT certified" if certify else "raw (uncertified)"
     options = {k: v for k, v in (("start", args.start), ("goal", args.goal)) if v is not None}
+    if args.out.lower().endswith(".png") and args.policy not in POLICIES:
+        return _plan_picture(env, policy, args)
     frames, info, steps, risks = record_rollout(env, policy, seed=args.seed, max_steps=args.steps,
                                                 delta=None if args.policy in POLICIES else args.delta,
                                                 options=options or None,
                                                 label="" if args.policy in POLICIES else label)
     env.close()
-    out = write_video(frames, args.out, fps=args.fps)
+    if args.out.lower().endswith(".png"):  # the rollout's last frame: its whole trail
+        out, what = write_image(frames[-1], args.out), f"step {steps} of the rollout"
+    else:
+        out, what = write_video(frames, args.out, fps=args.fps), f"{len(frames)} frames"
     print(f"{args.env}: {steps} steps, success={info['is_success']}, path length {info['path_length']:.2f}, "
           f"execution risk {execution_risk(risks):.3f}")
-    print(f"wrote {out} ({len(frames)} frames)")
+    print(f"wrote {out} ({what})")
+    return 0
+
+
+def _plan_picture(env, policy, args: argparse.Namespace) -> int:
+    """``render --out FILE.png`` of a trained policy: its plan for ``--delta`` drawn on the map it was planned on,
+    captioned with Delta, the certificate's verdict, the risk (and its measure) and the distance."""
+    from mjrisk.envs.rendering import caption, write_image
+
+    plan = policy.plan if policy.plan is not None else policy.planner.plan(
+        start=args.start, goal=args.goal, delta=args.delta, certify=None)
+    env.reset(seed=args.seed, options={"start": tuple(plan.positions[0]), "goal": plan.goal})
+    risk = f"{plan.measure} risk {'>= ' if plan.risk_stopped else ''}{plan.risk:.3f}"
+    text = f"Delta {plan.delta:g}  {plan.status}  {risk}  distance {plan.distance:.2f}"
+    frame = caption(env.unwrapped.render_path(plan.positions), text)
+    env.close()
+    out = write_image(frame, args.out)
+    print(f"{args.env}: {plan}")
+    print(f"wrote {out} (the plan on {plan.maze.name if plan.maze is not None else args.env})")
     return 0
 
 
@@ -541,8 +569,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--certify", choices=["state", "closed_loop", "none"], default="state",
                    help="a trained policy acts with its certified plan's conditioning bound (default state; "
                         "none: the raw policy)")
-    p.add_argument("--out", type=_video_path, default="rollout.mp4",
-                   help="output video, .mp4 or .gif, in a folder that exists")
+    p.add_argument("--out", type=_output_path(*VIDEO_SUFFIXES, ".png"), default="rollout.mp4",
+                   help="output video, .mp4 or .gif, in a folder that exists; .png: a still picture of the plan (a "
+                        "trained policy: the map, the plan, Delta, the verdict and the risk) or of the rollout")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the episode (and of a random policy)")
     p.add_argument("--steps", type=_count(MAX_STEPS), default=None,
                    help="stop after this many steps (default: episode end)")

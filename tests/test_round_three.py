@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -365,3 +366,54 @@ def test_eval_takes_a_start_and_goal_on_a_map_without_s_and_g(tmp_path):
 
     data = json.loads((tmp_path / "rows.json").read_text())
     assert data["maze"]["start"] == [1.5, 1.5] and data["maze"]["goal"] == [3.5, 8.5]
+
+
+# ---------------------------------------------------------------------- 18. what the docs point at exists
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_every_module_path_the_docs_cite_exists():
+    import re
+
+    texts = [ROOT / "README.md", ROOT / "results" / "README.md", ROOT / "training" / "README.md",
+             *sorted((ROOT / "docs").glob("*.md"))]
+    cited = {m for t in texts for m in re.findall(r"`(mjrisk/[\w/]+\.py)`", t.read_text())}
+    assert cited and not [p for p in sorted(cited) if not (ROOT / p).exists()]
+
+
+def test_the_site_does_not_present_the_papers_repository_as_this_project():
+    assert "cyrushx/risk_sac" not in (ROOT / "mkdocs.yml").read_text()
+
+
+# ---------------------------------------------------------------------- 16. a still picture, a plan as data
+def test_a_png_out_is_a_still_picture_of_the_plan_with_its_verdict(tmp_path):
+    from PIL import Image
+
+    out = tmp_path / "plan.png"
+    done = _mjrisk("render", "--policy", "pretrained:OneObstacle-Point", "--delta", 0.1, "--width", 240,
+                   "--height", 240, "--out", out)
+    assert done.returncode == 0, done.stderr
+    assert "certified: Delta 0.1, state risk" in done.stdout and "wrote" in done.stdout
+    image = np.asarray(Image.open(out))
+    assert image.shape == (240, 240, 3)
+    trail = (image[..., 0] > 200) & (image[..., 1] < 120) & (image[..., 2] < 80)  # the plan's orange line
+    assert trail.sum() > 40  # (a rollout picture of a vehicle standing still has none)
+
+
+def test_a_plan_saved_as_json_holds_its_path_certificate_and_map(tmp_path):
+    import json
+
+    from mjrisk.sim.maze import Maze
+
+    planner = mjrisk.Planner.pretrained("RandomMaze-Point")
+    plan = planner.plan(maze=get_maze("TwoRooms"), delta=0.2)
+    plan.save(tmp_path / "plan.json")
+    data = json.loads((tmp_path / "plan.json").read_text())
+    assert data["format"] == "mjrisk-plan-v1" and data["status"] == plan.status == "certified"
+    assert np.array_equal(np.array(data["positions"]), plan.positions)
+    assert data["risk"] == plan.risk <= 0.2 and data["measure"] == "state"
+    maze = Maze.from_ascii(data["maze"]["map"], start=data["maze"]["start"], goal=data["maze"]["goal"])
+    assert np.array_equal(maze.walls, get_maze("TwoRooms").walls)
+    from mjrisk.risk.state import execution_risk, immediate_risk  # re-scored on the saved map: the same risk
+
+    assert execution_risk(immediate_risk(maze, np.array(data["positions"])[1:])) == pytest.approx(plan.risk)

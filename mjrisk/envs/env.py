@@ -274,6 +274,19 @@ class MazeEnv(gym.Env):
             self._renderer = OffscreenRenderer(self.model, width=self._width, height=self._height)
         return self._renderer.render(self.data, trail=self._trail, vehicle=(self._x, self._y, self.vehicle.yaw))
 
+    def render_path(self, positions) -> np.ndarray | None:
+        """A still frame of the map (``rgb_array`` mode): ``positions`` ``(T + 1, 2)`` drawn as the trail, the
+        vehicle's marker at the last of them, the episode's start and goal marked (reset to the path's first)."""
+        if self.render_mode != "rgb_array":
+            return None
+        from mjrisk.envs.rendering import OffscreenRenderer
+
+        p = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        if self._renderer is None:
+            self._renderer = OffscreenRenderer(self.model, width=self._width, height=self._height)
+        return self._renderer.render(self.data, trail=[tuple(q) for q in p.tolist()],
+                                     vehicle=(float(p[-1, 0]), float(p[-1, 1]), None))
+
     def close(self):
         if self._renderer is not None:
             self._renderer.close()

@@ -153,6 +153,22 @@ def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, *, fps: f
     return path
 
 
+def write_image(frame: np.ndarray, path: str | os.PathLike) -> Path:
+    """Write one frame ``(H, W, 3)`` uint8 to ``path`` as a PNG, atomically (as :func:`write_video`)."""
+    from PIL import Image
+
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise ValueError(f"picture path must end in .png, got {str(path)!r}")
+    try:
+        with atomic_path(path) as tmp:
+            Image.fromarray(np.ascontiguousarray(frame, dtype=np.uint8)).save(tmp, format="PNG")
+    except OSError as err:
+        raise OSError(f"writing {path} failed ({err.strerror or err}); the previous file, if any, is "
+                      "unchanged") from None
+    return path
+
+
 def _encode_gif(frames: list[np.ndarray], tmp: str, *, fps: float) -> None:
     """``frames`` to a looping GIF at ``tmp`` with Pillow (directly: imageio's writer, after a failed write,
     tried the write again when it was collected and printed the error a second time)."""

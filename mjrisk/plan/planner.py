@@ -81,6 +81,8 @@ SAMPLE_LEVELS = 4
 #: Batches a ``"state"`` certificate draws in all, by default, while none of its plans passes: a plan that is
 #: hard to find costs more tries, one that is easy costs none (the first batch's plan is returned).
 DEFAULT_SAMPLE_BATCHES = 4
+#: The format tag of a plan saved as JSON (:meth:`Plan.save`).
+PLAN_FORMAT = "mjrisk-plan-v1"
 #: The seed of the map a map-conditioned planner plans on until it is given one (:attr:`Planner.maze`).
 DRAWN_MAP_SEED = 0
 
@@ -114,6 +116,7 @@ class Plan:
     # ``risk`` is from a closed-loop test stopped once its touches decided it (Trial.stopped): a lower bound on
     # what all its executions would have shown, not an estimate of the risk
     risk_stopped: bool = False
+    maze: Maze | None = None  # the map it was planned (and certified) on
 
     def __str__(self) -> str:
         why = f" ({self.reason})" if self.reason else ""
@@ -121,6 +124,26 @@ class Plan:
                 if self.risk_stopped else f"{self.measure} risk {self.risk:.4f}")
         return (f"{self.status}{why}: Delta {self.delta:g}, {risk}, distance {self.distance:.3f}, reached the goal: "
                 f"{self.success}")
+
+    def to_dict(self) -> dict:
+        """The plan as plain data (:data:`PLAN_FORMAT`): its path, actions, certificate and the map it was planned
+        on, as :meth:`save` writes it. Numbers never measured (NaN) are ``None``."""
+        return {"format": PLAN_FORMAT, "status": self.status, "delta": self.delta, "measure": self.measure,
+                "risk": self.risk, "risk_upper": self.risk_upper, "risk_stopped": self.risk_stopped,
+                "state_risk": self.state_risk, "conditioned_delta": self.conditioned_delta, "reason": self.reason,
+                "success": self.success, "sampled": self.sampled, "distance": self.distance,
+                "wall_time_s": self.wall_time_s, "goal": list(self.goal), "goal_radius": self.goal_radius,
+                "positions": self.positions.tolist(), "actions": self.actions.tolist(), "risks": self.risks.tolist(),
+                "trials": [dataclasses.asdict(t) for t in self.trials],
+                "maze": None if self.maze is None else {"name": self.maze.name, "map": self.maze.to_ascii(),
+                                                        "start": list(self.maze.start), "goal": list(self.maze.goal)}}
+
+    def save(self, path) -> None:
+        """Write :meth:`to_dict` to ``path`` as strict JSON, atomically (the previous file stays on a failure).
+        The map comes back with ``Maze.from_ascii(d["maze"]["map"], start=..., goal=...)``."""
+        from mjrisk._io import write_json
+
+        write_json(self.to_dict(), path)
 
     @property
     def certified(self) -> bool:
@@ -662,10 +685,9 @@ class Planner:
                        rollouts=rollouts, max_steps=max_steps, rng=rng, stop_touches=stop)
         return int(out.touched.sum())
 
-    @staticmethod
-    def _plan(path: dict, delta: float, t0: float, **fields) -> Plan:
+    def _plan(self, path: dict, delta: float, t0: float, **fields) -> Plan:
         return Plan(path["positions"], path["actions"], path["risks"], path["success"], time.perf_counter() - t0,
-                    delta, goal=path["goal"], goal_radius=path["goal_radius"], **fields)
+                    delta, goal=path["goal"], goal_radius=path["goal_radius"], maze=self.maze, **fields)
 
 
 def _reason(paths: list[dict], note: str = "", *, tested: bool = True) -> str:
