@@ -29,3 +29,20 @@ MAX_EPOCHS = 1_000_000
 MAX_STEPS_PER_EPOCH = 1_000_000
 #: Risk bounds evaluated per epoch (3 by default).
 MAX_EVAL_DELTAS = 64
+#: Moving obstacles of one scene (:mod:`mjrisk.sim.movers`), every table's ``count`` together: each costs a
+#: wall test of every copy each step.
+MAX_MOVERS = 32
+#: A mover's radius or half side, in map units: the least, a thousandth of a cell (a mover smaller is a point no
+#: test here tells from none); the largest, 8 (a mover 16 cells across, a quarter of the largest map's side).
+MIN_MOVER_SIZE = 1e-3
+MAX_MOVER_SIZE = 8.0
+#: A mover's speed, in map units per env step (the vehicle's top speed is 1 per axis): the least that is not 0
+#: (below it a mover takes a million steps to cross a cell), and the largest (a 64-cell map crossed in 16 steps).
+MIN_MOVER_SPEED = 1e-6
+MAX_MOVER_SPEED = 4.0
+#: A mover's noise std (of its acceleration, step or speed, per step): the least that is not 0, below which a
+#: nonzero noise is refused as subnormal (0 itself is allowed: deterministic motion), and the largest.
+MIN_MOVER_NOISE = 1e-6
+MAX_MOVER_NOISE = 4.0
+#: Waypoints of one patrol loop.
+MAX_WAYPOINTS = 256

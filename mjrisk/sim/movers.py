@@ -1,0 +1,858 @@
+"""Moving obstacles (issue 33): their shapes, their motion models and one scene's set of them, in numpy only.
+
+A mover is a shape (:class:`Disc`, or an axis-aligned :class:`Box`) moved by a motion model
+(:class:`ConstantVelocity`, :class:`Patrol`, :class:`RandomWalk`). Every model simulates ``n`` independent copies
+at once (the ``n`` executions of a closed-loop simulation), each draw from an explicit numpy Generator: the same
+seed gives the same motion, bitwise. Units are the map's (a cell is 1 x 1, the map spans ``[0, n_rows] x [0,
+n_cols]``, see :class:`~mjrisk.sim.maze.Maze`); time is env steps (one action: the vehicle moves up to 1 unit per
+axis per step), so speeds are units per step.
+
+Walls are the map's wall boxes (:meth:`~mjrisk.sim.maze.Maze.wall_array`, corner seals included) and its
+boundary; touching counts. A move is tested swept (the straight segment from where the mover is to where it would
+be), so no mover ever touches a wall, not even between steps. Movers do not interact with each other or with the
+vehicle: each moves as if alone, and only their placement (:meth:`Movers.reset`) keeps them apart.
+
+:meth:`MotionModel.predict` is an isotropic Gaussian approximation of a position ``t`` steps ahead that ignores
+walls, reflections and clipping: a certificate that uses it is conditional on the model. The closed-loop
+certificate, which simulates the model itself, is the one that counts walls.
+
+Movers are data in a config (:func:`movers_from_config`, :func:`movers_to_config`): tables of plain values, never
+code. Sizes, speeds and noises have the floors and ceilings of :mod:`mjrisk.limits`.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import functools
+import itertools
+import math
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+
+from mjrisk._io import is_number, shown
+from mjrisk.limits import (
+    MAX_MOVER_NOISE,
+    MAX_MOVER_SIZE,
+    MAX_MOVER_SPEED,
+    MAX_MOVERS,
+    MAX_ROLLOUTS,
+    MAX_STEPS,
+    MAX_WAYPOINTS,
+    MIN_MOVER_NOISE,
+    MIN_MOVER_SIZE,
+    MIN_MOVER_SPEED,
+)
+from mjrisk.sim.maze import MAX_SIDE, Maze
+
+#: Rounds of placement :meth:`Movers.reset` tries per mover, round ``r`` drawing ``min(2**r, PLACE_BATCH)``
+#: candidates for each copy still unplaced (few where most fit at once): a copy is refused after 975 candidates,
+#: and all copies are as soon as :data:`PLACE_HOPELESS` candidates have been drawn without placing one.
+PLACE_ROUNDS = 64
+PLACE_BATCH = 16
+PLACE_HOPELESS = 1 << 16
+
+_CHUNK = 1 << 18  # array elements (copies x wall boxes) a wall test holds at once
+_CROSS = np.array([[[1.0, 0.0]], [[0.0, 1.0]]])  # a box grown by a disc: the two crossed boxes, (2, 1, 2)
+_CORNERS = np.array([[[1.0, 1.0]], [[1.0, -1.0]], [[-1.0, 1.0]], [[-1.0, -1.0]]])  # (4, 1, 2)
+
+
+class MoverError(ValueError):
+    """A mover's spec or config value is invalid, or a mover cannot be placed on its map."""
+
+
+# ---------------------------------------------------------------------- values
+def _float(value: object) -> float | None:
+    """``value`` as a float where it is a real number (not a bool, not a str), else None."""
+    if not is_number(value):
+        return None
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except OverflowError:  # an int beyond the floats
+        return None
+
+
+def _real(value: object, key: str, *, lo: float, hi: float, zero: bool = False) -> float:
+    """``value`` as a float in ``[lo, hi]`` (or exactly 0 where ``zero``); a one-line :class:`MoverError` naming
+    ``key`` and the allowed range otherwise (NaN and infinities fail every range)."""
+    x = _float(value)
+    if x is not None and (lo <= x <= hi or (zero and x == 0.0)):
+        return x
+    allowed = f"0 or a number in [{lo:g}, {hi:g}]" if zero else f"a number in [{lo:g}, {hi:g}]"
+    raise MoverError(f"{key} must be {allowed}, got {shown(value)}")
+
+
+def _pair(value: object) -> tuple[object, object] | None:
+    if isinstance(value, (list, tuple, np.ndarray)) and len(value) == 2:
+        return value[0], value[1]
+    return None
+
+
+def _count(value: object, key: str, *, lo: int, hi: int) -> int:
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and lo <= value <= hi:
+        return int(value)
+    raise MoverError(f"{key} must be an int in [{lo:,}, {hi:,}], got {shown(value)}")
+
+
+def _check_rng(rng: object) -> np.random.Generator:
+    if not isinstance(rng, np.random.Generator):
+        raise MoverError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    return rng
+
+
+# ---------------------------------------------------------------------- shapes
+@dataclasses.dataclass(frozen=True)
+class Disc:
+    """A disc of ``radius`` (map units) about the mover's position."""
+
+    radius: float
+    kind: ClassVar[str] = "disc"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "radius", _real(self.radius, "radius", lo=MIN_MOVER_SIZE, hi=MAX_MOVER_SIZE))
+
+    @property
+    def half_extent(self) -> tuple[float, float]:
+        """Half the sides ``(x, y)`` of the shape's bounding box."""
+        return (self.radius, self.radius)
+
+    @property
+    def size(self) -> float:
+        """The radius of the least disc about the position that holds the shape."""
+        return self.radius
+
+    def describe(self) -> str:
+        return f"a disc of radius {self.radius:g}"
+
+
+@dataclasses.dataclass(frozen=True)
+class Box:
+    """An axis-aligned box ``[x - half_x, x + half_x] x [y - half_y, y + half_y]`` about the position (it does
+    not rotate). In a config: ``half_size = [half_x, half_y]``."""
+
+    half_x: float
+    half_y: float
+    kind: ClassVar[str] = "box"
+
+    def __post_init__(self) -> None:
+        half = [_float(v) for v in (self.half_x, self.half_y)]
+        if not all(v is not None and MIN_MOVER_SIZE <= v <= MAX_MOVER_SIZE for v in half):
+            raise _half_size_error([self.half_x, self.half_y])
+        object.__setattr__(self, "half_x", half[0])
+        object.__setattr__(self, "half_y", half[1])
+
+    @classmethod
+    def from_half_size(cls, value: object) -> Box:
+        """The box of a config's ``half_size = [half_x, half_y]``."""
+        pair = _pair(value)
+        if pair is None:
+            raise _half_size_error(value)
+        return cls(*pair)  # type: ignore[arg-type]
+
+    @property
+    def half_extent(self) -> tuple[float, float]:
+        return (self.half_x, self.half_y)
+
+    @property
+    def size(self) -> float:
+        """The radius of the least disc about the position that holds the box (half its diagonal)."""
+        return math.hypot(self.half_x, self.half_y)
+
+    def describe(self) -> str:
+        return f"a box of half size {self.half_x:g} x {self.half_y:g}"
+
+
+def _half_size_error(value: object) -> MoverError:
+    return MoverError(f"half_size must be [half_x, half_y], each a number in [{MIN_MOVER_SIZE:g}, {MAX_MOVER_SIZE:g}], "
+                      f"got {shown(value)}")
+
+
+Shape = Disc | Box
+
+
+# ---------------------------------------------------------------------- shapes against walls
+def touches_walls(maze: Maze, shape: Shape, positions: np.ndarray) -> np.ndarray:
+    """Whether ``shape`` at each of ``positions`` ``(..., 2)`` touches a wall box or the map's boundary (leaving
+    the map counts): bool ``(...)``. A disc touches a box where the distance from its centre to the box is at most
+    its radius; a box touches one where they overlap, edges included. A position that is not finite touches."""
+    p = np.asarray(positions, dtype=np.float64)
+    flat = p.reshape(-1, 2)
+    out = _leaves_map(maze, shape, flat)
+    boxes, (hx, hy) = maze.wall_array(), shape.half_extent
+    x, y = flat[:, 0], flat[:, 1]
+    for s in _chunks(len(flat), len(boxes)):
+        dx = np.maximum(np.maximum(boxes[:, 0] - x[s, None], x[s, None] - boxes[:, 2]), 0.0)
+        dy = np.maximum(np.maximum(boxes[:, 1] - y[s, None], y[s, None] - boxes[:, 3]), 0.0)
+        hit = np.hypot(dx, dy) <= shape.radius if isinstance(shape, Disc) else (dx <= hx) & (dy <= hy)
+        out[s] |= hit.any(axis=1)
+    return out.reshape(p.shape[:-1])
+
+
+def sweep_touches_walls(maze: Maze, shape: Shape, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Whether ``shape`` moved in a straight line from each of ``start`` ``(..., 2)`` to ``end`` ``(..., 2)``
+    touches a wall box or the map's boundary anywhere on the way, both ends included: bool ``(...)``; at ``end``
+    it is :func:`touches_walls`, so where a move is made the mover stands where :func:`touches_walls` finds it free.
+
+    Exact: the segment of the centre against each wall box near it, grown by the shape (a box grown by a box is a
+    box; by a disc, two crossed boxes and four corner discs). The centre's room inside the map is a rectangle,
+    convex, so the ends alone decide the boundary."""
+    a = np.asarray(start, dtype=np.float64)
+    shape_out = a.shape[:-1]
+    a = a.reshape(-1, 2)
+    b = np.asarray(end, dtype=np.float64).reshape(-1, 2)
+    out = _leaves_map(maze, shape, np.stack([a, b])).any(axis=0)
+    boxes, ext = maze.wall_array(), np.array(shape.half_extent)
+    lo, hi = np.minimum(a, b) - ext, np.maximum(a, b) + ext  # the bounding box of the swept shape
+    for s in _chunks(len(a), len(boxes)):
+        near = ((lo[s, None, 0] <= boxes[:, 2]) & (hi[s, None, 0] >= boxes[:, 0])
+                & (lo[s, None, 1] <= boxes[:, 3]) & (hi[s, None, 1] >= boxes[:, 1]))
+        rows, cols = np.nonzero(near)
+        if len(rows):
+            rows = rows + s.start
+            out[rows[_sweep_hits(shape, a[rows], b[rows], boxes[cols])]] = True
+    return out.reshape(shape_out)
+
+
+def _leaves_map(maze: Maze, shape: Shape, p: np.ndarray) -> np.ndarray:
+    """Whether ``shape`` at each of ``p`` ``(..., 2)`` touches the map's boundary or leaves it (or ``p`` is not
+    finite: NaN fails every comparison): ``(...)``."""
+    (hx, hy), (h, w) = shape.half_extent, maze.shape
+    x, y = p[..., 0], p[..., 1]
+    return ~((x > hx) & (x < h - hx) & (y > hy) & (y < w - hy))
+
+
+def _chunks(n: int, k: int) -> list[slice]:
+    """Slices of ``n`` rows, each row against ``k`` boxes, of about :data:`_CHUNK` elements; none where ``k == 0``."""
+    if k == 0:
+        return []
+    step = max(1, _CHUNK // k)
+    return [slice(i, i + step) for i in range(0, n, step)]
+
+
+def _sweep_hits(shape: Shape, a: np.ndarray, b: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Whether ``shape`` moved from ``a`` to ``b`` (``(P, 2)`` each) touches the box of its row of ``boxes``
+    ``(P, 4)``, or touches it at ``b`` as :func:`touches_walls` tests it: ``(P,)``."""
+    centre, half = 0.5 * (boxes[:, :2] + boxes[:, 2:]), 0.5 * (boxes[:, 2:] - boxes[:, :2])
+    gap = np.maximum(np.maximum(boxes[:, :2] - b, b - boxes[:, 2:]), 0.0)  # the end to the box, as touches_walls
+    if isinstance(shape, Box):
+        ext = np.array(shape.half_extent)
+        return _segment_meets_box(a, b, centre, half + ext) | ((gap[:, 0] <= ext[0]) & (gap[:, 1] <= ext[1]))
+    r = shape.radius
+    crossed = _segment_meets_box(a, b, centre, half + r * _CROSS)  # (2, P)
+    corners = centre + half * _CORNERS  # (4, P, 2)
+    near_corner = _segment_point_distance(a, b, corners) <= r
+    return crossed.any(axis=0) | near_corner.any(axis=0) | (np.hypot(gap[:, 0], gap[:, 1]) <= r)
+
+
+def _segment_meets_box(a: np.ndarray, b: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Whether each segment from ``a`` to ``b`` meets the closed box ``centre +- half`` of its row (all ``(..., 2)``,
+    broadcast): ``(...)``. Separating axes: x, y and the segment's normal."""
+    d, m = b - a, 0.5 * (a + b) - centre
+    ad, am = np.abs(d), np.abs(m)
+    along = (am[..., 0] <= half[..., 0] + 0.5 * ad[..., 0]) & (am[..., 1] <= half[..., 1] + 0.5 * ad[..., 1])
+    normal = np.abs(d[..., 0] * m[..., 1] - d[..., 1] * m[..., 0])
+    return along & (normal <= half[..., 0] * ad[..., 1] + half[..., 1] * ad[..., 0])
+
+
+def _segment_point_distance(a: np.ndarray, b: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The distance from each segment from ``a`` to ``b`` to the point of its row (all ``(..., 2)``, broadcast):
+    ``(...)``."""
+    d, rel = b - a, points - a
+    dd = d[..., 0] ** 2 + d[..., 1] ** 2
+    u = (rel[..., 0] * d[..., 0] + rel[..., 1] * d[..., 1]) / np.where(dd > 0.0, dd, 1.0)
+    u = np.minimum(np.maximum(u, 0.0), 1.0)  # np.clip costs more on small arrays
+    return np.hypot(rel[..., 0] - u * d[..., 0], rel[..., 1] - u * d[..., 1])
+
+
+def shapes_overlap(shape_a: Shape, a: np.ndarray, shape_b: Shape, b: np.ndarray) -> np.ndarray:
+    """Whether ``shape_a`` at each of ``a`` ``(..., 2)`` overlaps ``shape_b`` at each of ``b`` ``(..., 2)``
+    (broadcast), touching included: bool ``(...)``."""
+    gap = np.abs(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64))
+    if isinstance(shape_a, Disc) and isinstance(shape_b, Disc):
+        return np.hypot(gap[..., 0], gap[..., 1]) <= shape_a.radius + shape_b.radius
+    if isinstance(shape_a, Box) and isinstance(shape_b, Box):
+        return (gap[..., 0] <= shape_a.half_x + shape_b.half_x) & (gap[..., 1] <= shape_a.half_y + shape_b.half_y)
+    disc, box = (shape_a, shape_b) if isinstance(shape_a, Disc) else (shape_b, shape_a)
+    out = np.maximum(gap - np.array(box.half_extent), 0.0)  # the disc's centre to the box
+    return np.hypot(out[..., 0], out[..., 1]) <= disc.radius  # type: ignore[union-attr]
+
+
+# ---------------------------------------------------------------------- motion models
+@dataclasses.dataclass(frozen=True, eq=False)
+class MoverState:
+    """``n`` copies of one mover: ``positions`` ``(n, 2)`` (map units), ``velocities`` ``(n, 2)`` (units per
+    step) and, for a :class:`Patrol`, ``phase`` ``(n,)``: the arc length along its loop, in ``[0, loop length)``
+    (None for the other kinds). Immutable: the arrays are read-only copies."""
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    phase: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("positions", "velocities", "phase"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            array = np.array(value, dtype=np.float64)
+            array.setflags(write=False)
+            object.__setattr__(self, name, array)
+        n = len(self.positions)
+        if self.positions.shape != (n, 2) or self.velocities.shape != (n, 2):
+            raise MoverError(f"positions and velocities must be (n, 2) arrays, got {self.positions.shape} and "
+                             f"{self.velocities.shape}")
+        if self.phase is not None and self.phase.shape != (n,):
+            raise MoverError(f"phase must be an (n,) array for n = {n} copies, got {self.phase.shape}")
+
+    @property
+    def n(self) -> int:
+        return len(self.positions)
+
+    def take(self, index: np.ndarray) -> MoverState:
+        """The copies ``index`` (an int array, or a bool mask of the ``n`` copies)."""
+        return MoverState(self.positions[index], self.velocities[index],
+                          None if self.phase is None else self.phase[index])
+
+
+class MotionModel(abc.ABC):
+    """How a mover moves: ``n`` independent copies at once, every draw from the Generator passed in.
+
+    ``placed`` kinds start where :meth:`Movers.reset` places them (``init(rng, n, positions=...)``); the others
+    start on their own path (``init(rng, n)``)."""
+
+    kind: ClassVar[str]
+    placed: ClassVar[bool]
+
+    @abc.abstractmethod
+    def init(self, rng: np.random.Generator, n: int, *, positions: np.ndarray | None = None) -> MoverState:
+        """The state of ``n`` copies at the start: positions ``(n, 2)``, velocities ``(n, 2)``."""
+
+    @abc.abstractmethod
+    def step(self, state: MoverState, rng: np.random.Generator, maze: Maze, shape: Shape) -> MoverState:
+        """Every copy one env step on: a new state (``state`` is not changed)."""
+
+    @abc.abstractmethod
+    def predict(self, state: MoverState, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """The position ``t`` steps ahead as an isotropic Gaussian ``(mean (n, 2), std (n,))`` per copy, ignoring
+        walls (and reflections): an approximation conditional on the model."""
+
+    def check(self, maze: Maze, shape: Shape, *, what: str) -> None:
+        """Raise a :class:`MoverError` naming ``what`` where the model cannot run on ``maze`` with ``shape`` (a
+        placed kind can run anywhere it is placed: nothing to check)."""
+        return None
+
+    def to_config(self) -> dict[str, Any]:
+        """The model's keys of a config table (plain values)."""
+        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+
+
+def _plain(value: Any) -> Any:
+    return [_plain(v) for v in value] if isinstance(value, tuple) else value
+
+
+def _steps(t: object) -> int:
+    return _count(t, "t", lo=0, hi=MAX_STEPS)
+
+
+def _positions(positions: object, n: int) -> np.ndarray:
+    """``positions`` as ``(n, 2)`` floats (one ``(2,)`` position is shared by all copies)."""
+    if positions is None:
+        raise MoverError("positions: this mover starts where it is placed; pass positions (n, 2)")
+    p = np.asarray(positions, dtype=np.float64)
+    if p.shape == (2,):
+        p = np.broadcast_to(p, (n, 2))
+    if p.shape != (n, 2):
+        raise MoverError(f"positions must be (2,) or (n, 2) = ({n}, 2), got shape {p.shape}")
+    return p
+
+
+@dataclasses.dataclass(frozen=True)
+class ConstantVelocity(MotionModel):
+    """Straight lines at a nearly constant velocity, bouncing off walls.
+
+    At the start the velocity has a uniform random direction and a speed uniform in ``speed = (lo, hi)``. Each
+    step: ``v += N(0, accel_std^2 I)``, the speed is clipped to at most ``hi`` (it may fall below ``lo``), and the
+    mover moves by ``v``. Where that move would touch a wall or leave the map, the mover stays where it was for the
+    step and the velocity components that cause it are negated: ``vx`` where the move along x alone touches,
+    ``vy`` likewise, both where neither alone does (a corner).
+    """
+
+    speed: tuple[float, float]
+    accel_std: float = 0.0
+    kind: ClassVar[str] = "constant_velocity"
+    placed: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        pair = _pair(self.speed)
+        lo, hi = (None, None) if pair is None else (_float(pair[0]), _float(pair[1]))
+        ok = lo is not None and hi is not None and (lo == 0.0 or MIN_MOVER_SPEED <= lo) and MIN_MOVER_SPEED <= hi
+        if not (ok and lo <= hi <= MAX_MOVER_SPEED):  # type: ignore[operator]
+            raise MoverError(f"speed must be [lo, hi] with 0 <= lo <= hi <= {MAX_MOVER_SPEED:g}, hi >= "
+                             f"{MIN_MOVER_SPEED:g} and lo 0 or at least that, got {shown(self.speed)}")
+        object.__setattr__(self, "speed", (lo, hi))
+        std = _real(self.accel_std, "accel_std", lo=MIN_MOVER_NOISE, hi=MAX_MOVER_NOISE, zero=True)
+        object.__setattr__(self, "accel_std", std)
+
+    def init(self, rng: np.random.Generator, n: int, *, positions: np.ndarray | None = None) -> MoverState:
+        p = _positions(positions, n)
+        theta = rng.uniform(0.0, 2.0 * math.pi, n)
+        speed = rng.uniform(self.speed[0], self.speed[1], n)
+        return MoverState(p, speed[:, None] * np.stack([np.cos(theta), np.sin(theta)], axis=1))
+
+    def step(self, state: MoverState, rng: np.random.Generator, maze: Maze, shape: Shape) -> MoverState:
+        p, v = state.positions, np.array(state.velocities)
+        if self.accel_std > 0.0:
+            v += self.accel_std * rng.standard_normal(v.shape)
+        speed = np.hypot(v[:, 0], v[:, 1])
+        v *= np.minimum(1.0, self.speed[1] / np.maximum(speed, np.finfo(float).tiny))[:, None]
+        blocked = sweep_touches_walls(maze, shape, p, p + v)
+        if blocked.any():  # which components cause it: the moves along x alone and along y alone, in one test
+            pb, vb = p[blocked], v[blocked]
+            by_x, by_y = sweep_touches_walls(maze, shape, np.stack([pb, pb]),
+                                             np.stack([pb + vb * (1.0, 0.0), pb + vb * (0.0, 1.0)]))
+            corner = ~by_x & ~by_y
+            vb[by_x | corner, 0] *= -1.0
+            vb[by_y | corner, 1] *= -1.0
+            v[blocked] = vb
+        return MoverState(np.where(blocked[:, None], p, p + v), v)
+
+    def predict(self, state: MoverState, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """Mean ``p + t v``; std ``accel_std * sqrt(t (t + 1) (2 t + 1) / 6)`` per axis.
+
+        Derivation: with ``a_j`` the acceleration of step ``j``, ``v_k = v + a_1 + ... + a_k`` and ``p_t = p + v_1 +
+        ... + v_t = p + t v + sum_j (t - j + 1) a_j``, so each axis has variance ``accel_std^2 sum_{k=1..t} k^2``.
+        Ignores walls, reflections and the speed clip at ``hi``."""
+        t = _steps(t)
+        std = self.accel_std * math.sqrt(t * (t + 1) * (2 * t + 1) / 6.0)
+        return state.positions + t * state.velocities, np.full(state.n, std)
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomWalk(MotionModel):
+    """Brownian steps: each step ``p += N(0, step_std^2 I)``; a step that would touch a wall or leave the map is
+    refused (the mover stays). The velocity is the last step's displacement (0 where refused, and at the start)."""
+
+    step_std: float
+    kind: ClassVar[str] = "random_walk"
+    placed: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:  # 0 would be a walk that never moves
+        object.__setattr__(self, "step_std", _real(self.step_std, "step_std", lo=MIN_MOVER_NOISE, hi=MAX_MOVER_NOISE))
+
+    def init(self, rng: np.random.Generator, n: int, *, positions: np.ndarray | None = None) -> MoverState:
+        return MoverState(_positions(positions, n), np.zeros((n, 2)))
+
+    def step(self, state: MoverState, rng: np.random.Generator, maze: Maze, shape: Shape) -> MoverState:
+        p = state.positions
+        d = self.step_std * rng.standard_normal(p.shape)
+        blocked = sweep_touches_walls(maze, shape, p, p + d)[:, None]
+        return MoverState(np.where(blocked, p, p + d), np.where(blocked, 0.0, d))
+
+    def predict(self, state: MoverState, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """Mean ``p``; std ``sqrt(t) * step_std`` per axis (ignoring refused steps)."""
+        t = _steps(t)
+        return np.array(state.positions), np.full(state.n, math.sqrt(t) * self.step_std)
+
+
+@dataclasses.dataclass(frozen=True)
+class Patrol(MotionModel):
+    """Round and round the closed loop of ``waypoints`` (back to the first after the last), on the loop's segments.
+
+    Each step the mover goes ``max(0, speed + N(0, speed_std^2))`` along the loop, turning at a waypoint with what
+    is left of the step: it never cuts a corner, so it stays on segments that :meth:`check` found clear of walls.
+    It starts on the first waypoint, or with ``random_phase`` at a position drawn uniformly along the loop. The
+    velocity is the current segment's direction times the step's speed (the nominal speed at the start).
+    """
+
+    waypoints: tuple[tuple[float, float], ...]
+    speed: float
+    speed_std: float = 0.0
+    random_phase: bool = False
+    kind: ClassVar[str] = "patrol"
+    placed: ClassVar[bool] = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "waypoints", _waypoints(self.waypoints))
+        object.__setattr__(self, "speed", _real(self.speed, "speed", lo=MIN_MOVER_SPEED, hi=MAX_MOVER_SPEED))
+        std = _real(self.speed_std, "speed_std", lo=MIN_MOVER_NOISE, hi=MAX_MOVER_NOISE, zero=True)
+        object.__setattr__(self, "speed_std", std)
+        if not isinstance(self.random_phase, (bool, np.bool_)):
+            raise MoverError(f"random_phase must be true or false, got {shown(self.random_phase)}")
+        object.__setattr__(self, "random_phase", bool(self.random_phase))
+
+    @functools.cached_property
+    def _loop(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The segments' starts ``(W, 2)`` and vectors ``(W, 2)``, and the arc length at each start ``(W + 1,)``
+        (the last: the loop's length)."""
+        a = np.array(self.waypoints)
+        d = np.roll(a, -1, axis=0) - a
+        return a, d, np.concatenate([[0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))])
+
+    @property
+    def length(self) -> float:
+        """The loop's length (map units)."""
+        return float(self._loop[2][-1])
+
+    def segment(self, phase: np.ndarray) -> np.ndarray:
+        """The segment index ``(n,)`` of each arc length ``phase`` ``(n,)``: segment ``k`` heads for waypoint
+        ``k + 1`` (mod the number of waypoints)."""
+        cum = self._loop[2]
+        return np.clip(np.searchsorted(cum, phase, side="right") - 1, 0, len(self.waypoints) - 1)
+
+    def target(self, state: MoverState) -> np.ndarray:
+        """The index ``(n,)`` of the waypoint each copy heads for."""
+        return (self.segment(state.phase) + 1) % len(self.waypoints)
+
+    def at(self, phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The position ``(n, 2)`` and the unit direction ``(n, 2)`` of the loop at each arc length ``(n,)``."""
+        a, d, cum = self._loop
+        k = self.segment(phase)
+        seg_len = cum[k + 1] - cum[k]
+        u = np.clip((phase - cum[k]) / seg_len, 0.0, 1.0)[:, None]
+        return a[k] + u * d[k], d[k] / seg_len[:, None]
+
+    def check(self, maze: Maze, shape: Shape, *, what: str) -> None:
+        """Every waypoint free for ``shape`` on ``maze`` and every segment of the loop clear of walls for it."""
+        a = np.array(self.waypoints)
+        bad = np.flatnonzero(touches_walls(maze, shape, a))
+        if len(bad):
+            k = int(bad[0])
+            raise MoverError(f"{what}.waypoints[{k}] ({a[k, 0]:g}, {a[k, 1]:g}) is not free on maze {maze.name!r} "
+                             f"for {shape.describe()}: it touches a wall or leaves the map")
+        b = np.roll(a, -1, axis=0)
+        bad = np.flatnonzero(sweep_touches_walls(maze, shape, a, b))
+        if len(bad):
+            k, k1 = int(bad[0]), (int(bad[0]) + 1) % len(a)
+            raise MoverError(f"{what}.waypoints: the segment from waypoints[{k}] ({a[k, 0]:g}, {a[k, 1]:g}) to "
+                             f"waypoints[{k1}] ({b[k, 0]:g}, {b[k, 1]:g}) touches a wall on maze {maze.name!r} "
+                             f"for {shape.describe()}")
+
+    def init(self, rng: np.random.Generator, n: int, *, positions: np.ndarray | None = None) -> MoverState:
+        if positions is not None:
+            raise MoverError("positions: a patrol starts on its own loop (its first waypoint, or random_phase)")
+        phase = rng.uniform(0.0, self.length, n) if self.random_phase else np.zeros(n)
+        p, heading = self.at(phase)
+        return MoverState(p, self.speed * heading, phase)
+
+    def step(self, state: MoverState, rng: np.random.Generator, maze: Maze, shape: Shape) -> MoverState:
+        """As :meth:`MotionModel.step`; ``maze`` and ``shape`` are those :meth:`check` passed (not tested again)."""
+        if state.phase is None:
+            raise MoverError("state has no phase: it is not a patrol's state")
+        ds = np.full(state.n, self.speed)
+        if self.speed_std > 0.0:
+            ds = np.maximum(ds + self.speed_std * rng.standard_normal(state.n), 0.0)
+        phase = np.fmod(state.phase + ds, self.length)
+        p, heading = self.at(phase)
+        return MoverState(p, ds[:, None] * heading, phase)
+
+    def predict(self, state: MoverState, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """Mean: the loop's position ``t * speed`` further along (the nominal speed); std ``sqrt(t) * speed_std``,
+        the along-track spread taken as isotropic (an approximation: across the track there is none, and the clip
+        of a step's speed at 0 is ignored)."""
+        t = _steps(t)
+        mean, _ = self.at(np.fmod(state.phase + t * self.speed, self.length))
+        return mean, np.full(state.n, math.sqrt(t) * self.speed_std)
+
+
+def _waypoints(value: object) -> tuple[tuple[float, float], ...]:
+    if not isinstance(value, (list, tuple, np.ndarray)) or not 2 <= len(value) <= MAX_WAYPOINTS:
+        raise MoverError(f"waypoints must be a list of 2 to {MAX_WAYPOINTS} pairs [x, y], got {shown(value)}")
+    points: list[tuple[float, float]] = []
+    for k, item in enumerate(value):
+        pair = _pair(item)
+        xy = None if pair is None else (_float(pair[0]), _float(pair[1]))
+        if xy is None or not all(c is not None and 0.0 <= c <= MAX_SIDE for c in xy):
+            raise MoverError(f"waypoints[{k}] must be a pair [x, y] of numbers in [0, {MAX_SIDE}], got {shown(item)}")
+        points.append(xy)  # type: ignore[arg-type]
+    last = len(points) - 1
+    for k, j in [(k, k - 1) for k in range(1, last + 1)] + [(last, 0)]:  # then the loop's closing segment
+        if points[k] == points[j]:
+            raise MoverError(f"waypoints[{k}] repeats waypoints[{j}] ({points[k][0]:g}, {points[k][1]:g}): "
+                             "consecutive waypoints of the loop (the last and the first too) must differ")
+    return tuple(points)
+
+
+# ---------------------------------------------------------------------- specs
+@dataclasses.dataclass(frozen=True)
+class MoverSpec:
+    """One mover: its shape and its motion model."""
+
+    shape: Shape
+    model: MotionModel
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.shape, (Disc, Box)):
+            raise MoverError(f"shape must be a Disc or a Box, got {type(self.shape).__name__}")
+        if not isinstance(self.model, MotionModel):
+            raise MoverError(f"model must be a ConstantVelocity, Patrol or RandomWalk, got {type(self.model).__name__}")
+
+    def describe(self) -> str:
+        return f"a {self.model.kind} mover, {self.shape.describe()}"
+
+
+# ---------------------------------------------------------------------- a scene's movers
+@dataclasses.dataclass(frozen=True, eq=False)
+class MoversState:
+    """``n`` copies of ``M`` movers: ``positions`` ``(n, M, 2)`` and ``velocities`` ``(n, M, 2)`` (read-only), and
+    each mover's own :class:`MoverState` (``movers[m]``, for mover ``m``)."""
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    movers: tuple[MoverState, ...]
+
+    @classmethod
+    def of(cls, states: Sequence[MoverState], n: int) -> MoversState:
+        arrays = []
+        for name in ("positions", "velocities"):
+            a = np.stack([getattr(s, name) for s in states], axis=1) if states else np.zeros((n, 0, 2))
+            a.setflags(write=False)
+            arrays.append(a)
+        return cls(arrays[0], arrays[1], tuple(states))
+
+
+class Movers:
+    """The movers of one scene (``specs``, mover ``m`` named ``movers[m]`` in errors), each simulated in ``n``
+    independent copies: :meth:`reset` places them, :meth:`step` moves every copy of every mover one env step."""
+
+    def __init__(self, specs: Sequence[MoverSpec]) -> None:
+        specs = tuple(specs)
+        if len(specs) > MAX_MOVERS:
+            raise MoverError(f"movers: {len(specs)} movers, at most {MAX_MOVERS}")
+        for i, spec in enumerate(specs):
+            if not isinstance(spec, MoverSpec):
+                raise MoverError(f"movers[{i}] must be a MoverSpec, got {type(spec).__name__}")
+        self.specs = specs
+        self._maze: Maze | None = None
+        self._state: MoversState | None = None
+
+    @classmethod
+    def from_config(cls, data: object) -> Movers:
+        """The movers of config tables (:func:`movers_from_config`)."""
+        return cls(movers_from_config(data))
+
+    def reset(self, rng: np.random.Generator, maze: Maze, *, avoid: Sequence[tuple[float, float]] | None = None,
+              avoid_radius: float = 0.5, n: int = 1) -> MoversState:
+        """Place ``n`` copies of every mover on ``maze``; the state, positions ``(n, M, 2)``.
+
+        A :class:`ConstantVelocity` or :class:`RandomWalk` mover is drawn uniformly from where its shape touches
+        no wall; a :class:`Patrol` starts on its loop (:meth:`Patrol.check` first). Either way the mover's
+        position is farther than ``avoid_radius`` + its size (:attr:`Disc.size`, :attr:`Box.size`) from each
+        point of ``avoid`` (default: the maze's start and goal; ``()`` for none), and its shape clear of the movers
+        placed before it (patrols first, then the others, each in the order of ``specs``). A mover that cannot be
+        placed (:data:`PLACE_ROUNDS`) is a :class:`MoverError` saying the map's free space is too small for it.
+        """
+        rng = _check_rng(rng)
+        if not isinstance(maze, Maze):
+            raise MoverError(f"maze must be a mjrisk.sim.maze.Maze, got {type(maze).__name__}")
+        n = _count(n, "n", lo=1, hi=MAX_ROLLOUTS)
+        points = _avoid_points((maze.start, maze.goal) if avoid is None else avoid)
+        radius = _real(avoid_radius, "avoid_radius", lo=0.0, hi=float(MAX_SIDE))
+        for i, spec in enumerate(self.specs):
+            spec.model.check(maze, spec.shape, what=f"movers[{i}]")
+        states: list[MoverState | None] = [None] * len(self.specs)
+        for i in sorted(range(len(self.specs)), key=lambda i: self.specs[i].model.placed):  # stable: patrols first
+            placed = [(j, self.specs[j].shape, s.positions) for j, s in enumerate(states) if s is not None]
+            keep = _Keep(maze, points, radius, placed)
+            states[i] = _place_fixed(i, self.specs[i], rng, n, keep) if _is_fixed(self.specs[i].model) else \
+                _place_random(i, self.specs[i], rng, maze, n, keep)
+        self._maze, self._state = maze, MoversState.of(states, n)  # type: ignore[arg-type]
+        return self._state
+
+    def step(self, rng: np.random.Generator) -> MoversState:
+        """Every copy of every mover one env step on (movers in the order of ``specs``); the new state."""
+        state, maze = self.state, self._maze
+        rng = _check_rng(rng)
+        movers = [spec.model.step(s, rng, maze, spec.shape) for spec, s in zip(self.specs, state.movers)]
+        self._state = MoversState.of(movers, len(state.positions))
+        return self._state
+
+    def predict(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """Every mover's :meth:`MotionModel.predict` ``t`` steps ahead: mean ``(n, M, 2)``, std ``(n, M)``."""
+        state = self.state
+        n = len(state.positions)
+        out = [spec.model.predict(s, t) for spec, s in zip(self.specs, state.movers)]
+        if not out:
+            return np.zeros((n, 0, 2)), np.zeros((n, 0))
+        return np.stack([m for m, _ in out], axis=1), np.stack([s for _, s in out], axis=1)
+
+    @property
+    def state(self) -> MoversState:
+        if self._state is None:
+            raise RuntimeError("the movers have not been placed: call Movers.reset first")
+        return self._state
+
+    @property
+    def positions(self) -> np.ndarray:
+        """``(n, M, 2)``, read-only."""
+        return self.state.positions
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """``(n, M, 2)`` units per step, read-only."""
+        return self.state.velocities
+
+
+def _avoid_points(avoid: object) -> np.ndarray:
+    """``avoid`` as ``(A, 2)`` finite floats."""
+    if not isinstance(avoid, (list, tuple, np.ndarray)):
+        raise MoverError(f"avoid must be a list of points (x, y), got {shown(avoid)}")
+    points = []
+    for k, item in enumerate(avoid):
+        pair = _pair(item)
+        xy = None if pair is None else (_float(pair[0]), _float(pair[1]))
+        if xy is None or not all(c is not None and math.isfinite(c) for c in xy):
+            raise MoverError(f"avoid[{k}] must be a pair (x, y) of finite numbers, got {shown(item)}")
+        points.append(xy)
+    return np.array(points, dtype=np.float64).reshape(-1, 2)
+
+
+def _is_fixed(model: MotionModel) -> bool:
+    """Whether every copy of the model starts at the same position (a patrol from its first waypoint)."""
+    return not model.placed and not getattr(model, "random_phase", False)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Keep:
+    """Where a mover being placed must keep out of: walls, the ``avoid`` points ``(A, 2)`` (by ``radius`` + its
+    size) and the movers placed before it (index, shape, positions ``(n, 2)``)."""
+
+    maze: Maze
+    avoid: np.ndarray
+    radius: float
+    placed: list[tuple[int, Shape, np.ndarray]]
+
+    def bad(self, shape: Shape, positions: np.ndarray, copies: np.ndarray) -> np.ndarray:
+        """Whether ``shape`` at ``positions`` ``(k, 2)`` (of the copies ``copies`` ``(k,)``) breaks a rule: ``(k,)``."""
+        out = touches_walls(self.maze, shape, positions)
+        for a in self.avoid:
+            out |= np.hypot(*(positions - a).T) <= self.radius + shape.size
+        for _, other, at in self.placed:
+            out |= shapes_overlap(shape, positions, other, at[copies])
+        return out
+
+    def why(self, shape: Shape, position: np.ndarray) -> str:
+        """The first rule ``shape`` at ``position`` ``(2,)`` of copy 0 breaks."""
+        if touches_walls(self.maze, shape, position):
+            return "touches a wall"
+        for a in self.avoid:
+            if math.hypot(*(position - a)) <= self.radius + shape.size:
+                return (f"is within avoid_radius {self.radius:g} + its size {shape.size:g} of ({a[0]:g}, {a[1]:g}) "
+                        "(the vehicle's start or goal)")
+        for j, other, at in self.placed:
+            if shapes_overlap(shape, position, other, at[0]):
+                return f"overlaps movers[{j}]"
+        return "is free"
+
+
+def _place_fixed(i: int, spec: MoverSpec, rng: np.random.Generator, n: int, keep: _Keep) -> MoverState:
+    """A mover whose copies all start at one position: there, or a :class:`MoverError`."""
+    state = spec.model.init(rng, n)
+    if keep.bad(spec.shape, state.positions, np.arange(n)).any():
+        p = state.positions[0]
+        raise MoverError(f"movers[{i}] ({spec.describe()}): its start ({p[0]:g}, {p[1]:g}), its first waypoint, "
+                         f"{keep.why(spec.shape, p)}; change the waypoints' order or set random_phase")
+    return state
+
+
+def _place_random(i: int, spec: MoverSpec, rng: np.random.Generator, maze: Maze, n: int, keep: _Keep) -> MoverState:
+    """Rejection sampling, vectorised over copies: each round draws candidates for each copy not yet placed
+    (:data:`PLACE_ROUNDS`) and keeps each copy's first that breaks no rule of ``keep``."""
+    pending, parts, tried = np.arange(n), [], 0
+    for r in range(PLACE_ROUNDS):
+        batch = min(1 << r, PLACE_BATCH)
+        copies = np.repeat(pending, batch)
+        cand = _candidates(spec, rng, maze, len(copies))
+        ok = ~keep.bad(spec.shape, cand.positions, copies).reshape(len(pending), batch)
+        hit = ok.any(axis=1)
+        parts.append((pending[hit], cand.take(np.flatnonzero(hit) * batch + ok.argmax(axis=1)[hit])))
+        pending, tried = pending[~hit], tried + len(copies)
+        if len(pending) == 0 or (len(pending) == n and tried >= PLACE_HOPELESS):
+            break
+    if len(pending):
+        raise MoverError(f"movers[{i}] ({spec.describe()}): no position on maze {maze.name!r} for {len(pending)} of "
+                         f"{n} copies: the map's free space is too small for it (it must touch no wall, keep "
+                         f"avoid_radius {keep.radius:g} + its size {spec.shape.size:g} from the start and goal, and "
+                         "clear the movers placed before it)")
+    order = np.argsort(np.concatenate([c for c, _ in parts]))
+    states = [s for _, s in parts]
+    phase = None if states[0].phase is None else np.concatenate([s.phase for s in states])[order]
+    return MoverState(np.concatenate([s.positions for s in states])[order],
+                      np.concatenate([s.velocities for s in states])[order], phase)
+
+
+def _candidates(spec: MoverSpec, rng: np.random.Generator, maze: Maze, k: int) -> MoverState:
+    """``k`` starts drawn for ``spec``: uniform on the map (where the shape's box stays inside it) for a placed
+    kind, uniform along the loop for a patrol with ``random_phase``."""
+    if not spec.model.placed:
+        return spec.model.init(rng, k)
+    (hx, hy), (h, w) = spec.shape.half_extent, maze.shape
+    positions = rng.uniform((hx, hy), (max(hx, h - hx), max(hy, w - hy)), size=(k, 2))
+    return spec.model.init(rng, k, positions=positions)
+
+
+# ---------------------------------------------------------------------- config
+_SHAPE_KEYS = {"disc": "radius", "box": "half_size"}
+_MODELS: dict[str, type[MotionModel]] = {"constant_velocity": ConstantVelocity, "patrol": Patrol,
+                                         "random_walk": RandomWalk}
+
+
+def movers_from_config(data: object) -> list[MoverSpec]:
+    """The movers of config tables (TOML-like dicts of plain values), a table's ``count`` (default 1, at most
+    :data:`~mjrisk.limits.MAX_MOVERS` in all) making that many equal specs. Keys of every table: ``kind``
+    (``"constant_velocity"``, ``"patrol"``, ``"random_walk"``), ``count``, ``shape`` (``"disc"`` with ``radius``,
+    ``"box"`` with ``half_size = [half_x, half_y]``), then the kind's fields (:class:`ConstantVelocity`:
+    ``speed = [lo, hi]``, ``accel_std``; :class:`Patrol`: ``waypoints``, ``speed``, ``speed_std``,
+    ``random_phase``; :class:`RandomWalk`: ``step_std``). Every table is checked before any spec is returned;
+    errors name the key (``movers[1].speed``) and the allowed range."""
+    if not isinstance(data, (list, tuple)):
+        raise MoverError(f"movers must be a list of tables, one per kind of mover, got {type(data).__name__}")
+    specs: list[MoverSpec] = []
+    for i, item in enumerate(data):
+        spec, count = _from_table(item, f"movers[{i}]")
+        if len(specs) + count > MAX_MOVERS:
+            raise MoverError(f"movers[{i}].count: {len(specs) + count} movers in all (the counts of movers[0] to "
+                             f"movers[{i}]), at most {MAX_MOVERS}")
+        specs.extend([spec] * count)
+    return specs
+
+
+def _from_table(item: object, where: str) -> tuple[MoverSpec, int]:
+    if not isinstance(item, dict):
+        raise MoverError(f"{where} must be a table of keys (kind, shape, ...), got {shown(item)}")
+    kind, shape = item.get("kind"), item.get("shape")
+    if not isinstance(kind, str) or kind not in _MODELS:
+        raise MoverError(f"{where}.kind must be one of {', '.join(_MODELS)}, got {shown(kind)}")
+    if not isinstance(shape, str) or shape not in _SHAPE_KEYS:
+        raise MoverError(f"{where}.shape must be one of {', '.join(_SHAPE_KEYS)}, got {shown(shape)}")
+    fields = dataclasses.fields(_MODELS[kind])  # type: ignore[arg-type]
+    allowed = ("kind", "count", "shape", _SHAPE_KEYS[shape], *(f.name for f in fields))
+    for key in item:
+        if key not in allowed:
+            raise MoverError(f"{where}.{key} is not a key of a {kind} {shape} mover (keys: {', '.join(allowed)})")
+    for key in (_SHAPE_KEYS[shape], *(f.name for f in fields if f.default is dataclasses.MISSING)):
+        if key not in item:
+            raise MoverError(f"{where}.{key} is missing: a {kind} {shape} mover needs it (keys: {', '.join(allowed)})")
+    count = _count(item.get("count", 1), f"{where}.count", lo=1, hi=MAX_MOVERS)
+    try:
+        size = item[_SHAPE_KEYS[shape]]
+        body = Disc(size) if shape == "disc" else Box.from_half_size(size)
+        model = _MODELS[kind](**{f.name: item[f.name] for f in fields if f.name in item})
+    except MoverError as err:
+        raise MoverError(f"{where}.{err}") from None
+    return MoverSpec(body, model), count
+
+
+def movers_to_config(specs: Sequence[MoverSpec]) -> list[dict[str, Any]]:
+    """Config tables of ``specs`` (plain values: str, float, bool, lists), a run of equal consecutive specs in one
+    table with its ``count``: :func:`movers_from_config` of them gives equal specs back."""
+    tables = []
+    for spec, run in itertools.groupby(specs):
+        if not isinstance(spec, MoverSpec):
+            raise MoverError(f"specs must be MoverSpecs, got {type(spec).__name__}")
+        shape = spec.shape
+        size = shape.radius if isinstance(shape, Disc) else [shape.half_x, shape.half_y]
+        table = {"kind": spec.model.kind, "count": sum(1 for _ in run), "shape": shape.kind,
+                 _SHAPE_KEYS[shape.kind]: size}
+        tables.append(table | spec.model.to_config())
+    return tables
