@@ -117,6 +117,8 @@ class MazeEnv(gym.Env):
         render_mode: str | None = None,
         width: int = 480,
         height: int = 480,
+        movers=None,
+        tracked_movers: int | None = None,
     ):
         if maze_map is not None:
             maze = Maze.from_ascii(maze_map, name="Maze", start=None if start is None else as_point(start, "start"),
@@ -161,6 +163,12 @@ class MazeEnv(gym.Env):
         self.risk_model, self.risk_method = risk_model, risk_method
         self._radius, self._risk_noise_std, self._risk_samples = radius, risk_noise_std, risk_samples
         self._renderer = None
+        self._movers = None
+        if movers is not None or tracked_movers:
+            from mjrisk.envs.movers import EnvMovers
+
+            self._movers = EnvMovers([] if movers is None else movers, radius=radius, sigma=risk_noise_std,
+                                     tracked=tracked_movers)
         if self.goal_radius > max(maze.shape):
             given = (f"got {goal_radius!r}" if goal_radius is not None else
                      f"the {self.vehicle.name}'s default is {self.goal_radius:g}: give a smaller goal_radius, or a "
@@ -178,8 +186,7 @@ class MazeEnv(gym.Env):
         labels = self.vehicle.state_labels
         low = [state_low[k] for k in labels] + [0.0, 0.0]
         high = [state_high[k] for k in labels] + [h, w]
-        self.observation_space = gym.spaces.Box(np.array(low, np.float32), np.array(high, np.float32),
-                                                dtype=np.float32)
+        self.observation_space = self._with_trackers(low, high)
         self.action_space = gym.spaces.Box(self.vehicle.action_low.astype(np.float32),
                                            self.vehicle.action_high.astype(np.float32), dtype=np.float32)
         self._act_shape = self.vehicle.action_low.shape
@@ -198,8 +205,12 @@ class MazeEnv(gym.Env):
         options = dict(options or {})
         start = options.pop("start", None)
         goal = options.pop("goal", None)
+        given_movers = options.pop("movers", None)
         if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; MazeEnv takes 'start' and 'goal'")
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; MazeEnv takes 'start', 'goal' and "
+                             "'movers'")
+        if given_movers is not None and self._movers is None:
+            raise ValueError("reset options['movers']: this env has no movers (give movers= when making it)")
         # Independent streams for process/action noise and Monte Carlo risk, both seeded from np_random.
         self._noise_rng, self._risk_rng = (np.random.default_rng(s) for s in
                                            self.np_random.integers(0, 2**63, size=2))
@@ -222,6 +233,9 @@ class MazeEnv(gym.Env):
         else:
             start = self.maze.start
         self._check_reachable(start, goal)
+        if self._movers is not None:  # a stream of their own, drawn after the others: no-mover episodes unchanged
+            mover_rng = np.random.default_rng(self.np_random.integers(0, 2**63))
+            self._movers.reset(mover_rng, self.maze, start, goal, avoid_radius=self.goal_radius, given=given_movers)
         self.vehicle.reset()
         self._x, self._y = float(start[0]), float(start[1])
         # The frame marks this episode's start and goal, wherever options or random starts put them.
@@ -232,7 +246,7 @@ class MazeEnv(gym.Env):
         self._path_length = 0.0
         self._trail = [(self._x, self._y)]
         dist = math.hypot(self._x - self._gx, self._y - self._gy)
-        return self._observation(), self._info(self._risk_of(self._x, self._y, 0.0, 0.0), False, dist)
+        return self._observation(), self._info(self._risk_of(self._x, self._y, 0.0, 0.0), False, dist, False)
 
     def step(self, action):
         if np.iscomplexobj(action):
@@ -257,12 +271,13 @@ class MazeEnv(gym.Env):
         if self.vehicle.yaw is not None:
             self.mover.set_yaw(self.vehicle.yaw)
         self._x, self._y, collision = self.mover.move_xy(x0, y0, vx, vy, STEP_DURATION)
+        touched_mover = self._movers is not None and self._movers.step((x0, y0), (self._x, self._y))
         self._path_length += math.hypot(self._x - x0, self._y - y0)
         self._trail.append((self._x, self._y))
         dist = math.hypot(self._x - self._gx, self._y - self._gy)
         if risk is None:
             risk = self._risk_of(self._x, self._y, 0.0, 0.0)
-        info = self._info(risk, collision, dist)
+        info = self._info(risk, collision, dist, touched_mover)
         return self._observation(), self._reward(dist), dist < self.goal_radius, False, info
 
     def render(self):
@@ -272,7 +287,8 @@ class MazeEnv(gym.Env):
 
         if self._renderer is None:
             self._renderer = OffscreenRenderer(self.model, width=self._width, height=self._height)
-        return self._renderer.render(self.data, trail=self._trail, vehicle=(self._x, self._y, self.vehicle.yaw))
+        return self._renderer.render(self.data, trail=self._trail, vehicle=(self._x, self._y, self.vehicle.yaw),
+                                     mover_trails=() if self._movers is None else self._movers.trails)
 
     def render_path(self, positions) -> np.ndarray | None:
         """A still frame of the map (``rgb_array`` mode): ``positions`` ``(T + 1, 2)`` drawn as the trail, the
@@ -303,6 +319,8 @@ class MazeEnv(gym.Env):
         }
         if self.vehicle.yaw is not None:
             state["theta"], state["speed"] = self.vehicle.theta, self.vehicle.speed
+        if self._movers is not None:
+            state["movers"] = self._movers.get_state()
         return state
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -319,6 +337,8 @@ class MazeEnv(gym.Env):
                 setattr(self, target, gen)
         if self.vehicle.yaw is not None:
             self.vehicle.theta, self.vehicle.speed = state["theta"], state["speed"]
+        if self._movers is not None:
+            self._movers.set_state(state["movers"], self.maze)
         self._sync_pose()
 
     # ------------------------------------------------------------------ helpers
@@ -342,6 +362,8 @@ class MazeEnv(gym.Env):
                       if self.risk_model == "swept" else None)
         self.mover = Mover(self.scene, data)
         self.model, self.data = self.scene.model, self.mover.data
+        if self._movers is not None:
+            self._movers.attach(self.scene.mover_mocap, self.model, self.data)
         self._sites = {name: self.model.site(name).id for name in ("start", "goal", "goal_center")}
         # A renderer's GL context holds what the model was at its start (textures, and the extent that scales the
         # clipping and shadow planes): a new one for a new model or a model rewritten for another map shape.
@@ -351,7 +373,18 @@ class MazeEnv(gym.Env):
 
     def _new_scene(self, maze: Maze) -> tuple[Scene, mujoco.MjData | None]:
         """The compiled scene of ``maze`` and the ``MjData`` to move in (``None``: a new one)."""
-        return Scene.create(maze, self.vehicle.name, radius=self._radius, goal_radius=self.goal_radius), None
+        return Scene.create(maze, self.vehicle.name, radius=self._radius, goal_radius=self.goal_radius,
+                            movers=self.mover_shapes), None
+
+    @property
+    def mover_shapes(self) -> tuple:
+        """The shapes of the env's movers (``movers=``), in order; ``()`` for none."""
+        return () if self._movers is None else self._movers.shapes
+
+    @property
+    def movers(self):
+        """The env's :class:`~mjrisk.sim.movers.Movers` (their state is this episode's), or ``None``."""
+        return None if self._movers is None else self._movers.movers
 
     def _check_reachable(self, start, goal) -> None:
         """A :class:`MazeError` where walls separate ``goal`` from ``start`` (regions of the map: the vehicle could
@@ -420,24 +453,53 @@ class MazeEnv(gym.Env):
     def _reward(self, dist: float) -> float:
         return -dist
 
-    def batch_observation(self, positions: np.ndarray, theta: np.ndarray, speed: np.ndarray, goal) -> np.ndarray:
+    def batch_observation(self, positions: np.ndarray, theta: np.ndarray, speed: np.ndarray, goal,
+                          movers=None) -> np.ndarray:
         """The observations ``(B, obs_dim)`` of vehicles at ``positions`` ``(B, 2)`` with headings and speeds ``(B,)``
         (the car's; ignored for the point mass) steering to ``goal``: what :meth:`step` returns, for the batched
-        planners (:mod:`mjrisk.plan.closed_loop`)."""
+        planners (:mod:`mjrisk.plan.closed_loop`). ``movers``: each vehicle's movers ``(positions (B, M, 2),
+        velocities (B, M, 2))``, where the env has any."""
         own = self.vehicle.observe_batch(positions, theta, speed)
-        return np.concatenate([own, np.tile(np.asarray(goal, dtype=np.float64), (len(own), 1))], axis=1)
+        pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        return np.concatenate([own, np.tile(np.asarray(goal, dtype=np.float64), (len(own), 1)),
+                               *self._batch_tracker(pos, movers)], axis=1)
 
     def _observation(self) -> np.ndarray:
-        return np.array(self.vehicle.observe(self._x, self._y) + [self._gx, self._gy], dtype=np.float32)
+        return np.array(self.vehicle.observe(self._x, self._y) + [self._gx, self._gy] + self._tracker(),
+                        dtype=np.float32)
 
-    def _info(self, risk: float, collision: bool, dist: float) -> dict[str, Any]:
-        return {
+    def _tracker(self) -> list[float]:
+        """The tracked movers' part of the observation (:mod:`mjrisk.envs.movers`; none without movers)."""
+        return [] if self._movers is None else self._movers.features(self._x, self._y)
+
+    def _with_trackers(self, low: list[float], high: list[float]) -> gym.spaces.Box:
+        """The observation space of ``low`` / ``high`` with the tracked movers' features appended."""
+        if self._movers is not None:
+            more_low, more_high = self._movers.space()
+            low, high = low + more_low, high + more_high
+        return gym.spaces.Box(np.array(low, np.float32), np.array(high, np.float32), dtype=np.float32)
+
+    def _batch_tracker(self, pos: np.ndarray, movers) -> list[np.ndarray]:
+        """:meth:`_tracker` of many vehicles, each with its movers ``(positions (B, M, 2), velocities (B, M, 2))``."""
+        if self._movers is None or not self._movers.tracked:
+            return []
+        if movers is None:
+            raise ValueError("this env tracks movers: batch_observation needs movers=(positions, velocities)")
+        return [self._movers.batch_features(pos, *movers)]
+
+    def _info(self, risk: float, collision: bool, dist: float, touched_mover: bool = False) -> dict[str, Any]:
+        info = {
             "risk": risk,
-            "collision": bool(collision),
+            "collision": bool(collision or touched_mover),
             "distance_to_goal": dist,
             "path_length": self._path_length,
             "is_success": dist < self.goal_radius,
         }
+        if self._movers is not None:  # the parts apart, and their union bound as the risk
+            movers = self._movers.risk(self._x, self._y)
+            info.update(risk=min(1.0, risk + movers), risk_walls=risk, risk_movers=movers,
+                        wall_collision=bool(collision), mover_collision=bool(touched_mover))
+        return info
 
 
 class CustomMazeEnv(MazeEnv):

@@ -114,8 +114,7 @@ class RandomMazeEnv(MazeEnv):
         car = self.vehicle.yaw is not None
         low = [-1.0, -1.0, 0.0] * car + [0.0] * n + [-1.0] * 4
         high = [1.0, 1.0, 1.0] * car + [self.lidar.max_range] * n + [1.0] * 4
-        self.observation_space = gym.spaces.Box(np.array(low, np.float32), np.array(high, np.float32),
-                                                dtype=np.float32)
+        self.observation_space = self._with_trackers(low, high)
 
     @property
     def fixed_maze(self) -> Maze | None:
@@ -134,7 +133,8 @@ class RandomMazeEnv(MazeEnv):
     def _new_scene(self, maze: Maze):
         """A scene from this env's :class:`~mjrisk.sim.slots.SlotScenes`: a new map without a compile."""
         if getattr(self, "_slots", None) is None:
-            self._slots = SlotScenes(self.vehicle.name, radius=self._radius, goal_radius=self.goal_radius)
+            self._slots = SlotScenes(self.vehicle.name, radius=self._radius, goal_radius=self.goal_radius,
+                                     movers=self.mover_shapes)
         return self._slots.scene(maze)
 
     def _build(self, maze: Maze) -> None:
@@ -205,12 +205,18 @@ class RandomMazeEnv(MazeEnv):
         ahead = max(math.hypot(wx, wy), self.lookahead + 1.5)
         state = [] if self.vehicle.yaw is None else [math.cos(self.vehicle.yaw), math.sin(self.vehicle.yaw),
                                                      self.vehicle.speed]
-        return np.array(state + ranges + [gx / scale, gy / scale, wx / ahead, wy / ahead], dtype=np.float32)
+        return np.array(state + ranges + [gx / scale, gy / scale, wx / ahead, wy / ahead] + self._tracker(),
+                        dtype=np.float32)
 
-    def batch_observation(self, positions, theta, speed, goal) -> np.ndarray:
-        """As :meth:`MazeEnv.batch_observation`: the ranges cast in numpy against the same wall boxes."""
+    def batch_observation(self, positions, theta, speed, goal, movers=None) -> np.ndarray:
+        """As :meth:`MazeEnv.batch_observation`: the ranges cast in numpy against the same wall boxes (and each
+        vehicle's movers, where given: ``(positions (B, M, 2), velocities (B, M, 2))``)."""
         pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
-        return self._compose(pos, self.lidar.numpy(pos), theta, speed, self.route(goal))
+        shapes = None if movers is None or self._movers is None else (movers[0], self._movers.disc,
+                                                                      self._movers.sizes)
+        out = self._compose(pos, self.lidar.numpy(pos, movers=shapes), theta, speed, self.route(goal))
+        tracker = self._batch_tracker(pos, movers)
+        return np.concatenate([out, *tracker], axis=1) if tracker else out
 
     def _compose(self, pos: np.ndarray, ranges: np.ndarray, theta, speed, route: Route) -> np.ndarray:
         goal = route.goal[None] - pos

@@ -26,6 +26,9 @@ RIM_RGBA = np.array([1.0, 1.0, 1.0, 1.0], dtype=np.float32)
 HEADING_RGBA = np.array([1.0, 0.85, 0.1, 1.0], dtype=np.float32)
 #: The vehicle marker's smallest diameter on screen, in pixels.
 MARKER_PX = 18
+#: A mover's path is drawn over its last this many positions, fading into the past.
+MOVER_TRAIL = 12
+MOVER_TRAIL_RGBA = np.array([0.9, 0.45, 0.1, 0.8], dtype=np.float32)
 
 
 class RenderingUnavailable(RuntimeError):
@@ -85,14 +88,23 @@ class OffscreenRenderer:
         return 2.0 * float(m.cam_pos[cam, 2]) * math.tan(math.radians(float(m.cam_fovy[cam]) / 2)) / self._height
 
     def render(self, data: mujoco.MjData, *, trail: Sequence[tuple[float, float]] = (),
-               vehicle: tuple[float, float, float | None] | None = None) -> np.ndarray:
-        """A frame ``(height, width, 3)`` uint8 of ``data``, with ``trail`` (past positions) drawn as a line and
-        the ``vehicle`` ``(x, y, heading or None)`` as a marker."""
+               vehicle: tuple[float, float, float | None] | None = None,
+               mover_trails: Sequence[Sequence[tuple[float, float]]] = ()) -> np.ndarray:
+        """A frame ``(height, width, 3)`` uint8 of ``data``, with ``trail`` (past positions) drawn as a line, the
+        ``vehicle`` ``(x, y, heading or None)`` as a marker, and each mover's recent path (``mover_trails``, its
+        last :data:`MOVER_TRAIL` positions) as a line that fades into the past."""
         r = self._renderer
         mujoco.mj_forward(self._model, data)  # cameras and lights are placed by the forward pass
         r.update_scene(data, camera=self.camera)
         scene = r.scene
         z = 0.02
+        for path in mover_trails:
+            recent = list(path)[-MOVER_TRAIL:]
+            for k, (a, b) in enumerate(zip(recent[:-1], recent[1:])):
+                rgba = MOVER_TRAIL_RGBA.copy()
+                rgba[3] *= (k + 1) / len(recent)  # older segments fainter
+                if not _add_segment(scene, (a[0], a[1], z), (b[0], b[1], z), 0.03, rgba):
+                    break
         points = list(trail)
         for a, b in zip(points[:-1], points[1:]):
             if not _add_segment(scene, (a[0], a[1], z), (b[0], b[1], z), 0.035, TRAIL_RGBA):
@@ -250,8 +262,11 @@ def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = Non
         policy.reset()
     bound = "" if delta is None else f"Delta {delta:.3g} {label}   " if label else f"Delta {delta:.3g}   "
 
+    touches = 0  # steps that touched a mover (shown where the env has movers)
+
     def captioned(step: int, risk: float) -> np.ndarray:
-        return caption(env.render(), f"{bound}step {step}   risk {risk:.3f}")
+        more = f"   mover touches {touches}" if env.unwrapped.movers is not None else ""
+        return caption(env.render(), f"{bound}step {step}   risk {risk:.3f}{more}")
 
     frames = [captioned(0, 0.0)]
     steps, done = 0, False
@@ -259,6 +274,7 @@ def record_rollout(env, policy, *, seed: int | None, max_steps: int | None = Non
     while not done and (max_steps is None or steps < max_steps):
         obs, _, terminated, truncated, info = env.step(policy(env.unwrapped, obs))
         risks.append(info["risk"])
+        touches += int(info.get("mover_collision", False))
         steps += 1
         frames.append(captioned(steps, execution_risk(risks)))
         done = terminated or truncated

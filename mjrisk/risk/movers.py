@@ -117,6 +117,32 @@ def _disc(offset: np.ndarray, variance: np.ndarray, reach: np.ndarray) -> np.nda
     return np.clip(out, 0.0, 1.0)
 
 
+def disc_touch_one(dist: float, variance: float, reach: float) -> float:
+    """:func:`disc_touch_probability` of one state on Python floats (an env's step), ``dist`` the distance between
+    the means: the same arithmetic as the batched form, without its checks (a test holds the two equal)."""
+    if variance <= 0.0:
+        return float(dist <= reach)
+    s = math.sqrt(variance)
+    a = dist / s
+    nc = a * a
+    if nc < NONCENTRAL_LIMIT:
+        p = float(chndtr((reach / s) ** 2, 2.0, nc))
+    else:
+        p = float(ndtr((reach - dist) / s - s / (2.0 * dist)))
+    return min(max(p, 0.0), 1.0)
+
+
+def box_touch_one(dx: float, dy: float, variance: float, half_x: float, half_y: float) -> float:
+    """:func:`box_touch_probability` of one state on Python floats (``half`` grown by the vehicle's radius)."""
+    if variance <= 0.0:
+        return float(abs(dx) <= half_x and abs(dy) <= half_y)
+    s = math.sqrt(variance)
+    ox, oy = abs(dx), abs(dy)
+    px = float(ndtr((half_x - ox) / s)) - float(ndtr((-half_x - ox) / s))
+    py = float(ndtr((half_y - oy) / s)) - float(ndtr((-half_y - oy) / s))
+    return min(max(px * py, 0.0), 1.0)
+
+
 def _box(offset: np.ndarray, variance: np.ndarray, half: np.ndarray) -> np.ndarray:
     """:func:`box_touch_probability` without the checks."""
     o = np.abs(offset)  # the mass of a symmetric interval is the same at -o: the tail form keeps it accurate
@@ -448,3 +474,27 @@ class MonteCarloMoverRisk:
         """The Monte Carlo standard error of a risk estimate (or of the true risk), ``sqrt(p (1-p) / n)``."""
         risk = np.asarray(risk, dtype=np.float64)
         return np.sqrt(risk * (1.0 - risk) / self.samples)
+
+
+def predicted_risks(walls: ExactRisk, positions: np.ndarray, movers, *, sigma: float, radius: float) -> np.ndarray:
+    """The immediate risk of a time-indexed path among movers: ``positions`` ``(T, 2)`` reached at steps ``1 .. T``
+    from now, each state's risk the union bound of the walls' (``walls``, the map's :class:`ExactRisk`) and every
+    mover's at that step, the mover an isotropic Gaussian of its model's prediction from its state now
+    (``movers``, one placed copy of :class:`mjrisk.sim.movers.Movers`; :meth:`~mjrisk.sim.movers.Movers.predict`).
+    Returns ``(T,)``. The prediction ignores walls (a mover reflected by one is not where it says): the risk is as
+    good as the model's forecast, and a closed-loop certificate, which simulates the motion itself, is the one
+    that holds without that approximation."""
+    p = _as_positions(positions)
+    t = len(p)
+    specs = movers.specs
+    if t == 0 or not specs:
+        return walls(p) if t else np.zeros(0)
+    means = np.empty((t, len(specs), 2))
+    stds = np.empty((t, len(specs)))
+    for k in range(t):
+        mean, std = movers.predict(k + 1)
+        means[k], stds[k] = mean[0], std[0]
+    kinds = [spec.shape.kind for spec in specs]
+    sizes = [(s.radius, 0.0) if s.kind == "disc" else (s.half_x, s.half_y) for s in (spec.shape for spec in specs)]
+    total, _, _ = MoverRisk(walls.maze, kinds, sizes, sigma=sigma, radius=radius).parts(p, means, stds)
+    return total

@@ -64,9 +64,45 @@ class Lidar:
         other._geomid, other._dist = np.zeros_like(self._geomid), np.zeros_like(self._dist)
         return other
 
-    def numpy(self, positions: np.ndarray) -> np.ndarray:
-        """Readings ``(B, R)`` from positions ``(B, 2)``: the nearest entry of each ray into a wall box."""
-        p = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    def numpy(self, positions: np.ndarray, *, movers=None) -> np.ndarray:
+        """Readings ``(B, R)`` from positions ``(B, 2)``: the nearest entry of each ray into a wall box, or into a
+        mover where ``movers = (centres (B, M, 2), disc (M,), sizes (M, 2))`` gives each vehicle's (a disc's radius
+        in ``sizes[:, 0]``, a box's half sizes), as MuJoCo's rays meet the movers' bodies."""
+        t = self._walls(np.asarray(positions, dtype=np.float64).reshape(-1, 2))
+        if movers is not None:
+            t = np.minimum(t, self._movers(np.asarray(positions, dtype=np.float64).reshape(-1, 2), *movers))
+        return np.minimum(t, self.max_range)
+
+    def _movers(self, p: np.ndarray, centres: np.ndarray, disc, sizes) -> np.ndarray:
+        """The distance along each ray ``(B, R)`` to the nearest mover (``inf`` where it meets none)."""
+        disc, sizes = np.asarray(disc, dtype=bool), np.asarray(sizes, dtype=np.float64).reshape(-1, 2)
+        rel = np.asarray(centres, dtype=np.float64) - p[:, None, :]  # (B, M, 2) from the vehicle
+        u = self.directions  # (R, 2)
+        t = np.full((len(p), self.rays), np.inf)
+        if disc.any():  # |t u - c|^2 = R^2: t = u.c - sqrt((u.c)^2 - |c|^2 + R^2), the nearer root ahead
+            c = rel[:, disc]
+            along = np.einsum("rk,bmk->brm", u, c)
+            gap = along ** 2 - np.einsum("bmk,bmk->bm", c, c)[:, None, :] + sizes[disc, 0][None, None, :] ** 2
+            with np.errstate(invalid="ignore"):
+                root = np.sqrt(gap)
+            near, far = along - root, along + root
+            hit = (gap >= 0.0) & (far >= 0.0)  # from inside a mover a ray meets its far side, as MuJoCo's do
+            t = np.minimum(t, np.where(hit, np.where(near >= 0.0, near, far), np.inf).min(axis=2))
+        if (~disc).any():  # the slab test against each vehicle's boxes
+            c, half = rel[:, ~disc], sizes[~disc][None]
+            lo, hi = c - half, c + half  # (B, Mb, 2) relative to the vehicle
+            inv = self._inv[None, :, None, :]  # (1, R, 1, 2)
+            with np.errstate(invalid="ignore"):
+                tx0, tx1 = lo[:, None, :, 0] * inv[..., 0], hi[:, None, :, 0] * inv[..., 0]
+                ty0, ty1 = lo[:, None, :, 1] * inv[..., 1], hi[:, None, :, 1] * inv[..., 1]
+                near = np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1))
+                far = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
+                hit = (far >= np.maximum(near, 0.0)) & np.isfinite(near)
+            t = np.minimum(t, np.where(hit, np.where(near >= 0.0, near, far), np.inf).min(axis=2))
+        return t
+
+    def _walls(self, p: np.ndarray) -> np.ndarray:
+        """The distance along each ray ``(B, R)`` to the nearest wall box (``inf`` where it meets none)."""
         b = self._boxes
         with np.errstate(invalid="ignore"):  # 0 * inf where a ray runs along a box's face: treated as a miss
             tx0 = (b[None, None, :, 0] - p[:, None, None, 0]) * self._inv[None, :, None, 0]
@@ -76,8 +112,7 @@ class Lidar:
             near = np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1))
             far = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
             hit = (far >= np.maximum(near, 0.0)) & np.isfinite(near)
-        t = np.where(hit, np.maximum(near, 0.0), np.inf).min(axis=2)
-        return np.minimum(t, self.max_range)
+        return np.where(hit, np.maximum(near, 0.0), np.inf).min(axis=2)
 
     def mujoco(self, model: mujoco.MjModel, data: mujoco.MjData, position, height: float, exclude_body: int
                ) -> np.ndarray:

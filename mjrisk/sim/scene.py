@@ -17,8 +17,15 @@ import numpy as np
 
 from mjrisk._io import atomic_write_text, is_number
 from mjrisk.sim.maze import MAPS, Box, Maze, get_maze
+from mjrisk.sim.movers import Box as MoverBox
+from mjrisk.sim.movers import Disc, Shape
 
 VEHICLES = ("point", "dubins")
+#: Movers are drawn this tall (below the walls' tops: a wall hides nothing behind it from the camera), and parked
+#: this far outside the map until placed.
+MOVER_HEIGHT = 0.8
+MOVER_PARK = 1000.0
+MOVER_RGBA = [0.9, 0.45, 0.1, 1.0]
 DEFAULT_RADIUS = 0.1
 #: The smallest vehicle radius (map units): below it MuJoCo's mass and inertia of the vehicle vanish.
 MIN_RADIUS = 0.01
@@ -79,9 +86,27 @@ def add_walls(spec: mujoco.MjSpec, maze: Maze, *, height: float = WALL_HEIGHT, m
     return [name for name, _ in named]
 
 
+def add_movers(spec: mujoco.MjSpec, shapes: tuple[Shape, ...], *, height: float = MOVER_HEIGHT) -> None:
+    """A mocap body ``mover_k`` with one geom ``mover_k`` for each of ``shapes`` (a cylinder for a
+    :class:`~mjrisk.sim.movers.Disc`, a box for a :class:`~mjrisk.sim.movers.Box`), parked outside the map until
+    an env places it (``data.mocap_pos``) each step. Ray casts and the camera see them; they take part in no
+    contact (``contype`` 0): the vehicle's touch of a mover is tested exactly, along the step, by
+    :func:`mjrisk.sim.mover_touch.vehicle_touches`, which a test holds equal to MuJoCo's distance between the geoms."""
+    for k, shape in enumerate(shapes):
+        body = spec.worldbody.add_body(name=f"mover_{k}", mocap=True, pos=[-MOVER_PARK, -MOVER_PARK, 0.5 * height])
+        if isinstance(shape, Disc):
+            kind, size = mujoco.mjtGeom.mjGEOM_CYLINDER, [shape.radius, 0.5 * height, 0.0]
+        elif isinstance(shape, MoverBox):
+            kind, size = mujoco.mjtGeom.mjGEOM_BOX, [shape.half_x, shape.half_y, 0.5 * height]
+        else:
+            raise TypeError(f"movers[{k}]: a mover's shape is a Disc or a Box, got {type(shape).__name__}")
+        body.add_geom(name=f"mover_{k}", type=kind, size=size, rgba=MOVER_RGBA, contype=0, conaffinity=0, condim=1)
+
+
 def build_spec(maze: Maze | str, vehicle: str = "point", *, radius: float = DEFAULT_RADIUS,
-               goal_radius: float | None = None) -> mujoco.MjSpec:
-    """The full scene for ``maze`` (a :class:`~mjrisk.sim.maze.Maze` or a shipped map's name) and ``vehicle``."""
+               goal_radius: float | None = None, movers: tuple[Shape, ...] = ()) -> mujoco.MjSpec:
+    """The full scene for ``maze`` (a :class:`~mjrisk.sim.maze.Maze` or a shipped map's name) and ``vehicle``,
+    with a mocap body for each of the ``movers``' shapes (:func:`add_movers`)."""
     if isinstance(maze, str):
         maze = get_maze(maze)
     _check_vehicle(vehicle, radius)
@@ -122,6 +147,7 @@ def build_spec(maze: Maze | str, vehicle: str = "point", *, radius: float = DEFA
                    pos=[*maze.goal, 0.08], rgba=[0.1, 0.6, 0.2, 1.0])
     frame = world.add_frame()
     frame.attach_body(vehicle_spec(vehicle, radius).body("body"), VEHICLE_PREFIX, "")
+    add_movers(spec, tuple(movers))
     return spec
 
 
@@ -134,16 +160,16 @@ def _compiled_xml(maze_key: tuple, vehicle: str, radius: float, goal_radius: flo
 
 
 def build_model(maze: Maze | str, vehicle: str = "point", *, radius: float = DEFAULT_RADIUS,
-                goal_radius: float | None = None) -> mujoco.MjModel:
+                goal_radius: float | None = None, movers: tuple[Shape, ...] = ()) -> mujoco.MjModel:
     """Compile :func:`build_spec` (cached per maze, vehicle and sizes)."""
     if isinstance(maze, str):
         maze = get_maze(maze)
     key = (maze.name, maze.to_ascii(), maze.start, maze.goal)
-    if maze.name in MAPS and key == _shipped_key(maze.name):  # what assets/xml/ holds, through the same XML
+    if not movers and maze.name in MAPS and key == _shipped_key(maze.name):  # what assets/xml/ holds
         return mujoco.MjModel.from_xml_string(_compiled_xml(key, vehicle, float(radius), goal_radius))
     # Any other map (a user's, one drawn per episode) is compiled from its spec directly: the same model without
     # the trip through XML, which cost more than the rest of the build (measured: 1.3 ms against 0.6 ms).
-    return build_spec(maze, vehicle, radius=radius, goal_radius=goal_radius).compile()
+    return build_spec(maze, vehicle, radius=radius, goal_radius=goal_radius, movers=movers).compile()
 
 
 @functools.cache
@@ -163,20 +189,27 @@ class Scene:
     wall_geoms: np.ndarray  # ids of every wall and boundary geom
     vehicle_geom: int  # id of the vehicle's collision geom
     qpos_x: int  # qpos address of the vehicle's x slide (y follows; yaw after that for the car)
+    mover_mocap: tuple[int, ...] = ()  # mocap index of each mover's body (data.mocap_pos[k] places mover k)
 
     @classmethod
     def create(cls, maze: Maze | str, vehicle: str = "point", *, radius: float = DEFAULT_RADIUS,
-               goal_radius: float | None = None) -> Scene:
+               goal_radius: float | None = None, movers: tuple[Shape, ...] = ()) -> Scene:
         if isinstance(maze, str):
             maze = get_maze(maze)
-        model = build_model(maze, vehicle, radius=radius, goal_radius=goal_radius)
+        model = build_model(maze, vehicle, radius=radius, goal_radius=goal_radius, movers=tuple(movers))
         walls = [g for g in range(model.ngeom) if model.geom(g).name.startswith(("wall_", "boundary_"))]
         return cls(
             maze=maze, vehicle=vehicle, radius=float(radius), model=model,
             wall_geoms=np.array(walls, dtype=np.int64),
             vehicle_geom=model.geom(VEHICLE_PREFIX + "collision").id,
             qpos_x=int(model.joint(VEHICLE_PREFIX + "x").qposadr[0]),
+            mover_mocap=mover_mocap_ids(model, len(movers)),
         )
+
+
+def mover_mocap_ids(model: mujoco.MjModel, count: int) -> tuple[int, ...]:
+    """The mocap index of each of the ``count`` mover bodies :func:`add_movers` made."""
+    return tuple(int(model.body_mocapid[model.body(f"mover_{k}").id]) for k in range(count))
 
 
 def write_assets(folder: Path | None = None) -> list[Path]:

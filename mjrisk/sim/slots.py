@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from mjrisk.sim.maze import Maze
-from mjrisk.sim.scene import DEFAULT_RADIUS, WALL_HEIGHT, Scene, build_spec
+from mjrisk.sim.scene import DEFAULT_RADIUS, WALL_HEIGHT, Scene, build_spec, mover_mocap_ids
 
 #: Slots compiled at first (doubled, with a new compile, when a map has more wall boxes).
 MIN_CAPACITY = 32
@@ -74,8 +74,9 @@ class SlotScenes:
     """
 
     def __init__(self, vehicle: str = "point", *, radius: float = DEFAULT_RADIUS, goal_radius: float | None = None,
-                 max_shapes: int = 256):
+                 max_shapes: int = 256, movers: tuple = ()):
         self.vehicle, self.radius, self.goal_radius = vehicle, float(radius), goal_radius
+        self.movers = tuple(movers)  # the shapes of the movers' mocap bodies (mjrisk.sim.scene.add_movers)
         self.max_shapes = max_shapes
         self._shapes: dict[tuple[int, int], _Shape] = {}
         self.model: mujoco.MjModel | None = None
@@ -86,7 +87,8 @@ class SlotScenes:
 
     def _compile(self, shape: tuple[int, int], capacity: int) -> None:
         h, w = shape
-        spec = build_spec(_empty(shape), self.vehicle, radius=self.radius, goal_radius=self.goal_radius)
+        spec = build_spec(_empty(shape), self.vehicle, radius=self.radius, goal_radius=self.goal_radius,
+                          movers=self.movers)
         for k in range(capacity):
             geom = spec.worldbody.add_geom(
                 name=f"wall_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[_PARK_SIZE] * 3,
@@ -111,6 +113,7 @@ class SlotScenes:
         self._site_pos = model.site_pos
         self._vehicle_geom = model.geom("vehicle/collision").id
         self._qpos_x = int(model.joint("vehicle/x").qposadr[0])
+        self._mover_mocap = mover_mocap_ids(model, len(self.movers))
         self._shape, self._used = None, 0  # scene() writes the shape's fields (the compile's own extent counts
         #                                     the parked slots)
 
@@ -169,5 +172,5 @@ class SlotScenes:
         mujoco.mj_kinematics(m, self.data)
         walls = np.concatenate([np.arange(lo, lo + n), self._boundary]).astype(np.int64)
         scene = Scene(maze=maze, vehicle=self.vehicle, radius=self.radius, model=m, wall_geoms=walls,
-                      vehicle_geom=self._vehicle_geom, qpos_x=self._qpos_x)
+                      vehicle_geom=self._vehicle_geom, qpos_x=self._qpos_x, mover_mocap=self._mover_mocap)
         return scene, self.data
