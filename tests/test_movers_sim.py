@@ -411,3 +411,211 @@ def test_what_a_run_is_given_is_checked():
         RandomWalk(0.1).init(np.random.default_rng(0), 3)
     with pytest.raises(ValueError, match=r"^movers: 33 movers, at most 32"):
         Movers([MoverSpec(Disc(0.1), RandomWalk(0.1))] * 33)
+
+
+# ---------------------------------------------------------------------- one copy, on floats
+#: A walled map whose diagonal pinches carry corner seals (the drawn maps have none).
+PINCHES = Maze.from_ascii("\n".join([
+    "############",
+    "#..........#",
+    "#.#....#...#",
+    "#..#..#....#",
+    "#...##.....#",
+    "#...##..#..#",
+    "#..#..#..#.#",
+    "#.#....#...#",
+    "#..........#",
+    "############"]), name="pinches", start=(1.5, 1.5), goal=(8.5, 10.5))
+ONE_COPY_MAZES = {"FourRooms": get_maze("FourRooms"), "rooms-0": random_maze((10, 10), "rooms", 0),
+                  "rooms-1": random_maze((10, 10), "rooms", 1)}
+
+
+def _specs_of_kind(kind: str, maze: Maze) -> list[MoverSpec]:
+    """Movers of one kind in both shapes, ordinary and fast (a step about a wall's thickness: a cell, or a corner
+    seal's 0.4), or a mix of every kind and jumpers."""
+    small = (Disc(0.12), Box(0.1, 0.15))
+    if kind == "constant_velocity":
+        return [MoverSpec(shape, model) for shape in SHAPES for model in (
+            ConstantVelocity((0.3, 0.9), accel_std=0.1), ConstantVelocity((0.2, 0.5)))] + \
+            [MoverSpec(shape, ConstantVelocity((0.8, 1.2), accel_std=0.05)) for shape in small]
+    if kind == "random_walk":
+        return [MoverSpec(shape, RandomWalk(0.3)) for shape in SHAPES] + \
+            [MoverSpec(shape, RandomWalk(0.9)) for shape in small]
+    if kind == "patrol":
+        specs = []  # the two that start on their first waypoints are placed first, apart
+        for k, shape in enumerate(SHAPES):
+            specs.append(MoverSpec(shape, _loop_on(maze, shape, k, away=[s.model.waypoints[0] for s in specs])))
+        return specs + [MoverSpec(s.shape, Patrol(s.model.waypoints, speed=1.1, random_phase=True)) for s in specs]
+    jumpers = [MoverSpec(Disc(0.05), RandomWalk(step_std=1.5)), MoverSpec(Box(0.05, 0.1), ConstantVelocity((1.5, 3)))]
+    return _every_kind(maze, seed=3) + jumpers
+
+
+def _vectorised(*args, **kwargs):
+    raise AssertionError("the one-copy path ran the vectorised code")
+
+
+def _trajectory(specs, maze: Maze, seed: int, steps: int, monkeypatch=None):
+    """One copy's positions, velocities and patrol phases at every step, as floats, and the Generator's state at
+    the end: with ``monkeypatch``, on the float path, with the vectorised code made to fail once placed; without,
+    through the vectorised code."""
+    import mjrisk.sim.movers as movers_module
+    fast = monkeypatch is not None
+    movers, rng = Movers(specs), np.random.default_rng(seed)
+    movers._fast_one = fast
+    movers.reset(rng, maze)
+    if fast:
+        for cls in (ConstantVelocity, RandomWalk, Patrol):
+            monkeypatch.setattr(cls, "step", _vectorised)
+        monkeypatch.setattr(movers_module, "sweep_touches_walls", _vectorised)
+    rows = []
+    for k in range(steps):
+        state = movers.step(rng)
+        if fast:
+            if k % 500 == 0:  # the arrays made from the floats hold the same values
+                assert state.positions.shape == (1, len(specs), 2)
+                assert state.positions[0].tolist() == [list(p) for p in movers.positions_one()]
+                assert state.velocities[0].tolist() == [list(v) for v in movers.velocities_one()]
+            rows.append([c for m in state.one() for c in m if c is not None])
+        else:
+            rows.append([c for s in state.movers
+                         for c in [*s.positions[0], *s.velocities[0], *([] if s.phase is None else s.phase)]])
+    return np.array(rows), rng.bit_generator.state
+
+
+@pytest.mark.parametrize(("maze", "kind"), [
+    *(pytest.param(maze, kind, id=f"{name}-{kind}") for name, maze in ONE_COPY_MAZES.items()
+      for kind in ("constant_velocity", "random_walk", "patrol", "mixed")),
+    pytest.param(PINCHES, "mixed", id="pinches-mixed")])
+def test_one_copy_on_floats_moves_bitwise_as_the_vectorised_code(maze, kind, monkeypatch):
+    specs = _specs_of_kind(kind, maze)
+    reference, ref_rng = _trajectory(specs, maze, seed=5, steps=3000)
+    fast, fast_rng = _trajectory(specs, maze, seed=5, steps=3000, monkeypatch=monkeypatch)
+    assert fast.shape == reference.shape
+    differ = np.flatnonzero((fast.view(np.int64) != reference.view(np.int64)).any(axis=1))  # bitwise
+    assert len(differ) == 0, f"first differs at step {differ[0] + 1}: {fast[differ[0]]} != {reference[differ[0]]}"
+    assert fast_rng == ref_rng  # the same draws, no more
+    if kind != "patrol":  # the walls were met (a reflection or a refusal) and were missed
+        moved = np.diff(fast[:, 0:2], axis=0)
+        assert (moved == 0).all(axis=1).any() and (moved != 0).any(axis=1).any()
+
+
+def _pressed(maze: Maze, shape, rng: np.random.Generator) -> np.ndarray:
+    """Positions where ``shape`` just clears a wall box's corner or the map's (by 1e-13 to 1e-2, along x, y or
+    both), and on a disc's rim about a corner, kept where free: ``(P, 2)``."""
+    (hx, hy), (h, w) = shape.half_extent, maze.shape
+    corners = [(x, y) for x0, y0, x1, y1 in maze.wall_boxes() for x in (x0, x1) for y in (y0, y1)]
+    corners += [(0.0, 0.0), (0.0, w), (h, 0.0), (h, w)]
+    out = []
+    for cx, cy in corners:
+        for sx, sy in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+            for eps in (1e-13, 1e-7, 1e-2):
+                out += [(cx + sx * (hx + eps), cy + sy * (hy + eps)), (cx + sx * (hx + eps), cy + sy * hy * 0.5),
+                        (cx + sx * hx * 0.5, cy + sy * (hy + eps))]
+                if isinstance(shape, Disc):
+                    t = rng.uniform(0, 2 * np.pi, 2)
+                    out += list(zip(cx + (hx + eps) * np.cos(t), cy + (hx + eps) * np.sin(t)))
+    p = np.array(out)
+    return p[~touches_walls(maze, shape, p)]
+
+
+def _grazing(maze: Maze, shape) -> tuple[np.ndarray, np.ndarray]:
+    """Moves along the line where ``shape`` touches a side of a wall box, from 0.25 before the box towards it
+    (touching all along, exactly where the sizes are dyadic): positions and velocities ``(P, 2)`` each."""
+    hx, hy = shape.half_extent
+    p, v = [], []
+    for x0, y0, x1, y1 in maze.wall_boxes():
+        for y in (y0 - hy, y1 + hy):
+            p += [(x0 - hx - 0.25, y), (x1 + hx + 0.25, y)]
+            v += [(1.0, 0.0), (-1.0, 0.0)]
+        for x in (x0 - hx, x1 + hx):
+            p += [(x, y0 - hy - 0.25), (x, y1 + hy + 0.25)]
+            v += [(0.0, 1.0), (0.0, -1.0)]
+    speeds = np.array([0.5, 1.0, 1.2])[:, None, None]
+    return np.tile(p, (len(speeds), 1)), (speeds * np.array(v)).reshape(-1, 2)
+
+
+@pytest.mark.parametrize("maze", [ONE_COPY_MAZES["FourRooms"], ONE_COPY_MAZES["rooms-1"], PINCHES],
+                         ids=["FourRooms", "rooms-1", "pinches"])
+@pytest.mark.parametrize("shape", [*SHAPES, Disc(0.05), Box(0.05, 0.45), Disc(0.25), Box(0.25, 0.125)],
+                         ids=lambda s: s.describe())
+def test_movers_pressed_into_corners_step_on_floats_as_the_vectorised_code(maze, shape):
+    """Copies pressed against walls, moving into them and along them (grazing them exactly too), some at the clip
+    of their speed: the vectorised step of all at once against ``step_one`` of each, bitwise."""
+    import mjrisk.sim.movers as movers_module
+    rng = np.random.default_rng(4)
+    p = _pressed(maze, shape, rng)
+    angles = np.concatenate([np.arange(16) * np.pi / 8, rng.uniform(0, 2 * np.pi, 8)])
+    speeds = np.array([0.05, 0.4, 0.9, 1.0, 1.2])  # 1.2: the clip's speed, hit on the edge of its rounding
+    v = (speeds[:, None, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)).reshape(-1, 2)
+    pairs = np.concatenate([np.arange(len(p)), rng.integers(len(p), size=6000)])  # each position, some twice
+    p, v = p[pairs], v[rng.integers(len(v), size=len(pairs))]
+    graze_p, graze_v = _grazing(maze, shape)
+    free = ~touches_walls(maze, shape, graze_p)
+    p, v = np.concatenate([p, graze_p[free]]), np.concatenate([v, graze_v[free]])
+    walls = movers_module._WallsOne(maze, shape)
+    steady = ConstantVelocity((0.1, 1.2))
+    for model in (steady, ConstantVelocity((0.1, 1.2), accel_std=1e-6), RandomWalk(0.3), RandomWalk(1.0)):
+        seed = int(rng.integers(1 << 30))
+        ref = model.step(MoverState(p, v), np.random.default_rng(seed), maze, shape)
+        expected = np.concatenate([ref.positions, ref.velocities], axis=1)
+        one_rng = np.random.default_rng(seed)  # copy i's draws: numbers 2 i and 2 i + 1 of the vectorised step's
+        got = np.array([model.step_one(one, iter(one_rng.standard_normal(model.draws_one).tolist()), walls)[:4]
+                        for one in zip(*p.T.tolist(), *v.T.tolist(), [None] * len(p))])
+        differ = np.flatnonzero((got.view(np.int64) != expected.view(np.int64)).any(axis=1))
+        assert len(differ) == 0, (model, p[differ[0]], v[differ[0]], got[differ[0]], expected[differ[0]])
+        if model is steady:  # the cases were met: turned back on one axis, on both (a corner), moved; clipped
+            stayed, flip = (got[:, :2] == p).all(axis=1), got[:, 2:] == -v
+            assert (stayed & flip.all(axis=1)).any() and (stayed & (flip.sum(axis=1) == 1)).any()
+            assert (~stayed).mean() > 0.2
+            assert ((np.abs(got[:, 2:]) != np.abs(v)) & ~stayed[:, None]).any()
+
+
+def test_the_float_hypot_decides_as_numpy_on_the_edge():
+    import mjrisk.sim.movers as movers_module
+    rng = np.random.default_rng(0)
+    r = rng.uniform(1e-3, 8, 20000)
+    t = rng.uniform(0, 2 * np.pi, 20000)
+    x, y = r * np.cos(t), r * np.sin(t)
+    x = x + rng.integers(-3, 4, len(x)) * np.spacing(x)  # within ulps of the radius, on both sides
+    expected = np.hypot(x, y) <= r
+    got = [movers_module._hypot_at_most(a, b, c) for a, b, c in zip(x.tolist(), y.tolist(), r.tolist())]
+    assert np.array_equal(got, expected)
+    assert 0.2 < expected.mean() < 0.8
+    assert (np.array([math.hypot(a, b) for a, b in zip(x.tolist(), y.tolist())]) != np.hypot(x, y)).any()  # needed
+
+
+def test_a_state_of_one_copy_reads_as_arrays_and_floats():
+    maze = get_maze("FourRooms")
+    movers, rng = Movers(_every_kind(maze)), np.random.default_rng(0)
+    first = movers.reset(rng, maze)
+    assert movers.positions_one() == [tuple(p) for p in first.positions[0].tolist()]
+    state = movers.step(rng)
+    assert state.n == 1 and state.positions.flags.writeable is False and state.velocities.flags.writeable is False
+    assert [m.positions[0].tolist() for m in state.movers] == state.positions[0].tolist()
+    assert [m.phase is None for m in state.movers] == [not isinstance(s.model, Patrol) for s in movers.specs]
+    mean, std = movers.predict(3)
+    assert mean.shape == (1, 6, 2) and std.shape == (1, 6)
+    assert movers.velocities_one() == [tuple(v) for v in movers.velocities[0].tolist()]
+    movers.reset(rng, maze, n=2)
+    with pytest.raises(MoverError, match="one copy"):
+        movers.positions_one()
+    assert Movers([]).reset(rng, maze).positions.shape == (1, 0, 2)
+    empty = Movers([])
+    empty.reset(rng, maze)
+    assert empty.step(rng).positions.shape == (1, 0, 2) and empty.positions_one() == []
+
+
+def test_one_copy_steps_on_the_map_of_its_last_reset():
+    """The float path's wall tables belong to a map: reset on another, it steps against that one's walls."""
+    first, second = ONE_COPY_MAZES["FourRooms"], ONE_COPY_MAZES["rooms-1"]
+    specs = _specs_of_kind("mixed", second)[-2:] + _specs_of_kind("random_walk", second)
+    runs = []
+    for fast in (True, False):
+        movers, rng = Movers(specs), np.random.default_rng(9)
+        movers._fast_one = fast
+        movers.reset(rng, first)
+        for _ in range(20):
+            movers.step(rng)
+        movers.reset(rng, second)
+        runs.append(np.array([movers.step(rng).positions for _ in range(500)]))
+    assert runs[0].tobytes() == runs[1].tobytes()

@@ -112,9 +112,8 @@ class EnvMovers:
         self._write()
 
     def _read(self) -> None:
-        state = self.movers.state
-        self._pos = [tuple(p) for p in state.positions[0].tolist()]
-        self._vel = [tuple(v) for v in state.velocities[0].tolist()]
+        self._pos = self.movers.positions_one()
+        self._vel = self.movers.velocities_one()
 
     def step(self, p0: tuple[float, float], p1: tuple[float, float]) -> bool:
         """Move every mover one step while the vehicle moved ``p0 -> p1``; whether it touched one on the way."""
@@ -189,7 +188,7 @@ class EnvMovers:
         self._rng = rng
         states = [MoverState(np.array(s["positions"]), np.array(s["velocities"]),
                              None if s["phase"] is None else np.array(s["phase"])) for s in data["movers"]]
-        self.movers._maze, self.movers._state = maze, MoversState.of(states, 1)
+        self.movers.placed(maze, MoversState.of(states, 1))
         self.trails = [[tuple(p) for p in t] for t in data["trails"]]
         self._read()
         self._write()

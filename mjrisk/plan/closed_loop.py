@@ -18,6 +18,7 @@ from mjrisk.envs.wrappers import remaining_budget
 from mjrisk.risk.state import ExactRisk
 from mjrisk.risk.swept import segments_touch_walls
 from mjrisk.sim.maze import Maze
+from mjrisk.sim.mover_touch import vehicle_touches
 from mjrisk.sim.vehicles import VEHICLE_TYPES, DubinsCar, PointMass
 
 
@@ -28,15 +29,17 @@ class Rollouts:
     positions: np.ndarray  # (R, T + 1, 2); a rollout's positions stay where it ended
     actions: np.ndarray  # (R, T, A) the controller's actions (0 after the rollout ended)
     steps: np.ndarray  # (R,) steps each rollout took
-    touched: np.ndarray  # (R,) it touched a wall (and ended there)
+    touched: np.ndarray  # (R,) it touched a wall or a mover (and ended there)
     reached: np.ndarray  # (R,) it reached the goal region without touching
     stopped: bool = False  # every rollout was stopped once more than ``stop_touches`` had touched a wall
+    touched_mover: np.ndarray | None = None  # (R,) of ``touched``, those that touched a mover (with movers)
+    movers: np.ndarray | None = None  # (R, T + 1, M, 2) each rollout's movers, where simulated with movers
 
 
 def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[float], goal_radius: float,
              sigma: float, vehicle: str = "point", radius: float = 0.1, rollouts: int = 500, max_steps: int = 100,
              swept: bool = True, rng: np.random.Generator | None = None,
-             stop_touches: int | None = None) -> Rollouts:
+             stop_touches: int | None = None, movers=None) -> Rollouts:
     """Execute ``controller`` ``rollouts`` times from ``start``, all rollouts advancing together.
 
     Each step the ``controller(indices (L,), positions (L, 2), headings (L,), speeds (L,), step) -> actions (L, A)``
@@ -47,6 +50,12 @@ def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[f
     than that many have touched (a test that such a count decides need not run on; ``Rollouts.stopped``). A
     controller that says which vehicle it steers (``controller.vehicle``, as :func:`policy_controller` and
     :func:`waypoint_tracker` do) must steer ``vehicle``: a ``ValueError`` names the one to pass.
+
+    ``movers``: a placed :class:`~mjrisk.sim.movers.Movers` (one copy: the scene's movers as they stand at the
+    start). Every rollout starts from that state and draws its own motion from the movers' models (the same
+    ``rng``), and ends at its first touch of a mover during a step as at a wall's (exact for the two linear
+    motions of the step, :func:`mjrisk.sim.mover_touch.vehicle_touches`). A controller with ``sees_movers``
+    gets each live rollout's movers as ``movers=(positions (L, M, 2), velocities (L, M, 2))``.
     """
     if vehicle not in ("point", "dubins"):
         raise ValueError(f"vehicle must be 'point' or 'dubins', got {vehicle!r}")
@@ -72,13 +81,21 @@ def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[f
     actions = np.zeros((rollouts, max_steps, 2))
     g = np.asarray(goal, dtype=np.float64)
     stopped = False
+    scene = None if movers is None else _MoverRollouts(movers, rollouts, max_steps, radius)
+    sees = scene is not None and getattr(controller, "sees_movers", False)
     for step in range(max_steps):
         idx = np.nonzero(live)[0]
         stopped = len(idx) > 0 and stop_touches is not None and int(touched.sum()) > stop_touches
         if len(idx) == 0 or stopped:
             path[:, step + 1:] = pos[:, None]
+            if scene is not None:
+                scene.hold(step)
             break
-        a = np.asarray(controller(idx, pos[idx], theta[idx], speed[idx], step), dtype=np.float64)
+        if sees:
+            a = controller(idx, pos[idx], theta[idx], speed[idx], step, movers=scene.now(idx))
+        else:
+            a = controller(idx, pos[idx], theta[idx], speed[idx], step)
+        a = np.asarray(a, dtype=np.float64)
         if vehicle == "point":
             a = v = np.clip(a, PointMass.action_low, PointMass.action_high)
         else:
@@ -90,6 +107,8 @@ def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[f
         new = pos[idx] + v + rng.normal(0.0, sigma, size=(len(idx), 2))
         hit = (segments_touch_walls(maze, pos[idx], new, radius) if swept
                else maze.disc_collides(new, radius))
+        if scene is not None:
+            hit = hit | scene.step(rng, step, idx, pos[idx], new)
         pos[idx] = new
         path[:, step + 1] = pos
         actions[idx, step] = a
@@ -98,7 +117,48 @@ def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[f
         done = ~hit & (np.hypot(new[:, 0] - g[0], new[:, 1] - g[1]) < goal_radius)
         reached[idx[done]] = True
         live[idx[hit | done]] = False
-    return Rollouts(path, actions, steps, touched, reached, stopped)
+    if scene is None:
+        return Rollouts(path, actions, steps, touched, reached, stopped)
+    return Rollouts(path, actions, steps, touched, reached, stopped, touched_mover=scene.touched,
+                    movers=scene.path)
+
+
+class _MoverRollouts:
+    """The movers of :func:`simulate`'s rollouts: ``rollouts`` copies of the scene's movers from their state now,
+    each moving on its own draws; the touches of each rollout's vehicle, and each rollout's movers' path."""
+
+    def __init__(self, movers, rollouts: int, max_steps: int, radius: float):
+        from mjrisk.sim.movers import Disc
+
+        self.movers = movers.copies(rollouts)
+        shapes = [spec.shape for spec in movers.specs]
+        self.disc = np.array([isinstance(s, Disc) for s in shapes], dtype=bool)
+        self.sizes = np.array([(s.radius, 0.0) if isinstance(s, Disc) else (s.half_x, s.half_y) for s in shapes],
+                              dtype=np.float64).reshape(-1, 2)
+        self.radius = radius
+        self.path = np.empty((rollouts, max_steps + 1, len(shapes), 2))
+        self.path[:, 0] = self.movers.positions
+        self.touched = np.zeros(rollouts, dtype=bool)
+
+    def now(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.movers.positions[idx], self.movers.velocities[idx]
+
+    def step(self, rng: np.random.Generator, step: int, idx: np.ndarray, p0: np.ndarray, p1: np.ndarray
+             ) -> np.ndarray:
+        """Every copy one step on; whether each live rollout's vehicle (``p0 -> p1``) touched one of its movers."""
+        before = self.movers.positions
+        self.movers.step(rng)
+        after = self.movers.positions
+        self.path[:, step + 1] = after
+        if not len(self.disc):
+            return np.zeros(len(idx), dtype=bool)
+        hit = vehicle_touches(p0, p1, before[idx], after[idx], self.disc, self.sizes, self.radius).any(axis=1)
+        self.touched[idx[hit]] = True
+        return hit
+
+    def hold(self, step: int) -> None:
+        """The rollouts ended at ``step``: their movers' path stays where it is."""
+        self.path[:, step + 1:] = self.path[:, step:step + 1]
 
 
 def closed_loop_risk(maze: Maze, controller, *, rollouts: int = 500, **kw) -> dict[str, float]:
@@ -128,14 +188,15 @@ class Controller:
     kind: str
     description: str
     rollouts: int | None = None
+    sees_movers: bool = False  # it takes movers=(positions, velocities) of each live rollout (simulate's movers)
 
-    def __call__(self, idx, pos, theta, speed, step) -> np.ndarray:
-        return self.act(idx, pos, theta, speed, step)
+    def __call__(self, idx, pos, theta, speed, step, **seen) -> np.ndarray:
+        return self.act(idx, pos, theta, speed, step, **seen)
 
 
 def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, rollouts: int,
                       exact: ExactRisk | None = None, generator=None, mean: np.ndarray | None = None,
-                      observe=None):
+                      observe=None, sees_movers: bool = False):
     """A :func:`simulate` controller that runs ``planner`` (a :class:`mjrisk.Planner`) conditioned on ``delta``
     (one bound, or one per rollout ``(R,)``) for ``rollouts`` rollouts: its deterministic actions, or with a
     ``torch.Generator`` actions sampled from the policy's distribution, except for the rollouts that the mask
@@ -149,11 +210,11 @@ def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, ro
     if follows_budget and exact is None:
         raise ValueError("a remaining-budget policy needs the exact risk estimator")
 
-    def controller(idx, pos, theta, speed, step):
+    def controller(idx, pos, theta, speed, step, movers=None):
         if follows_budget and step > 0:
             remaining[idx] = remaining_budget(remaining[idx], exact(pos))
         if observe is not None:
-            obs = observe(pos, theta, speed, g)
+            obs = observe(pos, theta, speed, g) if movers is None else observe(pos, theta, speed, g, movers=movers)
         else:
             own = VEHICLE_TYPES[vehicle].observe_batch(pos, theta, speed)
             obs = np.concatenate([own, np.tile(g, (len(pos), 1))], axis=1)
@@ -169,7 +230,7 @@ def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, ro
         return actions
     bound = f"{float(np.min(delta)):.4g}" if np.ndim(delta) == 0 or np.ptp(delta) == 0 else "one bound per rollout"
     return Controller(controller, vehicle, "policy", f"the policy conditioned on Delta' = {bound}, steering to "
-                      f"({g[0]:g}, {g[1]:g})", rollouts=rollouts)
+                      f"({g[0]:g}, {g[1]:g})", rollouts=rollouts, sees_movers=sees_movers)
 
 
 def waypoint_tracker(waypoints: np.ndarray, vehicle: str = "point"):
@@ -182,7 +243,7 @@ def waypoint_tracker(waypoints: np.ndarray, vehicle: str = "point"):
     if vehicle not in ("point", "dubins"):
         raise ValueError(f"vehicle must be 'point' or 'dubins', got {vehicle!r}")
 
-    def tracker(idx, pos, theta, speed, step):
+    def tracker(idx, pos, theta, speed, step, **seen):
         d = wp[min(step + 1, len(wp) - 1)] - pos
         if vehicle == "point":
             return np.clip(d, -1.0, 1.0)

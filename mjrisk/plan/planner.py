@@ -179,6 +179,7 @@ class Planner:
         self._act_low = torch.tensor(meta["act_low"], dtype=torch.float32)
         self._act_high = torch.tensor(meta["act_high"], dtype=torch.float32)
         self._env: gym.Env | None = None
+        self._movers = None  # the scene's movers plans are made among (use_movers), or None
 
     def __repr__(self) -> str:
         m = self.meta
@@ -382,7 +383,7 @@ class Planner:
         env = self._planning_env()
         return policy_controller(self, delta, goal=env.maze.goal if goal is None else goal,
                                  vehicle=env.vehicle.name, rollouts=rollouts, exact=env.risk,
-                                 observe=env.batch_observation)
+                                 observe=env.batch_observation, sees_movers=self._movers is not None)
 
     def executor(self, plan: Plan, *, rollouts: int = DEFAULT_ROLLOUTS):
         """The :class:`~mjrisk.plan.closed_loop.Controller` that executes ``plan`` in closed loop, as its certificate
@@ -401,8 +402,17 @@ class Planner:
              delta: float = 0.2, *, certify: str | None = "state", max_steps: int = 100,
              rollouts: int = DEFAULT_ROLLOUTS, alpha: float = DEFAULT_ALPHA, max_evals: int = DEFAULT_MAX_EVALS,
              samples: int = DEFAULT_SAMPLES, seed: int = 0, max_rollouts: int = DEFAULT_MAX_ROLLOUTS,
-             ceiling: float | None = None, maze=None, sample_batches: int = DEFAULT_SAMPLE_BATCHES) -> Plan:
+             ceiling: float | None = None, maze=None, sample_batches: int = DEFAULT_SAMPLE_BATCHES,
+             movers=None) -> Plan:
         """Roll the policy out from ``start`` (default: the scene's) to ``goal`` under bound ``delta``.
+
+        ``movers``: plan among moving obstacles, a placed :class:`~mjrisk.sim.movers.Movers` on the planning map
+        (:meth:`use_movers`; ``None``: none). Every risk is then conditional on their motion models: the
+        ``"closed_loop"`` certificate executes the policy with fresh vehicle noise and a fresh draw of every
+        mover's motion from its model for each execution, touches of walls and movers during each step counted;
+        the ``"state"`` certificate scores each state of the plan at its time against the movers' predicted
+        distributions (:meth:`~mjrisk.sim.movers.Movers.predict`: isotropic Gaussians that ignore walls, so the
+        closed loop is the stronger promise), for a plan executed on its clock; it draws no sampled plans.
 
         ``maze``: for a map-conditioned policy (:attr:`map_conditioned`, trained on ``mjrisk/RandomMaze-*-v0``), the
         map to plan on (a :class:`~mjrisk.sim.maze.Maze` or ASCII text), with its own start and goal unless ``start``
@@ -454,6 +464,9 @@ class Planner:
         t0 = time.perf_counter()
         if maze is not None:
             self.use_maze(maze, start=start, goal=goal)
+        self.use_movers(movers)
+        if movers is not None:
+            samples = 0  # sampled plans are scored without movers' times: the search's tries alone
         if self.map_conditioned:
             self._check_route(start, goal)
         note = self.goal_note(goal)
@@ -539,16 +552,46 @@ class Planner:
             return max(delta, 1.0 if self.conditioned else delta)
         return max(delta, check_unit(ceiling, "ceiling", "the largest conditioning bound"))
 
+    def use_movers(self, movers) -> None:
+        """Plan among ``movers`` from now on: a placed :class:`~mjrisk.sim.movers.Movers` on the planning map (the
+        scene's movers as they stand when planning starts, and their motion models), or ``None`` for none. The
+        planning env gets their bodies (the policy sees them through its rays, and its tracker where it was
+        trained with one); plans start from their state, and a closed-loop certificate draws their motion anew
+        for each execution (:func:`mjrisk.plan.closed_loop.simulate`)."""
+        from mjrisk.sim.movers import Movers
+
+        if movers is not None and not isinstance(movers, Movers):
+            raise TypeError(f"movers must be a placed mjrisk.sim.movers.Movers (or None), got {type(movers).__name__}")
+        shapes = () if movers is None else tuple(spec.shape for spec in movers.specs)
+        env = self._planning_env()
+        if movers is not None:
+            placed_on = movers.maze
+            if placed_on is None or not np.array_equal(placed_on.walls, env.maze.walls):
+                raise ValueError("movers: placed on another map than the one plans are made on (place them on "
+                                 "planner.maze, or give that map with maze=)")
+        if shapes != env.mover_shapes:  # a scene with these movers' bodies, on the same map
+            specs = () if movers is None else tuple(movers.specs)
+            self._env = self._build_planning_env(env.maze if self.map_conditioned else None, specs)
+        self._movers = movers
+
     def _planning_env(self):
         if self._env is None:
-            env = self._new_env().unwrapped
-            if self.map_conditioned and env.fixed_maze is None:  # one definite map, never the env's placeholder
-                env.reset(seed=DRAWN_MAP_SEED)
-                drawn = env.maze
-                env.set_maze(Maze(name=f"{drawn.name} (drawn with seed {DRAWN_MAP_SEED})", walls=drawn.walls,
-                                  start=drawn.start, goal=drawn.goal))
-            self._env = env
+            self._env = self._build_planning_env(None, ())
         return self._env
+
+    def _build_planning_env(self, maze, specs: tuple):
+        """The env plans are made in: on ``maze`` (a map-conditioned policy's; ``None``: the policy's own), with the
+        bodies of the movers ``specs``."""
+        kwargs = {} if maze is None else {"maze": maze}
+        if specs:
+            kwargs.update(movers=list(specs), tracked_movers=int(self.meta.get("tracked_movers", 0)))
+        env = self._new_env(**kwargs).unwrapped
+        if self.map_conditioned and env.fixed_maze is None:  # one definite map, never the env's placeholder
+            env.reset(seed=DRAWN_MAP_SEED)
+            drawn = env.maze
+            env.set_maze(Maze(name=f"{drawn.name} (drawn with seed {DRAWN_MAP_SEED})", walls=drawn.walls,
+                              start=drawn.start, goal=drawn.goal))
+        return env
 
     def _rollout(self, start, goal, delta: float, max_steps: int) -> dict:
         """The deterministic policy conditioned on ``delta``, from ``start`` until it reaches the goal."""
@@ -578,6 +621,8 @@ class Planner:
             options["start"] = start
         if goal is not None:
             options["goal"] = goal
+        if self._movers is not None:
+            options["movers"] = self._movers  # from the scene's movers as they stand (one draw of their motion)
         obs, info = env.reset(seed=0, options=options)
         positions, actions, risks = [env.position], [], []
         success = touched = False
@@ -591,6 +636,11 @@ class Planner:
             if terminated:
                 success = True
                 break
+        if self._movers is not None:  # each state at its time, against the movers' predicted distributions
+            from mjrisk.risk.movers import predicted_risks
+
+            risks = predicted_risks(env.risk, np.array(positions[1:]), self._movers, sigma=env.risk.sigma,
+                                    radius=env.scene.radius).tolist()
         return {"positions": np.array(positions), "actions": np.array(actions).reshape(len(actions), -1),
                 "risks": np.array(risks), "success": success, "clear": success and not touched,
                 "state_risk": execution_risk(risks), "goal": tuple(env.goal.tolist()), "goal_radius": env.goal_radius}
@@ -682,7 +732,7 @@ class Planner:
         out = simulate(env.maze, self.controller(d, goal=path["goal"], rollouts=rollouts),
                        start=path["positions"][0], goal=path["goal"], goal_radius=path["goal_radius"],
                        sigma=float(self.meta["risk_noise_std"]), vehicle=env.vehicle.name, radius=env.scene.radius,
-                       rollouts=rollouts, max_steps=max_steps, rng=rng, stop_touches=stop)
+                       rollouts=rollouts, max_steps=max_steps, rng=rng, stop_touches=stop, movers=self._movers)
         return int(out.touched.sum())
 
     def _plan(self, path: dict, delta: float, t0: float, **fields) -> Plan:

@@ -12,6 +12,10 @@ boundary; touching counts. A move is tested swept (the straight segment from whe
 be), so no mover ever touches a wall, not even between steps. Movers do not interact with each other or with the
 vehicle: each moves as if alone, and only their placement (:meth:`Movers.reset`) keeps them apart.
 
+One copy (``n == 1``, what an environment steps) takes a path on Python floats, each model's ``step_one`` with the
+wall test of :class:`_WallsOne`: the same draws and the same arithmetic as the vectorised ``step``, so the same
+trajectories bitwise, without numpy's per-call overhead on 2-vectors (:meth:`Movers.positions_one` reads them).
+
 :meth:`MotionModel.predict` is an isotropic Gaussian approximation of a position ``t`` steps ahead that ignores
 walls, reflections and clipping: a certificate that uses it is conditional on the model. The closed-loop
 certificate, which simulates the model itself, is the one that counts walls.
@@ -23,11 +27,12 @@ code. Sizes, speeds and noises have the floors and ceilings of :mod:`mjrisk.limi
 from __future__ import annotations
 
 import abc
+import bisect
 import dataclasses
 import functools
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -279,6 +284,133 @@ def shapes_overlap(shape_a: Shape, a: np.ndarray, shape_b: Shape, b: np.ndarray)
     return np.hypot(out[..., 0], out[..., 1]) <= disc.radius  # type: ignore[union-attr]
 
 
+# ---------------------------------------------------------------------- one copy, on Python floats
+# A step of one copy (n == 1) would spend nearly all its time in numpy's per-call overhead on 2-vectors, so
+# Movers.step then takes a path on Python floats: each model's step_one and the wall test _WallsOne.sweep below.
+# They do the arithmetic of the vectorised code, operation by operation, so their trajectories are the same
+# bitwise (a test holds them to it). The one function whose float version rounds differently is hypot: Python's
+# math.hypot and numpy's (the C library's) differ by up to an ulp, so math.hypot decides only away from the
+# threshold and numpy's own is asked on the edge (_hypot_at_most, _hypot_exact).
+
+#: The state of one copy of one mover: ``(x, y, vx, vy, phase)``, ``phase`` None but for a :class:`Patrol`.
+One = tuple[float, float, float, float, float | None]
+
+_TINY = float(np.finfo(float).tiny)
+_EDGE = 1e-12  # relative: far more than the ulp or two by which math.hypot and np.hypot can differ
+_NEAR_MEMO = 1 << 14  # cell ranges a _WallsOne remembers the wall boxes of (forgets them all beyond)
+
+
+def _hypot_exact(x: float, y: float) -> float:
+    """``np.hypot(x, y)`` (numpy's rounding, which :func:`math.hypot` does not share)."""
+    return float(np.hypot(x, y))
+
+
+def _hypot_at_most(x: float, y: float, r: float) -> bool:
+    """``np.hypot(x, y) <= r`` as numpy decides it, for ``r > 0``."""
+    d = math.hypot(x, y)
+    if d < r * (1.0 - _EDGE):
+        return True
+    if d > r * (1.0 + _EDGE):
+        return False
+    return _hypot_exact(x, y) <= r
+
+
+def _meets_box_one(dx: float, dy: float, mx: float, my: float, hx: float, hy: float) -> bool:
+    """:func:`_segment_meets_box` of one segment, given its vector ``(dx, dy)``, its midpoint less the box's centre
+    ``(mx, my)`` and the box's half sides ``(hx, hy)``."""
+    adx, ady = abs(dx), abs(dy)
+    return (abs(mx) <= hx + 0.5 * adx and abs(my) <= hy + 0.5 * ady
+            and abs(dx * my - dy * mx) <= hx * ady + hy * adx)
+
+
+def _near_point_one(ax: float, ay: float, dx: float, dy: float, dd: float, px: float, py: float, r: float) -> bool:
+    """:func:`_segment_point_distance` ``<= r`` of one segment from ``a`` along ``(dx, dy)`` (``dd``: its squared
+    length, 1.0 where 0) and the point ``p``."""
+    rx, ry = px - ax, py - ay
+    u = (rx * dx + ry * dy) / dd
+    u = min(max(u, 0.0), 1.0)
+    return _hypot_at_most(rx - u * dx, ry - u * dy, r)
+
+
+class _WallsOne:
+    """:func:`sweep_touches_walls` of one move of ``shape`` on ``maze``, on Python floats: the same tests in the
+    same arithmetic, so the same answer, on the wall boxes that the vectorised test finds near the move.
+
+    Those are found through a coarse table: each map cell lists the wall boxes that meet it (edges included), so
+    the cells under the bounding box of the swept shape list every box that bounding box meets; the union of a
+    range of cells is remembered. Each candidate then gets the vectorised test's own "near" test, then the exact
+    one (:func:`_sweep_hits`), its per-box constants computed by the vectorised expressions."""
+
+    def __init__(self, maze: Maze, shape: Shape) -> None:
+        (self.hx, self.hy), (h, w) = shape.half_extent, maze.shape
+        self.x_top, self.y_top = h - self.hx, w - self.hy  # as _leaves_map computes them
+        self.rows, self.cols = h, w
+        self.radius = shape.radius if isinstance(shape, Disc) else None
+        boxes = maze.wall_array()
+        centre, half = 0.5 * (boxes[:, :2] + boxes[:, 2:]), 0.5 * (boxes[:, 2:] - boxes[:, :2])
+        if self.radius is None:  # x0, y0, x1, y1, centre, the box grown by the shape
+            parts = [boxes, centre, half + np.array(shape.half_extent)]
+        else:  # ..., the two crossed boxes, the four corners
+            crossed, corners = half + self.radius * _CROSS, centre + half * _CORNERS
+            parts = [boxes, centre, *crossed, *corners]
+        self.boxes: list[tuple[float, ...]] = [tuple(b) for b in np.concatenate(parts, axis=1).tolist()]
+        self.cells: list[list[list[int]]] = [[[] for _ in range(w)] for _ in range(h)]
+        for k, (x0, y0, x1, y1) in enumerate(boxes.tolist()):
+            for i in range(max(math.ceil(x0) - 1, 0), min(math.floor(x1), h - 1) + 1):
+                for j in range(max(math.ceil(y0) - 1, 0), min(math.floor(y1), w - 1) + 1):
+                    self.cells[i][j].append(k)
+        self._near: dict[tuple[int, int, int, int], tuple[tuple[float, ...], ...]] = {}
+
+    def _candidates(self, key: tuple[int, int, int, int]) -> tuple[tuple[float, ...], ...]:
+        """The wall boxes that meet the cells ``i0..i1`` x ``j0..j1`` of ``key = (i0, i1, j0, j1)``, in the maze's
+        order (remembered)."""
+        i0, i1, j0, j1 = key
+        ks = sorted({k for i in range(i0, i1 + 1) for j in range(j0, j1 + 1) for k in self.cells[i][j]})
+        if len(self._near) >= _NEAR_MEMO:
+            self._near.clear()
+        found = self._near[key] = tuple(self.boxes[k] for k in ks)
+        return found
+
+    def sweep(self, ax: float, ay: float, bx: float, by: float) -> bool:
+        """Whether the shape moved straight from ``(ax, ay)`` to ``(bx, by)`` touches a wall box or the map's
+        boundary on the way: :func:`sweep_touches_walls` of one move."""
+        hx, hy = self.hx, self.hy
+        if not (hx < ax < self.x_top and hy < ay < self.y_top and hx < bx < self.x_top and hy < by < self.y_top):
+            return True  # _leaves_map at either end (or not finite)
+        # The bounding box of the swept shape (np.minimum, np.maximum; conditionals cost less than min, max).
+        lo_x, hi_x = (ax - hx, bx + hx) if ax <= bx else (bx - hx, ax + hx)
+        lo_y, hi_y = (ay - hy, by + hy) if ay <= by else (by - hy, ay + hy)
+        # Both ends inside the map: lo_x, lo_y > 0, so int() is floor; hi_x, hi_y may round onto the map's edge.
+        i1, j1 = int(hi_x), int(hi_y)
+        key = (int(lo_x), i1 if i1 < self.rows else self.rows - 1, int(lo_y), j1 if j1 < self.cols else self.cols - 1)
+        near = self._near.get(key)
+        if near is None:
+            near = self._candidates(key)
+        if not near:
+            return False
+        dx, dy, mid_x, mid_y = bx - ax, by - ay, 0.5 * (ax + bx), 0.5 * (ay + by)
+        r = self.radius
+        for box in near:
+            x0, y0, x1, y1 = box[0], box[1], box[2], box[3]
+            if not (lo_x <= x1 and hi_x >= x0 and lo_y <= y1 and hi_y >= y0):
+                continue
+            gx, gy = max(max(x0 - bx, bx - x1), 0.0), max(max(y0 - by, by - y1), 0.0)  # the end to the box
+            mx, my = mid_x - box[4], mid_y - box[5]
+            if r is None:
+                if _meets_box_one(dx, dy, mx, my, box[6], box[7]) or (gx <= hx and gy <= hy):
+                    return True
+                continue
+            if (_meets_box_one(dx, dy, mx, my, box[6], box[7]) or _meets_box_one(dx, dy, mx, my, box[8], box[9])
+                    or _hypot_at_most(gx, gy, r)):
+                return True
+            dd = dx * dx + dy * dy
+            dd = dd if dd > 0.0 else 1.0
+            for c in (10, 12, 14, 16):
+                if _near_point_one(ax, ay, dx, dy, dd, box[c], box[c + 1], r):
+                    return True
+        return False
+
+
 # ---------------------------------------------------------------------- motion models
 @dataclasses.dataclass(frozen=True, eq=False)
 class MoverState:
@@ -331,6 +463,17 @@ class MotionModel(abc.ABC):
     @abc.abstractmethod
     def step(self, state: MoverState, rng: np.random.Generator, maze: Maze, shape: Shape) -> MoverState:
         """Every copy one env step on: a new state (``state`` is not changed)."""
+
+    @property
+    @abc.abstractmethod
+    def draws_one(self) -> int:
+        """How many standard normal draws a step of one copy takes (what :meth:`step` draws for ``n == 1``)."""
+
+    @abc.abstractmethod
+    def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | None) -> One:
+        """:meth:`step` of one copy on Python floats, bitwise the same: ``one`` is the copy's ``(x, y, vx, vy,
+        phase)``, ``noise`` yields the :attr:`draws_one` standard normals :meth:`step` would draw, in its order,
+        and ``walls`` tests the mover's moves on its map (:class:`_WallsOne`; None for a kind that tests none)."""
 
     @abc.abstractmethod
     def predict(self, state: MoverState, t: int) -> tuple[np.ndarray, np.ndarray]:
@@ -417,6 +560,29 @@ class ConstantVelocity(MotionModel):
             v[blocked] = vb
         return MoverState(np.where(blocked[:, None], p, p + v), v)
 
+    @property
+    def draws_one(self) -> int:
+        return 2 if self.accel_std > 0.0 else 0
+
+    def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | None) -> One:
+        x, y, vx, vy, _ = one
+        if self.accel_std > 0.0:
+            vx, vy = vx + self.accel_std * next(noise), vy + self.accel_std * next(noise)
+        if vx * vx + vy * vy >= self._clip_from:  # else the speed is below hi, and the clip's factor 1.0
+            f = min(1.0, self.speed[1] / max(_hypot_exact(vx, vy), _TINY))
+            vx, vy = vx * f, vy * f
+        if not walls.sweep(x, y, x + vx, y + vy):  # type: ignore[union-attr]
+            return (x + vx, y + vy, vx, vy, None)
+        # The moves along x alone and along y alone: p + v * (1, 0) is (x + vx, y) bitwise (y + 0.0 == y, y > 0).
+        by_x, by_y = walls.sweep(x, y, x + vx, y), walls.sweep(x, y, x, y + vy)  # type: ignore[union-attr]
+        corner = not by_x and not by_y
+        return (x, y, -vx if by_x or corner else vx, -vy if by_y or corner else vy, None)
+
+    @functools.cached_property
+    def _clip_from(self) -> float:
+        """A squared speed below which the speed is below ``hi`` whatever the rounding (of the square, of hypot)."""
+        return (self.speed[1] * (1.0 - _EDGE)) ** 2
+
     def predict(self, state: MoverState, t: int) -> tuple[np.ndarray, np.ndarray]:
         """Mean ``p + t v``; std ``accel_std * sqrt(t (t + 1) (2 t + 1) / 6)`` per axis.
 
@@ -448,6 +614,17 @@ class RandomWalk(MotionModel):
         d = self.step_std * rng.standard_normal(p.shape)
         blocked = sweep_touches_walls(maze, shape, p, p + d)[:, None]
         return MoverState(np.where(blocked, p, p + d), np.where(blocked, 0.0, d))
+
+    @property
+    def draws_one(self) -> int:
+        return 2
+
+    def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | None) -> One:
+        x, y = one[0], one[1]
+        dx, dy = self.step_std * next(noise), self.step_std * next(noise)
+        if walls.sweep(x, y, x + dx, y + dy):  # type: ignore[union-attr]
+            return (x, y, 0.0, 0.0, None)
+        return (x + dx, y + dy, dx, dy, None)
 
     def predict(self, state: MoverState, t: int) -> tuple[np.ndarray, np.ndarray]:
         """Mean ``p``; std ``sqrt(t) * step_std`` per axis (ignoring refused steps)."""
@@ -546,6 +723,37 @@ class Patrol(MotionModel):
         p, heading = self.at(phase)
         return MoverState(p, ds[:, None] * heading, phase)
 
+    @property
+    def draws_one(self) -> int:
+        return 1 if self.speed_std > 0.0 else 0
+
+    def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | None) -> One:
+        if one[4] is None:
+            raise MoverError("state has no phase: it is not a patrol's state")
+        ds = self.speed
+        if self.speed_std > 0.0:
+            ds = max(ds + self.speed_std * next(noise), 0.0)
+        phase = math.fmod(one[4] + ds, self.length)
+        x, y, ux, uy = self._at_one(phase)
+        return (x, y, ds * ux, ds * uy, phase)
+
+    @functools.cached_property
+    def _loop_one(self) -> tuple[list[list[float]], list[list[float]], list[float]]:
+        """:attr:`_loop` as Python floats."""
+        a, d, cum = self._loop
+        return a.tolist(), d.tolist(), cum.tolist()
+
+    def _at_one(self, phase: float) -> tuple[float, float, float, float]:
+        """:meth:`at` of one arc length: ``(x, y, ux, uy)``."""
+        a, d, cum = self._loop_one
+        k = min(max(bisect.bisect_right(cum, phase) - 1, 0), len(a) - 1)
+        seg_len = cum[k + 1] - cum[k]
+        u = (phase - cum[k]) / seg_len
+        u = u if u > 0.0 else 0.0  # np.clip's order of tests
+        u = u if u < 1.0 else 1.0
+        (ax, ay), (dx, dy) = a[k], d[k]
+        return ax + u * dx, ay + u * dy, dx / seg_len, dy / seg_len
+
     def predict(self, state: MoverState, t: int) -> tuple[np.ndarray, np.ndarray]:
         """Mean: the loop's position ``t * speed`` further along (the nominal speed); std ``sqrt(t) * speed_std``,
         the along-track spread taken as isotropic (an approximation: across the track there is none, and the clip
@@ -592,14 +800,20 @@ class MoverSpec:
 
 
 # ---------------------------------------------------------------------- a scene's movers
-@dataclasses.dataclass(frozen=True, eq=False)
 class MoversState:
     """``n`` copies of ``M`` movers: ``positions`` ``(n, M, 2)`` and ``velocities`` ``(n, M, 2)`` (read-only), and
-    each mover's own :class:`MoverState` (``movers[m]``, for mover ``m``)."""
+    each mover's own :class:`MoverState` (``movers[m]``, for mover ``m``). Immutable.
 
-    positions: np.ndarray
-    velocities: np.ndarray
-    movers: tuple[MoverState, ...]
+    A state of one copy made by the float path (:meth:`Movers.step` with ``n == 1``) holds each mover's floats
+    (:meth:`one`) and makes those arrays only when they are first read."""
+
+    __slots__ = ("_positions", "_velocities", "_movers", "_one")
+
+    def __init__(self, positions: np.ndarray, velocities: np.ndarray, movers: Sequence[MoverState]) -> None:
+        self._positions: np.ndarray | None = positions
+        self._velocities: np.ndarray | None = velocities
+        self._movers: tuple[MoverState, ...] | None = tuple(movers)
+        self._one: tuple[One, ...] | None = None
 
     @classmethod
     def of(cls, states: Sequence[MoverState], n: int) -> MoversState:
@@ -610,10 +824,68 @@ class MoversState:
             arrays.append(a)
         return cls(arrays[0], arrays[1], tuple(states))
 
+    @classmethod
+    def of_one(cls, one: Sequence[One]) -> MoversState:
+        """The state of one copy from each mover's ``(x, y, vx, vy, phase)`` (:data:`One`)."""
+        state = cls.__new__(cls)
+        state._positions = state._velocities = state._movers = None
+        state._one = tuple(one)
+        return state
+
+    @property
+    def n(self) -> int:
+        """The number of copies."""
+        return 1 if self._positions is None else len(self._positions)
+
+    @property
+    def positions(self) -> np.ndarray:
+        if self._positions is None:
+            self._positions = self._array_of_one(0)
+        return self._positions
+
+    @property
+    def velocities(self) -> np.ndarray:
+        if self._velocities is None:
+            self._velocities = self._array_of_one(2)
+        return self._velocities
+
+    @property
+    def movers(self) -> tuple[MoverState, ...]:
+        if self._movers is None:
+            self._movers = tuple(MoverState([(x, y)], [(vx, vy)], None if phase is None else [phase])
+                                 for x, y, vx, vy, phase in self.one())
+        return self._movers
+
+    def one(self) -> tuple[One, ...]:
+        """Each mover's ``(x, y, vx, vy, phase)`` as Python floats (``phase`` None but for a patrol), of a state of
+        one copy; a :class:`MoverError` for more copies."""
+        if self._one is None:
+            if self.n != 1:
+                raise MoverError(f"one() reads a state of one copy, this one has {self.n}")
+            self._one = tuple((*s.positions[0].tolist(), *s.velocities[0].tolist(),
+                               None if s.phase is None else float(s.phase[0])) for s in self.movers)
+        return self._one
+
+    def _array_of_one(self, at: int) -> np.ndarray:
+        one = self.one()
+        a = np.array([m[at:at + 2] for m in one], dtype=np.float64).reshape(1, len(one), 2)
+        a.setflags(write=False)
+        return a
+
+    def __repr__(self) -> str:
+        return f"MoversState(n={self.n}, movers={len(self.one() if self._movers is None else self._movers)})"
+
 
 class Movers:
     """The movers of one scene (``specs``, mover ``m`` named ``movers[m]`` in errors), each simulated in ``n``
-    independent copies: :meth:`reset` places them, :meth:`step` moves every copy of every mover one env step."""
+    independent copies: :meth:`reset` places them, :meth:`step` moves every copy of every mover one env step.
+
+    One copy (``n == 1``, an environment's) steps on Python floats (each model's ``step_one``), bitwise as the
+    vectorised ``step`` would, at a few microseconds a mover; read it with :meth:`positions_one` and
+    :meth:`velocities_one`, which make no arrays (:attr:`positions` makes them when first read after a step)."""
+
+    #: Whether one copy takes the float path (tests turn it off on an instance for the vectorised reference).
+    _fast_one: bool = True
 
     def __init__(self, specs: Sequence[MoverSpec]) -> None:
         specs = tuple(specs)
@@ -625,6 +897,10 @@ class Movers:
         self.specs = specs
         self._maze: Maze | None = None
         self._state: MoversState | None = None
+        # Each mover's step_one and its wall test on the map _steps_on, made by the first step of one copy there.
+        self._steps_one: list[tuple[Callable[..., One], _WallsOne | None]] = []
+        self._steps_on: Maze | None = None
+        self._draws_one = sum(spec.model.draws_one for spec in specs)
 
     @classmethod
     def from_config(cls, data: object) -> Movers:
@@ -660,11 +936,26 @@ class Movers:
         return self._state
 
     def step(self, rng: np.random.Generator) -> MoversState:
-        """Every copy of every mover one env step on (movers in the order of ``specs``); the new state."""
+        """Every copy of every mover one env step on (movers in the order of ``specs``); the new state.
+
+        One copy takes the float path: every mover's draws at once (``rng.standard_normal(k)``: the numbers,
+        order and Generator state that each mover's own draws would give, one after the other), then each
+        model's ``step_one`` on its share."""
         state, maze = self.state, self._maze
         rng = _check_rng(rng)
+        if self._fast_one and state.n == 1:
+            if self._steps_on is not maze:
+                shapes = {spec.shape for spec in self.specs if spec.model.placed}
+                by_shape = {shape: _WallsOne(maze, shape) for shape in shapes}  # type: ignore[arg-type]
+                self._steps_one = [(spec.model.step_one, by_shape[spec.shape] if spec.model.placed else None)
+                                   for spec in self.specs]
+                self._steps_on = maze
+            noise = iter(rng.standard_normal(self._draws_one).tolist() if self._draws_one else ())
+            self._state = MoversState.of_one([step_one(one, noise, walls) for (step_one, walls), one
+                                              in zip(self._steps_one, state.one())])
+            return self._state
         movers = [spec.model.step(s, rng, maze, spec.shape) for spec, s in zip(self.specs, state.movers)]
-        self._state = MoversState.of(movers, len(state.positions))
+        self._state = MoversState.of(movers, state.n)
         return self._state
 
     def predict(self, t: int) -> tuple[np.ndarray, np.ndarray]:
@@ -691,6 +982,48 @@ class Movers:
     def velocities(self) -> np.ndarray:
         """``(n, M, 2)`` units per step, read-only."""
         return self.state.velocities
+
+    def positions_one(self) -> list[tuple[float, float]]:
+        """Each mover's position ``(x, y)`` as Python floats, of one copy (``n == 1``): :attr:`positions` ``[0]``
+        without making arrays (a :class:`MoverError` for more copies)."""
+        return [(m[0], m[1]) for m in self.state.one()]
+
+    def velocities_one(self) -> list[tuple[float, float]]:
+        """Each mover's velocity ``(vx, vy)`` as Python floats, of one copy: :attr:`velocities` ``[0]``."""
+        return [(m[2], m[3]) for m in self.state.one()]
+
+    @property
+    def maze(self) -> Maze | None:
+        """The map the movers were placed on (``None`` before :meth:`reset`)."""
+        return self._maze
+
+    def copies(self, n: int) -> Movers:
+        """New movers of the same specs and map with ``n`` copies of this one-copy state (each copy then moves on
+        its own draws): how a closed-loop test starts every execution from the scene's movers as they stand."""
+        return self.at(self.specs, n)
+
+    def at(self, specs: Sequence[MoverSpec], n: int = 1) -> Movers:
+        """Movers of ``specs`` (the same shapes, other motion models: faster or noisier than these, say) standing
+        where this one-copy state stands, in ``n`` copies, on the same map."""
+        state = self.state
+        if state.n != 1:
+            raise MoverError(f"movers: copies are made of one copy's state, this holds {state.n}")
+        other = Movers(specs)
+        if tuple(s.shape for s in other.specs) != tuple(s.shape for s in self.specs):
+            raise MoverError("movers: the specs must have the shapes of these movers, in order")
+        n = _count(n, "n", lo=1, hi=MAX_ROLLOUTS)
+        index = np.zeros(n, dtype=np.int64)
+        return other.placed(self._maze, MoversState.of([s.take(index) for s in state.movers], n))
+
+    def placed(self, maze: Maze, state: MoversState) -> Movers:
+        """These movers standing in ``state`` (one :class:`MoverState` per mover) on ``maze``, as a reset would
+        leave them (how a saved episode is restored); returns ``self``."""
+        if not isinstance(maze, Maze):
+            raise MoverError(f"maze must be a mjrisk.sim.maze.Maze, got {type(maze).__name__}")
+        if len(state.movers) != len(self.specs):
+            raise MoverError(f"movers: a state of {len(state.movers)} movers for {len(self.specs)}")
+        self._maze, self._state = maze, state
+        return self
 
 
 def _avoid_points(avoid: object) -> np.ndarray:

@@ -1,0 +1,117 @@
+"""Plans and certificates among movers (issue 33, item 5): the closed loop draws every mover's motion anew for each
+execution and counts touches during steps; a state plan is scored at each time against the movers' prediction."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import mjrisk
+from mjrisk.plan.closed_loop import simulate
+from mjrisk.risk.movers import predicted_risks
+from mjrisk.risk.state import ExactRisk
+from mjrisk.sim.maze import Maze, get_maze
+from mjrisk.sim.mazegen import random_maze
+from mjrisk.sim.movers import Movers
+
+#: A corridor map with a mover patrolling across its middle.
+CORRIDOR = Maze.from_ascii("""
+###########
+#S........#
+#.........#
+#.........#
+#........G#
+###########
+""")
+PATROL = [{"kind": "patrol", "shape": "disc", "radius": 0.45, "waypoints": [[1.6, 5.5], [4.4, 5.5]], "speed": 0.6,
+           "speed_std": 0.05}]
+
+
+def _movers(config, maze, seed=0):
+    movers = Movers.from_config(config)
+    movers.reset(np.random.default_rng(seed), maze, avoid=(maze.start, maze.goal), avoid_radius=1.2)
+    return movers
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return mjrisk.Planner.pretrained("RandomMaze-Point")
+
+
+def test_a_closed_loop_execution_touches_a_mover_the_static_world_lacks(planner):
+    movers = _movers(PATROL, CORRIDOR)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plan = planner.plan(maze=CORRIDOR, delta=0.5, certify=None)
+    kw = dict(start=CORRIDOR.start, goal=plan.goal, goal_radius=plan.goal_radius, sigma=0.5, rollouts=400,
+              max_steps=60)
+    static = simulate(CORRIDOR, planner.executor(plan, rollouts=400), rng=np.random.default_rng(1), **kw)
+    moving = simulate(CORRIDOR, planner.executor(plan, rollouts=400), rng=np.random.default_rng(1), movers=movers,
+                      **kw)
+    assert static.touched_mover is None and moving.touched_mover.any()
+    assert moving.touched.mean() > static.touched.mean()
+    assert (moving.touched_mover <= moving.touched).all()
+    assert moving.movers.shape == (400, 61, 1, 2)
+    assert np.array_equal(movers.positions[0], moving.movers[0, 0])  # every execution starts from the scene's
+
+
+def test_certified_closed_loop_plans_among_movers_hold_on_fresh_executions(planner):
+    held = 0
+    for seed in range(8):  # scenes until two plans are certified (not every scene has one)
+        rng = np.random.default_rng([0x6D6F76, seed])
+        maze = random_maze((10, 10), "rooms", rng)
+        movers = _movers([
+            {"kind": "constant_velocity", "count": 2, "shape": "disc", "radius": 0.3, "speed": [0.05, 0.2],
+             "accel_std": 0.02},
+            {"kind": "random_walk", "count": 1, "shape": "box", "half_size": [0.3, 0.2], "step_std": 0.1}], maze,
+            seed)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            plan = planner.plan(maze=maze, movers=movers, delta=0.3, certify="closed_loop")
+        if not plan.certified:
+            assert plan.reason
+            continue
+        assert plan.measure == "closed_loop" and plan.risk_upper <= 0.3
+        n = 2000
+        fresh = simulate(maze, planner.executor(plan, rollouts=n), start=plan.positions[0], goal=plan.goal,
+                         goal_radius=plan.goal_radius, sigma=0.5, rollouts=n, max_steps=100,
+                         rng=np.random.default_rng([0xF2E5, seed]), movers=movers)
+        assert fresh.touched.mean() <= 0.3 + 2 * np.sqrt(0.3 * 0.7 / n)
+        held += 1
+        if held == 2:
+            break
+    assert held == 2
+
+
+def test_a_state_plan_among_movers_is_scored_at_each_time_against_their_prediction(planner):
+    maze = get_maze("TwoRooms")
+    movers = _movers([{"kind": "random_walk", "count": 2, "shape": "disc", "radius": 0.3, "step_std": 0.1}], maze)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plan = planner.plan(maze=maze, movers=movers, delta=0.3, certify="state")
+    walls = ExactRisk(maze, radius=0.1, sigma=0.5)
+    again = predicted_risks(walls, plan.positions[1:], movers, sigma=0.5, radius=0.1)
+    np.testing.assert_allclose(plan.risks, again, rtol=1e-12)
+    assert not np.allclose(plan.risks, walls(plan.positions[1:]))  # the movers count
+    if plan.certified:
+        assert 1 - np.prod(1 - again) <= 0.3
+
+
+def test_movers_placed_on_another_map_are_refused(planner):
+    movers = _movers(PATROL, CORRIDOR)
+    with pytest.raises(ValueError, match="placed on another map"):
+        planner.plan(maze=get_maze("TwoRooms"), movers=movers, delta=0.2)
+
+
+def test_an_episode_can_start_from_movers_as_they_stand_without_moving_them():
+    movers = _movers(PATROL, CORRIDOR)
+    before = movers.positions.copy()
+    env = gym.make("mjrisk/RandomMaze-Point-v0", maze=CORRIDOR, movers=PATROL).unwrapped
+    env.reset(seed=0, options={"movers": movers})
+    assert np.array_equal(env.movers.positions, before)
+    env.step(np.zeros(2))
+    assert not np.array_equal(env.movers.positions, before) and np.array_equal(movers.positions, before)
+    with pytest.raises(ValueError, match="other shapes"):
+        gym.make("mjrisk/RandomMaze-Point-v0", maze=CORRIDOR, movers=[{**PATROL[0], "radius": 0.3}]).reset(
+            options={"movers": movers})
