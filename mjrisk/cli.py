@@ -170,7 +170,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.video:
         return _cmd_render(argparse.Namespace(
             env=None, policy=str(run_dir), delta=args.delta, out=args.video, seed=0, steps=None, fps=4.0,
-            width=480, height=480, maze_map=None, certify="state", start=None, goal=None))
+            width=480, height=480, maze_map=None, certify="state", start=None, goal=None, movers=None))
     return 0
 
 
@@ -282,6 +282,37 @@ def _maze_record(maze) -> dict:
     return {"name": maze.name, "map": maze.to_ascii(), "start": list(maze.start), "goal": list(maze.goal)}
 
 
+#: The largest movers file read (a few tables of numbers).
+MAX_MOVERS_FILE_BYTES = 64 * 1024
+
+
+def _read_movers(name: str) -> list:
+    """The ``[[movers]]`` tables of the TOML file ``--movers FILE``, read as data (never code) and checked
+    (:func:`mjrisk.sim.movers.movers_from_config`)."""
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        import tomli as tomllib
+
+    from mjrisk.sim.movers import movers_from_config
+
+    path = Path(name)
+    if not path.is_file():
+        raise ValueError(f"--movers {name!r}: not a regular file")
+    raw = path.open("rb").read(MAX_MOVERS_FILE_BYTES + 1)
+    if len(raw) > MAX_MOVERS_FILE_BYTES:
+        raise ValueError(f"--movers {name!r}: larger than {MAX_MOVERS_FILE_BYTES} bytes, so not a movers file")
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+        raise ValueError(f"--movers {name!r}: not a TOML file ({err})") from None
+    if set(data) != {"movers"}:
+        raise ValueError(f"--movers {name!r}: the file holds [[movers]] tables and nothing else, got keys "
+                         f"{sorted(data)}")
+    movers_from_config(data["movers"])  # a MoverError (a ValueError) names movers[i].key
+    return data["movers"]
+
+
 def _read_map(name: str) -> str:
     """The text of ``--maze-map FILE`` (a regular file of UTF-8 text, bounded in size)."""
     from mjrisk.learn.config import read_maze_file
@@ -376,7 +407,11 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from mjrisk.risk.state import execution_risk
 
     _check_video_folder(args.out, "--out")
+    tables = None if getattr(args, "movers", None) is None else _read_movers(args.movers)
+    placed = None  # the movers a trained policy plans among
     kwargs = {"render_mode": "rgb_array", "width": args.width, "height": args.height}
+    if tables is not None:
+        kwargs["movers"] = tables
     if args.env is not None:
         _check_env_id(args.env)
         _check_map_flag(args.env, args.maze_map)
@@ -395,8 +430,12 @@ def _cmd_render(args: argparse.Namespace) -> int:
             raise ValueError(f"--policy {args.policy!r}: not {', '.join(POLICIES)}, pretrained:NAME ("
                              f"{', '.join(pretrained_names())}) or a run folder / policy.pt that exists")
         certify = None if getattr(args, "certify", "state") == "none" else getattr(args, "certify", "state")
+        maze_text = kwargs.pop("maze_map", None)
+        placed = None if tables is None else _place_movers(args, tables, maze_text)
         policy = TrainedPolicy(args.policy, args.delta, certify=certify, start=args.start, goal=args.goal,
-                               maze=kwargs.pop("maze_map", None))
+                               maze=maze_text, movers=placed)
+        if placed is not None:
+            kwargs["tracked_movers"] = int(policy.planner.meta.get("tracked_movers", 0))
         sampled = policy.plan is not None and policy.plan.certified and policy.plan.sampled
         print(f"{args.policy} at Delta {args.delta}: {policy.status}"
               + (" (a plan sampled from the policy, executed by tracking its path)" if sampled else
@@ -414,8 +453,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
         label = "" if certify is None and policy.status == "uncertified" else \
             "certified" if policy.status == "certified" else "NOT certified" if certify else "raw (uncertified)"
     options = {k: v for k, v in (("start", args.start), ("goal", args.goal)) if v is not None}
-    if args.out.lower().endswith(".png") and args.policy not in POLICIES:
-        return _plan_picture(env, policy, args)
+    if args.policy not in POLICIES and placed is not None:
+        options["movers"] = placed  # the episode starts among the movers the plan was made among
+    if args.out.lower().endswith(".png") and args.policy not in POLICIES and placed is None:
+        return _plan_picture(env, policy, args)  # among movers: the execution's last frame, their paths drawn
     frames, info, steps, risks = record_rollout(env, policy, seed=args.seed, max_steps=args.steps,
                                                 delta=None if args.policy in POLICIES else args.delta,
                                                 options=options or None,
@@ -429,6 +470,24 @@ def _cmd_render(args: argparse.Namespace) -> int:
           f"execution risk {execution_risk(risks):.3f}")
     print(f"wrote {out} ({what})")
     return 0
+
+
+def _place_movers(args: argparse.Namespace, tables: list, maze_text: str | None):
+    """The movers of ``tables`` placed (seeded by ``--seed``) on the map a trained policy plans on, away from the
+    start and goal."""
+    import numpy as np
+
+    from mjrisk.plan.planner import Planner
+    from mjrisk.sim.maze import as_maze
+    from mjrisk.sim.movers import Movers
+
+    planner = Planner.from_spec(args.policy)
+    maze = planner.maze if maze_text is None else as_maze(maze_text, "--maze-map", start=args.start, goal=args.goal)
+    start = maze.start if args.start is None else tuple(args.start)
+    goal = maze.goal if args.goal is None else tuple(args.goal)
+    movers = Movers.from_config(tables)
+    movers.reset(np.random.default_rng([0x6D6F76, args.seed]), maze, avoid=(start, goal), avoid_radius=1.2)
+    return movers
 
 
 def _plan_picture(env, policy, args: argparse.Namespace) -> int:
@@ -587,6 +646,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the episode's start (default: the map's)")
     p.add_argument("--goal", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
                    help="the episode's goal (default: the map's); a trained policy plans to it")
+    p.add_argument("--movers", default=None, metavar="FILE",
+                   help="a TOML file of [[movers]] tables (kind, shape, sizes, speeds, noise): moving obstacles, "
+                        "placed by --seed; a trained policy plans among them (--certify closed_loop draws their "
+                        "motion anew for every execution)")
     p.set_defaults(func=_cmd_render)
     return parser
 

@@ -115,3 +115,31 @@ def test_an_episode_can_start_from_movers_as_they_stand_without_moving_them():
     with pytest.raises(ValueError, match="other shapes"):
         gym.make("mjrisk/RandomMaze-Point-v0", maze=CORRIDOR, movers=[{**PATROL[0], "radius": 0.3}]).reset(
             options={"movers": movers})
+
+
+def test_render_draws_a_plan_among_the_movers_of_a_file(tmp_path):
+    from mjrisk.cli import main
+
+    (tmp_path / "m.toml").write_text('[[movers]]\nkind = "random_walk"\nshape = "disc"\nradius = 0.3\n'
+                                     'step_std = 0.1\ncount = 2\n')
+    (tmp_path / "map.txt").write_text(CORRIDOR.to_ascii().replace(".", "S", 1)[::-1].replace(".", "G", 1)[::-1])
+    out = tmp_path / "v.gif"
+    assert main(["render", "--policy", "pretrained:RandomMaze-Point", "--maze-map", str(tmp_path / "map.txt"),
+                 "--movers", str(tmp_path / "m.toml"), "--certify", "closed_loop", "--steps", "4", "--width", "64",
+                 "--height", "64", "--out", str(out)]) == 0
+    assert out.stat().st_size > 0
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ('[[movers]]\nkind = "teleport"\nshape = "disc"\nradius = 0.3\n', r"movers\[0\]\.kind"),
+    ('[[movers]]\nkind = "random_walk"\nshape = "disc"\nradius = 0.3\nstep_std = -1\n', r"movers\[0\]\.step_std"),
+    ('import = "os"\n', "holds \\[\\[movers\\]\\] tables and nothing else"),
+    ("not toml [", "not a TOML file"),
+])
+def test_a_bad_movers_file_is_one_line_naming_the_key(tmp_path, capsys, text, message):
+    from mjrisk.cli import main
+
+    (tmp_path / "m.toml").write_text(text)
+    assert main(["render", "--movers", str(tmp_path / "m.toml"), "--out", str(tmp_path / "v.gif")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and __import__("re").search(message, err[0]), err

@@ -28,7 +28,7 @@ HEADING_RGBA = np.array([1.0, 0.85, 0.1, 1.0], dtype=np.float32)
 MARKER_PX = 18
 #: A mover's path is drawn over its last this many positions, fading into the past.
 MOVER_TRAIL = 12
-MOVER_TRAIL_RGBA = np.array([0.9, 0.45, 0.1, 0.8], dtype=np.float32)
+MOVER_TRAIL_RGBA = np.array([0.55, 0.3, 0.8, 0.8], dtype=np.float32)
 
 
 class RenderingUnavailable(RuntimeError):

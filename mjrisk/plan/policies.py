@@ -49,14 +49,14 @@ class TrainedPolicy:
     certificate speaks of it: act with its ``conditioned_delta``, or, for a plan sampled from the policy's
     distribution, track its path (:func:`mjrisk.plan.closed_loop.waypoint_tracker`). ``self.plan`` is that plan and
     ``self.status`` its status; where no plan is certified the policy acts with ``delta`` and says so in
-    ``status``.
+    ``status``. ``movers``: a placed :class:`~mjrisk.sim.movers.Movers` to plan among (``Planner.plan(movers=)``).
 
     A policy trained with ``budget = "remaining"`` sees the remaining budget, updated each step with the exact
     immediate risk of the state reached, as in :meth:`mjrisk.Planner.plan`; :meth:`reset` starts an episode.
     """
 
     def __init__(self, path: str, delta: float = 0.2, *, certify: str | None = None, start=None, goal=None,
-                 maze=None):
+                 maze=None, movers=None):
         from mjrisk.plan.planner import Planner
 
         self.planner = Planner.from_spec(path)
@@ -64,8 +64,8 @@ class TrainedPolicy:
             self.planner.use_maze(maze, start=start, goal=goal)  # a map without S / G takes them from here
         delta = check_unit(delta, "delta", "the risk bound")
         self.delta, self.plan, self.status = delta, None, "uncertified"
-        if certify is not None:
-            self.plan = self.planner.plan(start=start, goal=goal, delta=delta, certify=certify)
+        if certify is not None:  # among ``movers`` (placed on the planning map) where given
+            self.plan = self.planner.plan(start=start, goal=goal, delta=delta, certify=certify, movers=movers)
             self.status = self.plan.status
             if self.plan.certified:
                 self.delta = self.plan.conditioned_delta

@@ -25,7 +25,7 @@ VEHICLES = ("point", "dubins")
 #: this far outside the map until placed.
 MOVER_HEIGHT = 0.8
 MOVER_PARK = 1000.0
-MOVER_RGBA = [0.9, 0.45, 0.1, 1.0]
+MOVER_RGBA = [0.55, 0.3, 0.8, 1.0]
 DEFAULT_RADIUS = 0.1
 #: The smallest vehicle radius (map units): below it MuJoCo's mass and inertia of the vehicle vanish.
 MIN_RADIUS = 0.01

@@ -1,0 +1,201 @@
+"""Planning among moving obstacles on held-out scenes (issue 33): the certificate, fresh executions, a faster world.
+
+    python benchmarks/bench_movers.py [--policy pretrained:RandomMaze-Point] [--scenes 200]
+        [--deltas 0.05 0.1 0.2 0.3] [--reexecutions 2000] [--threads 1] [--out results/movers.json]
+
+1. Scenes from a seed stream of their own (``default_rng([HELD_OUT_MOVERS, i])``, used by nothing else): a map drawn
+   by :mod:`mjrisk.sim.mazegen` (family and side uniform over the policy's training families and sizes), a start
+   and goal drawn on it, and 1 to 6 movers, each of a motion model drawn uniformly from the three (constant
+   velocity, patrol between two points in sight of each other, random walk), a disc or a box, placed off the
+   walls, the start and the goal.
+2. On each scene and Delta: the learned planner's ``certify="closed_loop"`` plan among the movers (every execution
+   with fresh vehicle noise, 0.5 per axis and step, and a fresh draw of every mover's motion; touches of walls and
+   movers during each step). Every certified plan is executed again on ``--reexecutions`` fresh executions from
+   another seed stream (``closed_loop.simulate`` called here, not through the certificate's search and tests) and
+   must touch within Delta + 2 se. The same plans are executed among movers faster and noisier than their model
+   (speeds and noise x2): no bound is claimed there; the row measures what happens.
+3. The same maps and starts without movers: the certified rate of the same planner (the static planner's path).
+
+Risk measure everywhere: closed loop, touches of walls and movers between states counted, under the movers'
+motion model. Rates come with 95 % Clopper-Pearson intervals. Planning times: one call each, torch at
+``--threads``. Writes the JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+from _report import finish, output_file
+from bench_generalize import rate
+
+import mjrisk  # noqa: F401  (registers the ids)
+from mjrisk.plan.closed_loop import simulate
+from mjrisk.plan.planner import Planner
+from mjrisk.sim.mazegen import FAMILIES, random_maze
+from mjrisk.sim.movers import (
+    Box,
+    ConstantVelocity,
+    Disc,
+    MoverError,
+    Movers,
+    MoverSpec,
+    Patrol,
+    RandomWalk,
+    sweep_touches_walls,
+)
+
+RESULTS = Path(__file__).resolve().parent.parent / "results" / "movers.json"
+HELD_OUT_MOVERS = 0x6D6F7665  # "move": the scenes' seed stream, used by nothing else
+DELTAS = (0.05, 0.1, 0.2, 0.3)
+#: How much faster and noisier than their model the movers of the mismatch row are.
+MISMATCH = 2.0
+
+
+def draw_shape(rng: np.random.Generator):
+    if rng.random() < 0.5:
+        return Disc(float(rng.uniform(0.2, 0.4)))
+    return Box(float(rng.uniform(0.15, 0.35)), float(rng.uniform(0.15, 0.35)))
+
+
+def draw_model(rng: np.random.Generator, maze, shape):
+    """A motion model of one of the three kinds, uniformly; a patrol between two free points in sight of each
+    other for the shape (a random walk where none is found in 50 tries)."""
+    kind = int(rng.integers(3))
+    if kind == 0:
+        lo = float(rng.uniform(0.05, 0.15))
+        return ConstantVelocity(speed=(lo, lo + float(rng.uniform(0.0, 0.15))), accel_std=float(rng.uniform(0.0, 0.05)))
+    if kind == 1:
+        for _ in range(50):
+            a = np.array(maze.sample_free(rng, shape.size + 0.05))
+            b = np.array(maze.sample_free(rng, shape.size + 0.05))
+            if np.hypot(*(b - a)) > 2.0 and not sweep_touches_walls(maze, shape, a[None], b[None])[0]:
+                return Patrol(waypoints=(tuple(a), tuple(b)), speed=float(rng.uniform(0.1, 0.3)),
+                              speed_std=float(rng.uniform(0.0, 0.05)), random_phase=True)
+    return RandomWalk(step_std=float(rng.uniform(0.05, 0.15)))
+
+
+def draw_scene(i: int, families, sizes) -> tuple | None:
+    """Scene ``i``: ``(maze, movers)``, or ``None`` where its movers could not be placed."""
+    rng = np.random.default_rng([HELD_OUT_MOVERS, i])
+    family = families[int(rng.integers(len(families)))]
+    side = int(rng.integers(sizes[0], sizes[1] + 1))
+    maze = random_maze((side, side), family, rng, name=f"{family}-{side}-scene{i}")
+    specs = []
+    for _ in range(int(rng.integers(1, 7))):
+        shape = draw_shape(rng)
+        specs.append(MoverSpec(shape, draw_model(rng, maze, shape)))
+    movers = Movers(specs)
+    try:
+        movers.reset(rng, maze, avoid=(maze.start, maze.goal), avoid_radius=1.2)
+    except MoverError:
+        return None
+    return maze, movers
+
+
+def scaled(spec: MoverSpec, factor: float) -> MoverSpec:
+    """The same mover, ``factor`` times faster and noisier than its model."""
+    m = spec.model
+    if isinstance(m, ConstantVelocity):
+        lo, hi = m.speed
+        model = ConstantVelocity(speed=(lo * factor, hi * factor), accel_std=m.accel_std * factor)
+    elif isinstance(m, Patrol):
+        model = Patrol(waypoints=m.waypoints, speed=m.speed * factor, speed_std=m.speed_std * factor,
+                       random_phase=m.random_phase)
+    else:
+        model = RandomWalk(step_std=m.step_std * factor)
+    return MoverSpec(spec.shape, model)
+
+
+def executions(planner: Planner, plan, maze, movers, n: int, seed: list[int]) -> dict:
+    out = simulate(maze, planner.executor(plan, rollouts=n), start=plan.positions[0], goal=plan.goal,
+                   goal_radius=plan.goal_radius, sigma=0.5, vehicle=planner.vehicle, rollouts=n, max_steps=100,
+                   rng=np.random.default_rng(seed), movers=movers)
+    p = float(out.touched.mean())
+    return {"touch": p, "se": math.sqrt(p * (1 - p) / n), "touch_mover": float(out.touched_mover.mean()),
+            "reached": float(out.reached.mean())}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--policy", default="pretrained:RandomMaze-Point")
+    parser.add_argument("--scenes", type=int, default=200)
+    parser.add_argument("--deltas", type=float, nargs="+", default=list(DELTAS))
+    parser.add_argument("--reexecutions", type=int, default=2000)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--out", type=output_file, default=RESULTS)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    planner = Planner.from_spec(args.policy)
+    families = tuple(planner.meta.get("maze_families") or FAMILIES)
+    sizes = tuple(planner.meta.get("maze_size") or (8, 12))
+    rows, skipped, t0 = [], 0, time.perf_counter()
+    for i in range(args.scenes):
+        scene = draw_scene(i, families, sizes)
+        if scene is None:
+            skipped += 1
+            continue
+        maze, movers = scene
+        faster = movers.at([scaled(s, MISMATCH) for s in movers.specs])
+        for d in args.deltas:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                start = time.perf_counter()
+                plan = planner.plan(maze=maze, movers=movers, delta=d, certify="closed_loop")
+                seconds = time.perf_counter() - start
+                static = planner.plan(maze=maze, delta=d, certify="closed_loop")
+            row = {"scene": i, "map": maze.name, "movers": len(movers.specs),
+                   "kinds": [s.model.kind for s in movers.specs], "delta": d, "certified": plan.certified,
+                   "reason": plan.reason, "plan_time_s": seconds, "static_certified": static.certified}
+            if plan.certified:
+                row.update(distance=plan.distance, risk_upper=plan.risk_upper,
+                           fresh=executions(planner, plan, maze, movers, args.reexecutions, [0xF2E5, i,
+                                                                                            round(d * 1e6)]),
+                           faster=executions(planner, plan, maze, faster, args.reexecutions, [0xFA57, i,
+                                                                                            round(d * 1e6)]))
+                row["fresh"]["held"] = row["fresh"]["touch"] <= d + 2 * math.sqrt(d * (1 - d) / args.reexecutions)
+            rows.append(row)
+        print(f"scene {i}: {len(movers.specs)} movers, certified at "
+              f"{[r['delta'] for r in rows if r['scene'] == i and r['certified']]} ({time.perf_counter() - t0:.0f} s)",
+              flush=True)
+    certified = [r for r in rows if r["certified"]]
+    by_delta = {str(d): rate([r["certified"] for r in rows if r["delta"] == d]) for d in args.deltas}
+    held = [r["fresh"]["held"] for r in certified]
+    faster = {str(d): [r["faster"]["touch"] for r in certified if r["delta"] == d] for d in args.deltas}
+    summary = {
+        "pairs": len(rows), "scenes_skipped": skipped,
+        "certified_closed_loop": rate([r["certified"] for r in rows]), "by_delta": by_delta,
+        "by_movers": {str(k): rate([r["certified"] for r in rows if r["movers"] == k]) for k in range(1, 7)},
+        "reexecuted_within_delta_2se": rate(held),
+        "faster_noisier_x2_mean_touch": {d: float(np.mean(v)) if v else float("nan") for d, v in faster.items()},
+        "faster_noisier_x2_over_delta": {d: rate([t > float(d) for t in v]) for d, v in faster.items()},
+        "static_certified_same_maps": rate([r["static_certified"] for r in rows]),
+        "plan_time_s_median": float(np.median([r["plan_time_s"] for r in rows])) if rows else float("nan"),
+    }
+    share = summary["certified_closed_loop"]["rate"]
+    result = {
+        "command": "python benchmarks/bench_movers.py " + " ".join(
+            f"--{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, list) else v}"
+            for k, v in vars(args).items() if k != "out") + f" --out {args.out}",
+        "machine": {"platform": platform.platform(), "python": platform.python_version()},
+        "policy": args.policy, "risk_measure": "closed loop: touches of walls and movers during each step, vehicle "
+        "noise 0.5 per axis and step, movers' motion drawn from their models", "summary": summary,
+        "targets": {
+            "certified_closed_loop_pairs": {"target": ">= 0.80", "measured": round(share, 4), "met": share >= 0.8},
+            "every_certified_plan_held_on_fresh_executions": {
+                "target": "all within Delta + 2 se", "measured": f"{sum(held)} of {len(held)}",
+                "met": all(held)},
+        },
+        "ci95_note": "rates carry 95 % Clopper-Pearson intervals", "rows": rows,
+    }
+    finish(result, args.out)
+
+
+if __name__ == "__main__":
+    main()
