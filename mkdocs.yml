@@ -8,6 +8,7 @@ nav:
   - Any map, any goal: any-map.md
   - Training: training.md
   - Certified planning: certified-planning.md
+  - Moving obstacles: movers.md
   - Evaluation, IRA, reproduction: evaluation.md
   - Speed: speed.md
   - API reference: api.md

@@ -245,8 +245,16 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         print(f"{planner.env_id} plans on any map; without --maze-map, on the one its env draws with seed "
               f"{DRAWN_MAP_SEED}: {_where(planner.maze)}", file=sys.stderr)
     certify = None if args.certify == "none" else args.certify
+    print(f"evaluating {planner.env_id} at Delta {args.deltas}: a plan, {args.repeats} timed repeats and "
+          f"{args.rollouts} closed-loop executions each ...", file=sys.stderr)
+
+    def progress(row: dict) -> None:
+        print(f"  Delta {row['delta']:g}: {row['certification']}, distance {row['distance']:.3f}, "
+              f"{row['plan_time_s']:.3f} s a plan, closed loop {row['risk_closed_loop']:.3f}", file=sys.stderr,
+              flush=True)
+
     rows = evaluate_policy(planner, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
-                           certify=certify, ceiling=args.ceiling)
+                           certify=certify, ceiling=args.ceiling, on_row=progress)
     for row in rows:  # mark every risk above its bound
         row["over_bound"] = ",".join(k for k in ("risk", "risk_exact", "risk_closed_loop")
                                      if row.get(k, 0.0) > row["delta"]) or "-"

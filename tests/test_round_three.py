@@ -417,3 +417,14 @@ def test_a_plan_saved_as_json_holds_its_path_certificate_and_map(tmp_path):
     from mjrisk.risk.state import execution_risk, immediate_risk  # re-scored on the saved map: the same risk
 
     assert execution_risk(immediate_risk(maze, np.array(data["positions"])[1:])) == pytest.approx(plan.risk)
+
+
+# ---------------------------------------------------------------------- 19. progress on the long steps
+def test_eval_reports_each_bound_as_it_is_done(capsys):
+    from mjrisk.cli import main
+
+    assert main(["eval", "--pretrained", "OneObstacle-Point", "--deltas", "0.1", "0.2", "--repeats", "1",
+                 "--rollouts", "20"]) == 0
+    err = capsys.readouterr().err
+    assert "evaluating mjrisk/OneObstacle-Point-v0" in err
+    assert "Delta 0.1: certified" in err and "Delta 0.2: certified" in err

@@ -162,7 +162,7 @@ def _paper_way(env, positions: np.ndarray, sigma: float, rng: np.random.Generato
 
 
 def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, rollouts: int = 500,
-                    seed: int = 0, certify: str | None = None, ceiling: float | None = None,
+                    seed: int = 0, certify: str | None = None, ceiling: float | None = None, on_row=None,
                     ) -> list[dict[str, float]]:
     """Score a trained policy at each bound: path, planning time, paper-way and closed-loop risk.
 
@@ -170,7 +170,8 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
     :meth:`mjrisk.Planner.plan`. The
     closed loop executes the plan as its certificate speaks of it (:meth:`mjrisk.Planner.executor`: the policy
     conditioned on the plan's ``conditioned_delta``, or a tracker of a sampled plan's path), with noise from
-    other streams than the certification's, so a certified plan is scored on fresh rollouts.
+    other streams than the certification's, so a certified plan is scored on fresh rollouts. ``on_row(row)`` is
+    called as each bound's row is done (progress).
     """
 
     env = planner.make_env().unwrapped
@@ -194,6 +195,8 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
 
         row.update(closed_loop_scores(env, make_controller, env.maze.start, sigma, rollouts, seed, d))
         rows.append(row)
+        if on_row is not None:
+            on_row(row)
     return rows
 
 
