@@ -20,3 +20,5 @@ plugins:
           options:
             show_source: false
             docstring_style: sphinx
+            scoped_crossrefs: true
+            relative_crossrefs: true

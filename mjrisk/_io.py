@@ -3,9 +3,9 @@ so a failure or a kill at any moment leaves the previous file intact; and the lo
 only writer of a run folder.
 
 A write goes through a symlink to its target (the link stays), and never replaces what is not a regular file
-(a FIFO, a device, a folder): that is refused with :class:`NotRegularFile`. Results are written as strict JSON
-(:func:`write_json`: a number that is not finite, NaN where nothing was measured, is ``null``), which any JSON
-reader parses. Also :func:`is_number`, the test that a value read back from JSON is a number."""
+(a FIFO, a device, a folder): that is refused with [`NotRegularFile`][]. Results are written as strict JSON
+([`write_json`][]: a number that is not finite, NaN where nothing was measured, is ``null``), which any JSON
+reader parses. Also [`is_number`][], the test that a value read back from JSON is a number."""
 
 from __future__ import annotations
 
@@ -123,22 +123,22 @@ def strict_json(obj: Any) -> Any:
 
 def csv_cell(value: Any) -> str:
     """One CSV field: a float in full precision (``repr``), a value never measured (NaN) as an empty field, as
-    :func:`strict_json` writes ``null``: a ``nan`` token parses as a float that no one measured."""
+    [`strict_json`][] writes ``null``: a ``nan`` token parses as a float that no one measured."""
     if isinstance(value, float):
         return "" if math.isnan(value) else repr(value)
     return str(value)
 
 
 def write_json(obj: Any, path: str | os.PathLike) -> None:
-    """``obj`` as strict, indented JSON (:func:`strict_json`), written atomically."""
+    """``obj`` as strict, indented JSON ([`strict_json`][]), written atomically."""
     atomic_write_text(json.dumps(strict_json(obj), indent=2, allow_nan=False) + "\n", path)
 
 
 class FolderLock:
     """An exclusive OS lock (``flock``) on ``folder/.lock``, held while one process writes the folder; it dies with
-    its process, so a killed writer leaves no stale lock, and :meth:`release` removes the file, so a writer that
+    its process, so a killed writer leaves no stale lock, and [`release`][] removes the file, so a writer that
     stopped (finished, failed or interrupted) leaves nothing behind. A second holder is refused with
-    :class:`FolderInUse` naming the process that holds it."""
+    [`FolderInUse`][] naming the process that holds it."""
 
     def __init__(self, folder: str | os.PathLike):
         self._fd: int | None = None  # first: __del__ of a lock whose folder could not be made releases nothing

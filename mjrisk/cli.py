@@ -175,8 +175,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _train_seeds(args: argparse.Namespace) -> int:
-    """``train CONFIG --seeds 0-2``: one run folder per seed, ``--jobs`` runs at a time (:mod:`mjrisk.learn.pool`); the
-    same command again finishes what it finds (each seed's run resumed, or started again, :func:`open_run`)."""
+    """``train CONFIG --seeds 0-2``: one run folder per seed, ``--jobs`` runs at a time ([`mjrisk.learn.pool`][]); the
+    same command again finishes what it finds (each seed's run resumed, or started again, [`open_run`][])."""
     from mjrisk.experiments.sweep import parse_seeds
     from mjrisk.learn.config import ConfigError, TrainConfig, resolve_config
     from mjrisk.learn.cpu import usable_cpus
@@ -296,7 +296,7 @@ MAX_MOVERS_FILE_BYTES = 64 * 1024
 
 def _read_movers(name: str) -> list:
     """The ``[[movers]]`` tables of the TOML file ``--movers FILE``, read as data (never code) and checked
-    (:func:`mjrisk.sim.movers.movers_from_config`)."""
+    ([`mjrisk.sim.movers.movers_from_config`][])."""
     try:
         import tomllib
     except ImportError:  # Python 3.10

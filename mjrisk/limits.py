@@ -2,7 +2,7 @@
 
 Each ceiling is far above any use measured, and turns a mistyped size into a clear error before any work, instead
 of hours of running or a memory error; each floor is where a computation stops meaning what it says. Readers
-import them from here: :mod:`mjrisk.plan.planner`, :mod:`mjrisk.risk.state`, :mod:`mjrisk.learn.config` and the
+import them from here: `mjrisk.plan.planner`, [`mjrisk.risk.state`][], `mjrisk.learn.config` and the
 command line.
 """
 
@@ -29,7 +29,7 @@ MAX_EPOCHS = 1_000_000
 MAX_STEPS_PER_EPOCH = 1_000_000
 #: Risk bounds evaluated per epoch (3 by default).
 MAX_EVAL_DELTAS = 64
-#: Moving obstacles of one scene (:mod:`mjrisk.sim.movers`), every table's ``count`` together: each costs a
+#: Moving obstacles of one scene ([`mjrisk.sim.movers`][]), every table's ``count`` together: each costs a
 #: wall test of every copy each step.
 MAX_MOVERS = 32
 #: A mover's radius or half side, in map units: the least, a thousandth of a cell (a mover smaller is a point no

@@ -428,3 +428,17 @@ def test_eval_reports_each_bound_as_it_is_done(capsys):
     err = capsys.readouterr().err
     assert "evaluating mjrisk/OneObstacle-Point-v0" in err
     assert "Delta 0.1: certified" in err and "Delta 0.2: certified" in err
+
+
+# ---------------------------------------------------------------------- 17. the API page's cross-references
+def test_docstrings_cross_reference_in_markdown_not_rest_roles():
+    """mkdocstrings reads [`name`][identifier] links (an unresolved one fails `mkdocs build --strict`, which CI
+    runs); a reST role such as :class:`Maze` was printed literally on the API page (126 of them)."""
+    import re
+
+    roles = re.compile(r":(class|meth|attr|func|mod|data|exc|obj):`")
+    found = [f"{p.relative_to(ROOT)}:{n}" for p in sorted((ROOT / "mjrisk").rglob("*.py"))
+             for n, line in enumerate(p.read_text().splitlines(), 1) if roles.search(line)]
+    assert not found, found[:10]
+    config = (ROOT / "mkdocs.yml").read_text()
+    assert "scoped_crossrefs: true" in config  # [`plan`][] in a docstring of Planner links its method

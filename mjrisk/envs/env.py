@@ -1,7 +1,7 @@
 """The gymnasium environment: a vehicle in a maze, rewarded for approaching the goal, scored for risk.
 
-The scene (:mod:`mjrisk.sim.scene`) knows the geometry, the mover (:mod:`mjrisk.sim.physics`) moves the vehicle
-through it, the risk estimators (:mod:`mjrisk.risk.state`) score positions; this module composes them into the
+The scene ([`mjrisk.sim.scene`][]) knows the geometry, the mover ([`mjrisk.sim.physics`][]) moves the vehicle
+through it, the risk estimators ([`mjrisk.risk.state`][]) score positions; this module composes them into the
 gymnasium contract.
 """
 
@@ -64,16 +64,16 @@ class MazeEnv(gym.Env):
     Two risk models (``risk_model``) define ``info["risk"]``:
 
     - ``"state"`` (the paper's): ``r_b(s')``, the probability that a disc at the new position displaced by
-      ``N(0, risk_noise_std^2 I)`` touches a wall (:mod:`mjrisk.risk.state`).
+      ``N(0, risk_noise_std^2 I)`` touches a wall ([`mjrisk.risk.state`][]).
     - ``"swept"``: ``r(s, a)``, the probability that the step's motion from ``s`` to its nominal end (the
       commanded velocity for one step, before any process noise) displaced by the same noise touches a wall on
-      the way (:class:`mjrisk.risk.swept.SweptRisk`): what a closed-loop execution under that noise hits, including
+      the way ([`mjrisk.risk.swept.SweptRisk`][]): what a closed-loop execution under that noise hits, including
       corners cut between states. Monte Carlo only: ``risk_method="mc"`` (MuJoCo capsule queries, the default)
       or ``"numpy"`` (the exact segment test on the same samples). On reset it is the swept risk of standing
       still. Train on it with ``process_noise_std = risk_noise_std`` to learn the closed-loop risk.
 
     Args:
-        maze: a shipped maze name (``"OneObstacle"``, ...) or a :class:`~mjrisk.sim.maze.Maze`.
+        maze: a shipped maze name (``"OneObstacle"``, ...) or a [`Maze`][mjrisk.sim.maze.Maze].
         maze_map: an ASCII map instead of ``maze`` (``#`` wall, ``.`` free, ``S`` start, ``G`` goal).
         start, goal: the map's start and goal ``(x, y)``, in place of its ``S`` / ``G`` cells (``maze_map``
             only; a shipped maze has its own, and ``reset(options={"start": ..., "goal": ...})`` moves them).
@@ -82,13 +82,13 @@ class MazeEnv(gym.Env):
         goal_radius: success distance to the goal (``None``: the vehicle's default).
         random_start: draw each episode's start uniformly from the free space (how the paper trains).
         random_goal: draw each episode's goal uniformly from the free space too, in the start's region (reachable
-            for the vehicle), at least :data:`~mjrisk.sim.maze.MIN_SEPARATION` from the start (and outside the goal
+            for the vehicle), at least `MIN_SEPARATION` from the start (and outside the goal
             region); with ``random_start`` the goal is drawn first and the start in its region.
         risk_model: ``"state"`` or ``"swept"`` (above).
         risk_method: ``"exact"`` (closed form; state model only, its default) or ``"mc"`` (Monte Carlo MuJoCo
             collision queries; the swept model's default), or ``"numpy"`` (swept model only).
         risk_samples: Monte Carlo samples per risk query.
-        render_mode: ``None`` or ``"rgb_array"`` (offscreen; see :mod:`mjrisk.envs.rendering`).
+        render_mode: ``None`` or ``"rgb_array"`` (offscreen; see `mjrisk.envs.rendering`).
         width, height: frame size for rendering.
     """
 
@@ -324,7 +324,7 @@ class MazeEnv(gym.Env):
         return state
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Restore what :meth:`get_state` returned (same environment id and arguments)."""
+        """Restore what [`get_state`][] returned (same environment id and arguments)."""
         self._x, self._y, self._gx, self._gy = state["x"], state["y"], state["gx"], state["gy"]
         self._path_length = state["path_length"]
         self._trail = [tuple(p) for p in state["trail"]]
@@ -383,11 +383,11 @@ class MazeEnv(gym.Env):
 
     @property
     def movers(self):
-        """The env's :class:`~mjrisk.sim.movers.Movers` (their state is this episode's), or ``None``."""
+        """The env's [`Movers`][mjrisk.sim.movers.Movers] (their state is this episode's), or ``None``."""
         return None if self._movers is None else self._movers.movers
 
     def _check_reachable(self, start, goal) -> None:
-        """A :class:`MazeError` where walls separate ``goal`` from ``start`` (regions of the map: the vehicle could
+        """A [`MazeError`][] where walls separate ``goal`` from ``start`` (regions of the map: the vehicle could
         never reach it), at construction and at every reset alike."""
         if self.maze.region_of(start) != self.maze.region_of(goal):
             raise MazeError(f"goal ({goal[0]:g}, {goal[1]:g}) cannot be reached from start ({start[0]:g}, "
@@ -416,7 +416,7 @@ class MazeEnv(gym.Env):
         return self.maze.sample_free(self.np_random, r, avoid=goal, avoid_radius=apart, connected_to=goal), goal
 
     def _warn_high_risk(self, sigma: float) -> None:
-        """A warning where the map's fixed start or goal carries an immediate risk above :data:`HIGH_RISK` at the
+        """A warning where the map's fixed start or goal carries an immediate risk above [`HIGH_RISK`][] at the
         risk noise: a plan from or to it spends most of any bound there."""
         exact = self.risk if isinstance(self.risk, ExactRisk) else \
             make_estimator(self.maze, method="exact", radius=self.scene.radius, sigma=sigma)
@@ -456,8 +456,8 @@ class MazeEnv(gym.Env):
     def batch_observation(self, positions: np.ndarray, theta: np.ndarray, speed: np.ndarray, goal,
                           movers=None) -> np.ndarray:
         """The observations ``(B, obs_dim)`` of vehicles at ``positions`` ``(B, 2)`` with headings and speeds ``(B,)``
-        (the car's; ignored for the point mass) steering to ``goal``: what :meth:`step` returns, for the batched
-        planners (:mod:`mjrisk.plan.closed_loop`). ``movers``: each vehicle's movers ``(positions (B, M, 2),
+        (the car's; ignored for the point mass) steering to ``goal``: what `step` returns, for the batched
+        planners ([`mjrisk.plan.closed_loop`][]). ``movers``: each vehicle's movers ``(positions (B, M, 2),
         velocities (B, M, 2))``, where the env has any."""
         own = self.vehicle.observe_batch(positions, theta, speed)
         pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
@@ -469,7 +469,7 @@ class MazeEnv(gym.Env):
                         dtype=np.float32)
 
     def _tracker(self) -> list[float]:
-        """The tracked movers' part of the observation (:mod:`mjrisk.envs.movers`; none without movers)."""
+        """The tracked movers' part of the observation ([`mjrisk.envs.movers`][]; none without movers)."""
         return [] if self._movers is None else self._movers.features(self._x, self._y)
 
     def _with_trackers(self, low: list[float], high: list[float]) -> gym.spaces.Box:
@@ -480,7 +480,7 @@ class MazeEnv(gym.Env):
         return gym.spaces.Box(np.array(low, np.float32), np.array(high, np.float32), dtype=np.float32)
 
     def _batch_tracker(self, pos: np.ndarray, movers) -> list[np.ndarray]:
-        """:meth:`_tracker` of many vehicles, each with its movers ``(positions (B, M, 2), velocities (B, M, 2))``."""
+        """[`_tracker`][] of many vehicles, each with its movers ``(positions (B, M, 2), velocities (B, M, 2))``."""
         if self._movers is None or not self._movers.tracked:
             return []
         if movers is None:
@@ -503,7 +503,7 @@ class MazeEnv(gym.Env):
 
 
 class CustomMazeEnv(MazeEnv):
-    """:class:`MazeEnv` on a user's ASCII map (``maze_map`` is required); registered as ``mjrisk/Maze-*-v0``."""
+    """[`MazeEnv`][] on a user's ASCII map (``maze_map`` is required); registered as ``mjrisk/Maze-*-v0``."""
 
     def __init__(self, maze_map: str, **kwargs: Any):
         if "maze" in kwargs:

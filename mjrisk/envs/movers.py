@@ -1,10 +1,10 @@
 """The movers of one environment: placed at each reset, moved each step, written into the scene, touched, risked
 and tracked (issue 33).
 
-:class:`EnvMovers` joins the rooms that know movers to an env: :mod:`mjrisk.sim.movers` (shapes and motion),
-the scene's mocap bodies (:func:`mjrisk.sim.scene.add_movers`: ray casts and the camera see them),
-:mod:`mjrisk.sim.mover_touch` (the vehicle's touch of a mover during a step, exact for two linear motions) and
-:mod:`mjrisk.risk.movers` (the immediate risk of touching one). What the env reports of them, each step:
+[`EnvMovers`][] joins the rooms that know movers to an env: [`mjrisk.sim.movers`][] (shapes and motion),
+the scene's mocap bodies (`mjrisk.sim.scene.add_movers`: ray casts and the camera see them),
+[`mjrisk.sim.mover_touch`][] (the vehicle's touch of a mover during a step, exact for two linear motions) and
+[`mjrisk.risk.movers`][] (the immediate risk of touching one). What the env reports of them, each step:
 
 - ``info["mover_collision"]``: the vehicle touched a mover during the step (``info["collision"]``: a wall or a
   mover); movers do not push the vehicle, they only count, as a wall touch counts;
@@ -42,8 +42,8 @@ RISK_CUTOFF_SIGMAS = 8.0
 
 
 def as_movers(value) -> Movers:
-    """``value``, a :class:`~mjrisk.sim.movers.Movers`, a sequence of :class:`~mjrisk.sim.movers.MoverSpec` or a
-    config's tables (:func:`~mjrisk.sim.movers.movers_from_config`), as a fresh :class:`Movers`."""
+    """``value``, a [`Movers`][mjrisk.sim.movers.Movers], a sequence of [`MoverSpec`][mjrisk.sim.movers.MoverSpec] or a
+    config's tables ([`movers_from_config`][mjrisk.sim.movers.movers_from_config]), as a fresh [`Movers`][]."""
     if isinstance(value, Movers):
         return Movers(value.specs)
     if isinstance(value, (list, tuple)) and value and all(isinstance(v, MoverSpec) for v in value):
@@ -75,7 +75,7 @@ class EnvMovers:
 
     # ------------------------------------------------------------------ the scene
     def attach(self, mocap: tuple[int, ...], model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Write the movers into this scene from now on (its mocap bodies, :attr:`Scene.mover_mocap`)."""
+        """Write the movers into this scene from now on (its mocap bodies, `Scene.mover_mocap`)."""
         if len(mocap) != self.count:
             raise ValueError(f"the scene has {len(mocap)} mover bodies for {self.count} movers")
         self._mocap, self._model, self._data = mocap, model, data
@@ -96,7 +96,7 @@ class EnvMovers:
     # ------------------------------------------------------------------ an episode
     def reset(self, rng: np.random.Generator, maze: Maze, start, goal, avoid_radius: float, given=None) -> None:
         """Place every mover on ``maze``, off its walls and away from the episode's start and goal; or, where
-        ``given`` (a placed :class:`~mjrisk.sim.movers.Movers` of the same shapes on this map), start from its
+        ``given`` (a placed [`Movers`][mjrisk.sim.movers.Movers] of the same shapes on this map), start from its
         state (copied: ``given`` itself does not move)."""
         self._rng = rng
         if given is None:
@@ -127,7 +127,7 @@ class EnvMovers:
 
     def risk(self, x: float, y: float) -> float:
         """The movers' part of the immediate risk at ``(x, y)``: the sum over movers of the probability that the
-        noisy vehicle touches it at its position now (closed forms of :mod:`mjrisk.risk.movers`)."""
+        noisy vehicle touches it at its position now (closed forms of [`mjrisk.risk.movers`][])."""
         total = 0.0
         cutoff = RISK_CUTOFF_SIGMAS * math.sqrt(self.variance)
         for (mx, my), is_disc, (a, b), reach in zip(self._pos, self.disc, self.sizes, self._reach):
@@ -143,7 +143,7 @@ class EnvMovers:
 
     # ------------------------------------------------------------------ what the vehicle sees
     def features(self, x: float, y: float) -> list[float]:
-        """The tracker's part of the observation (:data:`TRACK_FEATURES` per tracked mover, nearest first)."""
+        """The tracker's part of the observation (`TRACK_FEATURES` per tracked mover, nearest first)."""
         near = sorted((math.hypot(mx - x, my - y), k) for k, (mx, my) in enumerate(self._pos))[:self.tracked]
         out: list[float] = []
         for d, k in near:
@@ -153,7 +153,7 @@ class EnvMovers:
         return out + [0.0] * (TRACK_FEATURES * (self.tracked - len(near)))
 
     def batch_features(self, positions: np.ndarray, movers: np.ndarray, velocities: np.ndarray) -> np.ndarray:
-        """:meth:`features` of many vehicles at once: positions ``(B, 2)``, each one's movers ``(B, M, 2)`` and
+        """[`features`][] of many vehicles at once: positions ``(B, 2)``, each one's movers ``(B, M, 2)`` and
         their velocities ``(B, M, 2)``; ``(B, tracked * TRACK_FEATURES)``."""
         b = len(positions)
         out = np.zeros((b, self.tracked, TRACK_FEATURES))
@@ -195,7 +195,7 @@ class EnvMovers:
 
 
 def mover_kinds(shapes: Sequence) -> tuple[list[str], np.ndarray]:
-    """The movers' kinds and sizes as :class:`mjrisk.risk.movers.MoverRisk` takes them."""
+    """The movers' kinds and sizes as [`mjrisk.risk.movers.MoverRisk`][] takes them."""
     kinds = ["disc" if isinstance(s, Disc) else "box" for s in shapes]
     sizes = np.array([(s.radius, 0.0) if isinstance(s, Disc) else (s.half_x, s.half_y) for s in shapes],
                      dtype=np.float64).reshape(-1, 2)

@@ -1,15 +1,15 @@
 """A new map every episode, seen the way a map-conditioned policy sees one: ``mjrisk/RandomMaze-{Point,Dubins}-v0``.
 
-Each :meth:`RandomMazeEnv.reset` draws a map from :mod:`mjrisk.sim.mazegen` (a family and a size, both uniform) with
+Each [`RandomMazeEnv.reset`][] draws a map from [`mjrisk.sim.mazegen`][] (a family and a size, both uniform) with
 a start and a goal that are connected for the vehicle, writes its walls into the env's one compiled scene
-(:mod:`mjrisk.sim.slots`: no compile per map; ``env.model`` and ``env.data`` are rewritten in place, so they describe
-the current map only), and computes the route to the goal (:class:`mjrisk.sim.perception.Route`).
-``reset(options={"maze": ...})`` takes a map of the caller's (a :class:`~mjrisk.sim.maze.Maze` or ASCII text) for
+([`mjrisk.sim.slots`][]: no compile per map; ``env.model`` and ``env.data`` are rewritten in place, so they describe
+the current map only), and computes the route to the goal ([`mjrisk.sim.perception.Route`][]).
+``reset(options={"maze": ...})`` takes a map of the caller's (a [`Maze`][mjrisk.sim.maze.Maze] or ASCII text) for
 the episode, with its start and goal unless ``start`` / ``goal`` are given too; ``maze=`` at construction keeps one
 map for every episode (how the planner plans on a map it is given).
 
 The observation holds nothing of where the map is, only what the vehicle could sense of it; see
-:class:`RandomMazeEnv` for the layout.
+[`RandomMazeEnv`][] for the layout.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ DEFAULT_SIZE = (8, 12)
 
 def check_size(size) -> tuple[int, int]:
     """``size``: the least and the largest side ``(lo, hi)`` of a drawn map (an int: both), within the mazes
-    :mod:`mjrisk.sim.mazegen` draws."""
+    [`mjrisk.sim.mazegen`][] draws."""
     pair = (size, size) if isinstance(size, (int, np.integer)) and not isinstance(size, bool) else size
     if not (isinstance(pair, (tuple, list)) and len(pair) == 2
             and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in pair)
@@ -53,34 +53,34 @@ def check_families(families) -> tuple[str, ...]:
 
 
 class RandomMazeEnv(MazeEnv):
-    """:class:`MazeEnv` on a map drawn per episode, observed through range readings and a route.
+    """[`MazeEnv`][] on a map drawn per episode, observed through range readings and a route.
 
     ======================  ===========================================================================
     Observation (point)     float32 ``(ranges[0..R-1], goal_dx, goal_dy, route_dx, route_dy)``
     Observation (dubins)    float32 ``(cos theta, sin theta, v, ranges[0..R-1], goal_dx, goal_dy, route_dx,
                             route_dy)``
     ranges                  distance to the nearest wall along ``2 pi k / R`` (world frame), cut at ``ray_range``
-                            (MuJoCo ray casts, :class:`mjrisk.sim.perception.Lidar`)
+                            (MuJoCo ray casts, [`mjrisk.sim.perception.Lidar`][])
     goal_dx, goal_dy        the goal's offset ``g - p`` divided by ``max(|g - p|, GOAL_SCALE)``: in the unit disc
     route_dx, route_dy      the offset of the point ``lookahead`` cells ahead on the route to the goal, divided by
-                            ``max(|offset|, lookahead + 1.5)`` (:class:`mjrisk.sim.perception.Route`)
+                            ``max(|offset|, lookahead + 1.5)`` ([`mjrisk.sim.perception.Route`][])
     Reward                  minus the route's length from the vehicle to the goal after the step (a geodesic
                             distance; the fixed-map envs use the straight one)
     ======================  ===========================================================================
 
-    Actions, termination, ``info`` and the risk models are :class:`MazeEnv`'s.
+    Actions, termination, ``info`` and the risk models are [`MazeEnv`][]'s.
 
     Args:
         maze_size: the least and largest side of a drawn map (rows and columns drawn independently), or one side
-            (default :data:`DEFAULT_SIZE`; not with ``maze``, which keeps one map).
-        maze_families: the :mod:`mjrisk.sim.mazegen` families drawn from, uniformly (default all).
-        maze: one map for every episode (a :class:`~mjrisk.sim.maze.Maze` or ASCII text) instead of drawn ones.
+            (default `DEFAULT_SIZE`; not with ``maze``, which keeps one map).
+        maze_families: the [`mjrisk.sim.mazegen`][] families drawn from, uniformly (default all).
+        maze: one map for every episode (a [`Maze`][mjrisk.sim.maze.Maze] or ASCII text) instead of drawn ones.
         maze_map, start, goal: the same as ASCII text, with its start and goal where it has no ``S`` / ``G`` (how
             a config's ``maze_map`` reaches this env: a perceiving policy trained on one map).
-        rays, ray_range, lookahead: the perception (:mod:`mjrisk.sim.perception`).
+        rays, ray_range, lookahead: the perception ([`mjrisk.sim.perception`][]).
         random_start, random_goal: on a drawn map its start and goal are always drawn; on a given map (``maze``,
-            or ``options["maze"]``) they are its own unless these are set (then drawn as :class:`MazeEnv` does).
-        The other keywords are :class:`MazeEnv`'s.
+            or ``options["maze"]``) they are its own unless these are set (then drawn as [`MazeEnv`][] does).
+        The other keywords are [`MazeEnv`][]'s.
     """
 
     _cache_estimators = False  # a map drawn per episode is never met again
@@ -118,7 +118,7 @@ class RandomMazeEnv(MazeEnv):
 
     @property
     def fixed_maze(self) -> Maze | None:
-        """The one map kept for every episode (``maze=`` or :meth:`set_maze`); ``None`` where each draws one."""
+        """The one map kept for every episode (``maze=`` or [`set_maze`][]); ``None`` where each draws one."""
         return self._fixed
 
     def set_maze(self, maze: Maze | str) -> None:
@@ -131,14 +131,14 @@ class RandomMazeEnv(MazeEnv):
             self._build(maze)
 
     def _new_scene(self, maze: Maze):
-        """A scene from this env's :class:`~mjrisk.sim.slots.SlotScenes`: a new map without a compile."""
+        """A scene from this env's [`SlotScenes`][mjrisk.sim.slots.SlotScenes]: a new map without a compile."""
         if getattr(self, "_slots", None) is None:
             self._slots = SlotScenes(self.vehicle.name, radius=self._radius, goal_radius=self.goal_radius,
                                      movers=self.mover_shapes)
         return self._slots.scene(maze)
 
     def _build(self, maze: Maze) -> None:
-        """:meth:`MazeEnv._build`, and the rays against this map's walls."""
+        """[`MazeEnv._build`][], and the rays against this map's walls."""
         super()._build(maze)
         previous = getattr(self, "lidar", None)
         self.lidar = (Lidar(self.maze, rays=self._rays, max_range=self._ray_range) if previous is None
@@ -193,7 +193,7 @@ class RandomMazeEnv(MazeEnv):
         return route
 
     def _observation(self) -> np.ndarray:
-        """:meth:`batch_observation`'s layout for the vehicle here, with MuJoCo's ray casts (in Python floats: a
+        """[`batch_observation`][]'s layout for the vehicle here, with MuJoCo's ray casts (in Python floats: a
         step is a few microseconds of arithmetic)."""
         x, y = self._x, self._y
         ranges = self.lidar.mujoco(self.model, self.data, (x, y), 0.5 * WALL_HEIGHT, self._body).tolist()
@@ -209,7 +209,7 @@ class RandomMazeEnv(MazeEnv):
                         dtype=np.float32)
 
     def batch_observation(self, positions, theta, speed, goal, movers=None) -> np.ndarray:
-        """As :meth:`MazeEnv.batch_observation`: the ranges cast in numpy against the same wall boxes (and each
+        """As [`MazeEnv.batch_observation`][]: the ranges cast in numpy against the same wall boxes (and each
         vehicle's movers, where given: ``(positions (B, M, 2), velocities (B, M, 2))``)."""
         pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
         shapes = None if movers is None or self._movers is None else (movers[0], self._movers.disc,

@@ -1,9 +1,9 @@
 """Offscreen rendering (EGL, OSMesa fallback) of a scene from its top-down camera, with the vehicle's
 trail, and rollout videos written atomically to mp4 or gif.
 
-A frame is drawn for a person to read: the vehicle is a marker at least :data:`MARKER_PX` pixels across
+A frame is drawn for a person to read: the vehicle is a marker at least [`MARKER_PX`][] pixels across
 (a white-rimmed blue disc, with a heading bar for the car), drawn over its collision sphere, which at 480x480
-is a few pixels; :func:`caption` writes Delta, the step and the running risk into the frame's top band."""
+is a few pixels; [`caption`][] writes Delta, the step and the running risk into the frame's top band."""
 
 from __future__ import annotations
 
@@ -45,14 +45,14 @@ def _context_error(err: Exception) -> RenderingUnavailable:
     )
 
 
-#: Renderers not yet closed; :func:`_close_open_renderers` frees them at interpreter exit.
+#: Renderers not yet closed; [`_close_open_renderers`][] frees them at interpreter exit.
 _OPEN: weakref.WeakSet[OffscreenRenderer] = weakref.WeakSet()
 _exit_hook_registered = False
 
 
 def _close_open_renderers() -> None:
     """Free every renderer still open, at interpreter exit. mujoco's EGL backend registers ``eglTerminate`` with
-    :mod:`atexit` when it makes its first context, and a ``mujoco.Renderer`` left to ``__del__`` is freed later
+    [`atexit`][] when it makes its first context, and a ``mujoco.Renderer`` left to ``__del__`` is freed later
     still, at module teardown: against a terminated display (``EGLError``) or after ``mujoco.egl``'s globals are
     gone (``AttributeError``), which Python prints as ``Exception ignored in ... Renderer.__del__``. This hook is
     registered after mujoco's (after our first context exists), so it runs before it: atexit is last in, first out."""
@@ -92,7 +92,7 @@ class OffscreenRenderer:
                mover_trails: Sequence[Sequence[tuple[float, float]]] = ()) -> np.ndarray:
         """A frame ``(height, width, 3)`` uint8 of ``data``, with ``trail`` (past positions) drawn as a line, the
         ``vehicle`` ``(x, y, heading or None)`` as a marker, and each mover's recent path (``mover_trails``, its
-        last :data:`MOVER_TRAIL` positions) as a line that fades into the past."""
+        last [`MOVER_TRAIL`][] positions) as a line that fades into the past."""
         r = self._renderer
         mujoco.mj_forward(self._model, data)  # cameras and lights are placed by the forward pass
         r.update_scene(data, camera=self.camera)
@@ -145,7 +145,7 @@ class OffscreenRenderer:
 def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, *, fps: float = 4.0) -> Path:
     """Write frames to ``path`` (``.mp4`` through ffmpeg, or ``.gif``), atomically: a temporary file in the
     same folder is renamed over ``path`` only when the writer finished cleanly, so a failure (a full disk, a
-    killed encoder) leaves the previous file as it was and raises :class:`OSError` saying why."""
+    killed encoder) leaves the previous file as it was and raises [`OSError`][] saying why."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".mp4", ".gif"):
@@ -166,7 +166,7 @@ def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, *, fps: f
 
 
 def write_image(frame: np.ndarray, path: str | os.PathLike) -> Path:
-    """Write one frame ``(H, W, 3)`` uint8 to ``path`` as a PNG, atomically (as :func:`write_video`)."""
+    """Write one frame ``(H, W, 3)`` uint8 to ``path`` as a PNG, atomically (as [`write_video`][])."""
     from PIL import Image
 
     path = Path(path)

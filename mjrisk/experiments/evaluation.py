@@ -1,8 +1,8 @@
 """Scoring plans with one scorer: the paper's execution risk along a path, and risk calibration over bounds.
 
-Every planner's path is scored by :func:`score_path`, which uses :func:`mjrisk.risk.immediate_risk` on the
-path's states and :func:`mjrisk.plan.paths.distance_to_goal` for its length, so a learned policy and any other
-planner are compared by the same code. Closed-loop figures come from :mod:`mjrisk.plan.closed_loop`.
+Every planner's path is scored by [`score_path`][], which uses [`mjrisk.risk.immediate_risk`][] on the
+path's states and `mjrisk.plan.paths.distance_to_goal` for its length, so a learned policy and any other
+planner are compared by the same code. Closed-loop figures come from [`mjrisk.plan.closed_loop`][].
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def score_path(maze: Maze | str, positions: np.ndarray, *, goal: Sequence[float]
                sigma: float = 0.5, radius: float = 0.1, method: str = "exact", samples: int = 500,
                rng: np.random.Generator | None = None) -> dict[str, float]:
     """Distance until the path enters the goal region (to the point where it crosses the region's boundary,
-    :func:`mjrisk.plan.paths.distance_to_goal`), success, and the path's execution risk.
+    `mjrisk.plan.paths.distance_to_goal`), success, and the path's execution risk.
 
     ``positions`` ``(T + 1, 2)`` starts at the start state, which is given rather than planned and is not
     counted in the risk; the risk counts the states up to the first one inside the goal region.
@@ -40,14 +40,14 @@ def score_path(maze: Maze | str, positions: np.ndarray, *, goal: Sequence[float]
 
 
 def score_in_env(env, positions: np.ndarray, *, sigma: float, **kwargs) -> dict[str, float]:
-    """:func:`score_path` with the maze, goal region and vehicle radius of an (unwrapped) mjrisk env."""
+    """[`score_path`][] with the maze, goal region and vehicle radius of an (unwrapped) mjrisk env."""
     return score_path(env.maze, positions, goal=env.goal, goal_radius=env.goal_radius, sigma=sigma,
                       radius=env.scene.radius, **kwargs)
 
 
 def calibration(planner, deltas: Sequence[float], certify: str | None = None) -> list[dict[str, Any]]:
     """For each bound: the plan from the scene's fixed start, scored (exact risk). Raw by default (how well
-    the trained policy itself holds its bound); ``certify`` as in :meth:`mjrisk.Planner.plan`, with the plan's
+    the trained policy itself holds its bound); ``certify`` as in `mjrisk.Planner.plan`, with the plan's
     ``certification`` status and ``conditioned_delta`` in each row."""
 
     env = planner.make_env().unwrapped
@@ -72,8 +72,8 @@ def bound_summary(risk, deltas: Sequence[float]) -> dict[str, Any]:
 def random_start_plans(planner, delta: float, *, starts: int = 20, seed: int = 0,
                        certify: str | None = None) -> list[tuple[object, dict]]:
     """Plans from ``starts`` random free starts (seeded, outside the goal region) at one bound, each with its
-    :func:`score_path` score (exact risk): a list of ``(plan, score)``. ``certify`` as in
-    :meth:`mjrisk.Planner.plan` (default: the raw plans)."""
+    [`score_path`][] score (exact risk): a list of ``(plan, score)``. ``certify`` as in
+    `mjrisk.Planner.plan` (default: the raw plans)."""
 
     env = planner.make_env().unwrapped
     rng = np.random.default_rng(seed)
@@ -88,7 +88,7 @@ def random_start_plans(planner, delta: float, *, starts: int = 20, seed: int = 0
 
 def random_start_summary(scored: list[tuple[object, dict]], delta: float) -> dict[str, float]:
     """Success rate, mean and max exact risk, the fraction of paths within ``delta``, and the mean distance of
-    the paths that reached the goal, of :func:`random_start_plans`' output."""
+    the paths that reached the goal, of [`random_start_plans`][]' output."""
     risk = np.array([s["risk"] for _, s in scored])
     reached = [s["distance"] for _, s in scored if s["success"] == 1.0]
     return {"delta": float(delta), "starts": len(scored), "success": float(np.mean([s["success"] for _, s in scored])),
@@ -102,7 +102,7 @@ def critic_risk(run_dir, deltas: Sequence[float]) -> list[float]:
     """The run's own risk critic at the scene's fixed start: ``Q_er(s0, pi(s0, Delta))`` for each bound, with
     ``pi`` the exported policy (the averaged one of a ``policy_average`` run).
 
-    Set beside the achieved risk (:func:`calibration`) it tells two failures apart: a critic that
+    Set beside the achieved risk ([`calibration`][]) it tells two failures apart: a critic that
     underestimates the risk (critic <= Delta < achieved), and a penalty too soft to hold the bound
     (Delta < critic, the critic seeing the violation the policy accepts). Needs the run's ``checkpoint.pt``.
     """
@@ -167,8 +167,8 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
     """Score a trained policy at each bound: path, planning time, paper-way and closed-loop risk.
 
     ``certify`` (``None``: the raw plans; ``"state"``, ``"closed_loop"``) and ``ceiling`` as in
-    :meth:`mjrisk.Planner.plan`. The
-    closed loop executes the plan as its certificate speaks of it (:meth:`mjrisk.Planner.executor`: the policy
+    `mjrisk.Planner.plan`. The
+    closed loop executes the plan as its certificate speaks of it (`mjrisk.Planner.executor`: the policy
     conditioned on the plan's ``conditioned_delta``, or a tracker of a sampled plan's path), with noise from
     other streams than the certification's, so a certified plan is scored on fresh rollouts. ``on_row(row)`` is
     called as each bound's row is done (progress).

@@ -76,7 +76,7 @@ def paths_figure(env_id: str, planner, deltas: Sequence[float], path: Path, suff
 def flytrap_figure(planner, path: Path, suffix: str = "", *, starts: int = 20, delta: float = 0.2) -> dict:
     """Paths from random free starts at one bound, certified state plans (paper Fig. 5): in colour where
     certified, grey and dashed where the planner found no certified plan (so none is shown as within the bound);
-    returns :func:`mjrisk.experiments.evaluation.random_start_summary` of the drawn paths."""
+    returns [`mjrisk.experiments.evaluation.random_start_summary`][] of the drawn paths."""
 
     from mjrisk.experiments.evaluation import random_start_plans, random_start_summary
 
@@ -168,7 +168,7 @@ def _finite(v) -> bool:
 
 def tradeoff_plot(summaries: dict[str, list[dict]], path: Path, suffix: str = "") -> None:
     """Distance against risk, one row of panels per environment (state risk, closed-loop risk), one line per
-    planner over the bounds (:func:`mjrisk.experiments.tradeoff.summarise`; certified planners over their certified
+    planner over the bounds ([`mjrisk.experiments.tradeoff.summarise`][]; certified planners over their certified
     plans).
     A config keeps its colour in every panel; dotted: raw, dashed: certified state, solid: certified closed loop.
     Hollow markers: the mean risk exceeds Delta."""

@@ -148,8 +148,8 @@ def _setup(budget: Budget, env_id: str, sigma: float) -> dict[str, Any]:
 
 def _train_all(tasks: list[tuple[str, int]], out: Path, budget: Budget, stages: Stages, jobs: int | None,
                ray: str | None = None) -> list[Path]:
-    """Train every ``(config, seed)``; with ``jobs > 1``, that many at once (:mod:`mjrisk.learn.pool`); with ``ray``
-    (``"local"`` or a cluster's address), as Ray tasks of one CPU each (:func:`mjrisk.experiments.sweep.run_tasks`), at
+    """Train every ``(config, seed)``; with ``jobs > 1``, that many at once ([`mjrisk.learn.pool`][]); with ``ray``
+    (``"local"`` or a cluster's address), as Ray tasks of one CPU each ([`mjrisk.experiments.sweep.run_tasks`][]), at
     most ``jobs`` at once (``None``: as many as the cluster's CPUs)."""
     if ray is None and (jobs is None or jobs <= 1):
         return [_train(name, seed, out, budget, stages) for name, seed in tasks]
@@ -238,7 +238,7 @@ def write_table2(out: Path, dubins_runs: list[Path], budget: Budget,
 
 def write_tradeoff(out: Path, groups_by_env: dict[str, dict[str, list[Path]]], budget: Budget) -> dict[str, Any]:
     """``tradeoff.json`` and ``tradeoff.png``: distance against state and closed-loop risk for every planner over
-    ``budget.tradeoff_deltas`` (:mod:`mjrisk.experiments.tradeoff`)."""
+    ``budget.tradeoff_deltas`` ([`mjrisk.experiments.tradeoff`][])."""
     from mjrisk.experiments import figures
     from mjrisk.experiments.tradeoff import summarise, tradeoff_rows
     from mjrisk.plan.planner import Planner
@@ -305,7 +305,7 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int | None = 1, ray
     """Run the whole reproduction into ``out``; returns it. ``jobs`` trains that many runs at once; ``ray``
     (``"local"`` or a Ray cluster's address) trains them as Ray tasks instead, at most ``jobs`` at once
     (``None``: as many as the cluster's CPUs). The outputs are the same. One process at a time writes ``out``
-    (:class:`mjrisk._io.FolderLock`): a second is refused at once, naming the first."""
+    ([`mjrisk._io.FolderLock`][]): a second is refused at once, naming the first."""
     try:  # the figures need it: say so before hours of training, not after
         import matplotlib  # noqa: F401
     except ImportError:

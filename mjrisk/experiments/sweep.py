@@ -4,11 +4,11 @@
 
 A trial is what ``mjrisk train CONFIG --set KEY=VALUE ... --seed S`` would run, in the run folder
 ``DIR/trials/NAME`` (the same ``config.toml``, ``progress.csv``, checkpoints and exact resume), so any trial
-opens with :meth:`mjrisk.Planner.load`, ``mjrisk eval`` and ``mjrisk render``. Each trial reports every epoch
+opens with [`mjrisk.Planner.load`][], ``mjrisk eval`` and ``mjrisk render``. Each trial reports every epoch
 to Tune; a trial whose worker dies is restarted by Tune (``max_failures``) and resumes from its last
 checkpoint, ending with the ``progress.csv`` of an uninterrupted run. ``--resume`` continues an interrupted
 sweep: finished trials are kept, the others resume. When a trial has trained, it calibrates its policy
-(:func:`calibrate`, written to ``calibration.json`` beside it), and the sweep writes ``DIR/sweep.csv`` (one
+([`calibrate`][], written to ``calibration.json`` beside it), and the sweep writes ``DIR/sweep.csv`` (one
 row per trial) and ``DIR/sweep.json`` (the rows and a summary grouped by the grid keys: mean and spread over
 seeds).
 
@@ -18,7 +18,7 @@ on the others) and leaves it running. A process that has already called ``ray.in
 address naming another cluster is refused, not ignored). Each trial gets ``cpus_per_trial`` CPUs and as many
 torch threads.
 
-Ray is an extra (``pip install "mjrisk[ray]"``): only :func:`sweep` imports it. A sweep folder has one
+Ray is an extra (``pip install "mjrisk[ray]"``): only [`sweep`][] imports it. A sweep folder has one
 writer: ``DIR/.lock``, as a run folder's.
 """
 
@@ -100,7 +100,7 @@ def _split_top_level(text: str) -> list[str]:
 
 def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
     """``["lambda_er=10,30,100", "constraint=penalty,lagrangian"]`` -> ``{key: [values]}`` (TOML values; bare
-    words are strings). Keys must be config keys, each given once, none of :data:`RESERVED`."""
+    words are strings). Keys must be config keys, each given once, none of [`RESERVED`][]."""
     known = {f.name for f in dataclasses.fields(TrainConfig)}
     grid: dict[str, list[Any]] = {}
     for item in items:
@@ -225,7 +225,7 @@ def _finished(run_dir: Path, config: TrainConfig) -> bool:
 
 def calibrate(run_dir: str | Path, deltas: Sequence[float] = CALIBRATION_DELTAS) -> dict[str, Any]:
     """The trial's policy at each bound, from the scene's fixed start: the raw plan's exact paper-way state
-    risk, success and distance, and whether a certified state plan exists (:meth:`mjrisk.Planner.plan`)."""
+    risk, success and distance, and whether a certified state plan exists (`mjrisk.Planner.plan`)."""
     from mjrisk.experiments.evaluation import bound_summary
     from mjrisk.plan.planner import Planner
 
@@ -252,7 +252,7 @@ def _read_json(path: Path) -> Any:
 
 
 def _calibration_shape(kept: dict[str, Any]) -> bool:
-    """Whether a kept ``calibration.json`` holds what :func:`collect` reads (else it is made again)."""
+    """Whether a kept ``calibration.json`` holds what [`collect`][] reads (else it is made again)."""
     rows = kept.get("rows")
     return (isinstance(rows, list) and len(rows) == len(CALIBRATION_DELTAS)
             and all(isinstance(r, dict) and is_number(r.get("delta")) and is_number(r.get("risk"))
@@ -262,7 +262,7 @@ def _calibration_shape(kept: dict[str, Any]) -> bool:
 
 
 def calibration(run_dir: Path) -> dict[str, Any]:
-    """:func:`calibrate`, kept in ``run_dir/calibration.json`` for the policy it was made of."""
+    """[`calibrate`][], kept in ``run_dir/calibration.json`` for the policy it was made of."""
     from mjrisk.learn.checkpoints import policy_epoch
 
     path = run_dir / "calibration.json"

@@ -1,4 +1,4 @@
-"""The reproduction's tables: per-seed evaluation rows (:mod:`mjrisk.experiments.evaluation`) combined over seeds,
+"""The reproduction's tables: per-seed evaluation rows ([`mjrisk.experiments.evaluation`][]) combined over seeds,
 in JSON and Markdown.
 
 Distances compare planners only on plans that keep their bound. A plan *keeps* its bound under a risk measure
@@ -8,7 +8,7 @@ when it reaches the goal and its risk under that measure is at most Delta:
 - ``"closed_loop"``: the fraction of noisy closed-loop executions whose swept disc touches a wall
   (``risk_closed_loop``, the point estimate; its standard error is in the table beside it).
 
-Every planner's distance is :func:`mjrisk.plan.paths.distance_to_goal`, to where the path crosses the goal circle.
+Every planner's distance is `mjrisk.plan.paths.distance_to_goal`, to where the path crosses the goal circle.
 """
 
 from __future__ import annotations

@@ -1,14 +1,14 @@
 """Distance against risk for every planner, over a range of bounds: the data of the frontier figure.
 
 For each bound Delta, each planner's plan from the scene's fixed start is scored with one scorer: the fair
-distance (:func:`mjrisk.plan.paths.distance_to_goal`), the exact paper-way state risk, and the closed-loop risk
-(:meth:`mjrisk.Planner.executor`: the policy conditioned on the plan's Delta' in the loop, or a waypoint tracker
+distance (`mjrisk.plan.paths.distance_to_goal`), the exact paper-way state risk, and the closed-loop risk
+(`mjrisk.Planner.executor`: the policy conditioned on the plan's Delta' in the loop, or a waypoint tracker
 for sampled plans and for IRA's and the reference planner's paths; noise from the evaluator's streams). The
 planners:
 
-- each group of trained runs (one :class:`mjrisk.Planner` per seed): raw, certified ``"state"`` and
+- each group of trained runs (one `mjrisk.Planner` per seed): raw, certified ``"state"`` and
   certified ``"closed_loop"``;
-- IRA and the reference planner (:mod:`mjrisk.plan.frontier`, warm-started from the certified state plans of every
+- IRA and the reference planner ([`mjrisk.plan.frontier`][], warm-started from the certified state plans of every
   group and from IRA's waypoints), on point-mass scenes.
 """
 
@@ -41,7 +41,7 @@ def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float],
 
     ``groups`` maps a name to its runs' planners (one per seed). IRA and the reference planner run only where
     the vehicle is the point mass (and ``ira`` / ``reference`` are set). ``plan_options`` go to every
-    :meth:`mjrisk.Planner.plan` call (e.g. ``max_rollouts``).
+    `mjrisk.Planner.plan` call (e.g. ``max_rollouts``).
     """
     import gymnasium as gym
 

@@ -61,7 +61,7 @@ class ReplayBuffer:
                 "capacity": self.capacity}
 
     def load_state_dict(self, state: dict, *, rows_added: int | None = None) -> None:
-        """Restore :meth:`state_dict`. A buffer saved with a smaller capacity loads into a larger one (a run
+        """Restore [`state_dict`][]. A buffer saved with a smaller capacity loads into a larger one (a run
         extended to more epochs) only where ``rows_added``, the rows it was ever given, shows that it never
         overwrote one: its rows are then in the order a larger buffer would hold them."""
         stored = int(state["capacity"])

@@ -1,7 +1,7 @@
 """mjrisk's ``.pt`` files: the exported policy (``policy.pt``) and the training state (``checkpoint.pt``).
 
-Both are written atomically (:func:`atomic_save`) and read with ``torch.load(weights_only=True)``
-(:func:`safe_load`): tensors and plain containers only, so loading a file never executes code from it. What a
+Both are written atomically ([`atomic_save`][]) and read with ``torch.load(weights_only=True)``
+([`safe_load`][]): tensors and plain containers only, so loading a file never executes code from it. What a
 file says is data, checked before use: a policy's ``env_id`` must be an id that mjrisk registers, since
 gymnasium would import the module named in any other id.
 """
@@ -63,8 +63,8 @@ def content_digest(obj: Any) -> str:
 
 
 def atomic_save(obj: dict[str, Any], path: Path) -> None:
-    """``torch.save`` atomically (see :mod:`mjrisk._io`) with the content hash stored beside the contents
-    (``sha256``, checked by :func:`safe_load`), synced to disk before the rename."""
+    """``torch.save`` atomically (see [`mjrisk._io`][]) with the content hash stored beside the contents
+    (``sha256``, checked by [`safe_load`][]), synced to disk before the rename."""
     obj = {k: v for k, v in obj.items() if k != "sha256"}
     obj["sha256"] = content_digest(obj)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
@@ -74,7 +74,7 @@ def atomic_save(obj: dict[str, Any], path: Path) -> None:
 
 
 def check_regular_file(path: Path) -> None:
-    """Raise :class:`CheckpointError` unless ``path`` is (or links to) a regular file; ``FileNotFoundError`` where
+    """Raise [`CheckpointError`][] unless ``path`` is (or links to) a regular file; ``FileNotFoundError`` where
     nothing is there."""
     mode = os.stat(path).st_mode  # follows symlinks
     if not stat.S_ISREG(mode):
@@ -126,7 +126,7 @@ POLICY_META = {"env_id": str, "risk_noise_std": float, "conditioned": bool, "bud
                "obs_dim": int, "act_dim": int, "algo": str, "epoch": int, "obs_center": list, "obs_half": list,
                "act_low": list, "act_high": list}
 
-#: The policy metadata that makes its environment beside ``env_id`` (:func:`mjrisk.envs.registration.env_kwargs`).
+#: The policy metadata that makes its environment beside ``env_id`` (`mjrisk.envs.registration.env_kwargs`).
 ENV_KEYS = ("maze_map", "start", "goal", "maze_size", "maze_families")
 
 POLICY_CHOICES = {"budget": ("fixed", "remaining"), "risk_model": ("state", "swept"),

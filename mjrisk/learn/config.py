@@ -22,7 +22,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 DUAL_MEASURES = ("execution", "first_touch")
-"""What a ``constraint = "dual"`` probe episode measures (:attr:`TrainConfig.dual_measure`)."""
+"""What a ``constraint = "dual"`` probe episode measures ([`TrainConfig.dual_measure`][])."""
 
 
 class ConfigError(ValueError):
@@ -50,9 +50,9 @@ class TrainConfig:
     """The map's goal ``[x, y]`` where it has no ``G`` cell (with ``maze_map`` only)."""
     maze_size: tuple[int, ...] = ()
     """``mjrisk/RandomMaze-*-v0``: the least and the largest side ``[lo, hi]`` of the maps drawn (empty: the env's
-    default, :data:`mjrisk.envs.random_maze.DEFAULT_SIZE`)."""
+    default, `mjrisk.envs.random_maze.DEFAULT_SIZE`)."""
     maze_families: tuple[str, ...] = ()
-    """``mjrisk/RandomMaze-*-v0``: the :mod:`mjrisk.sim.mazegen` families the maps are drawn from (empty: all)."""
+    """``mjrisk/RandomMaze-*-v0``: the [`mjrisk.sim.mazegen`][] families the maps are drawn from (empty: all)."""
     random_start: bool = True
     """Training episodes start at uniformly random free positions (evaluation always uses the fixed start)."""
     random_goal: bool = False
@@ -99,9 +99,9 @@ class TrainConfig:
     constraint: str = "penalty"
     """How the policy holds its bound: ``"penalty"`` (the paper's fixed ``lambda_er * ReLU(Q_er - Delta)``) or
     ``"lagrangian"`` (a state-wise multiplier ``lambda(s, Delta) * (Q_er - Delta)`` learned by dual ascent,
-    starting at ``lambda_er``; :mod:`mjrisk.learn.sac`) or ``"dual"`` (multipliers ``lambda(Delta)`` over the bound,
+    starting at ``lambda_er``; `mjrisk.learn.sac`) or ``"dual"`` (multipliers ``lambda(Delta)`` over the bound,
     starting at ``lambda_er``, raised or lowered by the risk that probe episodes from the start measured;
-    :mod:`mjrisk.learn.dual`)."""
+    `mjrisk.learn.dual`)."""
     lagrange_lr: float = 3e-4
     """Adam learning rate of the multiplier network (``constraint = "lagrangian"``)."""
     lagrange_max: float = 100.0
@@ -111,7 +111,7 @@ class TrainConfig:
     """Knots of ``lambda(Delta)`` over [delta_low, delta_high] (``constraint = "dual"``)."""
     dual_lr: float = 1.0
     """Dual ascent rate (``constraint = "dual"``): each stratum's probes move its knots by up to ``dual_lr`` (the
-    measured risk's relative excess over its aim, clipped to [-1, 1]; :mod:`mjrisk.learn.dual`)."""
+    measured risk's relative excess over its aim, clipped to [-1, 1]; `mjrisk.learn.dual`)."""
     dual_aim: float = 1.0
     """The multipliers aim the probes' risk at ``dual_aim * Delta`` (``constraint = "dual"``; in (0, 1])."""
     dual_probes: int = 1
@@ -120,14 +120,14 @@ class TrainConfig:
     [-1, 1], so from one probe the multipliers hold the probes' median risk near the aim, and where the probes'
     risks are skewed (most clear of the walls, a few touching one) the mean, which the bound is about, stays
     above it. The mean of more probes is less skewed and moves the fixed point toward the mean
-    (:mod:`mjrisk.learn.dual`)."""
+    (`mjrisk.learn.dual`)."""
     dual_measure: str = "execution"
     """What a probe measures (``constraint = "dual"``): ``"execution"``, its execution risk
     ``1 - prod(1 - r_t)`` over the steps it took (the paper's risk measure), or ``"first_touch"`` (swept risk model,
     ``process_noise_std = risk_noise_std``): the sum of its steps' swept risks up to its first touch of a wall, an
     unbiased estimate of the probability that a noisy execution touches one, the closed-loop risk. The execution
     risk overestimates that: a probe goes on after a touch, and the product counts the risk of motions that start
-    at the wall (:func:`mjrisk.learn.trainer.evaluate_episode`)."""
+    at the wall (`mjrisk.learn.trainer.evaluate_episode`)."""
     policy_average: int = 0
     """Export the average of the policy's weights over about the last ``policy_average`` epochs (moved once an
     epoch at the rate ``max(1 / policy_average, 1 / epoch)``: the running mean of every epoch so far until then);
@@ -159,7 +159,7 @@ class TrainConfig:
     seed: int = 0
     """Seed of every random number generator (environment, buffer, networks, exploration)."""
     init_from: str = ""
-    """Start from another run's networks instead of fresh ones (:mod:`mjrisk.learn.warm_start`): the run folder (or its
+    """Start from another run's networks instead of fresh ones (`mjrisk.learn.warm_start`): the run folder (or its
     ``checkpoint.pt``) of a run in the same environment with the same networks, whose policy, critics, risk
     critic and temperature this run starts from (not its multipliers, optimisers or buffer). ``{seed}`` stands
     for this run's seed; a relative path is relative to the folder that holds this run, so
@@ -170,10 +170,10 @@ class TrainConfig:
     action) and once per epoch (the losses), never within the updates. Results differ between devices."""
     threads: int = 0
     """torch intra-op threads. 0 (the default): before every epoch, the CPUs this process may use less those other
-    processes kept busy during the last one (:mod:`mjrisk.learn.cpu`), so a busy machine slows training in proportion
+    processes kept busy during the last one (`mjrisk.learn.cpu`), so a busy machine slows training in proportion
     rather than stalling it; N >= 1: always N. Results do not depend on the count where MKL's strict
     reproducible mode is on (checked at start; otherwise auto keeps one count). A performance setting, not part
-    of a run's identity: a run may be resumed or reused with another count (:meth:`same_run`)."""
+    of a run's identity: a run may be resumed or reused with another count ([`same_run`][])."""
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -196,7 +196,7 @@ class TrainConfig:
 
     @classmethod
     def from_toml(cls, text: str, *, source: str = "config") -> TrainConfig:
-        """The config that :meth:`to_toml` wrote (a run's ``config.toml``, a checkpoint's ``config``)."""
+        """The config that `to_toml` wrote (a run's ``config.toml``, a checkpoint's ``config``)."""
         try:
             values = tomllib.loads(text)
         except (tomllib.TOMLDecodeError, TypeError) as err:
@@ -240,7 +240,7 @@ class TrainConfig:
         return self.replace(threads=other.threads) == other
 
     def env_kwargs(self) -> dict[str, Any]:
-        """The keywords beside ``env_id`` that make this run's map (:func:`mjrisk.envs.registration.env_kwargs`)."""
+        """The keywords beside ``env_id`` that make this run's map (`mjrisk.envs.registration.env_kwargs`)."""
         from mjrisk.envs.registration import env_kwargs
 
         return env_kwargs(self.env_id, maze_map=self.maze_map, start=self.start, goal=self.goal,

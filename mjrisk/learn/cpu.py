@@ -3,13 +3,13 @@
 torch's intra-op threads wait for each other at the end of every operation, and an update is hundreds of small
 operations. Beside another busy process, a thread that is descheduled holds its partner up for a whole time
 slice: 4 epochs took 112 s of wall time with 2 threads on 2 cores next to other work, 57 s with 1. So
-:class:`ThreadGovernor` sets the count before every epoch: the CPUs this process may use
-(:func:`usable_cpus`), less those that other processes kept busy during the previous epoch (``/proc/stat``).
+[`ThreadGovernor`][] sets the count before every epoch: the CPUs this process may use
+([`usable_cpus`][]), less those that other processes kept busy during the previous epoch (``/proc/stat``).
 
 A count that changes mid-run must not change the results. MKL picks its kernels by thread count (a run with 1
 thread and one with 2 differ after the first update) unless it runs in its strict conditional numerical
 reproducibility mode, which this module asks for (``MKL_CBWR=AUTO,STRICT``, unless the variable is set
-already) on import, before the trainer's first matrix product. :func:`thread_invariant` checks that the mode
+already) on import, before the trainer's first matrix product. [`thread_invariant`][] checks that the mode
 took: two updates of a small agent with 1 and with ``n`` threads must agree bit for bit. Where they don't (MKL
 was initialised before, or another BLAS), the governor keeps one count for the whole run.
 """
@@ -57,9 +57,9 @@ def _busy_seconds() -> float | None:
 class ThreadGovernor:
     """Chooses torch's intra-op thread count for the next stretch of work (an epoch).
 
-    ``threads = N >= 1``: always N. ``threads = 0`` (auto): :func:`usable_cpus` less the CPUs other processes
+    ``threads = N >= 1``: always N. ``threads = 0`` (auto): [`usable_cpus`][] less the CPUs other processes
     kept busy since the last call, at least 1; a fixed count where the machine's load can't be read, and a
-    fixed count too where :func:`thread_invariant` says a change would alter the results.
+    fixed count too where [`thread_invariant`][] says a change would alter the results.
     """
 
     def __init__(self, threads: int):

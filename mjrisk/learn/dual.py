@@ -21,7 +21,7 @@ _SMALLEST_BOUND = 0.01
 
 class BinnedMultiplier(nn.Module):
     """``lambda(Delta)``, piecewise linear over ``bins`` knots on ``[low, high]`` (constant outside), each starting
-    at ``initial``; :meth:`ascend` is the dual step. Knots live in buffers: they are saved with the agent's
+    at ``initial``; [`ascend`][] is the dual step. Knots live in buffers: they are saved with the agent's
     ``state_dict`` and take no optimiser."""
 
     def __init__(self, low: float, high: float, *, bins: int, initial: float, maximum: float, lr: float,

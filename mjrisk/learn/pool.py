@@ -6,7 +6,7 @@ thread each made 128.8 updates/s together, one process of two threads 87.7, and 
 process's matrix products (every network an ensemble over agents, a prototype in the benchmark) 116.1. Each
 product is already near its rate at these shapes, so batching agents saves only the per-operation overhead,
 while two processes use both cores fully (two threads make one update only about 1.4x faster than one).
-Each run's results do not depend on its thread count (:mod:`mjrisk.learn.cpu`), so a run trained in the pool is
+Each run's results do not depend on its thread count (`mjrisk.learn.cpu`), so a run trained in the pool is
 bit-identical to the same run trained alone.
 """
 
@@ -64,7 +64,7 @@ def exit_with_parent(parent: int, every_s: float = 1.0) -> None:
 
 def train_run(config: TrainConfig, run_dir: Path) -> Path:
     """Train ``config`` into ``run_dir`` (quietly, as a pool job): a new run, or the one there resumed or started
-    again (:func:`mjrisk.learn.trainer.open_run`)."""
+    again ([`mjrisk.learn.trainer.open_run`][])."""
     from mjrisk.learn.trainer import open_run
 
     return open_run(config, run_dir, quiet=True).train()

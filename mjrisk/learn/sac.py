@@ -1,4 +1,4 @@
-"""Risk-conditioned soft actor-critic: networks and the update, top to bottom in :meth:`RiskSAC.update`.
+"""Risk-conditioned soft actor-critic: networks and the update, top to bottom in [`RiskSAC.update`][].
 
 Section IV of the paper. Inputs are the normalised observation, the action, and (``conditioned``) the risk
 bound Delta. Twin soft Q critics share one batched ensemble forward; the risk critic ``Q_er(s, a, Delta)`` is a
@@ -12,7 +12,7 @@ The policy holds the bound in one of three ways (``constraint``):
   actor-critic) trained by dual ascent: raised where the policy's risk exceeds its bound, lowered to 0 where it
   is slack. A state where no action keeps the bound raises only its own multiplier, not everyone's. The
   multiplier is ``lagrange_max * sigmoid(.)``, starting at ``lambda_er``.
-- ``"dual"``: ``lambda(Delta) * (Q_er - Delta)`` with multipliers over the bound (:mod:`mjrisk.learn.dual`) whose ascent
+- ``"dual"``: ``lambda(Delta) * (Q_er - Delta)`` with multipliers over the bound (`mjrisk.learn.dual`) whose ascent
   uses the execution risk that probe episodes from the start measured, not the critic's estimate; the trainer
   takes that step once an epoch.
 
@@ -22,7 +22,7 @@ batched forward) on the same target and gives the policy the pessimistic ``mean 
 members (clamped to [0, 1]); the bootstrap target uses the members' mean.
 
 ``average_policy = True`` keeps ``policy_avg``, an average of the policy's weights that the trainer moves once an
-epoch (:meth:`RiskSAC.average_policy`) and exports instead of the last epoch's weights. A policy's plans swing from
+epoch ([`RiskSAC.average_policy`][]) and exports instead of the last epoch's weights. A policy's plans swing from
 one epoch's updates to the next (its evaluated risk by 11 to 14 % of its mean on OneObstacle, with no correlation
 between neighbouring epochs); the average of many epochs' weights swings less.
 """
@@ -169,7 +169,7 @@ def _polyak(target: nn.Module, source: nn.Module, tau: float) -> None:
 
 
 class RiskSAC(nn.Module):
-    """All networks, optimisers and the temperature of one agent; :meth:`update` is one gradient step."""
+    """All networks, optimisers and the temperature of one agent; [`update`][] is one gradient step."""
 
     def __init__(self, obs_dim: int, act_dim: int, *, conditioned: bool, hidden: tuple[int, ...] = (256, 256),
                  lr: float = 3e-4, risk_lr: float = 1e-3, gamma: float = 0.99, tau: float = 0.005,

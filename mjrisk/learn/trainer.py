@@ -460,7 +460,7 @@ MAX_PROGRESS_BYTES = 64 * 1024 * 1024
 def reconcile_progress(path: Path, epoch: int) -> None:
     """Make ``path`` (a run's ``progress.csv``) hold exactly the rows of epochs ``1..epoch``, the checkpoint's:
     rows after it (a run killed between checkpoints, a torn last row) are dropped, to be redone. Anything else
-    is refused with a :class:`TrainingError` naming the file and line, and the file is left as it is: a header
+    is refused with a [`TrainingError`][] naming the file and line, and the file is left as it is: a header
     that is not a progress.csv's, a row of epochs 1..epoch missing, out of order or malformed (continuing would
     lose rows or keep wrong ones)."""
     check_regular_file(path)
@@ -497,7 +497,7 @@ def reconcile_progress(path: Path, epoch: int) -> None:
 def describe_folder(run_dir: Path, config: TrainConfig) -> str:
     """What ``run_dir`` holds for a run of ``config``: ``"new"`` (no run), ``"resume"`` (a checkpoint of the same
     run, whose epoch count may grow), ``"restart"`` (the same run stopped before its first checkpoint). A run of
-    another config is a :class:`TrainingError` naming the keys that differ."""
+    another config is a [`TrainingError`][] naming the keys that differ."""
     if not holds_run(run_dir):
         return "new"
     saved_path = run_dir / "config.toml"
@@ -514,7 +514,7 @@ def describe_folder(run_dir: Path, config: TrainConfig) -> str:
 
 
 def open_run(config: TrainConfig, run_dir: str | Path, *, quiet: bool = False) -> Trainer:
-    """A :class:`Trainer` for ``config`` in ``run_dir``, whatever the folder holds of it (:func:`describe_folder`):
+    """A [`Trainer`][] for ``config`` in ``run_dir``, whatever the folder holds of it ([`describe_folder`][]):
     a new run, the run resumed from its checkpoint (extended where ``config`` has more epochs), or the run
     started again where it stopped before its first checkpoint. What ``mjrisk train`` runs: the same command
     after a kill, a full disk or a diverged first epoch goes on."""

@@ -6,7 +6,7 @@ targets) and the entropy temperature. Nothing else comes with them: not the mult
 run's own range of bounds), not the optimisers' moments, not the replay buffer, not the random streams. What the
 new run changes (the risk model, the training noise, the constraint) it then trains on from that start.
 
-The source is read with :func:`mjrisk.learn.checkpoints.safe_load` (tensors and plain values, its content hash checked)
+The source is read with [`mjrisk.learn.checkpoints.safe_load`][] (tensors and plain values, its content hash checked)
 and checked before use: a training state of mjrisk's, made for the same environment and the same networks.
 """
 
@@ -39,7 +39,7 @@ def source_path(config: TrainConfig, run_dir: Path) -> Path:
 
 
 def load(agent: torch.nn.Module, config: TrainConfig, run_dir: Path) -> dict[str, Any]:
-    """Load the networks that ``config.init_from`` names into ``agent`` (a fresh :class:`mjrisk.learn.sac.RiskSAC` of
+    """Load the networks that ``config.init_from`` names into ``agent`` (a fresh [`mjrisk.learn.sac.RiskSAC`][] of
     ``config``); returns where they came from: the file, its content hash and the epoch it was saved at."""
     path = source_path(config, run_dir)
     if not path.is_file():

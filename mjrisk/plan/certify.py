@@ -1,6 +1,6 @@
 """Certified plans: a plan presented as within the bound Delta is within it by a check, not by hope.
 
-:func:`search_conditioning` finds a conditioning bound Delta' (in ``[0, Delta]``, and above Delta up to a ceiling
+[`search_conditioning`][] finds a conditioning bound Delta' (in ``[0, Delta]``, and above Delta up to a ceiling
 where the plan for Delta passes with room to spare) whose plan passes a risk test against Delta, in a bounded
 number of tries. The tests (measures): ``"state"``, the plan's exact paper-way execution risk at most Delta; and
 ``"closed_loop"``, a Clopper-Pearson upper bound on the touch probability of the policy executed with Delta' in
@@ -72,7 +72,7 @@ def retest_stage(touches: int, done: int, stages: Sequence[int], delta: float, l
     """The executions (a later entry of ``stages``) at which a closed-loop test that saw ``touches`` of ``done``
     executions should be retested, or ``None`` where no later stage can be expected to pass. A try is retested
     where a touch probability that its executions have not ruled out, their one-sided ``1 - plausible`` lower
-    bound (:func:`clopper_pearson_lower`; about one standard error under the fraction seen), would pass at
+    bound ([`clopper_pearson_lower`][]; about one standard error under the fraction seen), would pass at
     ``level`` with that many: the fraction seen is itself noisy, and a try whose 500 executions happen to touch
     more often than its true probability would otherwise never get the executions that could show it."""
     optimistic = clopper_pearson_lower(touches, done, plausible)
@@ -84,7 +84,7 @@ def retest_stage(touches: int, done: int, stages: Sequence[int], delta: float, l
 
 def decided_count(done: int, stages: Sequence[int], delta: float, level: float) -> int:
     """The most touches in ``done`` executions with which a closed-loop test against ``delta`` at ``level`` can
-    still pass, or be retested at a later entry of ``stages`` (:func:`retest_stage`); -1 where none can. A try
+    still pass, or be retested at a later entry of ``stages`` ([`retest_stage`][]); -1 where none can. A try
     whose touches exceed it fails whatever its other executions do (touches only grow, and both rules are
     monotone in the count), so its executions may stop there: the same decision, sooner."""
     return _decided_count(int(done), tuple(int(n) for n in stages), float(delta), float(level))
@@ -124,7 +124,7 @@ class Trial:
 
 @dataclasses.dataclass(frozen=True)
 class SearchResult:
-    """What :func:`search_conditioning` found: the chosen candidate (``None`` where no try passed), its trial,
+    """What [`search_conditioning`][] found: the chosen candidate (``None`` where no try passed), its trial,
     and every trial in the order tried."""
 
     candidate: Any
@@ -153,7 +153,7 @@ def _interpolate(lo: float, hi: float, risk_lo: float, risk_hi: float, delta: fl
 
 
 def _search_arguments(delta, ceiling, max_evals, max_above, resolution) -> tuple[float, float, int, float]:
-    """:func:`search_conditioning`'s arguments, checked: ``(delta, ceiling, tries above delta, resolution)``."""
+    """[`search_conditioning`][]'s arguments, checked: ``(delta, ceiling, tries above delta, resolution)``."""
     if not (isinstance(max_evals, int) and max_evals >= 2):
         raise ValueError(f"max_evals must be an integer >= 2, got {max_evals!r}")
     delta = float(delta)
@@ -171,7 +171,7 @@ def _search_arguments(delta, ceiling, max_evals, max_above, resolution) -> tuple
 
 def search_tries(delta: float, *, max_evals: int = DEFAULT_MAX_EVALS, max_above: int | None = None,
                  resolution: float = 0.0) -> int:
-    """The most tries :func:`search_conditioning` makes with these arguments, whatever its tries find: below
+    """The most tries [`search_conditioning`][] makes with these arguments, whatever its tries find: below
     ``delta``, the tries to ``delta`` and ``0`` and the bisections until the bracket is no wider than
     ``resolution``; above it, ``delta`` and at most ``max_above``; never more than ``max_evals``. A caller that
     tests each try at level ``alpha / search_tries(...)`` holds the whole search to ``alpha`` (Bonferroni), and
@@ -204,7 +204,7 @@ def search_conditioning(evaluate: Callable[[float], tuple[Any, Trial]], delta: f
       stays under its input can be conditioned higher and still pass. The search doubles the bound (capped
       at ``ceiling``) until a try fails, then narrows the bracket between the largest bound that passed and
       the smallest that failed where the line through their tested risks crosses ``delta``
-      (:func:`_interpolate`), with at most ``max_above`` tries above ``delta`` in all (default ``max_evals //
+      (`_interpolate`), with at most ``max_above`` tries above ``delta`` in all (default ``max_evals //
       2``, capped at ``max_evals - 1``): they can only shorten a plan that already passes, so they get part of
       the budget.
 

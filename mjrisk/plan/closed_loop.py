@@ -1,10 +1,10 @@
 """Closed loop: the policy (or any controller) executed under noise, all rollouts at once.
 
 The paper-way risk scores the states of a planned path; a robot executes the plan with noise and sweeps the
-space between states. :func:`simulate` executes a controller many times at once with the vehicles' kinematics
-(numpy, no MuJoCo), and :func:`closed_loop_risk` measures the fraction of noisy executions whose swept disc
-touches a wall (:func:`mjrisk.risk.swept.segments_touch_walls`), or, with ``swept=False``, that reach a state in
-collision (what the paper-way risk measures). :func:`policy_controller` puts a trained planner in the loop.
+space between states. [`simulate`][] executes a controller many times at once with the vehicles' kinematics
+(numpy, no MuJoCo), and [`closed_loop_risk`][] measures the fraction of noisy executions whose swept disc
+touches a wall ([`mjrisk.risk.swept.segments_touch_walls`][]), or, with ``swept=False``, that reach a state in
+collision (what the paper-way risk measures). [`policy_controller`][] puts a trained planner in the loop.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from mjrisk.sim.vehicles import VEHICLE_TYPES, DubinsCar, PointMass
 
 @dataclasses.dataclass(frozen=True)
 class Rollouts:
-    """What :func:`simulate` executed: ``R`` rollouts of at most ``T`` steps, all starting together."""
+    """What [`simulate`][] executed: ``R`` rollouts of at most ``T`` steps, all starting together."""
 
     positions: np.ndarray  # (R, T + 1, 2); a rollout's positions stay where it ended
     actions: np.ndarray  # (R, T, A) the controller's actions (0 after the rollout ended)
@@ -48,13 +48,13 @@ def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[f
     ends at its first wall touch (exact swept-disc test; ``swept=False``: a reached state in collision), on
     reaching the goal region, or after ``max_steps``. With ``stop_touches``, every rollout stops as soon as more
     than that many have touched (a test that such a count decides need not run on; ``Rollouts.stopped``). A
-    controller that says which vehicle it steers (``controller.vehicle``, as :func:`policy_controller` and
-    :func:`waypoint_tracker` do) must steer ``vehicle``: a ``ValueError`` names the one to pass.
+    controller that says which vehicle it steers (``controller.vehicle``, as [`policy_controller`][] and
+    [`waypoint_tracker`][] do) must steer ``vehicle``: a ``ValueError`` names the one to pass.
 
-    ``movers``: a placed :class:`~mjrisk.sim.movers.Movers` (one copy: the scene's movers as they stand at the
+    ``movers``: a placed [`Movers`][mjrisk.sim.movers.Movers] (one copy: the scene's movers as they stand at the
     start). Every rollout starts from that state and draws its own motion from the movers' models (the same
     ``rng``), and ends at its first touch of a mover during a step as at a wall's (exact for the two linear
-    motions of the step, :func:`mjrisk.sim.mover_touch.vehicle_touches`). A controller with ``sees_movers``
+    motions of the step, [`mjrisk.sim.mover_touch.vehicle_touches`][]). A controller with ``sees_movers``
     gets each live rollout's movers as ``movers=(positions (L, M, 2), velocities (L, M, 2))``.
     """
     if vehicle not in ("point", "dubins"):
@@ -124,7 +124,7 @@ def simulate(maze: Maze, controller, *, start: Sequence[float], goal: Sequence[f
 
 
 class _MoverRollouts:
-    """The movers of :func:`simulate`'s rollouts: ``rollouts`` copies of the scene's movers from their state now,
+    """The movers of [`simulate`][]'s rollouts: ``rollouts`` copies of the scene's movers from their state now,
     each moving on its own draws; the touches of each rollout's vehicle, and each rollout's movers' path."""
 
     def __init__(self, movers, rollouts: int, max_steps: int, radius: float):
@@ -162,7 +162,7 @@ class _MoverRollouts:
 
 
 def closed_loop_risk(maze: Maze, controller, *, rollouts: int = 500, **kw) -> dict[str, float]:
-    """The fraction of ``rollouts`` noisy executions (:func:`simulate`, same arguments) that touch a wall, with
+    """The fraction of ``rollouts`` noisy executions ([`simulate`][], same arguments) that touch a wall, with
     its standard error. The evaluators pass the risk model's sigma, so the noise executed is the noise the risk
     bounds. ``swept=False`` tests the reached states only, which is what the paper-way risk measures; touches
     between states make the swept figure the larger one."""
@@ -175,13 +175,13 @@ def closed_loop_risk(maze: Maze, controller, *, rollouts: int = 500, **kw) -> di
 
 @dataclasses.dataclass(frozen=True)
 class Controller:
-    """A batched closed-loop controller, what :meth:`mjrisk.Planner.executor` returns and :func:`simulate` (and
-    :func:`closed_loop_risk`) runs: ``controller(indices (L,), positions (L, 2), headings (L,), speeds (L,),
+    """A batched closed-loop controller, what `mjrisk.Planner.executor` returns and [`simulate`][] (and
+    [`closed_loop_risk`][]) runs: ``controller(indices (L,), positions (L, 2), headings (L,), speeds (L,),
     step) -> actions (L, A)`` for the ``L`` rollouts still running (their indices among all), in the vehicle's
-    action units. ``vehicle`` is the vehicle it steers (``"point"`` or ``"dubins"``; :func:`simulate` refuses
+    action units. ``vehicle`` is the vehicle it steers (``"point"`` or ``"dubins"``; [`simulate`][] refuses
     another), ``kind`` what steers it (``"policy"``: a trained policy conditioned on a bound; ``"tracker"``: a
     waypoint tracker of a path) and ``description`` the same in words. ``rollouts``: the executions it keeps
-    state for (a policy's remaining budgets; :func:`simulate` refuses another count), ``None`` for any."""
+    state for (a policy's remaining budgets; [`simulate`][] refuses another count), ``None`` for any."""
 
     act: Callable[..., np.ndarray]
     vehicle: str
@@ -197,13 +197,13 @@ class Controller:
 def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, rollouts: int,
                       exact: ExactRisk | None = None, generator=None, mean: np.ndarray | None = None,
                       observe=None, sees_movers: bool = False):
-    """A :func:`simulate` controller that runs ``planner`` (a :class:`mjrisk.Planner`) conditioned on ``delta``
+    """A [`simulate`][] controller that runs ``planner`` (a `mjrisk.Planner`) conditioned on ``delta``
     (one bound, or one per rollout ``(R,)``) for ``rollouts`` rollouts: its deterministic actions, or with a
     ``torch.Generator`` actions sampled from the policy's distribution, except for the rollouts that the mask
     ``mean`` ``(R,)`` marks, which take the deterministic action. A policy trained with ``budget =
     "remaining"`` sees each rollout's remaining budget, updated with the exact immediate risk ``exact`` of each
     state reached. ``observe(positions, headings, speeds, goal) -> (L, obs_dim)`` builds the observations (an
-    env's :meth:`~mjrisk.envs.env.MazeEnv.batch_observation`; default: the fixed-map envs' layout)."""
+    env's [`batch_observation`][mjrisk.envs.env.MazeEnv.batch_observation]; default: the fixed-map envs' layout)."""
     remaining = np.broadcast_to(np.asarray(delta, dtype=np.float64), (rollouts,)).copy()
     g = np.asarray(goal, dtype=np.float64)
     follows_budget = planner.meta.get("budget") == "remaining"
@@ -234,7 +234,7 @@ def policy_controller(planner, delta, *, goal: Sequence[float], vehicle: str, ro
 
 
 def waypoint_tracker(waypoints: np.ndarray, vehicle: str = "point"):
-    """A :func:`simulate` controller that steers to the next waypoint each step, within the action box: how a
+    """A [`simulate`][] controller that steers to the next waypoint each step, within the action box: how a
     planned path (IRA's, the reference planner's, a sampled plan's) is executed in closed loop. ``waypoints``
     ``(T + 1, 2)`` from the start. The point mass moves by the difference; the car turns toward the waypoint and
     sets its speed to the distance, as far as one step's turn and acceleration allow. Noise-free, a path the

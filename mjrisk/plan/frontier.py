@@ -1,12 +1,12 @@
 """A reference planner for the point mass: the shortest path of a fixed number of steps that keeps the bound.
 
 It answers "how short can a plan that keeps Delta be?", the yardstick for the learned planner and IRA. The
-decision variables are the states ``x_1 .. x_T`` after the (fixed) start; :func:`scipy.optimize.minimize`
+decision variables are the states ``x_1 .. x_T`` after the (fixed) start; [`scipy.optimize.minimize`][]
 (SLSQP) minimises the path length ``sum |x_t+1 - x_t|`` subject to
 
 - the point mass's step box: ``|x_t+1 - x_t|_inf <= v_max`` (one step of 1 s at speed at most ``v_max``);
-- the exact paper-way state risk: ``1 - prod_t (1 - r_b(x_t)) <= Delta`` (:class:`mjrisk.risk.ExactRisk`);
-- every segment collision-free for the disc (:func:`mjrisk.risk.swept.segment_wall_distance` ``>= radius``), so
+- the exact paper-way state risk: ``1 - prod_t (1 - r_b(x_t)) <= Delta`` ([`mjrisk.risk.ExactRisk`][]);
+- every segment collision-free for the disc ([`mjrisk.risk.swept.segment_wall_distance`][] ``>= radius``), so
   that the path is one a vehicle can drive, not only states that are clear;
 - the last state inside the goal region (just inside its circle, so the fair distance ends there).
 

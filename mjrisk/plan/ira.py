@@ -38,7 +38,7 @@ TIE_BREAK = 1e-4
 
 @dataclasses.dataclass(frozen=True)
 class IRAResult:
-    """The outcome of :func:`plan_ira`. ``waypoints`` is ``None`` unless ``status == "optimal"``."""
+    """The outcome of [`plan_ira`][]. ``waypoints`` is ``None`` unless ``status == "optimal"``."""
 
     status: str  # "optimal", "infeasible: <why>", "time_limit", or "error: ..."
     waypoints: np.ndarray | None  # (N + 1, 2), from the start
@@ -211,7 +211,7 @@ def _why_infeasible(prob: _Problem) -> str:
 
 
 def _check_arguments(**kw) -> None:
-    """Every argument of :func:`plan_ira` in its range, or a ``ValueError`` naming it."""
+    """Every argument of [`plan_ira`][] in its range, or a ``ValueError`` naming it."""
     def number(name: str, low: float, high: float = math.inf, *, open_low: bool = True, integer: bool = False):
         v = kw[name]
         ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and math.isfinite(v)

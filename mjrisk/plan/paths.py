@@ -44,7 +44,7 @@ def distance_to_goal(positions: np.ndarray, goal: Sequence[float], goal_radius: 
 
 
 def distances_to_goal(paths: np.ndarray, steps: np.ndarray, goal: Sequence[float], goal_radius: float) -> np.ndarray:
-    """:func:`distance_to_goal` of many paths at once: ``paths`` ``(R, T + 1, 2)``, of which path ``r`` is its
+    """[`distance_to_goal`][] of many paths at once: ``paths`` ``(R, T + 1, 2)``, of which path ``r`` is its
     first ``steps[r] + 1`` states; ``(R,)``."""
     p = np.asarray(paths, dtype=np.float64)
     steps = np.asarray(steps, dtype=np.int64)

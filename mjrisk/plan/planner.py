@@ -2,15 +2,15 @@
 
 A plan is a rollout of the deterministic policy in the noise-free environment from a start to the goal, the
 way the paper measures planning: the path, its actions, success and the wall time it took. By default a plan
-is *certified* (:mod:`mjrisk.plan.certify`): its risk is checked against the bound, and where the plan drawn for
+is *certified* ([`mjrisk.plan.certify`][]): its risk is checked against the bound, and where the plan drawn for
 Delta exceeds it, the planner conditions the policy on a lower bound Delta' until the plan passes, or says
 that no plan does. Only the exported policy (``policy.pt``: weights and metadata, loaded with
-``torch.load(weights_only=True)``, :mod:`mjrisk.learn.checkpoints`) is needed.
+``torch.load(weights_only=True)``, [`mjrisk.learn.checkpoints`][]) is needed.
 
 A ``"state"`` certificate also looks beyond the policy's mean: it samples ``samples`` plans from the policy's
 own action distribution (conditioned on bounds spread over ``[0, Delta]``; in the same batch, the mean's plans
 for bounds above Delta where the plan for Delta passed; all at once with the vehicles' kinematics,
-:func:`mjrisk.plan.closed_loop.simulate`), and returns the shortest plan that keeps the bound, its
+[`mjrisk.plan.closed_loop.simulate`][]), and returns the shortest plan that keeps the bound, its
 states re-checked in the environment itself. One forward pass per step serves every sample, and a sample finds
 certified plans where the mean's plan for Delta' = 0 is still over the bound.
 
@@ -20,9 +20,9 @@ certificates, checked on that map.
 Executing a plan: a ``"state"`` certificate is about the plan's states: replay ``plan.actions`` open loop, or
 track ``plan.positions``. A ``"closed_loop"`` certificate is about the policy conditioned on
 ``plan.conditioned_delta`` (not the Delta asked for) in the loop: ``planner.act(obs, plan.conditioned_delta)``
-(a remaining-budget policy: :class:`mjrisk.plan.policies.TrainedPolicy` with that bound). :meth:`Planner.executor`
+(a remaining-budget policy: [`mjrisk.plan.policies.TrainedPolicy`][] with that bound). [`Planner.executor`][]
 gives the controller that executes a plan the way its certificate speaks of, for
-:func:`mjrisk.plan.closed_loop.closed_loop_risk`.
+[`mjrisk.plan.closed_loop.closed_loop_risk`][].
 """
 
 from __future__ import annotations
@@ -81,20 +81,20 @@ SAMPLE_LEVELS = 4
 #: Batches a ``"state"`` certificate draws in all, by default, while none of its plans passes: a plan that is
 #: hard to find costs more tries, one that is easy costs none (the first batch's plan is returned).
 DEFAULT_SAMPLE_BATCHES = 4
-#: The format tag of a plan saved as JSON (:meth:`Plan.save`).
+#: The format tag of a plan saved as JSON ([`Plan.save`][]).
 PLAN_FORMAT = "mjrisk-plan-v1"
-#: The seed of the map a map-conditioned planner plans on until it is given one (:attr:`Planner.maze`).
+#: The seed of the map a map-conditioned planner plans on until it is given one ([`Planner.maze`][]).
 DRAWN_MAP_SEED = 0
 
 
 def pretrained_names() -> list[str]:
-    """Names accepted by :meth:`Planner.pretrained`."""
+    """Names accepted by [`Planner.pretrained`][]."""
     return sorted(p.stem for p in PRETRAINED_DIR.glob("*.pt"))
 
 
 @dataclasses.dataclass(frozen=True)
 class Plan:
-    """A planned path, with the risk it was checked for (see :mod:`mjrisk.plan.certify`)."""
+    """A planned path, with the risk it was checked for (see [`mjrisk.plan.certify`][])."""
 
     positions: np.ndarray  # (T + 1, 2) from the start
     actions: np.ndarray  # (T, act_dim) in the environment's units
@@ -126,8 +126,8 @@ class Plan:
                 f"{self.success}")
 
     def to_dict(self) -> dict:
-        """The plan as plain data (:data:`PLAN_FORMAT`): its path, actions, certificate and the map it was planned
-        on, as :meth:`save` writes it. Numbers never measured (NaN) are ``None``."""
+        """The plan as plain data (`PLAN_FORMAT`): its path, actions, certificate and the map it was planned
+        on, as [`save`][] writes it. Numbers never measured (NaN) are ``None``."""
         return {"format": PLAN_FORMAT, "status": self.status, "delta": self.delta, "measure": self.measure,
                 "risk": self.risk, "risk_upper": self.risk_upper, "risk_stopped": self.risk_stopped,
                 "state_risk": self.state_risk, "conditioned_delta": self.conditioned_delta, "reason": self.reason,
@@ -139,7 +139,7 @@ class Plan:
                                                         "start": list(self.maze.start), "goal": list(self.maze.goal)}}
 
     def save(self, path) -> None:
-        """Write :meth:`to_dict` to ``path`` as strict JSON, atomically (the previous file stays on a failure).
+        """Write [`to_dict`][] to ``path`` as strict JSON, atomically (the previous file stays on a failure).
         The map comes back with ``Maze.from_ascii(d["maze"]["map"], start=..., goal=...)``."""
         from mjrisk._io import write_json
 
@@ -162,7 +162,7 @@ class Plan:
 
     @property
     def distance(self) -> float:
-        """The distance travelled until the path enters the goal region (:mod:`mjrisk.plan.paths`)."""
+        """The distance travelled until the path enters the goal region (`mjrisk.plan.paths`)."""
         return distance_to_goal(self.positions, self.goal, self.goal_radius)
 
 
@@ -194,14 +194,14 @@ class Planner:
 
     @property
     def env_kwargs(self) -> dict:
-        """The keywords beside :attr:`env_id` that make the policy's environment: the map of a ``Maze-*`` run
+        """The keywords beside `env_id` that make the policy's environment: the map of a ``Maze-*`` run
         (its file carries it), with the risk noise it was trained at."""
         data = {k: self.meta[k] for k in ENV_KEYS if k in self.meta}
         return {**data, "risk_noise_std": self.meta["risk_noise_std"]}
 
     def make_env(self, **kwargs) -> gym.Env:
         """A new environment of the policy's (``gym.make``; ``kwargs`` such as ``render_mode`` go to it). A
-        map-conditioned policy's environment keeps the map plans are made on (:attr:`maze`) for every episode,
+        map-conditioned policy's environment keeps the map plans are made on ([`maze`][]) for every episode,
         so what is planned and what is scored or rendered is one map; ``maze=`` gives another."""
         if self.map_conditioned and "maze" not in kwargs:
             kwargs["maze"] = self.maze
@@ -222,13 +222,13 @@ class Planner:
 
     @property
     def maze(self):
-        """The map plans are made on: the policy's own, or the last one given to :meth:`use_maze`. A
+        """The map plans are made on: the policy's own, or the last one given to [`use_maze`][]. A
         map-conditioned policy whose file carries no map (trained on maps drawn per episode) plans, until it is
-        given one, on the map its environment draws with seed :data:`DRAWN_MAP_SEED` (its name says so)."""
+        given one, on the map its environment draws with seed `DRAWN_MAP_SEED` (its name says so)."""
         return self._planning_env().maze
 
     def use_maze(self, maze, *, start=None, goal=None) -> None:
-        """Plan on ``maze`` from now on (a :class:`~mjrisk.sim.maze.Maze`, or ASCII text with ``start`` / ``goal``
+        """Plan on ``maze`` from now on (a [`Maze`][mjrisk.sim.maze.Maze], or ASCII text with ``start`` / ``goal``
         where it has no ``S`` / ``G``; map-conditioned policies only).
         A map outside the sizes the policy was trained on gets a warning: its perception is local, so it may plan
         there, and the certificate decides whether it did."""
@@ -303,7 +303,7 @@ class Planner:
 
     @classmethod
     def from_spec(cls, spec: str | Path) -> Planner:
-        """``pretrained:NAME`` (:meth:`pretrained`) or a run directory / policy file (:meth:`load`)."""
+        """``pretrained:NAME`` ([`pretrained`][]) or a run directory / policy file ([`load`][])."""
         prefix = "pretrained:"
         text = str(spec)
         return cls.pretrained(text[len(prefix):]) if text.startswith(prefix) else cls.load(spec)
@@ -311,7 +311,7 @@ class Planner:
     @classmethod
     def pretrained(cls, name: str) -> Planner:
         """A policy shipped with the package, by environment name (``"OneObstacle-Point"``); see
-        :func:`pretrained_names`. Each is the seed-0 run of the paper's full config for that environment;
+        `pretrained_names`. Each is the seed-0 run of the paper's full config for that environment;
         a name with a suffix is another shipped config's seed-0 run: ``OneObstacle-Point-lambda100``
         (``training/one_obstacle_lambda100.toml``, which holds low bounds that the paper's config exceeds) and
         ``OneObstacle-Point-swept`` (``training/one_obstacle_swept.toml``: trained on the swept risk with process
@@ -358,7 +358,7 @@ class Planner:
 
     @torch.no_grad()
     def sample(self, obs: np.ndarray, delta: np.ndarray | float | None, generator: torch.Generator) -> np.ndarray:
-        """Actions ``(B, act_dim)`` drawn from the policy's distribution (as :meth:`act`, which takes its mean)."""
+        """Actions ``(B, act_dim)`` drawn from the policy's distribution (as [`act`][], which takes its mean)."""
         a, _ = self.policy.sample(self.network_input(obs, delta), generator)
         return self._env_units(a)
 
@@ -376,7 +376,7 @@ class Planner:
         return (self._act_low + (a + 1.0) * 0.5 * (self._act_high - self._act_low)).double().numpy()
 
     def controller(self, delta: float, *, goal=None, rollouts: int = DEFAULT_ROLLOUTS):
-        """A batched controller for :func:`mjrisk.plan.closed_loop.closed_loop_risk`: this policy conditioned on
+        """A batched controller for [`mjrisk.plan.closed_loop.closed_loop_risk`][]: this policy conditioned on
         ``delta`` (pass a certified plan's ``conditioned_delta``), steering to ``goal`` (default: the scene's)."""
         from mjrisk.plan.closed_loop import policy_controller
 
@@ -386,10 +386,10 @@ class Planner:
                                  observe=env.batch_observation, sees_movers=self._movers is not None)
 
     def executor(self, plan: Plan, *, rollouts: int = DEFAULT_ROLLOUTS):
-        """The :class:`~mjrisk.plan.closed_loop.Controller` that executes ``plan`` in closed loop, as its certificate
-        assumed: the policy conditioned on ``plan.conditioned_delta`` for a plan drawn from the policy's mean
-        (what a ``"closed_loop"`` certificate is about), a waypoint tracker of ``plan.positions`` for a sampled
-        plan (a path, as IRA's is executed). Run it with :func:`mjrisk.plan.closed_loop.simulate` (``rollouts`` at
+        """The [`Controller`][mjrisk.plan.closed_loop.Controller] that executes ``plan`` in closed loop, as its
+        certificate assumed: the policy conditioned on ``plan.conditioned_delta`` for a plan drawn from the policy's
+        mean (what a ``"closed_loop"`` certificate is about), a waypoint tracker of ``plan.positions`` for a sampled
+        plan (a path, as IRA's is executed). Run it with [`mjrisk.plan.closed_loop.simulate`][] (``rollouts`` at
         once) or one step at a time; ``docs/certified-planning.md`` shows how."""
         from mjrisk.plan.closed_loop import waypoint_tracker
 
@@ -406,35 +406,35 @@ class Planner:
              movers=None) -> Plan:
         """Roll the policy out from ``start`` (default: the scene's) to ``goal`` under bound ``delta``.
 
-        ``movers``: plan among moving obstacles, a placed :class:`~mjrisk.sim.movers.Movers` on the planning map
-        (:meth:`use_movers`; ``None``: none). Every risk is then conditional on their motion models: the
+        ``movers``: plan among moving obstacles, a placed [`Movers`][mjrisk.sim.movers.Movers] on the planning map
+        ([`use_movers`][]; ``None``: none). Every risk is then conditional on their motion models: the
         ``"closed_loop"`` certificate executes the policy with fresh vehicle noise and a fresh draw of every
         mover's motion from its model for each execution, touches of walls and movers during each step counted;
         the ``"state"`` certificate scores each state of the plan at its time against the movers' predicted
-        distributions (:meth:`~mjrisk.sim.movers.Movers.predict`: isotropic Gaussians that ignore walls, so the
+        distributions ([`predict`][mjrisk.sim.movers.Movers.predict]: isotropic Gaussians that ignore walls, so the
         closed loop is the stronger promise), for a plan executed on its clock; it draws no sampled plans.
 
-        ``maze``: for a map-conditioned policy (:attr:`map_conditioned`, trained on ``mjrisk/RandomMaze-*-v0``), the
-        map to plan on (a :class:`~mjrisk.sim.maze.Maze` or ASCII text), with its own start and goal unless ``start``
-        / ``goal`` are given; it stays the planning map for later calls (and :meth:`executor`) until another is
+        ``maze``: for a map-conditioned policy ([`map_conditioned`][], trained on ``mjrisk/RandomMaze-*-v0``), the
+        map to plan on (a [`Maze`][mjrisk.sim.maze.Maze] or ASCII text), with its own start and goal unless ``start``
+        / ``goal`` are given; it stays the planning map for later calls (and [`executor`][]) until another is
         given. A start or goal that is not free, or a goal the vehicle cannot reach from the start, is a
         ``MazeError`` naming it.
 
         ``certify``: ``"state"`` (default) checks the plan's exact paper-way risk against ``delta``;
         ``"closed_loop"`` checks a Clopper-Pearson upper bound on the closed-loop touch probability over
         ``rollouts`` noisy executions (noise seeded by ``seed``, the risk model's sigma), retested on up to
-        ``max_rollouts`` where the bound fails but could pass with more executions (:func:`retest_stage`; after
+        ``max_rollouts`` where the bound fails but could pass with more executions ([`retest_stage`][]; after
         the search and only where no try passed: retests rescue a search that would certify nothing), each test
-        at level ``1 - alpha / (tries x stages)``, ``tries`` the most the search can make (:func:`search_tries`:
+        at level ``1 - alpha / (tries x stages)``, ``tries`` the most the search can make ([`search_tries`][]:
         6 with the defaults) (Bonferroni: the search as a whole presents a plan whose touch probability exceeds
         ``delta`` with probability at most ``alpha``, however many tests it took). Either
         searches the conditioning bound with at most ``max_evals`` rollouts of the policy (see
-        :mod:`mjrisk.plan.certify`) in ``[0, delta]`` when the plan for ``delta`` fails. When it passes, bounds in
+        [`mjrisk.plan.certify`][]) in ``[0, delta]`` when the plan for ``delta`` fails. When it passes, bounds in
         ``(delta, max(delta, ceiling)]`` are tried too: by the closed-loop search (at most ``max_evals // 2``
         tries), or as the mean's plans for ``MEAN_LEVELS_ABOVE`` bounds in the state certificate's batch
         (below). The shortest plan that passed is returned, so ``plan.conditioned_delta`` may exceed
         ``delta``. ``ceiling`` defaults to 1, the input's whole range: above the bounds the policy was trained
-        on (:attr:`delta_range`) it extrapolates, and only a plan that passes the test counts; ``ceiling=0``
+        on ([`delta_range`][]) it extrapolates, and only a plan that passes the test counts; ``ceiling=0``
         keeps every try within ``[0, delta]``. ``"state"`` also samples ``samples`` plans from the policy's
         distribution (seeded by ``seed``; ``samples=0`` turns sampling off) and returns the shortest plan that
         passes, of the search's and the batch's (the 4 shortest plans of the batch that pass its test are
@@ -553,11 +553,11 @@ class Planner:
         return max(delta, check_unit(ceiling, "ceiling", "the largest conditioning bound"))
 
     def use_movers(self, movers) -> None:
-        """Plan among ``movers`` from now on: a placed :class:`~mjrisk.sim.movers.Movers` on the planning map (the
+        """Plan among ``movers`` from now on: a placed [`Movers`][mjrisk.sim.movers.Movers] on the planning map (the
         scene's movers as they stand when planning starts, and their motion models), or ``None`` for none. The
         planning env gets their bodies (the policy sees them through its rays, and its tracker where it was
         trained with one); plans start from their state, and a closed-loop certificate draws their motion anew
-        for each execution (:func:`mjrisk.plan.closed_loop.simulate`)."""
+        for each execution ([`mjrisk.plan.closed_loop.simulate`][])."""
         from mjrisk.sim.movers import Movers
 
         if movers is not None and not isinstance(movers, Movers):
@@ -652,7 +652,7 @@ class Planner:
         the bounds ``above`` (above ``delta``) that keeps ``delta`` (exact state risk) and is shorter than
         ``shorter_than``, or ``None``.
 
-        All plans advance together with the vehicle's kinematics (:func:`mjrisk.plan.closed_loop.simulate`, noise-free);
+        All plans advance together with the vehicle's kinematics ([`mjrisk.plan.closed_loop.simulate`][], noise-free);
         a plan whose swept disc touches a wall is dropped (a certificate never accepts one). The samples'
         conditioning bounds are spread over ``[0, delta]``. Plans run for at most twice the steps of ``first`` (the
         raw plan for ``delta``): a longer one would not be the shortest. The ``checks`` shortest candidates are
@@ -694,10 +694,10 @@ class Planner:
                            after: Trial | None = None) -> Trial:
         """The closed-loop test of the policy conditioned on ``d`` on ``stages[0]`` executions (or, continuing
         the trial ``after`` of the same try, on its executions and more); where it fails, retested at the first
-        later stage (a cumulative count) where it could pass (:func:`retest_stage`). ``retest=False``: the first
+        later stage (a cumulative count) where it could pass ([`retest_stage`][]). ``retest=False``: the first
         stage alone, a later call with ``after`` may go on (``stages[:1]``: a try that is never tested again).
         With ``stop_when_decided``, a stage's executions stop once their touches decide the test over
-        ``stages`` (:func:`decided_count`): the same decision, and the trial says it ``stopped``. ``after``
+        ``stages`` ([`decided_count`][]): the same decision, and the trial says it ``stopped``. ``after``
         itself comes back where no later stage could show it under ``delta``."""
         if after is None:
             touches, done, total = 0, 0, stages[0]

@@ -44,15 +44,15 @@ class TrainedPolicy:
     bound ``delta``.
 
     ``certify`` (``"state"`` or ``"closed_loop"``; default ``None``, the raw policy): plan from ``start`` to
-    ``goal`` (default: the scene's; ``maze``: the map of a map-conditioned policy) with :meth:`mjrisk.Planner.plan`
+    ``goal`` (default: the scene's; ``maze``: the map of a map-conditioned policy) with `mjrisk.Planner.plan`
     first and execute the certified plan as its
     certificate speaks of it: act with its ``conditioned_delta``, or, for a plan sampled from the policy's
-    distribution, track its path (:func:`mjrisk.plan.closed_loop.waypoint_tracker`). ``self.plan`` is that plan and
+    distribution, track its path ([`mjrisk.plan.closed_loop.waypoint_tracker`][]). ``self.plan`` is that plan and
     ``self.status`` its status; where no plan is certified the policy acts with ``delta`` and says so in
-    ``status``. ``movers``: a placed :class:`~mjrisk.sim.movers.Movers` to plan among (``Planner.plan(movers=)``).
+    ``status``. ``movers``: a placed [`Movers`][mjrisk.sim.movers.Movers] to plan among (``Planner.plan(movers=)``).
 
     A policy trained with ``budget = "remaining"`` sees the remaining budget, updated each step with the exact
-    immediate risk of the state reached, as in :meth:`mjrisk.Planner.plan`; :meth:`reset` starts an episode.
+    immediate risk of the state reached, as in `mjrisk.Planner.plan`; [`reset`][] starts an episode.
     """
 
     def __init__(self, path: str, delta: float = 0.2, *, certify: str | None = None, start=None, goal=None,

@@ -1,23 +1,23 @@
 """Immediate risk among moving obstacles: the probability that the vehicle, at a noisy position, touches a wall
 or a mover at one time (issue 33).
 
-The vehicle is a disc of radius ``r`` at ``p + e``, ``e ~ N(0, sigma^2 I)``, as in :mod:`mjrisk.risk.state`. At
+The vehicle is a disc of radius ``r`` at ``p + e``, ``e ~ N(0, sigma^2 I)``, as in [`mjrisk.risk.state`][]. At
 that time mover ``m`` (a disc of radius ``R_m`` or an axis-aligned box of half sizes ``(hx, hy)``) lies at
 ``mu_m + f_m``, ``f_m ~ N(0, s_m^2 I)``, independent of ``e`` and of the other movers. Movers are described by
 plain arrays: ``kinds`` ``(M,)`` of ``"disc"`` / ``"box"`` and ``sizes`` ``(M, 2)`` (a disc's radius in column 0,
 column 1 unused; a box's half sizes).
 
-- :class:`MoverRisk`, the closed form. Only the relative position ``d = (p + e) - (mu_m + f_m) ~
+- [`MoverRisk`][], the closed form. Only the relative position ``d = (p + e) - (mu_m + f_m) ~
   N(p - mu_m, (sigma^2 + s_m^2) I)`` matters for a mover, so its part is the mass of one Gaussian over the set
-  where the vehicle's centre touches it: a disc of radius ``r + R_m`` (:func:`disc_touch_probability`, the CDF of
+  where the vehicle's centre touches it: a disc of radius ``r + R_m`` ([`disc_touch_probability`][], the CDF of
   a noncentral chi-square with 2 degrees of freedom: exact) or the box grown by ``r`` with square corners
-  (:func:`box_touch_probability`, a product of two normal CDF differences: never below the true part, above it by
-  at most :func:`box_corner_bound`, as :meth:`mjrisk.risk.ExactRisk.error_bound` for walls). The walls' part is
-  :class:`mjrisk.risk.ExactRisk`. Every part shares the vehicle's noise, so the parts are not independent
+  ([`box_touch_probability`][], a product of two normal CDF differences: never below the true part, above it by
+  at most [`box_corner_bound`][], as `mjrisk.risk.ExactRisk.error_bound` for walls). The walls' part is
+  [`mjrisk.risk.ExactRisk`][]. Every part shares the vehicle's noise, so the parts are not independent
   events; the total is the union bound ``min(1, walls + sum_m movers_m)``, never below the true probability of
   the union (each part is never below its own).
-- :class:`MonteCarloMoverRisk`, the reference, by MuJoCo collision queries as
-  :class:`mjrisk.risk.MonteCarloRisk`: each sample draws the vehicle and every mover anew and counts whether the
+- [`MonteCarloMoverRisk`][], the reference, by MuJoCo collision queries as
+  [`mjrisk.risk.MonteCarloRisk`][]: each sample draws the vehicle and every mover anew and counts whether the
   vehicle touches a wall or any mover, the union counted jointly (its design is in the class docstring).
 """
 
@@ -44,7 +44,7 @@ from mjrisk.sim.maze import MAPS, Maze, as_maze, get_maze
 from mjrisk.sim.scene import DEFAULT_RADIUS, WALL_HEIGHT, add_walls
 
 MOVER_KINDS = ("disc", "box")
-#: Noncentrality from which :func:`disc_touch_probability` uses the normal limit of the Rice distribution
+#: Noncentrality from which [`disc_touch_probability`][] uses the normal limit of the Rice distribution
 #: instead of ``scipy.special.chndtr``: chndtr returns NaN from about 1e11 on, and its error grows with the
 #: noncentrality (3.5e-12 at 1e10) while the limit's falls as its inverse (6e-12 at 1e10; both against 40-digit
 #: quadrature).
@@ -52,10 +52,10 @@ NONCENTRAL_LIMIT = 1e10
 #: Collision bits of the Monte Carlo model: walls carry bit 0, mover ``j`` bit ``1 + j % MOVER_BITS``.
 WALL_BIT = 1
 MOVER_BITS = 30
-#: The most probe geoms of one Monte Carlo model: :data:`mjrisk.risk.state.PROBE_BLOCK` samples per collision
+#: The most probe geoms of one Monte Carlo model: `mjrisk.risk.state.PROBE_BLOCK` samples per collision
 #: call, fewer where the movers are many (each sample takes ``1 + M`` probes and their contacts' memory).
 PROBE_BUDGET = 4096
-#: The most probes (one per sample and wall or mover) one draw of :meth:`MonteCarloMoverRisk.parts` holds: 8 MB of
+#: The most probes (one per sample and wall or mover) one draw of [`MonteCarloMoverRisk.parts`][] holds: 8 MB of
 #: positions at a time, whatever the samples and movers.
 NOISE_BUDGET = 1 << 18
 
@@ -94,7 +94,7 @@ def _broadcast(name: str, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 def _disc(offset: np.ndarray, variance: np.ndarray, reach: np.ndarray) -> np.ndarray:
-    """:func:`disc_touch_probability` without the checks."""
+    """[`disc_touch_probability`][] without the checks."""
     with np.errstate(over="ignore"):  # past the floats: inf, which touches nothing
         dist = np.hypot(offset[..., 0], offset[..., 1])
     dist, variance, reach = np.broadcast_arrays(dist, variance, reach)
@@ -118,7 +118,7 @@ def _disc(offset: np.ndarray, variance: np.ndarray, reach: np.ndarray) -> np.nda
 
 
 def disc_touch_one(dist: float, variance: float, reach: float) -> float:
-    """:func:`disc_touch_probability` of one state on Python floats (an env's step), ``dist`` the distance between
+    """[`disc_touch_probability`][] of one state on Python floats (an env's step), ``dist`` the distance between
     the means: the same arithmetic as the batched form, without its checks (a test holds the two equal)."""
     if variance <= 0.0:
         return float(dist <= reach)
@@ -133,7 +133,7 @@ def disc_touch_one(dist: float, variance: float, reach: float) -> float:
 
 
 def box_touch_one(dx: float, dy: float, variance: float, half_x: float, half_y: float) -> float:
-    """:func:`box_touch_probability` of one state on Python floats (``half`` grown by the vehicle's radius)."""
+    """[`box_touch_probability`][] of one state on Python floats (``half`` grown by the vehicle's radius)."""
     if variance <= 0.0:
         return float(abs(dx) <= half_x and abs(dy) <= half_y)
     s = math.sqrt(variance)
@@ -144,7 +144,7 @@ def box_touch_one(dx: float, dy: float, variance: float, half_x: float, half_y: 
 
 
 def _box(offset: np.ndarray, variance: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """:func:`box_touch_probability` without the checks."""
+    """[`box_touch_probability`][] without the checks."""
     o = np.abs(offset)  # the mass of a symmetric interval is the same at -o: the tail form keeps it accurate
     s = np.sqrt(variance)[..., None]
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -154,7 +154,7 @@ def _box(offset: np.ndarray, variance: np.ndarray, half: np.ndarray) -> np.ndarr
 
 
 def _corners(offset: np.ndarray, variance: np.ndarray, half: np.ndarray, radius: float) -> np.ndarray:
-    """:func:`box_corner_bound` without the checks."""
+    """[`box_corner_bound`][] without the checks."""
     o, v = np.abs(offset), np.asarray(variance, dtype=np.float64)
     shape = np.broadcast_shapes(o.shape[:-1], v.shape, half.shape[:-1])
     if radius == 0.0:
@@ -197,7 +197,7 @@ def box_touch_probability(offset: np.ndarray, variance: np.ndarray, half: np.nda
 
     A product of two normal CDF differences (in the tail form, accurate far from the box), the indicator at
     variance 0. For a disc vehicle the grown box really has rounded corners: this is an upper bound on touching,
-    above it by at most :func:`box_corner_bound`.
+    above it by at most [`box_corner_bound`][].
     """
     offset = _check_pair(offset, "offset")
     variance = _check_nonnegative(variance, "variance")
@@ -209,7 +209,7 @@ def box_touch_probability(offset: np.ndarray, variance: np.ndarray, half: np.nda
 
 
 def box_corner_bound(offset: np.ndarray, variance: np.ndarray, half: np.ndarray, radius: float) -> np.ndarray:
-    """How much :func:`box_touch_probability` (same arguments) may exceed the true probability that a disc of
+    """How much [`box_touch_probability`][] (same arguments) may exceed the true probability that a disc of
     ``radius`` touches the box (whose half sizes are ``half - radius``): ``(...)``.
 
     At each of the grown box's four corners the square corner over-counts the area ``radius^2 (1 - pi/4)``
@@ -250,7 +250,7 @@ def check_movers(kinds, sizes) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _maze(maze: Maze | str) -> Maze:
-    """A :class:`~mjrisk.sim.maze.Maze`, a shipped maze's name or the ASCII text of one, as a Maze."""
+    """A [`Maze`][mjrisk.sim.maze.Maze], a shipped maze's name or the ASCII text of one, as a Maze."""
     return get_maze(maze) if isinstance(maze, str) and maze in MAPS else as_maze(maze, "maze")
 
 
@@ -268,7 +268,7 @@ def _mover_state(n: int, count: int, means, std) -> tuple[np.ndarray, np.ndarray
 
 
 class MoverRisk:
-    """Closed-form immediate risk among movers: walls (:class:`mjrisk.risk.ExactRisk`) and movers of ``kinds``
+    """Closed-form immediate risk among movers: walls ([`mjrisk.risk.ExactRisk`][]) and movers of ``kinds``
     ``(M,)`` and ``sizes`` ``(M, 2)`` (see the module docstring), for a disc vehicle of ``radius`` under noise
     ``sigma``. The total is the union bound of the parts: never below the true risk."""
 
@@ -302,12 +302,12 @@ class MoverRisk:
         return np.minimum(1.0, walls + movers.sum(axis=1)), walls, movers
 
     def __call__(self, positions: np.ndarray, mover_means: np.ndarray, mover_std: np.ndarray) -> np.ndarray:
-        """The total risk ``(B,)`` of :meth:`parts` (same arguments)."""
+        """The total risk ``(B,)`` of [`parts`][] (same arguments)."""
         return self.parts(positions, mover_means, mover_std)[0]
 
     def error_bound(self, positions: np.ndarray, mover_means: np.ndarray, mover_std: np.ndarray) -> tuple[
             np.ndarray, np.ndarray]:
-        """How much each part of :meth:`parts` (same arguments) may exceed its true probability: ``(walls (B,),
+        """How much each part of [`parts`][] (same arguments) may exceed its true probability: ``(walls (B,),
         movers (B, M))``, the square corners' over-count (0 for disc movers). Not a bound for the total, which
         is a union bound and over-counts wherever two parts overlap."""
         p = _as_positions(positions)
@@ -322,10 +322,10 @@ class MoverRisk:
 # ---------------------------------------------------------------------- Monte Carlo reference
 class MonteCarloMoverRisk:
     """Monte Carlo immediate risk among movers (``kinds`` ``(M,)``, ``sizes`` ``(M, 2)``) with MuJoCo collision
-    queries of the vehicle's collision sphere, the reference for :class:`MoverRisk`.
+    queries of the vehicle's collision sphere, the reference for [`MoverRisk`][].
 
     Each sample ``k`` draws the vehicle at ``v_k = p + e_k`` and every mover at ``u_mk = mu_m + f_mk``; the sample
-    counts when the vehicle touches a wall (or its centre leaves the map, as :class:`mjrisk.risk.MonteCarloRisk`)
+    counts when the vehicle touches a wall (or its centre leaves the map, as [`mjrisk.risk.MonteCarloRisk`][])
     or any mover. Placing the movers themselves at ``u_mk`` would take one set of movers per sample: one model
     per sample, or a copy of the movers per probe kept apart from the other probes by collision bits, of which
     MuJoCo has 32 (and every probe would still be paired with every copy). Instead the model holds each mover
@@ -338,11 +338,11 @@ class MonteCarloMoverRisk:
     Collision bits keep each test to what it measures: walls carry bit 0 and mover ``m`` bit ``1 + m % 30``
     (``contype``, with ``conaffinity`` 0), a wall probe only accepts bit 0 and a mover probe only its mover's bit
     (``conaffinity``, with ``contype`` 0). So probes never touch each other (nor would they: they share one body,
-    as in :func:`mjrisk.risk.state.probe_model`), movers touch neither walls nor each other, wall probes touch
+    as in [`mjrisk.risk.state.probe_model`][]), movers touch neither walls nor each other, wall probes touch
     only walls, and mover probes only movers. With more than 30 movers two share a bit; a contact of a mover probe
     with another mover than its own is dropped (the movers' places, ``c_m``, lie far apart, so there are few).
-    One ``mj_collision`` call tests :data:`mjrisk.risk.state.PROBE_BLOCK` samples, ``(1 + M)`` probes each (fewer
-    samples where that exceeds :data:`PROBE_BUDGET` probes); a call whose contacts overflow MuJoCo's arena raises
+    One ``mj_collision`` call tests `mjrisk.risk.state.PROBE_BLOCK` samples, ``(1 + M)`` probes each (fewer
+    samples where that exceeds `PROBE_BUDGET` probes); a call whose contacts overflow MuJoCo's arena raises
     instead of dropping touches. Every draw comes from ``rng`` (a fresh unseeded Generator where None): the same
     seed and the same calls give the same estimates.
     """
@@ -439,7 +439,7 @@ class MonteCarloMoverRisk:
 
     def parts(self, positions: np.ndarray, mover_means: np.ndarray, mover_std: np.ndarray) -> tuple[
             np.ndarray, np.ndarray, np.ndarray]:
-        """Estimates at each of ``positions`` (the arguments of :meth:`MoverRisk.parts`): ``(total (B,), walls
+        """Estimates at each of ``positions`` (the arguments of [`MoverRisk.parts`][]): ``(total (B,), walls
         (B,), movers (B, M))``, the fractions of ``samples`` draws that touch anything (the union, counted
         jointly), a wall, and each mover."""
         p = _as_positions(positions)
@@ -466,7 +466,7 @@ class MonteCarloMoverRisk:
 
     def __call__(self, positions: np.ndarray, mover_means: np.ndarray, mover_std: np.ndarray) -> tuple[
             np.ndarray, np.ndarray]:
-        """The total risk's estimate ``(B,)`` of :meth:`parts` (same arguments) and its standard error ``(B,)``."""
+        """The total risk's estimate ``(B,)`` of [`parts`][] (same arguments) and its standard error ``(B,)``."""
         total = self.parts(positions, mover_means, mover_std)[0]
         return total, self.standard_error(total)
 
@@ -478,9 +478,9 @@ class MonteCarloMoverRisk:
 
 def predicted_risks(walls: ExactRisk, positions: np.ndarray, movers, *, sigma: float, radius: float) -> np.ndarray:
     """The immediate risk of a time-indexed path among movers: ``positions`` ``(T, 2)`` reached at steps ``1 .. T``
-    from now, each state's risk the union bound of the walls' (``walls``, the map's :class:`ExactRisk`) and every
+    from now, each state's risk the union bound of the walls' (``walls``, the map's [`ExactRisk`][]) and every
     mover's at that step, the mover an isotropic Gaussian of its model's prediction from its state now
-    (``movers``, one placed copy of :class:`mjrisk.sim.movers.Movers`; :meth:`~mjrisk.sim.movers.Movers.predict`).
+    (``movers``, one placed copy of [`mjrisk.sim.movers.Movers`][]; [`predict`][mjrisk.sim.movers.Movers.predict]).
     Returns ``(T,)``. The prediction ignores walls (a mover reflected by one is not where it says): the risk is as
     good as the model's forecast, and a closed-loop certificate, which simulates the motion itself, is the one
     that holds without that approximation."""

@@ -4,19 +4,19 @@
 
 Two estimators share one interface, ``estimator(positions) -> risks`` over a batch of positions ``(B, 2)``:
 
-- :class:`MonteCarloRisk` (the reference, as in the paper): ``samples`` noisy copies of the vehicle's real
+- [`MonteCarloRisk`][] (the reference, as in the paper): ``samples`` noisy copies of the vehicle's real
   collision geom are placed in one MuJoCo model beside the walls and a single ``mj_collision`` call finds every
   copy that touches a wall. Reproducible under a ``numpy.random.Generator``.
-- :class:`ExactRisk`: a closed form. The set of centre positions where the vehicle collides is the
+- [`ExactRisk`][]: a closed form. The set of centre positions where the vehicle collides is the
   complement of the map shrunk by the radius, plus every wall box grown by the radius. With square corners
   (Minkowski sum with a square) that set is a union of axis-aligned rectangles, which is split into
   disjoint grid cells whose Gaussian mass is a product of normal CDF differences. For a point (radius 0)
   this is exact. For a disc, the true grown box has rounded corners, so the square corners over-count the
   area ``r^2 (1 - pi/4)`` at each box corner: the result is never below the true risk and exceeds it by at
-  most :meth:`ExactRisk.error_bound` (at most ``0.0014`` per nearby corner for ``r = 0.1``, ``sigma = 0.5``).
+  most [`ExactRisk.error_bound`][] (at most ``0.0014`` per nearby corner for ``r = 0.1``, ``sigma = 0.5``).
 
-:func:`immediate_risk` scores any batch of positions with a cached estimator, so that every planner's path is
-scored by the same code; :func:`execution_risk` turns a path's immediate risks into ``1 - prod(1 - r_b)``.
+[`immediate_risk`][] scores any batch of positions with a cached estimator, so that every planner's path is
+scored by the same code; [`execution_risk`][] turns a path's immediate risks into ``1 - prod(1 - r_b)``.
 """
 
 from __future__ import annotations
@@ -35,9 +35,9 @@ from mjrisk.sim.scene import DEFAULT_RADIUS, WALL_HEIGHT, add_walls
 
 DEFAULT_SIGMA = 0.5
 DEFAULT_SAMPLES = 500
-#: Largest breakpoint grid (x by y) for which :meth:`ExactRisk.at` uses plain floats instead of numpy.
+#: Largest breakpoint grid (x by y) for which [`ExactRisk.at`][] uses plain floats instead of numpy.
 SMALL_GRAM = 64
-#: Probes per MuJoCo collision call in :class:`MonteCarloRisk`.
+#: Probes per MuJoCo collision call in [`MonteCarloRisk`][].
 PROBE_BLOCK = 500
 
 
@@ -74,7 +74,7 @@ def probe_model(maze: Maze, name: str, block: int, geom: mujoco.mjtGeom, size: l
 
 
 def check_sigma(sigma: float, name: str = "sigma") -> float:
-    """The risk noise std ``sigma``: a finite number of at least :data:`MIN_SIGMA`."""
+    """The risk noise std ``sigma``: a finite number of at least `MIN_SIGMA`."""
     if not (is_number(sigma) and math.isfinite(sigma) and MIN_SIGMA <= sigma):
         raise ValueError(f"{name} (the risk noise std) must be a finite number >= {MIN_SIGMA:g} (below it the risk "
                          f"is a step the estimators do not resolve), got {sigma!r}")
@@ -154,7 +154,7 @@ class ExactRisk:
         return min(max(1.0 - float(cx @ self._gram @ cy), 0.0), 1.0)
 
     def error_bound(self, positions: np.ndarray) -> np.ndarray:
-        """An upper bound ``(B,)`` on how much :meth:`__call__` exceeds the true risk of a disc.
+        """An upper bound ``(B,)`` on how much [`__call__`][] exceeds the true risk of a disc.
 
         Each box corner adds at most the area ``r^2 (1 - pi/4)`` times the largest Gaussian density over
         the ``r x r`` square beyond that corner. Zero for a point.
@@ -176,7 +176,7 @@ class ExactRisk:
 class MonteCarloRisk:
     """Monte Carlo immediate risk with MuJoCo collision queries of the vehicle's collision geom.
 
-    One MuJoCo model holds the maze's wall geoms and one probe body carrying :data:`PROBE_BLOCK` copies of
+    One MuJoCo model holds the maze's wall geoms and one probe body carrying `PROBE_BLOCK` copies of
     the vehicle's collision sphere. A query writes the noisy centres ``position + sigma * noise`` into the
     probes' ``geom_pos`` and calls ``mj_kinematics`` and ``mj_collision`` once per block: MuJoCo tests every
     probe against every wall in C. Probes share a body, so they never collide with each other; the body has
@@ -271,7 +271,7 @@ def execution_risk(risks: np.ndarray) -> float:
 
 
 def execution_risks(risks: np.ndarray) -> np.ndarray:
-    """:func:`execution_risk` of many paths at once: immediate risks ``(..., T)`` -> ``(...)`` (pad a shorter
+    """[`execution_risk`][] of many paths at once: immediate risks ``(..., T)`` -> ``(...)`` (pad a shorter
     path with zeros). A state of risk 1 makes its path's risk exactly 1."""
     r = np.clip(np.asarray(risks, dtype=np.float64), 0.0, 1.0)
     with np.errstate(divide="ignore"):  # log1p(-1) = -inf, and -expm1(-inf) = 1

@@ -1,17 +1,17 @@
 """The swept disc: what a robot moving from one state to the next actually touches.
 
-The paper's immediate risk ``r_b(s)`` (:mod:`mjrisk.risk.state`) scores the states a path reaches; a vehicle also
+The paper's immediate risk ``r_b(s)`` ([`mjrisk.risk.state`][]) scores the states a path reaches; a vehicle also
 sweeps the space between them, and a straight step past a wall corner can touch it although both ends are
 clear. This module scores motions instead of states:
 
-- :func:`segments_touch_walls`: the exact test, in numpy, of a disc moving straight from ``p`` to ``q``
+- [`segments_touch_walls`][]: the exact test, in numpy, of a disc moving straight from ``p`` to ``q``
   against the maze's wall boxes and the map boundary.
-- :class:`SweptRisk`: the swept immediate risk ``r(s, a)``, the probability that the step's motion from ``s``
+- [`SweptRisk`][]: the swept immediate risk ``r(s, a)``, the probability that the step's motion from ``s``
   to its nominal end ``s + v``, displaced by Gaussian noise ``e ~ N(0, sigma^2 I)`` (the executed end is
   ``s + v + e``, reached in a straight line), touches a wall on the way. A Monte Carlo estimate of MuJoCo
   collision queries: each noisy motion is one capsule (the disc swept along the segment) in a probe body
-  beside the walls, as :class:`mjrisk.risk.MonteCarloRisk` does with spheres, and one ``mj_collision`` call
-  tests a block of them. ``engine="numpy"`` runs :func:`segments_touch_walls` on the same samples instead;
+  beside the walls, as [`mjrisk.risk.MonteCarloRisk`][] does with spheres, and one ``mj_collision`` call
+  tests a block of them. ``engine="numpy"`` runs [`segments_touch_walls`][] on the same samples instead;
   the two agree sample by sample up to floating point at contact distance (tested).
 """
 
@@ -40,7 +40,7 @@ ENGINES = ("mujoco", "numpy")
 
 def segment_wall_distance(maze: Maze, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """The distance from each straight segment ``p -> q`` (each ``(R, 2)``) to the nearest wall box, 0 where
-    the segment enters one: ``(R,)``. The map boundary is not a wall box (see :func:`segments_touch_walls`).
+    the segment enters one: ``(R,)``. The map boundary is not a wall box (see [`segments_touch_walls`][]).
     Every segment against every box at once ``(R, K)``: the same arithmetic per pair as one box at a time."""
     boxes = maze.wall_boxes()
     if not boxes:

@@ -20,7 +20,7 @@ WALL, FREE, START, GOAL = "#", ".", "S", "G"
 _ALLOWED = {WALL, FREE, START, GOAL}
 
 
-#: Half-size of the square that seals a corner where two wall cells meet only at a point (:meth:`Maze.seal_boxes`):
+#: Half-size of the square that seals a corner where two wall cells meet only at a point ([`Maze.seal_boxes`][]):
 #: at least the simulator's longest sub-step (0.2), so that no sub-step can carry a disc past the pinch.
 CORNER_SEAL = 0.2
 
@@ -29,11 +29,11 @@ CORNER_SEAL = 0.2
 #: checkerboard took minutes to make an environment of), and no planner here has been measured beyond it.
 MAX_SIDE = 64
 
-#: The least distance between a start and a goal drawn together (``random_goal``, :mod:`mjrisk.sim.mazegen`).
+#: The least distance between a start and a goal drawn together (``random_goal``, [`mjrisk.sim.mazegen`][]).
 MIN_SEPARATION = 3.0
 
 
-#: Candidates :meth:`Maze.sample_free` tests one at a time before testing the rest of a batch at once.
+#: Candidates [`Maze.sample_free`][] tests one at a time before testing the rest of a batch at once.
 _FIRST_ONE_BY_ONE = 4
 
 
@@ -62,7 +62,7 @@ class Box(NamedTuple):
 class Maze:
     """A maze: wall cells, a start and a goal (world coordinates).
 
-    Build one with :meth:`Maze.from_ascii` or take a shipped one with :func:`get_maze`.
+    Build one with [`Maze.from_ascii`][] or take a shipped one with `get_maze`.
     """
 
     name: str
@@ -164,8 +164,8 @@ class Maze:
     def wall_boxes(self) -> list[Box]:
         """The solid geometry every consumer shares (physics, risk, IRA, the renderer): the wall cells merged
         into few boxes (runs along each row, then equal runs stacked across rows; disjoint, covering exactly
-        the wall cells), then the corner seals (:meth:`seal_boxes`). The map boundary is not included (see
-        :meth:`boundary_boxes`)."""
+        the wall cells), then the corner seals ([`seal_boxes`][]). The map boundary is not included (see
+        [`boundary_boxes`][])."""
         return list(self._wall_boxes)
 
     @functools.cached_property
@@ -174,7 +174,7 @@ class Maze:
 
     def regions(self) -> np.ndarray:
         """The free cells labelled ``0, 1, ...`` by region (cells that share an edge; walls meeting at a corner
-        seal it, :meth:`seal_boxes`), ``-1`` on wall cells: ``(h, w)`` int, read-only. A disc of radius < 0.5
+        seal it, [`seal_boxes`][]), ``-1`` on wall cells: ``(h, w)`` int, read-only. A disc of radius < 0.5
         passes every edge two free cells share, so two free positions of one region are connected for it."""
         return self._regions
 
@@ -204,7 +204,7 @@ class Maze:
         return lab
 
     def seal_boxes(self) -> list[Box]:
-        """A square of half-size :data:`CORNER_SEAL` on each corner where two wall cells meet only at that
+        """A square of half-size `CORNER_SEAL` on each corner where two wall cells meet only at that
         corner (the other two cells free). The gap there has zero width, so no disc passes; the square makes
         that hold for the simulator too, whose sub-steps could otherwise hop the pinch (a disc pushed out of
         two walls at once goes to the nearer side)."""
@@ -269,7 +269,7 @@ class Maze:
         return best
 
     def wall_array(self) -> np.ndarray:
-        """:meth:`wall_boxes` as a read-only array ``(K, 4)`` of ``x0, y0, x1, y1``."""
+        """[`wall_boxes`][] as a read-only array ``(K, 4)`` of ``x0, y0, x1, y1``."""
         return self._box_array
 
     @functools.cached_property
@@ -300,7 +300,7 @@ class Maze:
         return (int(np.floor(point[0])), int(np.floor(point[1])))
 
     def check_point(self, point: tuple[float, float], *, what: str, radius: float = 0.0) -> None:
-        """Raise :class:`MazeError` naming the cell if ``point`` (with a disc of ``radius``) is not free."""
+        """Raise `MazeError` naming the cell if ``point`` (with a disc of ``radius``) is not free."""
         x, y = float(point[0]), float(point[1])
         if not (np.isfinite(x) and np.isfinite(y)):
             raise MazeError(f"{what} {point} is not finite")
@@ -333,7 +333,7 @@ class Maze:
         """A position drawn uniformly from where a disc of ``radius`` fits (rejection sampling).
 
         ``avoid``/``avoid_radius`` exclude a region (the goal region, so an episode never starts solved);
-        ``connected_to`` keeps the positions in that point's region (:meth:`regions`): reachable from it.
+        ``connected_to`` keeps the positions in that point's region ([`regions`][]): reachable from it.
         """
         h, w = self.shape
         region = None if connected_to is None else self.region_of(connected_to)
@@ -365,7 +365,7 @@ class Maze:
 
 def as_point(value, what: str) -> tuple[float, float]:
     """``value``, a pair ``(x, y)`` of real numbers (a tuple, list or array of two; never a string, whose
-    characters would read as digits, nor bools), as floats; a :class:`MazeError` naming ``what`` otherwise."""
+    characters would read as digits, nor bools), as floats; a `MazeError` naming ``what`` otherwise."""
     pair = list(value) if isinstance(value, (tuple, list, np.ndarray)) and np.ndim(value) == 1 else None
     if pair is None or len(pair) != 2 or not all(is_number(v) for v in pair):
         raise MazeError(f"{what} must be a pair (x, y) of numbers, got {shown(value)}")
@@ -373,9 +373,9 @@ def as_point(value, what: str) -> tuple[float, float]:
 
 
 def as_maze(value, what: str, *, start=None, goal=None) -> Maze:
-    """``value``, a :class:`Maze`, a shipped maze's name (:data:`MAPS`, with ``start`` / ``goal`` in place of its
+    """``value``, a [`Maze`][], a shipped maze's name ([`MAPS`][], with ``start`` / ``goal`` in place of its
     own where given) or the ASCII text of one (``start`` / ``goal`` where it has no ``S`` / ``G``); a
-    :class:`MazeError` naming ``what`` otherwise. Every reader of a map takes these three alike."""
+    `MazeError` naming ``what`` otherwise. Every reader of a map takes these three alike."""
     if isinstance(value, Maze):
         return value
     if isinstance(value, str) and value in MAPS:
@@ -469,7 +469,7 @@ MAPS: dict[str, tuple[str, tuple[float, float], tuple[float, float]]] = {
 
 
 def get_maze(name: str) -> Maze:
-    """A shipped maze by name (see :data:`MAPS`)."""
+    """A shipped maze by name (see [`MAPS`][])."""
     try:
         text, start, goal = MAPS[name]
     except KeyError:

@@ -1,8 +1,8 @@
 """Procedural maze maps, for training and testing a map-conditioned planner.
 
-:func:`random_maze` draws a map of one family (``"rooms"`` with doors, scattered ``"blocks"``, ``"corridors"`` of
-a perfect maze with loops), then a start and a goal on it (:func:`sample_start_goal`). Every map is one region,
-its passages :data:`DOOR_WIDTHS`, :data:`CORRIDOR_WIDTH` and :data:`BLOCK_GAP` cells wide (3 or more: a
+[`random_maze`][] draws a map of one family (``"rooms"`` with doors, scattered ``"blocks"``, ``"corridors"`` of
+a perfect maze with loops), then a start and a goal on it ([`sample_start_goal`][]). Every map is one region,
+its passages `DOOR_WIDTHS`, `CORRIDOR_WIDTH` and `BLOCK_GAP` cells wide (3 or more: a
 narrower passage has too high a risk for a bound of a few per cent), and one seed gives the same map on every
 run. The families, the passage rule and what a draw costs: ``docs/any-map.md`` ("How maps are drawn").
 """
@@ -21,7 +21,7 @@ from mjrisk.sim.scene import DEFAULT_RADIUS
 FAMILIES = ("rooms", "blocks", "corridors")
 #: The smallest side of a generated map, in cells (two 2-wide rooms and the wall between them).
 MIN_SIDE = 5
-#: Maps drawn before :func:`random_maze` gives up on finding one with a start and goal pair.
+#: Maps drawn before [`random_maze`][] gives up on finding one with a start and goal pair.
 MAX_ATTEMPTS = 20
 
 #: The widths of a door in a room wall (a wall line keeps 2 cells of wall beside its doors).
@@ -36,10 +36,10 @@ BLOCK_COVER = (0.10, 0.25)
 #: Random positions tried for a block before the exact set of free positions is computed.
 BLOCK_TRIES = 8
 
-#: Candidate positions :func:`sample_start_goal` tries per start, and for its goal.
+#: Candidate positions [`sample_start_goal`][] tries per start, and for its goal.
 START_TRIES = 4096
 GOAL_TRIES = 4096
-#: Starts :func:`sample_start_goal` tries, by default, before it says no pair was found.
+#: Starts [`sample_start_goal`][] tries, by default, before it says no pair was found.
 PAIR_TRIES = 20
 
 
@@ -47,11 +47,11 @@ PAIR_TRIES = 20
 def random_maze(shape: tuple[int, int] = (11, 11), family: str = "rooms",
                 rng: np.random.Generator | int | None = None, *, radius: float = DEFAULT_RADIUS,
                 min_separation: float = MIN_SEPARATION, name: str | None = None) -> Maze:
-    """A random map of ``family`` (:data:`FAMILIES`) with ``shape`` ``(n_rows, n_cols)`` cells, each side an int
-    from :data:`MIN_SIDE` to :data:`MAX_SIDE`, and a start and goal drawn by :func:`sample_start_goal`.
+    """A random map of ``family`` (`FAMILIES`) with ``shape`` ``(n_rows, n_cols)`` cells, each side an int
+    from `MIN_SIDE` to `MAX_SIDE`, and a start and goal drawn by [`sample_start_goal`][].
 
     The same ``rng`` seed gives the same map, start and goal. The map is drawn again (at most
-    :data:`MAX_ATTEMPTS` times) where it is not one region or has no start and goal pair.
+    `MAX_ATTEMPTS` times) where it is not one region or has no start and goal pair.
     """
     rows, cols = _check_shape(shape)
     if family not in FAMILIES:
@@ -78,12 +78,12 @@ def random_maze(shape: tuple[int, int] = (11, 11), family: str = "rooms",
 def sample_start_goal(maze: Maze, rng: np.random.Generator | int | None, *, radius: float = DEFAULT_RADIUS,
                       min_separation: float = MIN_SEPARATION, max_tries: int = PAIR_TRIES,
                       ) -> tuple[tuple[float, float], tuple[float, float]]:
-    """A start and a goal where a disc of ``radius`` fits (:meth:`~mjrisk.sim.maze.Maze.sample_free`), in one region
-    of :meth:`~mjrisk.sim.maze.Maze.regions` (a disc of radius < 0.5 passes every edge two free cells share, so
-    the goal is reachable from the start), more than ``min_separation`` apart.
+    """A start and a goal where a disc of ``radius`` fits ([`sample_free`][mjrisk.sim.maze.Maze.sample_free]), in one
+    region of [`regions`][mjrisk.sim.maze.Maze.regions] (a disc of radius < 0.5 passes every edge two free cells share,
+    so the goal is reachable from the start), more than ``min_separation`` apart.
 
     The start is drawn uniformly from the free space, the goal uniformly from the start's region outside the
-    ``min_separation`` disc; ``max_tries`` starts are tried before a :class:`MazeError` says no pair was found.
+    ``min_separation`` disc; ``max_tries`` starts are tried before a `MazeError` says no pair was found.
     Either may lie next to a wall, where the immediate risk is high (half or more where the disc just clears a
     wall): the pair is feasible for the vehicle, not for every risk bound.
     """
@@ -114,8 +114,8 @@ def _sample_start_goal(maze: Maze, rng: np.random.Generator, radius: float, min_
 
 
 def _n_regions(walls: np.ndarray) -> int:
-    """The number of regions of :meth:`~mjrisk.sim.maze.Maze.regions` (free cells joined across shared edges),
-    counted by :func:`scipy.ndimage.label` in a fraction of the time."""
+    """The number of regions of [`regions`][mjrisk.sim.maze.Maze.regions] (free cells joined across shared edges),
+    counted by [`scipy.ndimage.label`][] in a fraction of the time."""
     return int(ndimage.label(~walls, structure=_EDGES)[1])
 
 
@@ -157,7 +157,7 @@ def _as_rng(rng: object) -> np.random.Generator:
 
 # ---------------------------------------------------------------------- rooms
 def _rooms(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
-    """The walls of :func:`_room_layout`."""
+    """The walls of [`_room_layout`][]."""
     return _room_layout(shape, rng)[0]
 
 
@@ -226,7 +226,7 @@ def _doors(length: int, rng: np.random.Generator) -> list[tuple[int, int]]:
 # ---------------------------------------------------------------------- blocks
 def _blocks(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
     """Place blocks one at a time, each of a drawn size at a position drawn among those its size may take, until
-    they cover a drawn fraction of :data:`BLOCK_COVER` (or no size fits any more, or the next would pass the
+    they cover a drawn fraction of [`BLOCK_COVER`][] (or no size fits any more, or the next would pass the
     largest fraction)."""
     h, w = shape
     walls = np.zeros(shape, dtype=bool)
@@ -248,7 +248,7 @@ def _blocks(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
 
 
 class _Margins:
-    """The cells within :data:`BLOCK_GAP` (Chebyshev) of a placed block, where no other block may go."""
+    """The cells within `BLOCK_GAP` (Chebyshev) of a placed block, where no other block may go."""
 
     def __init__(self, shape: tuple[int, int]):
         self.near = np.zeros(shape, dtype=bool)
@@ -266,7 +266,7 @@ class _Margins:
     def spot(self, bh: int, bw: int, rows: np.ndarray, cols: np.ndarray,
              rng: np.random.Generator) -> tuple[int, int] | None:
         """A top-left cell for a ``bh x bw`` block, drawn uniformly among those clear of the margins whose row
-        and column the edge rule allows (``rows``, ``cols``: :func:`_edge_ok`); ``None`` where there is none. A
+        and column the edge rule allows (``rows``, ``cols``: [`_edge_ok`][]); ``None`` where there is none. A
         few random tries first (cheap while the map is sparse), then the exact set."""
         n_rows, n_cols = len(rows), len(cols)
         for u, v in rng.random((BLOCK_TRIES, 2)).tolist():
@@ -318,7 +318,7 @@ def _corridors(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
 
 
 def _lattice(side: int, rng: np.random.Generator) -> list[tuple[int, int]]:
-    """The half-open spans of the corridors along one side: :data:`CORRIDOR_WIDTH` cells each, 1-cell walls
+    """The half-open spans of the corridors along one side: `CORRIDOR_WIDTH` cells each, 1-cell walls
     between them, and the cells the side has left over spread over the corridors, one more cell on each of as
     many as there are (drawn)."""
     n = max((side + 1) // (CORRIDOR_WIDTH + 1), 1)

@@ -1,16 +1,16 @@
 """Whether the vehicle touches a mover during a step: an exact test of two linear motions.
 
 Over one env step the vehicle's centre moves straight from ``p0`` to ``p1`` and a mover's from ``m0`` to ``m1``,
-both at constant velocity through the step (how the envs and :func:`mjrisk.plan.closed_loop.simulate` move them).
+both at constant velocity through the step (how the envs and [`mjrisk.plan.closed_loop.simulate`][] move them).
 Their relative position ``d(s) = (p0 - m0) + s ((p1 - p0) - (m1 - m0))``, ``s`` in ``[0, 1]``, is then a segment,
 and the vehicle's disc of radius ``r`` touches the mover at some time of the step exactly where that segment comes
 within ``r`` of the mover's shape placed at the origin: a disc of radius ``R`` (within ``r + R`` of the origin), or
 an axis-aligned box (a segment and a convex polygon are closest at an endpoint of one or a vertex of the other,
-unless they cross). Touching counts (distance ``<= r``), as :meth:`mjrisk.sim.maze.Maze.disc_collides` counts a
-wall. Movers are described as :class:`mjrisk.risk.movers.MoverRisk` takes them: ``disc`` ``(M,)`` bool and
+unless they cross). Touching counts (distance ``<= r``), as [`mjrisk.sim.maze.Maze.disc_collides`][] counts a
+wall. Movers are described as [`mjrisk.risk.movers.MoverRisk`][] takes them: ``disc`` ``(M,)`` bool and
 ``sizes`` ``(M, 2)`` (a disc's radius in column 0; a box's half sizes).
 
-:func:`vehicle_touches` is the batched test (closed-loop executions); :func:`vehicle_touches_one` the same on
+[`vehicle_touches`][] is the batched test (closed-loop executions); [`vehicle_touches_one`][] the same on
 Python floats for one vehicle (an env's step, where numpy's per-call cost would exceed the arithmetic).
 """
 
@@ -78,7 +78,7 @@ def vehicle_touches(p0: np.ndarray, p1: np.ndarray, m0: np.ndarray, m1: np.ndarr
 
 def vehicle_touches_one(p0: tuple[float, float], p1: tuple[float, float], m0, m1, disc, sizes,
                         radius: float) -> list[bool]:
-    """:func:`vehicle_touches` of one vehicle on Python floats: ``m0``, ``m1`` sequences of ``(x, y)``, ``disc`` of
+    """[`vehicle_touches`][] of one vehicle on Python floats: ``m0``, ``m1`` sequences of ``(x, y)``, ``disc`` of
     bools, ``sizes`` of ``(a, b)``; a list of ``M`` bools."""
     out = []
     for (ax, ay), (bx, by), is_disc, (sa, sb) in zip(m0, m1, disc, sizes):

@@ -1,27 +1,27 @@
 """Moving obstacles (issue 33): their shapes, their motion models and one scene's set of them, in numpy only.
 
-A mover is a shape (:class:`Disc`, or an axis-aligned :class:`Box`) moved by a motion model
-(:class:`ConstantVelocity`, :class:`Patrol`, :class:`RandomWalk`). Every model simulates ``n`` independent copies
+A mover is a shape ([`Disc`][], or an axis-aligned [`Box`][]) moved by a motion model
+([`ConstantVelocity`][], [`Patrol`][], [`RandomWalk`][]). Every model simulates ``n`` independent copies
 at once (the ``n`` executions of a closed-loop simulation), each draw from an explicit numpy Generator: the same
 seed gives the same motion, bitwise. Units are the map's (a cell is 1 x 1, the map spans ``[0, n_rows] x [0,
-n_cols]``, see :class:`~mjrisk.sim.maze.Maze`); time is env steps (one action: the vehicle moves up to 1 unit per
+n_cols]``, see [`Maze`][mjrisk.sim.maze.Maze]); time is env steps (one action: the vehicle moves up to 1 unit per
 axis per step), so speeds are units per step.
 
-Walls are the map's wall boxes (:meth:`~mjrisk.sim.maze.Maze.wall_array`, corner seals included) and its
+Walls are the map's wall boxes ([`wall_array`][mjrisk.sim.maze.Maze.wall_array], corner seals included) and its
 boundary; touching counts. A move is tested swept (the straight segment from where the mover is to where it would
 be), so no mover ever touches a wall, not even between steps. Movers do not interact with each other or with the
-vehicle: each moves as if alone, and only their placement (:meth:`Movers.reset`) keeps them apart.
+vehicle: each moves as if alone, and only their placement ([`Movers.reset`][]) keeps them apart.
 
 One copy (``n == 1``, what an environment steps) takes a path on Python floats, each model's ``step_one`` with the
-wall test of :class:`_WallsOne`: the same draws and the same arithmetic as the vectorised ``step``, so the same
-trajectories bitwise, without numpy's per-call overhead on 2-vectors (:meth:`Movers.positions_one` reads them).
+wall test of `_WallsOne`: the same draws and the same arithmetic as the vectorised ``step``, so the same
+trajectories bitwise, without numpy's per-call overhead on 2-vectors ([`Movers.positions_one`][] reads them).
 
-:meth:`MotionModel.predict` is an isotropic Gaussian approximation of a position ``t`` steps ahead that ignores
+[`MotionModel.predict`][] is an isotropic Gaussian approximation of a position ``t`` steps ahead that ignores
 walls, reflections and clipping: a certificate that uses it is conditional on the model. The closed-loop
 certificate, which simulates the model itself, is the one that counts walls.
 
-Movers are data in a config (:func:`movers_from_config`, :func:`movers_to_config`): tables of plain values, never
-code. Sizes, speeds and noises have the floors and ceilings of :mod:`mjrisk.limits`.
+Movers are data in a config ([`movers_from_config`][], [`movers_to_config`][]): tables of plain values, never
+code. Sizes, speeds and noises have the floors and ceilings of [`mjrisk.limits`][].
 """
 
 from __future__ import annotations
@@ -52,9 +52,9 @@ from mjrisk.limits import (
 )
 from mjrisk.sim.maze import MAX_SIDE, Maze
 
-#: Rounds of placement :meth:`Movers.reset` tries per mover, round ``r`` drawing ``min(2**r, PLACE_BATCH)``
+#: Rounds of placement [`Movers.reset`][] tries per mover, round ``r`` drawing ``min(2**r, PLACE_BATCH)``
 #: candidates for each copy still unplaced (few where most fit at once): a copy is refused after 975 candidates,
-#: and all copies are as soon as :data:`PLACE_HOPELESS` candidates have been drawn without placing one.
+#: and all copies are as soon as [`PLACE_HOPELESS`][] candidates have been drawn without placing one.
 PLACE_ROUNDS = 64
 PLACE_BATCH = 16
 PLACE_HOPELESS = 1 << 16
@@ -80,7 +80,7 @@ def _float(value: object) -> float | None:
 
 
 def _real(value: object, key: str, *, lo: float, hi: float, zero: bool = False) -> float:
-    """``value`` as a float in ``[lo, hi]`` (or exactly 0 where ``zero``); a one-line :class:`MoverError` naming
+    """``value`` as a float in ``[lo, hi]`` (or exactly 0 where ``zero``); a one-line [`MoverError`][] naming
     ``key`` and the allowed range otherwise (NaN and infinities fail every range)."""
     x = _float(value)
     if x is not None and (lo <= x <= hi or (zero and x == 0.0)):
@@ -198,7 +198,7 @@ def touches_walls(maze: Maze, shape: Shape, positions: np.ndarray) -> np.ndarray
 def sweep_touches_walls(maze: Maze, shape: Shape, start: np.ndarray, end: np.ndarray) -> np.ndarray:
     """Whether ``shape`` moved in a straight line from each of ``start`` ``(..., 2)`` to ``end`` ``(..., 2)``
     touches a wall box or the map's boundary anywhere on the way, both ends included: bool ``(...)``; at ``end``
-    it is :func:`touches_walls`, so where a move is made the mover stands where :func:`touches_walls` finds it free.
+    it is [`touches_walls`][], so where a move is made the mover stands where [`touches_walls`][] finds it free.
 
     Exact: the segment of the centre against each wall box near it, grown by the shape (a box grown by a box is a
     box; by a disc, two crossed boxes and four corner discs). The centre's room inside the map is a rectangle,
@@ -229,7 +229,7 @@ def _leaves_map(maze: Maze, shape: Shape, p: np.ndarray) -> np.ndarray:
 
 
 def _chunks(n: int, k: int) -> list[slice]:
-    """Slices of ``n`` rows, each row against ``k`` boxes, of about :data:`_CHUNK` elements; none where ``k == 0``."""
+    """Slices of ``n`` rows, each row against ``k`` boxes, of about [`_CHUNK`][] elements; none where ``k == 0``."""
     if k == 0:
         return []
     step = max(1, _CHUNK // k)
@@ -238,7 +238,7 @@ def _chunks(n: int, k: int) -> list[slice]:
 
 def _sweep_hits(shape: Shape, a: np.ndarray, b: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """Whether ``shape`` moved from ``a`` to ``b`` (``(P, 2)`` each) touches the box of its row of ``boxes``
-    ``(P, 4)``, or touches it at ``b`` as :func:`touches_walls` tests it: ``(P,)``."""
+    ``(P, 4)``, or touches it at ``b`` as [`touches_walls`][] tests it: ``(P,)``."""
     centre, half = 0.5 * (boxes[:, :2] + boxes[:, 2:]), 0.5 * (boxes[:, 2:] - boxes[:, :2])
     gap = np.maximum(np.maximum(boxes[:, :2] - b, b - boxes[:, 2:]), 0.0)  # the end to the box, as touches_walls
     if isinstance(shape, Box):
@@ -292,7 +292,7 @@ def shapes_overlap(shape_a: Shape, a: np.ndarray, shape_b: Shape, b: np.ndarray)
 # math.hypot and numpy's (the C library's) differ by up to an ulp, so math.hypot decides only away from the
 # threshold and numpy's own is asked on the edge (_hypot_at_most, _hypot_exact).
 
-#: The state of one copy of one mover: ``(x, y, vx, vy, phase)``, ``phase`` None but for a :class:`Patrol`.
+#: The state of one copy of one mover: ``(x, y, vx, vy, phase)``, ``phase`` None but for a [`Patrol`][].
 One = tuple[float, float, float, float, float | None]
 
 _TINY = float(np.finfo(float).tiny)
@@ -301,7 +301,7 @@ _NEAR_MEMO = 1 << 14  # cell ranges a _WallsOne remembers the wall boxes of (for
 
 
 def _hypot_exact(x: float, y: float) -> float:
-    """``np.hypot(x, y)`` (numpy's rounding, which :func:`math.hypot` does not share)."""
+    """``np.hypot(x, y)`` (numpy's rounding, which [`math.hypot`][] does not share)."""
     return float(np.hypot(x, y))
 
 
@@ -316,7 +316,7 @@ def _hypot_at_most(x: float, y: float, r: float) -> bool:
 
 
 def _meets_box_one(dx: float, dy: float, mx: float, my: float, hx: float, hy: float) -> bool:
-    """:func:`_segment_meets_box` of one segment, given its vector ``(dx, dy)``, its midpoint less the box's centre
+    """[`_segment_meets_box`][] of one segment, given its vector ``(dx, dy)``, its midpoint less the box's centre
     ``(mx, my)`` and the box's half sides ``(hx, hy)``."""
     adx, ady = abs(dx), abs(dy)
     return (abs(mx) <= hx + 0.5 * adx and abs(my) <= hy + 0.5 * ady
@@ -324,7 +324,7 @@ def _meets_box_one(dx: float, dy: float, mx: float, my: float, hx: float, hy: fl
 
 
 def _near_point_one(ax: float, ay: float, dx: float, dy: float, dd: float, px: float, py: float, r: float) -> bool:
-    """:func:`_segment_point_distance` ``<= r`` of one segment from ``a`` along ``(dx, dy)`` (``dd``: its squared
+    """[`_segment_point_distance`][] ``<= r`` of one segment from ``a`` along ``(dx, dy)`` (``dd``: its squared
     length, 1.0 where 0) and the point ``p``."""
     rx, ry = px - ax, py - ay
     u = (rx * dx + ry * dy) / dd
@@ -333,13 +333,13 @@ def _near_point_one(ax: float, ay: float, dx: float, dy: float, dd: float, px: f
 
 
 class _WallsOne:
-    """:func:`sweep_touches_walls` of one move of ``shape`` on ``maze``, on Python floats: the same tests in the
+    """[`sweep_touches_walls`][] of one move of ``shape`` on ``maze``, on Python floats: the same tests in the
     same arithmetic, so the same answer, on the wall boxes that the vectorised test finds near the move.
 
     Those are found through a coarse table: each map cell lists the wall boxes that meet it (edges included), so
     the cells under the bounding box of the swept shape list every box that bounding box meets; the union of a
     range of cells is remembered. Each candidate then gets the vectorised test's own "near" test, then the exact
-    one (:func:`_sweep_hits`), its per-box constants computed by the vectorised expressions."""
+    one ([`_sweep_hits`][]), its per-box constants computed by the vectorised expressions."""
 
     def __init__(self, maze: Maze, shape: Shape) -> None:
         (self.hx, self.hy), (h, w) = shape.half_extent, maze.shape
@@ -373,7 +373,7 @@ class _WallsOne:
 
     def sweep(self, ax: float, ay: float, bx: float, by: float) -> bool:
         """Whether the shape moved straight from ``(ax, ay)`` to ``(bx, by)`` touches a wall box or the map's
-        boundary on the way: :func:`sweep_touches_walls` of one move."""
+        boundary on the way: [`sweep_touches_walls`][] of one move."""
         hx, hy = self.hx, self.hy
         if not (hx < ax < self.x_top and hy < ay < self.y_top and hx < bx < self.x_top and hy < by < self.y_top):
             return True  # _leaves_map at either end (or not finite)
@@ -415,7 +415,7 @@ class _WallsOne:
 @dataclasses.dataclass(frozen=True, eq=False)
 class MoverState:
     """``n`` copies of one mover: ``positions`` ``(n, 2)`` (map units), ``velocities`` ``(n, 2)`` (units per
-    step) and, for a :class:`Patrol`, ``phase`` ``(n,)``: the arc length along its loop, in ``[0, loop length)``
+    step) and, for a [`Patrol`][], ``phase`` ``(n,)``: the arc length along its loop, in ``[0, loop length)``
     (None for the other kinds). Immutable: the arrays are read-only copies."""
 
     positions: np.ndarray
@@ -450,7 +450,7 @@ class MoverState:
 class MotionModel(abc.ABC):
     """How a mover moves: ``n`` independent copies at once, every draw from the Generator passed in.
 
-    ``placed`` kinds start where :meth:`Movers.reset` places them (``init(rng, n, positions=...)``); the others
+    ``placed`` kinds start where [`Movers.reset`][] places them (``init(rng, n, positions=...)``); the others
     start on their own path (``init(rng, n)``)."""
 
     kind: ClassVar[str]
@@ -467,13 +467,13 @@ class MotionModel(abc.ABC):
     @property
     @abc.abstractmethod
     def draws_one(self) -> int:
-        """How many standard normal draws a step of one copy takes (what :meth:`step` draws for ``n == 1``)."""
+        """How many standard normal draws a step of one copy takes (what [`step`][] draws for ``n == 1``)."""
 
     @abc.abstractmethod
     def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | None) -> One:
-        """:meth:`step` of one copy on Python floats, bitwise the same: ``one`` is the copy's ``(x, y, vx, vy,
-        phase)``, ``noise`` yields the :attr:`draws_one` standard normals :meth:`step` would draw, in its order,
-        and ``walls`` tests the mover's moves on its map (:class:`_WallsOne`; None for a kind that tests none)."""
+        """[`step`][] of one copy on Python floats, bitwise the same: ``one`` is the copy's ``(x, y, vx, vy,
+        phase)``, ``noise`` yields the [`draws_one`][] standard normals [`step`][] would draw, in its order,
+        and ``walls`` tests the mover's moves on its map (`_WallsOne`; None for a kind that tests none)."""
 
     @abc.abstractmethod
     def predict(self, state: MoverState, t: int) -> tuple[np.ndarray, np.ndarray]:
@@ -481,7 +481,7 @@ class MotionModel(abc.ABC):
         walls (and reflections): an approximation conditional on the model."""
 
     def check(self, maze: Maze, shape: Shape, *, what: str) -> None:
-        """Raise a :class:`MoverError` naming ``what`` where the model cannot run on ``maze`` with ``shape`` (a
+        """Raise a [`MoverError`][] naming ``what`` where the model cannot run on ``maze`` with ``shape`` (a
         placed kind can run anywhere it is placed: nothing to check)."""
         return None
 
@@ -637,7 +637,7 @@ class Patrol(MotionModel):
     """Round and round the closed loop of ``waypoints`` (back to the first after the last), on the loop's segments.
 
     Each step the mover goes ``max(0, speed + N(0, speed_std^2))`` along the loop, turning at a waypoint with what
-    is left of the step: it never cuts a corner, so it stays on segments that :meth:`check` found clear of walls.
+    is left of the step: it never cuts a corner, so it stays on segments that [`check`][] found clear of walls.
     It starts on the first waypoint, or with ``random_phase`` at a position drawn uniformly along the loop. The
     velocity is the current segment's direction times the step's speed (the nominal speed at the start).
     """
@@ -713,7 +713,7 @@ class Patrol(MotionModel):
         return MoverState(p, self.speed * heading, phase)
 
     def step(self, state: MoverState, rng: np.random.Generator, maze: Maze, shape: Shape) -> MoverState:
-        """As :meth:`MotionModel.step`; ``maze`` and ``shape`` are those :meth:`check` passed (not tested again)."""
+        """As [`MotionModel.step`][]; ``maze`` and ``shape`` are those [`check`][] passed (not tested again)."""
         if state.phase is None:
             raise MoverError("state has no phase: it is not a patrol's state")
         ds = np.full(state.n, self.speed)
@@ -739,12 +739,12 @@ class Patrol(MotionModel):
 
     @functools.cached_property
     def _loop_one(self) -> tuple[list[list[float]], list[list[float]], list[float]]:
-        """:attr:`_loop` as Python floats."""
+        """[`_loop`][] as Python floats."""
         a, d, cum = self._loop
         return a.tolist(), d.tolist(), cum.tolist()
 
     def _at_one(self, phase: float) -> tuple[float, float, float, float]:
-        """:meth:`at` of one arc length: ``(x, y, ux, uy)``."""
+        """[`at`][] of one arc length: ``(x, y, ux, uy)``."""
         a, d, cum = self._loop_one
         k = min(max(bisect.bisect_right(cum, phase) - 1, 0), len(a) - 1)
         seg_len = cum[k + 1] - cum[k]
@@ -802,10 +802,10 @@ class MoverSpec:
 # ---------------------------------------------------------------------- a scene's movers
 class MoversState:
     """``n`` copies of ``M`` movers: ``positions`` ``(n, M, 2)`` and ``velocities`` ``(n, M, 2)`` (read-only), and
-    each mover's own :class:`MoverState` (``movers[m]``, for mover ``m``). Immutable.
+    each mover's own [`MoverState`][] (``movers[m]``, for mover ``m``). Immutable.
 
-    A state of one copy made by the float path (:meth:`Movers.step` with ``n == 1``) holds each mover's floats
-    (:meth:`one`) and makes those arrays only when they are first read."""
+    A state of one copy made by the float path ([`Movers.step`][] with ``n == 1``) holds each mover's floats
+    ([`one`][]) and makes those arrays only when they are first read."""
 
     __slots__ = ("_positions", "_velocities", "_movers", "_one")
 
@@ -826,7 +826,7 @@ class MoversState:
 
     @classmethod
     def of_one(cls, one: Sequence[One]) -> MoversState:
-        """The state of one copy from each mover's ``(x, y, vx, vy, phase)`` (:data:`One`)."""
+        """The state of one copy from each mover's ``(x, y, vx, vy, phase)`` (`One`)."""
         state = cls.__new__(cls)
         state._positions = state._velocities = state._movers = None
         state._one = tuple(one)
@@ -858,7 +858,7 @@ class MoversState:
 
     def one(self) -> tuple[One, ...]:
         """Each mover's ``(x, y, vx, vy, phase)`` as Python floats (``phase`` None but for a patrol), of a state of
-        one copy; a :class:`MoverError` for more copies."""
+        one copy; a [`MoverError`][] for more copies."""
         if self._one is None:
             if self.n != 1:
                 raise MoverError(f"one() reads a state of one copy, this one has {self.n}")
@@ -878,11 +878,11 @@ class MoversState:
 
 class Movers:
     """The movers of one scene (``specs``, mover ``m`` named ``movers[m]`` in errors), each simulated in ``n``
-    independent copies: :meth:`reset` places them, :meth:`step` moves every copy of every mover one env step.
+    independent copies: [`reset`][] places them, [`step`][] moves every copy of every mover one env step.
 
     One copy (``n == 1``, an environment's) steps on Python floats (each model's ``step_one``), bitwise as the
-    vectorised ``step`` would, at a few microseconds a mover; read it with :meth:`positions_one` and
-    :meth:`velocities_one`, which make no arrays (:attr:`positions` makes them when first read after a step)."""
+    vectorised ``step`` would, at a few microseconds a mover; read it with [`positions_one`][] and
+    [`velocities_one`][], which make no arrays ([`positions`][] makes them when first read after a step)."""
 
     #: Whether one copy takes the float path (tests turn it off on an instance for the vectorised reference).
     _fast_one: bool = True
@@ -904,19 +904,19 @@ class Movers:
 
     @classmethod
     def from_config(cls, data: object) -> Movers:
-        """The movers of config tables (:func:`movers_from_config`)."""
+        """The movers of config tables ([`movers_from_config`][])."""
         return cls(movers_from_config(data))
 
     def reset(self, rng: np.random.Generator, maze: Maze, *, avoid: Sequence[tuple[float, float]] | None = None,
               avoid_radius: float = 0.5, n: int = 1) -> MoversState:
         """Place ``n`` copies of every mover on ``maze``; the state, positions ``(n, M, 2)``.
 
-        A :class:`ConstantVelocity` or :class:`RandomWalk` mover is drawn uniformly from where its shape touches
-        no wall; a :class:`Patrol` starts on its loop (:meth:`Patrol.check` first). Either way the mover's
-        position is farther than ``avoid_radius`` + its size (:attr:`Disc.size`, :attr:`Box.size`) from each
+        A [`ConstantVelocity`][] or [`RandomWalk`][] mover is drawn uniformly from where its shape touches
+        no wall; a [`Patrol`][] starts on its loop ([`Patrol.check`][] first). Either way the mover's
+        position is farther than ``avoid_radius`` + its size ([`Disc.size`][], [`Box.size`][]) from each
         point of ``avoid`` (default: the maze's start and goal; ``()`` for none), and its shape clear of the movers
         placed before it (patrols first, then the others, each in the order of ``specs``). A mover that cannot be
-        placed (:data:`PLACE_ROUNDS`) is a :class:`MoverError` saying the map's free space is too small for it.
+        placed (`PLACE_ROUNDS`) is a [`MoverError`][] saying the map's free space is too small for it.
         """
         rng = _check_rng(rng)
         if not isinstance(maze, Maze):
@@ -959,7 +959,7 @@ class Movers:
         return self._state
 
     def predict(self, t: int) -> tuple[np.ndarray, np.ndarray]:
-        """Every mover's :meth:`MotionModel.predict` ``t`` steps ahead: mean ``(n, M, 2)``, std ``(n, M)``."""
+        """Every mover's [`MotionModel.predict`][] ``t`` steps ahead: mean ``(n, M, 2)``, std ``(n, M)``."""
         state = self.state
         n = len(state.positions)
         out = [spec.model.predict(s, t) for spec, s in zip(self.specs, state.movers)]
@@ -984,17 +984,17 @@ class Movers:
         return self.state.velocities
 
     def positions_one(self) -> list[tuple[float, float]]:
-        """Each mover's position ``(x, y)`` as Python floats, of one copy (``n == 1``): :attr:`positions` ``[0]``
-        without making arrays (a :class:`MoverError` for more copies)."""
+        """Each mover's position ``(x, y)`` as Python floats, of one copy (``n == 1``): [`positions`][] ``[0]``
+        without making arrays (a [`MoverError`][] for more copies)."""
         return [(m[0], m[1]) for m in self.state.one()]
 
     def velocities_one(self) -> list[tuple[float, float]]:
-        """Each mover's velocity ``(vx, vy)`` as Python floats, of one copy: :attr:`velocities` ``[0]``."""
+        """Each mover's velocity ``(vx, vy)`` as Python floats, of one copy: [`velocities`][] ``[0]``."""
         return [(m[2], m[3]) for m in self.state.one()]
 
     @property
     def maze(self) -> Maze | None:
-        """The map the movers were placed on (``None`` before :meth:`reset`)."""
+        """The map the movers were placed on (``None`` before [`reset`][])."""
         return self._maze
 
     def copies(self, n: int) -> Movers:
@@ -1016,7 +1016,7 @@ class Movers:
         return other.placed(self._maze, MoversState.of([s.take(index) for s in state.movers], n))
 
     def placed(self, maze: Maze, state: MoversState) -> Movers:
-        """These movers standing in ``state`` (one :class:`MoverState` per mover) on ``maze``, as a reset would
+        """These movers standing in ``state`` (one [`MoverState`][] per mover) on ``maze``, as a reset would
         leave them (how a saved episode is restored); returns ``self``."""
         if not isinstance(maze, Maze):
             raise MoverError(f"maze must be a mjrisk.sim.maze.Maze, got {type(maze).__name__}")
@@ -1079,7 +1079,7 @@ class _Keep:
 
 
 def _place_fixed(i: int, spec: MoverSpec, rng: np.random.Generator, n: int, keep: _Keep) -> MoverState:
-    """A mover whose copies all start at one position: there, or a :class:`MoverError`."""
+    """A mover whose copies all start at one position: there, or a [`MoverError`][]."""
     state = spec.model.init(rng, n)
     if keep.bad(spec.shape, state.positions, np.arange(n)).any():
         p = state.positions[0]
@@ -1090,7 +1090,7 @@ def _place_fixed(i: int, spec: MoverSpec, rng: np.random.Generator, n: int, keep
 
 def _place_random(i: int, spec: MoverSpec, rng: np.random.Generator, maze: Maze, n: int, keep: _Keep) -> MoverState:
     """Rejection sampling, vectorised over copies: each round draws candidates for each copy not yet placed
-    (:data:`PLACE_ROUNDS`) and keeps each copy's first that breaks no rule of ``keep``."""
+    (`PLACE_ROUNDS`) and keeps each copy's first that breaks no rule of ``keep``."""
     pending, parts, tried = np.arange(n), [], 0
     for r in range(PLACE_ROUNDS):
         batch = min(1 << r, PLACE_BATCH)
@@ -1132,11 +1132,11 @@ _MODELS: dict[str, type[MotionModel]] = {"constant_velocity": ConstantVelocity, 
 
 def movers_from_config(data: object) -> list[MoverSpec]:
     """The movers of config tables (TOML-like dicts of plain values), a table's ``count`` (default 1, at most
-    :data:`~mjrisk.limits.MAX_MOVERS` in all) making that many equal specs. Keys of every table: ``kind``
+    `MAX_MOVERS` in all) making that many equal specs. Keys of every table: ``kind``
     (``"constant_velocity"``, ``"patrol"``, ``"random_walk"``), ``count``, ``shape`` (``"disc"`` with ``radius``,
-    ``"box"`` with ``half_size = [half_x, half_y]``), then the kind's fields (:class:`ConstantVelocity`:
-    ``speed = [lo, hi]``, ``accel_std``; :class:`Patrol`: ``waypoints``, ``speed``, ``speed_std``,
-    ``random_phase``; :class:`RandomWalk`: ``step_std``). Every table is checked before any spec is returned;
+    ``"box"`` with ``half_size = [half_x, half_y]``), then the kind's fields ([`ConstantVelocity`][]:
+    ``speed = [lo, hi]``, ``accel_std``; [`Patrol`][]: ``waypoints``, ``speed``, ``speed_std``,
+    ``random_phase``; [`RandomWalk`][]: ``step_std``). Every table is checked before any spec is returned;
     errors name the key (``movers[1].speed``) and the allowed range."""
     if not isinstance(data, (list, tuple)):
         raise MoverError(f"movers must be a list of tables, one per kind of mover, got {type(data).__name__}")
@@ -1178,7 +1178,7 @@ def _from_table(item: object, where: str) -> tuple[MoverSpec, int]:
 
 def movers_to_config(specs: Sequence[MoverSpec]) -> list[dict[str, Any]]:
     """Config tables of ``specs`` (plain values: str, float, bool, lists), a run of equal consecutive specs in one
-    table with its ``count``: :func:`movers_from_config` of them gives equal specs back."""
+    table with its ``count``: [`movers_from_config`][] of them gives equal specs back."""
     tables = []
     for spec, run in itertools.groupby(specs):
         if not isinstance(spec, MoverSpec):

@@ -2,9 +2,9 @@
 
 - **Range readings** (a lidar): ``rays`` distances from the vehicle's centre to the nearest wall along directions
   ``2 pi k / rays`` in the world frame, cut at ``max_range``. The environment casts them with MuJoCo
-  (``mujoco.mj_multiRay`` against the wall geoms, :meth:`Lidar.mujoco`); the batched planners cast the same rays
-  against the same wall boxes in numpy (:meth:`Lidar.numpy`, a slab test), and a test holds the two equal.
-- **A route** (:class:`Route`): the shortest path over the map's free cells to the goal (8-connected, a diagonal
+  (``mujoco.mj_multiRay`` against the wall geoms, [`Lidar.mujoco`][]); the batched planners cast the same rays
+  against the same wall boxes in numpy ([`Lidar.numpy`][], a slab test), and a test holds the two equal.
+- **A route** ([`Route`][]): the shortest path over the map's free cells to the goal (8-connected, a diagonal
   only where both cells beside it are free, so it never cuts a wall's corner), computed once per map and goal.
   The policy sees the point ``lookahead`` cells ahead on it, relative to the vehicle; the environment's reward is
   the route's length from the vehicle (a geodesic distance), so reward and route agree where walls stand between
@@ -12,7 +12,7 @@
   91.5 % to 98.9 % success in "Beyond Specialization" (2026); the route knows nothing of risk: keeping the bound
   is the policy's (and the certificate's) part.
 
-Both are computed from the wall boxes every other consumer shares (:meth:`mjrisk.sim.maze.Maze.wall_boxes`).
+Both are computed from the wall boxes every other consumer shares ([`mjrisk.sim.maze.Maze.wall_boxes`][]).
 """
 
 from __future__ import annotations
@@ -140,7 +140,7 @@ class Route:
     """The shortest routes over the free cells of ``maze`` to ``goal``, with the point ``lookahead`` cells ahead.
 
     ``distance[i, j]`` is the route's length from the centre of cell ``(i, j)`` to the goal (``inf`` where no
-    route is: a wall cell, or another region); :meth:`waypoints` and :meth:`geodesic` read tables made here, so
+    route is: a wall cell, or another region); [`waypoints`][] and [`geodesic`][] read tables made here, so
     a step costs a lookup."""
 
     def __init__(self, maze: Maze, goal, *, lookahead: int = DEFAULT_LOOKAHEAD):
@@ -228,14 +228,14 @@ class Route:
         return self._ahead[self._cells(positions)]
 
     def waypoint(self, x: float, y: float) -> tuple[float, float]:
-        """:meth:`waypoints` of one position."""
+        """[`waypoints`][] of one position."""
         h, w = self.shape
         i, j = min(max(int(math.floor(x)), 0), h - 1), min(max(int(math.floor(y)), 0), w - 1)
         wx, wy = self._ahead_list[i * w + j]
         return wx, wy
 
     def geodesic_one(self, x: float, y: float) -> float:
-        """:meth:`geodesic` of one position (the same rule, in Python)."""
+        """[`geodesic`][] of one position (the same rule, in Python)."""
         h, w = self.shape
         i, j = min(max(int(math.floor(x)), 0), h - 1), min(max(int(math.floor(y)), 0), w - 1)
         free, dist = self._free_list, self._distance_list

@@ -1,7 +1,7 @@
 """Planar motion with physical walls: one environment step in sub-steps resolved by MuJoCo contacts.
 
 The vehicles are velocity-controlled (kinematic), as in the paper: a step holds a planar velocity for its
-duration. :class:`Mover` integrates that in sub-steps of at most :data:`MAX_SUBSTEP_LENGTH` units of
+duration. [`Mover`][] integrates that in sub-steps of at most [`MAX_SUBSTEP_LENGTH`][] units of
 travel. After each sub-step MuJoCo's collision detection (``mj_collision`` on the vehicle's real collision
 geom against the wall geoms) reports every penetration with its depth and normal, and the vehicle is pushed
 back out along the normal. The tangential part of the
@@ -35,7 +35,7 @@ PUSH_OUT_PASSES = 3
 
 
 class Mover:
-    """Moves one vehicle of a :class:`~mjrisk.sim.scene.Scene` through its walls, in a private ``MjData``.
+    """Moves one vehicle of a [`Scene`][mjrisk.sim.scene.Scene] through its walls, in a private ``MjData``.
 
     The hot path works on Python floats: a step makes one to a few dozen MuJoCo queries, and numpy's
     per-call overhead on 2-vectors would cost more than the queries themselves.
@@ -101,7 +101,7 @@ class Mover:
         return np.array([x, y]), touched
 
     def move_xy(self, x: float, y: float, vx: float, vy: float, duration: float = 1.0) -> tuple[float, float, bool]:
-        """:meth:`move` on plain floats: returns ``(x, y, touched)``."""
+        """[`move`][] on plain floats: returns ``(x, y, touched)``."""
         travel = math.hypot(vx, vy) * duration
         if travel == 0.0:
             return self._finish(x, y, self.touching((x, y)))
@@ -129,7 +129,7 @@ class Mover:
 
     def _segment_touches(self, px: float, py: float, qx: float, qy: float) -> bool:
         """Whether the disc moving straight from ``p`` to ``q`` comes within its radius of a wall box: the
-        exact swept test (:func:`mjrisk.risk.swept.segments_touch_walls`), on the boxes near the motion only."""
+        exact swept test ([`mjrisk.risk.swept.segments_touch_walls`][]), on the boxes near the motion only."""
         r = self._radius
         lo_x, hi_x, lo_y, hi_y = min(px, qx) - r, max(px, qx) + r, min(py, qy) - r, max(py, qy) + r
         for x0, y0, x1, y1 in self._boxes:
@@ -205,7 +205,7 @@ def _segment_box_distance(px: float, py: float, qx: float, qy: float, x0: float,
                           y1: float) -> float:
     """The distance between the segment ``p -> q`` and the box ``[x0, x1] x [y0, y1]`` (0 where they meet).
 
-    The scalar coding of :func:`mjrisk.risk.swept.segment_wall_distance` for the mover's per-step hot path (numpy on
+    The scalar coding of [`mjrisk.risk.swept.segment_wall_distance`][] for the mover's per-step hot path (numpy on
     one segment costs more than the test); a test holds the two to the same values."""
     dx, dy = qx - px, qy - py
     t_lo, t_hi = 0.0, 1.0  # clip the segment to the box (Liang-Barsky): any part left means they meet

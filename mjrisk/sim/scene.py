@@ -1,7 +1,7 @@
 """MJCF scenes built in memory with MjSpec: a maze's walls, floor, lights, a top-down camera, start and goal
 sites, and a vehicle attached under the prefix ``vehicle/``.
 
-The shipped files in ``assets/xml/`` are what :func:`build_spec` writes (``python -m mjrisk.sim.scene`` rewrites
+The shipped files in ``assets/xml/`` are what [`build_spec`][] writes (``python -m mjrisk.sim.scene`` rewrites
 them); a test keeps the two equal.
 """
 
@@ -31,7 +31,7 @@ DEFAULT_RADIUS = 0.1
 MIN_RADIUS = 0.01
 WALL_HEIGHT = 1.0
 VEHICLE_PREFIX = "vehicle/"
-#: Nominal sub-step of one environment step (see :mod:`mjrisk.sim.physics`); also the MJCF timestep.
+#: Nominal sub-step of one environment step (see [`mjrisk.sim.physics`][]); also the MJCF timestep.
 SUBSTEP = 0.1
 
 
@@ -88,10 +88,10 @@ def add_walls(spec: mujoco.MjSpec, maze: Maze, *, height: float = WALL_HEIGHT, m
 
 def add_movers(spec: mujoco.MjSpec, shapes: tuple[Shape, ...], *, height: float = MOVER_HEIGHT) -> None:
     """A mocap body ``mover_k`` with one geom ``mover_k`` for each of ``shapes`` (a cylinder for a
-    :class:`~mjrisk.sim.movers.Disc`, a box for a :class:`~mjrisk.sim.movers.Box`), parked outside the map until
+    [`Disc`][mjrisk.sim.movers.Disc], a box for a [`Box`][mjrisk.sim.movers.Box]), parked outside the map until
     an env places it (``data.mocap_pos``) each step. Ray casts and the camera see them; they take part in no
     contact (``contype`` 0): the vehicle's touch of a mover is tested exactly, along the step, by
-    :func:`mjrisk.sim.mover_touch.vehicle_touches`, which a test holds equal to MuJoCo's distance between the geoms."""
+    [`mjrisk.sim.mover_touch.vehicle_touches`][], which a test holds equal to MuJoCo's distance between the geoms."""
     for k, shape in enumerate(shapes):
         body = spec.worldbody.add_body(name=f"mover_{k}", mocap=True, pos=[-MOVER_PARK, -MOVER_PARK, 0.5 * height])
         if isinstance(shape, Disc):
@@ -105,8 +105,8 @@ def add_movers(spec: mujoco.MjSpec, shapes: tuple[Shape, ...], *, height: float 
 
 def build_spec(maze: Maze | str, vehicle: str = "point", *, radius: float = DEFAULT_RADIUS,
                goal_radius: float | None = None, movers: tuple[Shape, ...] = ()) -> mujoco.MjSpec:
-    """The full scene for ``maze`` (a :class:`~mjrisk.sim.maze.Maze` or a shipped map's name) and ``vehicle``,
-    with a mocap body for each of the ``movers``' shapes (:func:`add_movers`)."""
+    """The full scene for ``maze`` (a [`Maze`][mjrisk.sim.maze.Maze] or a shipped map's name) and ``vehicle``,
+    with a mocap body for each of the ``movers``' shapes ([`add_movers`][])."""
     if isinstance(maze, str):
         maze = get_maze(maze)
     _check_vehicle(vehicle, radius)
@@ -161,7 +161,7 @@ def _compiled_xml(maze_key: tuple, vehicle: str, radius: float, goal_radius: flo
 
 def build_model(maze: Maze | str, vehicle: str = "point", *, radius: float = DEFAULT_RADIUS,
                 goal_radius: float | None = None, movers: tuple[Shape, ...] = ()) -> mujoco.MjModel:
-    """Compile :func:`build_spec` (cached per maze, vehicle and sizes)."""
+    """Compile [`build_spec`][] (cached per maze, vehicle and sizes)."""
     if isinstance(maze, str):
         maze = get_maze(maze)
     key = (maze.name, maze.to_ascii(), maze.start, maze.goal)
@@ -208,7 +208,7 @@ class Scene:
 
 
 def mover_mocap_ids(model: mujoco.MjModel, count: int) -> tuple[int, ...]:
-    """The mocap index of each of the ``count`` mover bodies :func:`add_movers` made."""
+    """The mocap index of each of the ``count`` mover bodies [`add_movers`][] made."""
     return tuple(int(model.body_mocapid[model.body(f"mover_{k}").id]) for k in range(count))
 
 

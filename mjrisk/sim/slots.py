@@ -1,10 +1,10 @@
 """Scenes that change map without a compile: one compiled model whose wall boxes are rewritten per map.
 
 A map drawn per episode (``mjrisk/RandomMaze-*``) would otherwise cost a new ``MjSpec``, a compile and a new
-``MjData`` at every reset (about 1.5 ms of a 3.5 ms reset, measured). :class:`SlotScenes` compiles once the scene
-:func:`mjrisk.sim.scene.build_spec` makes of a map with no interior walls, plus ``capacity`` box geoms
-(``wall_0``, ``wall_1``, ...: the *slots*), and keeps one ``MjData`` for it. :meth:`SlotScenes.scene` writes a map's
-wall boxes (:meth:`~mjrisk.sim.maze.Maze.wall_boxes`) into the first slots (position, size, bounding sphere and
+``MjData`` at every reset (about 1.5 ms of a 3.5 ms reset, measured). [`SlotScenes`][] compiles once the scene
+`mjrisk.sim.scene.build_spec` makes of a map with no interior walls, plus ``capacity`` box geoms
+(``wall_0``, ``wall_1``, ...: the *slots*), and keeps one ``MjData`` for it. `SlotScenes.scene` writes a map's
+wall boxes ([`wall_boxes`][mjrisk.sim.maze.Maze.wall_boxes]) into the first slots (position, size, bounding sphere and
 box, collision bits) and parks the rest below the floor with no collision bits. What depends on the map's shape
 (the boundary boxes, the floor and its texture repeat, the camera and the light, the model's extent) is copied from
 a scene of that shape compiled once without walls (a few numbers kept per shape; the model itself is dropped).
@@ -15,7 +15,7 @@ renderer read the same fields. The one structure built at compile time, the worl
 would be stale, so this model runs with the midphase off (all pairs of the vehicle's body against the world's, a
 few dozen boxes), and the tree's root box (which ray casts test first) is made to hold any map. A test holds
 contacts, ray readings, whole rollouts and rendered frames equal to those of
-:meth:`~mjrisk.sim.scene.Scene.create`.
+`create`.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ MIN_CAPACITY = 32
 #: A parked slot: a speck this far below the floor, colliding with nothing, hit by no ray above the floor.
 _PARK_DEPTH = 10.0
 _PARK_SIZE = 1e-3
-#: The half-size of the world body's bounding box: beyond any map (:data:`~mjrisk.sim.maze.MAX_SIDE`).
+#: The half-size of the world body's bounding box: beyond any map (`MAX_SIDE`).
 _WORLD_BOUND = 1e3
 #: The world geoms whose placement depends on the map's shape (copied from a compiled scene of that shape).
 _SHAPED_GEOMS = ("floor", "boundary_xlo", "boundary_xhi", "boundary_ylo", "boundary_yhi")
@@ -70,7 +70,7 @@ class SlotScenes:
     """Scenes of one vehicle for maps of any shape, from one compiled model (see the module's docstring).
 
     The scenes this returns share that model and its ``MjData``: the latest one is the live one (an environment
-    holds one map at a time). :meth:`scene` returns the scene and the ``MjData`` to move in.
+    holds one map at a time). `scene` returns the scene and the ``MjData`` to move in.
     """
 
     def __init__(self, vehicle: str = "point", *, radius: float = DEFAULT_RADIUS, goal_radius: float | None = None,

@@ -1,7 +1,7 @@
 """Vehicle kinematics: how an action becomes the planar velocity held for one step, and what is observed.
 
-Both vehicles are velocity-controlled, as in the paper. :class:`PointMass` takes the velocity itself;
-:class:`DubinsCar` turns and accelerates at the start of each step, then drives straight for the step.
+Both vehicles are velocity-controlled, as in the paper. [`PointMass`][] takes the velocity itself;
+[`DubinsCar`][] turns and accelerates at the start of each step, then drives straight for the step.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ class PointMass:
 
     @staticmethod
     def observe_batch(positions: np.ndarray, theta: np.ndarray, speed: np.ndarray) -> np.ndarray:
-        """:meth:`observe` of many vehicles ``(B, len(state_labels))`` (headings and speeds ignored)."""
+        """[`observe`][] of many vehicles ``(B, len(state_labels))`` (headings and speeds ignored)."""
         return np.asarray(positions, dtype=np.float64).reshape(-1, 2)
 
     @property
@@ -76,7 +76,7 @@ class DubinsCar:
 
     @staticmethod
     def observe_batch(positions: np.ndarray, theta: np.ndarray, speed: np.ndarray) -> np.ndarray:
-        """:meth:`observe` of many cars ``(B, 5)`` from positions ``(B, 2)``, headings and speeds ``(B,)``."""
+        """[`observe`][] of many cars ``(B, 5)`` from positions ``(B, 2)``, headings and speeds ``(B,)``."""
         th = np.asarray(theta, dtype=np.float64).reshape(-1, 1)
         return np.concatenate([np.asarray(positions, dtype=np.float64).reshape(-1, 2), np.cos(th), np.sin(th),
                                np.asarray(speed, dtype=np.float64).reshape(-1, 1)], axis=1)
