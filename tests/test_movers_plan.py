@@ -78,6 +78,15 @@ def test_certified_closed_loop_plans_among_movers_hold_on_fresh_executions(plann
                          goal_radius=plan.goal_radius, sigma=0.5, rollouts=n, max_steps=100,
                          rng=np.random.default_rng([0xF2E5, seed]), movers=movers)
         assert fresh.touched.mean() <= 0.3 + 2 * np.sqrt(0.3 * 0.7 / n)
+        with warnings.catch_warnings():  # the planner moves on to a world without movers ...
+            warnings.simplefilter("ignore")
+            planner.plan(maze=maze, delta=0.3, certify="closed_loop")
+        executor = planner.executor(plan, rollouts=n)  # ... and the plan's executor still sees the plan's movers
+        assert executor.sees_movers and plan.movers is movers
+        again = simulate(maze, executor, start=plan.positions[0], goal=plan.goal, goal_radius=plan.goal_radius,
+                         sigma=0.5, rollouts=n, max_steps=100, rng=np.random.default_rng([0xF2E5, seed]),
+                         movers=movers)
+        assert np.array_equal(again.touched, fresh.touched)
         held += 1
         if held == 2:
             break

@@ -117,6 +117,7 @@ class Plan:
     # what all its executions would have shown, not an estimate of the risk
     risk_stopped: bool = False
     maze: Maze | None = None  # the map it was planned (and certified) on
+    movers: object = None  # the movers it was planned among (a placed mjrisk.sim.movers.Movers), or None
 
     def __str__(self) -> str:
         why = f" ({self.reason})" if self.reason else ""
@@ -136,7 +137,8 @@ class Plan:
                 "positions": self.positions.tolist(), "actions": self.actions.tolist(), "risks": self.risks.tolist(),
                 "trials": [dataclasses.asdict(t) for t in self.trials],
                 "maze": None if self.maze is None else {"name": self.maze.name, "map": self.maze.to_ascii(),
-                                                        "start": list(self.maze.start), "goal": list(self.maze.goal)}}
+                                                        "start": list(self.maze.start), "goal": list(self.maze.goal)},
+                "movers": None if self.movers is None else _movers_record(self.movers)}
 
     def save(self, path) -> None:
         """Write [`to_dict`][] to ``path`` as strict JSON, atomically (the previous file stays on a failure).
@@ -395,7 +397,15 @@ class Planner:
 
         if plan.sampled:
             return waypoint_tracker(plan.positions, self.vehicle)
+        self._scene_of(plan)  # the policy sees what it saw when certified: the plan's map and movers
         return self.controller(plan.conditioned_delta, goal=plan.goal, rollouts=rollouts)
+
+    def _scene_of(self, plan: Plan) -> None:
+        """Plan (and act) on ``plan``'s map and among its movers again, where the planner has moved on since."""
+        if self.map_conditioned and plan.maze is not None and plan.maze is not self.maze:
+            self.use_maze(plan.maze)
+        if plan.movers is not self._movers:
+            self.use_movers(plan.movers)
 
     # ------------------------------------------------------------------ one path
     def plan(self, start: tuple[float, float] | None = None, goal: tuple[float, float] | None = None,
@@ -737,7 +747,17 @@ class Planner:
 
     def _plan(self, path: dict, delta: float, t0: float, **fields) -> Plan:
         return Plan(path["positions"], path["actions"], path["risks"], path["success"], time.perf_counter() - t0,
-                    delta, goal=path["goal"], goal_radius=path["goal_radius"], maze=self.maze, **fields)
+                    delta, goal=path["goal"], goal_radius=path["goal_radius"], maze=self.maze, movers=self._movers,
+                    **fields)
+
+
+def _movers_record(movers) -> dict:
+    """Movers as data: their config tables (:func:`mjrisk.sim.movers.movers_to_config`, one table a mover) and
+    where they stood, and how fast they went, when planning started."""
+    from mjrisk.sim.movers import movers_to_config
+
+    return {"config": [t | {"count": 1} for spec in movers.specs for t in movers_to_config([spec])],
+            "positions": movers.positions[0].tolist(), "velocities": movers.velocities[0].tolist()}
 
 
 def _reason(paths: list[dict], note: str = "", *, tested: bool = True) -> str:
