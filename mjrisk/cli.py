@@ -523,6 +523,12 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _add_points(p: argparse.ArgumentParser, *, start: str, goal: str) -> None:
+    """``--start X Y`` and ``--goal X Y`` with their help texts."""
+    for flag, text in (("--start", start), ("--goal", goal)):
+        p.add_argument(flag, type=_finite, nargs=2, default=None, metavar=("X", "Y"), help=text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mjrisk", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -572,10 +578,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--maze-map", default=None, metavar="FILE",
                    help="a map-conditioned policy (RandomMaze-*) plans on this ASCII map, at its S and G (or "
                         "--start, --goal)")
-    p.add_argument("--start", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
-                   help="with --maze-map: the start, where the map has no S (or in place of it)")
-    p.add_argument("--goal", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
-                   help="with --maze-map: the goal, where the map has no G (or in place of it)")
+    _add_points(p, start="with --maze-map: the start, where the map has no S (or in place of it)",
+                goal="with --maze-map: the goal, where the map has no G (or in place of it)")
     p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("ira", help="plan with the IRA chance-constrained MILP baseline (point mass)")
@@ -583,10 +587,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a point-mass environment id (see `mjrisk scenes`); mjrisk/Maze-Point-v0 with --maze-map")
     p.add_argument("--maze-map", default=None,
                    help="ASCII map file: for mjrisk/Maze-Point-v0, or the one map mjrisk/RandomMaze-Point-v0 keeps")
-    p.add_argument("--start", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
-                   help="the start, where the map has no S")
-    p.add_argument("--goal", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
-                   help="the goal, where the map has no G")
+    _add_points(p, start="the start, where the map has no S",
+                goal="the goal, where the map has no G")
     p.add_argument("--policy", default=None,
                    help="plan on the map of this trained run / policy.pt / pretrained:NAME (its start and goal)")
     p.add_argument("--deltas", "--delta", dest="deltas", type=_open_bound, nargs="+", default=[0.2],
@@ -650,10 +652,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--maze-map", default=None,
                    help="ASCII map file: for mjrisk/Maze-*-v0, the one map mjrisk/RandomMaze-*-v0 keeps, or the map a "
                         "map-conditioned policy plans on")
-    p.add_argument("--start", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
-                   help="the episode's start (default: the map's)")
-    p.add_argument("--goal", type=_finite, nargs=2, default=None, metavar=("X", "Y"),
-                   help="the episode's goal (default: the map's); a trained policy plans to it")
+    _add_points(p, start="the episode's start (default: the map's)",
+                goal="the episode's goal (default: the map's); a trained policy plans to it")
     p.add_argument("--movers", default=None, metavar="FILE",
                    help="a TOML file of [[movers]] tables (kind, shape, sizes, speeds, noise): moving obstacles, "
                         "placed by --seed; a trained policy plans among them (--certify closed_loop draws their "
