@@ -270,25 +270,48 @@ def plan_ira(maze: Maze | str, delta: float, *, start=None, goal=None, n_waypoin
     _check_arguments(delta=delta, sigma=sigma, radius=radius, v_max=v_max, goal_radius=goal_radius,
                      n_polygon=n_polygon, alpha=alpha, tol=tol, max_iter=max_iter, time_limit=time_limit,
                      active_slack=active_slack, n_waypoints=n_waypoints)
+    prob, start = problem_of(maze, start, goal, n_waypoints=n_waypoints, radius=radius, v_max=v_max,
+                             goal_radius=goal_radius, n_polygon=n_polygon)
+    return allocate_risk(prob, delta, start, scale=sigma, why_infeasible=lambda margins: _why_infeasible(prob),
+                         alpha=alpha, tol=tol, max_iter=max_iter, time_limit=time_limit, active_slack=active_slack)
+
+
+def problem_of(maze: Maze, start, goal, **sizes) -> tuple[_Problem, tuple[float, float]]:
+    """The MILP of a path from ``start`` to ``goal`` (default: the map's; both checked free) and the start."""
     start = maze.start if start is None else start
     goal = maze.goal if goal is None else goal
-    maze.check_point(start, what="start", radius=radius)
+    maze.check_point(start, what="start", radius=sizes["radius"])
     maze.check_point(goal, what="goal")
-    prob = _Problem(maze, start, goal, n_waypoints=n_waypoints, radius=radius, v_max=v_max,
-                    goal_radius=goal_radius, n_polygon=n_polygon)
+    return _Problem(maze, start, goal, **sizes), start
+
+
+def solve_milp(c, cons, bounds, integrality, time_limit: float):
+    """One MILP by HiGHS (``scipy.optimize.milp``), interruptible (`_interruptible`)."""
+    return _interruptible(functools.partial(milp, c, constraints=cons, bounds=bounds, integrality=integrality,
+                                            options={"time_limit": time_limit, "disp": False}))
+
+
+def allocate_risk(prob, delta: float, start, *, scale, why_infeasible, alpha: float, tol: float, max_iter: int,
+                  time_limit: float, active_slack: float) -> IRAResult:
+    """IRA's upper stage on ``prob`` (a `_Problem`, or one that adds constraints to it: ``n_waypoints``,
+    ``n_con``, ``names``, ``build(margins)`` the MILP and ``slacks(x)`` ``(N, J)``, ``n`` the waypoints
+    and ``id`` where the steps' lengths start among the variables): the risk ``delta``
+    allocated over waypoints and constraints, each constraint's margin ``scale * Phi^-1(1 - delta_tj)`` (``scale`` a
+    number or ``(N, J)``), re-allocated from the inactive constraints to the active ones until the cost settles.
+    ``why_infeasible(margins)`` says why a first MILP is infeasible ("" for no reason given)."""
+    n = prob.n
     t0 = time.perf_counter()
-    alloc = np.full((n_waypoints, prob.n_con), delta / (n_waypoints * prob.n_con))
+    alloc = np.full((n, prob.n_con), delta / (n * prob.n_con))
     best: tuple[float, np.ndarray, np.ndarray] | None = None
     solve_time, cost_prev, status, iterations = 0.0, math.inf, "optimal", 0
     for iterations in range(1, max_iter + 1):  # noqa: B007 (reported after the loop)
-        margins = sigma * norm.ppf(1.0 - np.clip(alloc, 1e-12, 0.5))
-        c, cons, bounds, integrality = prob.build(margins)
+        margins = scale * norm.ppf(1.0 - np.clip(alloc, 1e-12, 0.5))
         s0 = time.perf_counter()
-        res = _interruptible(functools.partial(milp, c, constraints=cons, bounds=bounds, integrality=integrality,
-                                               options={"time_limit": time_limit, "disp": False}))
+        res = solve_milp(*prob.build(margins), time_limit)
         solve_time += time.perf_counter() - s0
         if res.status == 2:
-            status = "infeasible" + (f": {_why_infeasible(prob)}" if best is None else "")
+            why = why_infeasible(margins) if best is None else ""
+            status = "infeasible" + (f": {why}" if why else "")
             break
         if res.status == 1:
             status = "time_limit"
@@ -296,12 +319,12 @@ def plan_ira(maze: Maze | str, delta: float, *, start=None, goal=None, n_waypoin
         if res.status != 0 or res.x is None:
             status = f"error: {res.message}"
             break
-        x = res.x[: 2 * n_waypoints].reshape(n_waypoints, 2)
-        cost = float(np.sum(res.x[prob.id:prob.id + n_waypoints]))
+        x = res.x[: 2 * n].reshape(n, 2)
+        cost = float(np.sum(res.x[prob.id:prob.id + n]))
         if best is None or cost <= best[0] + 1e-9:
             best = (cost, x, alloc.copy())
         slack = prob.slacks(x)
-        used = norm.sf(slack / sigma)  # risk actually taken by each constraint
+        used = norm.sf(slack / scale)  # risk actually taken by each constraint
         active = slack - margins < active_slack
         if abs(cost_prev - cost) < tol or not active.any() or active.all():
             break
