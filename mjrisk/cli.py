@@ -442,8 +442,6 @@ def _cmd_render(args: argparse.Namespace) -> int:
         placed = None if tables is None else _place_movers(args, tables, maze_text)
         policy = TrainedPolicy(args.policy, args.delta, certify=certify, start=args.start, goal=args.goal,
                                maze=maze_text, movers=placed)
-        if placed is not None:
-            kwargs["tracked_movers"] = int(policy.planner.meta.get("tracked_movers", 0))
         sampled = policy.plan is not None and policy.plan.certified and policy.plan.sampled
         print(f"{args.policy} at Delta {args.delta}: {policy.status}"
               + (" (a plan sampled from the policy, executed by tracking its path)" if sampled else

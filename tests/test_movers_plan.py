@@ -152,3 +152,39 @@ def test_a_bad_movers_file_is_one_line_naming_the_key(tmp_path, capsys, text, me
     assert main(["render", "--movers", str(tmp_path / "m.toml"), "--out", str(tmp_path / "v.gif")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and __import__("re").search(message, err[0]), err
+
+
+# ---------------------------------------------------------------------- training among movers
+TRAIN_MOVERS = ({"kind": "random_walk", "count": 2, "shape": "disc", "radius": 0.25, "step_std": 0.1},)
+
+
+def test_a_config_among_movers_round_trips_and_refuses_a_bad_table_naming_its_key(tmp_path):
+    from mjrisk.learn.config import ConfigError, TrainConfig
+
+    config = TrainConfig(env_id="mjrisk/RandomMaze-Point-v0", movers=TRAIN_MOVERS, tracked_movers=2)
+    assert TrainConfig.from_toml(config.to_toml()) == config
+    (tmp_path / "c.toml").write_text('env_id = "mjrisk/RandomMaze-Point-v0"\n'
+                                     'movers = [{kind = "random_walk", shape = "disc", radius = -1, step_std = 0.1}]\n')
+    with pytest.raises(ConfigError, match=r"movers\[0\]\.radius"):
+        TrainConfig.load(tmp_path / "c.toml")
+    with pytest.raises(ConfigError, match="tracked_movers"):
+        TrainConfig.load(tmp_path / "c.toml", ["movers=[]", "tracked_movers=99"])
+
+
+def test_a_policy_trained_among_movers_tracks_them_and_plans_among_others(tmp_path):
+    from mjrisk.learn.config import TrainConfig
+    from mjrisk.learn.trainer import Trainer
+
+    config = TrainConfig(env_id="mjrisk/RandomMaze-Point-v0", movers=TRAIN_MOVERS, tracked_movers=2, epochs=1,
+                         steps_per_epoch=40, updates_per_epoch=5, warmup_steps=40, batch_size=32, hidden=(32, 32),
+                         eval_deltas=(0.2,), checkpoint_every=1, buffer_size=1000, constraint="dual")
+    run = Trainer(config, tmp_path / "run", quiet=True).train()
+    planner = mjrisk.Planner.load(run)
+    assert planner.tracked_movers == 2 and planner.meta["trained_movers"][0]["kind"] == "random_walk"
+    assert planner.make_env().observation_space.shape[0] == 16 + 4 + 2 * 5  # rays, goal, route, the tracker
+    movers = _movers(PATROL, CORRIDOR)  # a scene's movers of another kind than it trained among
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plan = planner.plan(maze=CORRIDOR, movers=movers, delta=0.3, certify="closed_loop", max_evals=2)
+        plain = planner.plan(maze=CORRIDOR, delta=0.3, certify=None)  # no movers: the tracker's slots are empty
+    assert plan.status in ("certified", "no certified plan") and plain.positions.shape[1] == 2

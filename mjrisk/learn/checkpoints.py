@@ -161,6 +161,22 @@ def _check_shapes(path: Path, meta: dict[str, Any]) -> None:
                               f"{meta['act_high']!r}")
 
 
+def _check_movers(path: Path, meta: dict[str, Any]) -> None:
+    """What a policy trained among movers records: the tracker's slots and the movers' tables (data, checked)."""
+    from mjrisk.limits import MAX_MOVERS
+    from mjrisk.sim.movers import MoverError, movers_from_config
+
+    tracked = meta.get("tracked_movers", 0)
+    if isinstance(tracked, bool) or not isinstance(tracked, int) or not 0 <= tracked <= MAX_MOVERS:
+        raise CheckpointError(f"{path}: policy metadata 'tracked_movers' must be an integer in [0, {MAX_MOVERS}], "
+                              f"got {tracked!r}")
+    if "trained_movers" in meta:
+        try:
+            movers_from_config(meta["trained_movers"])
+        except MoverError as err:
+            raise CheckpointError(f"{path}: policy metadata 'trained_movers': {err}") from None
+
+
 def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """The weights and the checked metadata of a ``policy.pt``."""
     from mjrisk.envs.registration import env_ids, env_kwargs
@@ -197,6 +213,7 @@ def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
             raise CheckpointError(f"{path}: policy metadata {key!r} must be one of {allowed}, got {meta[key]!r}")
     if meta["epoch"] < 0:
         raise CheckpointError(f"{path}: policy metadata 'epoch' must be >= 0, got {meta['epoch']!r}")
+    _check_movers(path, meta)
     _check_shapes(path, meta)
     low_high = meta.get("delta_range")  # absent in older files
     if low_high is not None and not (isinstance(low_high, list) and len(low_high) == 2

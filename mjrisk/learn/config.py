@@ -53,6 +53,13 @@ class TrainConfig:
     default, `mjrisk.envs.random_maze.DEFAULT_SIZE`)."""
     maze_families: tuple[str, ...] = ()
     """``mjrisk/RandomMaze-*-v0``: the [`mjrisk.sim.mazegen`][] families the maps are drawn from (empty: all)."""
+    movers: tuple[dict, ...] = ()
+    """Moving obstacles of every episode: ``[[movers]]`` tables (kind, shape, sizes, speeds, noise:
+    `mjrisk.sim.movers.movers_from_config`), placed anew at each reset, seen through the rays and the tracker.
+    Data, never code."""
+    tracked_movers: int = 4
+    """With ``movers``: the nearest movers the observation's tracker reports (offset, velocity, present; padded
+    where fewer), `mjrisk.envs.movers`."""
     random_start: bool = True
     """Training episodes start at uniformly random free positions (evaluation always uses the fixed start)."""
     random_goal: bool = False
@@ -246,6 +253,11 @@ class TrainConfig:
         return env_kwargs(self.env_id, maze_map=self.maze_map, start=self.start, goal=self.goal,
                           maze_size=self.maze_size, maze_families=self.maze_families)
 
+    def mover_kwargs(self) -> dict[str, Any]:
+        """The env keywords of the run's movers (none without ``movers``)."""
+        return {"movers": [dict(t) for t in self.movers], "tracked_movers": self.tracked_movers} if self.movers \
+            else {}
+
     @property
     def map_conditioned(self) -> bool:
         """Whether the run's policy perceives its map (``mjrisk/RandomMaze-*-v0``): one for any map, trained on
@@ -315,6 +327,8 @@ def toml_value(value: Any) -> str:
         return json.dumps(value, ensure_ascii=False)  # a TOML basic string: quotes, backslashes, controls escaped
     if isinstance(value, list):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):  # an inline table (the keys of a mover's table are bare words)
+        return "{" + ", ".join(f"{k} = {toml_value(v)}" for k, v in value.items()) + "}"
     if isinstance(value, float):
         return repr(value)
     return str(value)
@@ -325,6 +339,17 @@ def _coerce(name: str, field: dataclasses.Field, value: Any, source: str) -> Any
 
     def bad(expected: str) -> ConfigError:
         return ConfigError(f"{source}: {name} must be {expected}, got {value!r}")
+
+    if kind.startswith("tuple[dict"):  # tables of plain values, checked by their reader
+        if not (isinstance(value, (list, tuple)) and all(isinstance(v, dict) for v in value)):
+            raise bad("a list of tables ([[movers]])")
+        from mjrisk.sim.movers import MoverError, movers_from_config
+
+        try:
+            movers_from_config(list(value))
+        except MoverError as err:
+            raise ConfigError(f"{source}: {err}") from None
+        return tuple(dict(v) for v in value)
 
     if kind.startswith("tuple"):
         if not isinstance(value, (list, tuple)):
@@ -425,6 +450,9 @@ def _validate(c: TrainConfig) -> None:
          f"must be >= {MIN_SIGMA:g} (below it the risk is a step the estimators do not resolve)")
     need(0.0 <= c.process_noise_std < math.inf, "process_noise_std", "must be >= 0")
     need(0.0 <= c.gamma <= 1.0, "gamma", "must be in [0, 1]")
+    from mjrisk.limits import MAX_MOVERS
+
+    need(0 <= c.tracked_movers <= MAX_MOVERS, "tracked_movers", f"must be in [0, {MAX_MOVERS}]")
     need(c.tau <= 1.0, "tau", "must be in (0, 1]")
     need(math.isfinite(c.lambda_er) and c.lambda_er >= 0.0, "lambda_er", "must be a finite number >= 0")
     need(0.0 <= c.delta_low <= 1.0, "delta_low", "must be in [0, 1]")

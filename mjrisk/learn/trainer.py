@@ -55,7 +55,8 @@ class TrainingError(RuntimeError):
 def make_env(config: TrainConfig, *, train: bool) -> RiskBound:
     """The run's environment: for training (random starts and goals as configured, the process noise), or for
     evaluation (the map's fixed start and goal, noise-free)."""
-    env = gym.make(config.env_id, **config.env_kwargs(), random_start=config.random_start if train else False,
+    env = gym.make(config.env_id, **config.env_kwargs(), **config.mover_kwargs(),
+                   random_start=config.random_start if train else False,
                    random_goal=config.random_goal if train else False,
                    risk_noise_std=config.risk_noise_std, risk_model=config.risk_model,
                    process_noise_std=config.process_noise_std if train else 0.0)
@@ -357,6 +358,9 @@ class Trainer:
                 "constraint": self.config.constraint,
                 "delta_range": [self.config.delta_low, self.config.delta_high], **self.norm.to_meta(),
                 **self.config.env_kwargs()}
+        if self.config.movers:  # what it saw in training (a plan's movers are the scene's: Planner.plan(movers=))
+            meta.update(trained_movers=[dict(t) for t in self.config.movers],
+                        tracked_movers=self.config.tracked_movers)
         if self.config.map_conditioned and not self.config.maze_map:  # maps drawn per episode: any map, any goal
             meta["random_goal"] = True
         else:

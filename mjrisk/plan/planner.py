@@ -210,10 +210,18 @@ class Planner:
         return self._new_env(**kwargs)
 
     def _new_env(self, **kwargs) -> gym.Env:
+        if self.tracked_movers and "tracked_movers" not in kwargs:  # its observation holds a tracker's slots
+            kwargs["tracked_movers"] = self.tracked_movers
         own = self.env_kwargs
         if "maze" in kwargs:  # one map for every episode: what the file says of its map or of the maps drawn goes
             own = {k: v for k, v in own.items() if k not in ENV_KEYS}
         return gym.make(self.env_id, **{**own, **kwargs})
+
+    @property
+    def tracked_movers(self) -> int:
+        """The movers its observation's tracker reports (trained among movers), 0 for a policy that sees movers
+        through its rays alone."""
+        return int(self.meta.get("tracked_movers", 0))
 
     @property
     def map_conditioned(self) -> bool:
@@ -594,7 +602,7 @@ class Planner:
         bodies of the movers ``specs``."""
         kwargs = {} if maze is None else {"maze": maze}
         if specs:
-            kwargs.update(movers=list(specs), tracked_movers=int(self.meta.get("tracked_movers", 0)))
+            kwargs["movers"] = list(specs)
         env = self._new_env(**kwargs).unwrapped
         if self.map_conditioned and env.fixed_maze is None:  # one definite map, never the env's placeholder
             env.reset(seed=DRAWN_MAP_SEED)
