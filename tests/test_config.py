@@ -67,7 +67,16 @@ def test_all_shipped_configs_are_tested():
         "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian",
         "two_rooms_dubins_swept", "one_obstacle_dual", "one_obstacle_swept_dual", "two_rooms_dubins_dual",
         "two_rooms_dubins_swept_dual", "two_rooms_dubins_swept_dual_warm", "random_maze_point",
-        "one_obstacle_random_goal", "random_maze_dubins", "one_obstacle_random_goal_warm"}
+        "one_obstacle_random_goal", "random_maze_dubins", "one_obstacle_random_goal_warm", "random_maze_point_movers"}
+
+
+def test_the_movers_config_is_the_map_conditioned_one_among_movers():
+    c = TrainConfig.load(resolve_config("random_maze_point_movers"))
+    general = TrainConfig.load(resolve_config("random_maze_point"))
+    assert c.movers and c.tracked_movers == 4 and not general.movers
+    assert {t["kind"] for t in c.movers} == {"constant_velocity", "random_walk"}  # no patrol: its waypoints are a map's
+    assert c.mover_kwargs()["movers"] == [dict(t) for t in c.movers]
+    assert c.replace(movers=(), epochs=general.epochs) == general
 
 
 def test_the_random_goal_config_is_the_dual_one_with_random_goals():
