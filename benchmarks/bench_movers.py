@@ -15,6 +15,12 @@
    must touch within Delta + 2 se. The same plans are executed among movers faster and noisier than their model
    (speeds and noise x2): no bound is claimed there; the row measures what happens.
 3. The same maps and starts without movers: the certified rate of the same planner (the static planner's path).
+4. The baselines on the same scenes, scored by the same executions: IRA with time-indexed obstacles solved once
+   (``--ira``; ``ceil(route length) + 3`` waypoints, at most 24), its waypoints tracked; and IRA re-solved every
+   ``--rh-every`` steps from each execution's observed state and movers (a receding horizon of ``--rh-horizon``
+   waypoints), on the first ``--rh-scenes`` scenes with ``--rh-executions`` executions each (one MILP per execution
+   and decision: far slower), beside the learned planner's plan at the same Delta on those executions' scenes.
+   Planning time per decision: the learned policy's forward pass in the loop against one receding-horizon re-solve.
 
 Risk measure everywhere: closed loop, touches of walls and movers between states counted, under the movers'
 motion model. Rates come with 95 % Clopper-Pearson intervals. Planning times: one call each, torch at
@@ -122,6 +128,64 @@ def executions(planner: Planner, plan, maze, movers, n: int, seed: list[int]) ->
             "reached": float(out.reached.mean())}
 
 
+def ira_row(maze, movers, d: float, n: int, seed: list[int]) -> dict:
+    """IRA solved once among the movers, its waypoints tracked through ``n`` fresh executions."""
+    from mjrisk.plan.closed_loop import waypoint_tracker
+    from mjrisk.plan.ira_movers import plan_ira_movers
+    from mjrisk.sim.perception import Route
+
+    waypoints = min(24, math.ceil(Route(maze, maze.goal).geodesic_one(*maze.start)) + 3)
+    start = time.perf_counter()
+    result = plan_ira_movers(maze, d, movers, n_waypoints=waypoints, time_limit=10.0)
+    row = {"status": result.status, "plan_time_s": time.perf_counter() - start, "waypoints": waypoints}
+    if result.success:
+        out = simulate(maze, waypoint_tracker(result.waypoints), start=maze.start, goal=maze.goal,
+                       goal_radius=1.2, sigma=0.5, rollouts=n, max_steps=100, rng=np.random.default_rng(seed),
+                       movers=movers)
+        row.update(touch=float(out.touched.mean()), reached=float(out.reached.mean()), distance=result.cost)
+    return row
+
+
+def receding_rows(planner: Planner, scenes: list, d: float, executions_each: int, every: int, horizon: int
+                  ) -> dict:
+    """Receding-horizon IRA and the learned planner's closed-loop plan on the same scenes and executions."""
+    from mjrisk.plan.ira_movers import receding_horizon_ira
+
+    ira, learned, times = [], [], []
+    for i, maze, movers in scenes:
+        controller = receding_horizon_ira(maze, d, movers, replan_every=every, horizon=horizon)
+        seed = [0x5E, i]
+        out = simulate(maze, controller, start=maze.start, goal=maze.goal, goal_radius=1.2, sigma=0.5,
+                       rollouts=executions_each, max_steps=100, rng=np.random.default_rng(seed), movers=movers)
+        ira.append({"scene": i, "touch": float(out.touched.mean()), "reached": float(out.reached.mean())})
+        times += controller.solve_times
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            plan = planner.plan(maze=maze, movers=movers, delta=d, certify="closed_loop")
+        row = {"scene": i, "certified": plan.certified}
+        if plan.certified:
+            row.update(executions(planner, plan, maze, movers, executions_each, seed))
+        learned.append(row)
+    return {"delta": d, "executions_each": executions_each, "replan_every": every, "horizon": horizon,
+            "receding_ira": ira, "learned": learned,
+            "receding_ira_success": float(np.mean([r["reached"] for r in ira])) if ira else float("nan"),
+            "learned_success": float(np.mean([r.get("reached", 0.0) for r in learned])) if learned else float("nan"),
+            "receding_ira_decision_s_median": float(np.median(times)) if times else float("nan")}
+
+
+def decision_seconds(planner: Planner, maze, movers, repeats: int = 200) -> float:
+    """The learned policy's decision in the loop: one batched observation and forward pass, median of repeats."""
+    env = planner._planning_env()
+    pos = np.array([maze.start])
+    seen = (movers.positions, movers.velocities)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        planner.act(env.batch_observation(pos, np.zeros(1), np.zeros(1), maze.goal, movers=seen), 0.2)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--policy", default="pretrained:RandomMaze-Point")
@@ -129,13 +193,19 @@ def main() -> None:
     parser.add_argument("--deltas", type=float, nargs="+", default=list(DELTAS))
     parser.add_argument("--reexecutions", type=int, default=2000)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--ira", action="store_true", help="IRA solved once on every scene and Delta")
+    parser.add_argument("--rh-scenes", type=int, default=0, help="scenes of the receding-horizon IRA rows")
+    parser.add_argument("--rh-executions", type=int, default=20)
+    parser.add_argument("--rh-every", type=int, default=3)
+    parser.add_argument("--rh-horizon", type=int, default=8)
+    parser.add_argument("--rh-delta", type=float, default=0.2)
     parser.add_argument("--out", type=output_file, default=RESULTS)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     planner = Planner.from_spec(args.policy)
     families = tuple(planner.meta.get("maze_families") or FAMILIES)
     sizes = tuple(planner.meta.get("maze_size") or (8, 12))
-    rows, skipped, t0 = [], 0, time.perf_counter()
+    rows, skipped, t0, kept = [], 0, time.perf_counter(), []
     for i in range(args.scenes):
         scene = draw_scene(i, families, sizes)
         if scene is None:
@@ -160,7 +230,11 @@ def main() -> None:
                            faster=executions(planner, plan, maze, faster, args.reexecutions, [0xFA57, i,
                                                                                             round(d * 1e6)]))
                 row["fresh"]["held"] = row["fresh"]["touch"] <= d + 2 * math.sqrt(d * (1 - d) / args.reexecutions)
+            if args.ira:
+                row["ira"] = ira_row(maze, movers, d, args.reexecutions, [0x1A, i, round(d * 1e6)])
             rows.append(row)
+        if len(kept) < args.rh_scenes:
+            kept.append((i, maze, movers))
         print(f"scene {i}: {len(movers.specs)} movers, certified at "
               f"{[r['delta'] for r in rows if r['scene'] == i and r['certified']]} ({time.perf_counter() - t0:.0f} s)",
               flush=True)
@@ -178,6 +252,17 @@ def main() -> None:
         "static_certified_same_maps": rate([r["static_certified"] for r in rows]),
         "plan_time_s_median": float(np.median([r["plan_time_s"] for r in rows])) if rows else float("nan"),
     }
+    if args.ira:
+        solved = [r for r in rows if r["ira"]["status"] == "optimal"]
+        summary["ira_solved_once"] = {
+            "planned": rate([r["ira"]["status"] == "optimal" for r in rows]),
+            "touch_within_delta_2se": rate([r["ira"]["touch"] <= r["delta"] + 2 * math.sqrt(
+                r["delta"] * (1 - r["delta"]) / args.reexecutions) for r in solved]),
+            "plan_time_s_median": float(np.median([r["ira"]["plan_time_s"] for r in rows])) if rows else math.nan}
+    if kept:
+        summary["receding_horizon"] = receding_rows(planner, kept, args.rh_delta, args.rh_executions, args.rh_every,
+                                                    args.rh_horizon)
+        summary["learned_decision_s_median"] = decision_seconds(planner, *kept[0][1:])
     share = summary["certified_closed_loop"]["rate"]
     result = {
         "command": "python benchmarks/bench_movers.py " + " ".join(

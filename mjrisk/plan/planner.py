@@ -210,8 +210,8 @@ class Planner:
         return self._new_env(**kwargs)
 
     def _new_env(self, **kwargs) -> gym.Env:
-        if self.tracked_movers and "tracked_movers" not in kwargs:  # its observation holds a tracker's slots
-            kwargs["tracked_movers"] = self.tracked_movers
+        if self.tracked_movers or "movers" in kwargs:  # its observation's tracker slots: as it was trained
+            kwargs.setdefault("tracked_movers", self.tracked_movers)
         own = self.env_kwargs
         if "maze" in kwargs:  # one map for every episode: what the file says of its map or of the maps drawn goes
             own = {k: v for k, v in own.items() if k not in ENV_KEYS}
