@@ -6,8 +6,9 @@ Measures env steps/s (random actions, pre-drawn, episodes reset on termination o
 PointMaze and for mjrisk envs with ``risk_method="exact"`` and ``"mc"``, and the time of one 500-sample
 MuJoCo Monte Carlo risk query. Each figure is the median of ``--repeats`` interleaved repetitions.
 The map-conditioned env (``mjrisk/RandomMaze-Point-v0``) is measured on one map and with a new map every episode,
-and the time of a reset of each. Targets: a step with exact risk at least 1.5x PointMaze's plain step rate; a
-500-sample MC query under 0.5 ms; a new map per episode keeps at least 0.8x the step rate on one map.
+and the time of a reset of each, and with 4 movers (`MOVERS_4`). Targets: a step with exact risk at least 1.5x
+PointMaze's plain step rate; a 500-sample MC query under 0.5 ms; a new map per episode keeps at least 0.8x the step
+rate on one map; 4 movers keep at least 0.7x the rate without.
 Writes ``results/bench_env.json``.
 """
 
@@ -29,6 +30,12 @@ import mjrisk.sim.mazegen
 from mjrisk.risk.state import MonteCarloRisk
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "bench_env.json"
+#: The movers of the movers row: two constant-velocity discs, a random-walk box and disc (mjrisk.sim.movers).
+MOVERS_4 = [
+    {"kind": "constant_velocity", "count": 2, "shape": "disc", "radius": 0.3, "speed": [0.05, 0.2], "accel_std": 0.03},
+    {"kind": "random_walk", "shape": "box", "half_size": [0.25, 0.25], "step_std": 0.1},
+    {"kind": "random_walk", "shape": "disc", "radius": 0.25, "step_std": 0.12},
+]
 
 
 def steps_per_second(env: gym.Env, actions: np.ndarray) -> float:
@@ -71,6 +78,7 @@ def main() -> None:
         "RandomMaze-Point, one map": gym.make("mjrisk/RandomMaze-Point-v0", maze=mjrisk.sim.mazegen.random_maze(
             (10, 10), "rooms", 0)),
         "RandomMaze-Point, a new map per episode": gym.make("mjrisk/RandomMaze-Point-v0"),
+        "RandomMaze-Point, a new map per episode, 4 movers": gym.make("mjrisk/RandomMaze-Point-v0", movers=MOVERS_4),
     }
     actions = {name: np.stack([env.action_space.sample() for _ in range(args.steps)])
                for name, env in envs.items() for _ in [env.action_space.seed(0)]}
@@ -100,6 +108,8 @@ def main() -> None:
     exact_ratio = rows[1]["ratio_to_pointmaze"]
     by_name = {row["env"]: row["steps_per_s"] for row in rows}
     new_map = by_name["RandomMaze-Point, a new map per episode"] / by_name["RandomMaze-Point, one map"]
+    with_movers = by_name["RandomMaze-Point, a new map per episode, 4 movers"] / \
+        by_name["RandomMaze-Point, a new map per episode"]
     resets = {}
     for name in ("RandomMaze-Point, one map", "RandomMaze-Point, a new map per episode"):
         env = envs[name]
@@ -117,6 +127,8 @@ def main() -> None:
         "reset_ms": resets,
         "targets": {
             "new_map_step_rate_vs_one_map": {"target": ">= 0.8", "measured": round(new_map, 3), "met": new_map >= 0.8},
+            "four_movers_step_rate_vs_none": {"target": ">= 0.7", "measured": round(with_movers, 3),
+                                              "met": with_movers >= 0.7},
             "exact_step_rate_vs_pointmaze": {"target": ">= 1.5", "measured": round(exact_ratio, 3),
                                              "met": exact_ratio >= 1.5},
             "mc_500_sample_query_ms": {"target": "< 0.5", "measured": round(mc_row["mc_query_ms_random_free_state"], 3),
