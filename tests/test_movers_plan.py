@@ -188,3 +188,13 @@ def test_a_policy_trained_among_movers_tracks_them_and_plans_among_others(tmp_pa
         plan = planner.plan(maze=CORRIDOR, movers=movers, delta=0.3, certify="closed_loop", max_evals=2)
         plain = planner.plan(maze=CORRIDOR, delta=0.3, certify=None)  # no movers: the tracker's slots are empty
     assert plan.status in ("certified", "no certified plan") and plain.positions.shape[1] == 2
+
+
+def test_a_plan_refused_for_touching_a_mover_says_a_mover():
+    from mjrisk.plan.planner import _reason
+
+    mover = {"success": True, "clear": False, "touched_mover": True}
+    wall = {"success": True, "clear": False, "touched_mover": False}
+    assert _reason([mover, mover]) == "touches a mover at every conditioning tried"
+    assert _reason([mover, wall]) == "touches a wall or a mover at every conditioning tried"
+    assert _reason([wall, wall]) == "touches a wall at every conditioning tried"

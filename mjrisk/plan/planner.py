@@ -643,7 +643,7 @@ class Planner:
             options["movers"] = self._movers  # from the scene's movers as they stand (one draw of their motion)
         obs, info = env.reset(seed=0, options=options)
         positions, actions, risks = [env.position], [], []
-        success = touched = False
+        success = touched = touched_mover = False
         for _ in range(max_steps):
             a = next_action(obs, risks[-1] if risks else None)
             obs, _, terminated, _, info = env.step(a)
@@ -651,6 +651,7 @@ class Planner:
             actions.append(a)
             risks.append(info["risk"])
             touched = touched or bool(info["collision"])
+            touched_mover = touched_mover or bool(info.get("mover_collision", False))
             if terminated:
                 success = True
                 break
@@ -661,6 +662,7 @@ class Planner:
                                     radius=env.scene.radius).tolist()
         return {"positions": np.array(positions), "actions": np.array(actions).reshape(len(actions), -1),
                 "risks": np.array(risks), "success": success, "clear": success and not touched,
+                "touched_mover": touched_mover,
                 "state_risk": execution_risk(risks), "goal": tuple(env.goal.tolist()), "goal_radius": env.goal_radius}
 
     def _batched_plan(self, first: dict, delta: float, samples: int, above: np.ndarray, max_steps: int,
@@ -775,7 +777,9 @@ def _reason(paths: list[dict], note: str = "", *, tested: bool = True) -> str:
     if not any(p["success"] for p in paths):
         why = "goal not reached" + (" at any conditioning tried" if tested and len(paths) > 1 else "")
     elif not any(p["clear"] for p in paths):
-        why = "touches a wall" + (" at every conditioning tried" if tested and len(paths) > 1 else "")
+        what = "a mover" if all(p.get("touched_mover") for p in paths if p["success"]) else \
+            "a wall or a mover" if any(p.get("touched_mover") for p in paths) else "a wall"
+        why = f"touches {what}" + (" at every conditioning tried" if tested and len(paths) > 1 else "")
     else:
         why = "over the bound at every conditioning tried" if tested else ""
     return "; ".join(x for x in (why, note) if x)
