@@ -762,7 +762,7 @@ class Planner:
 
 
 def _movers_record(movers) -> dict:
-    """Movers as data: their config tables (:func:`mjrisk.sim.movers.movers_to_config`, one table a mover) and
+    """Movers as data: their config tables ([`mjrisk.sim.movers.movers_to_config`][], one table a mover) and
     where they stood, and how fast they went, when planning started."""
     from mjrisk.sim.movers import movers_to_config
 
