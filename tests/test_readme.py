@@ -16,10 +16,12 @@ def test_the_python_example_runs():
     exec(compile(block, "README.md", "exec"), {})
 
 
-def test_the_certification_example_runs_and_says_what_it_prints():
+def test_the_certification_example_runs_and_says_what_it_prints(tmp_path, monkeypatch):
     block = next(b for b in re.findall(r"```python\n(.*?)```", README, re.S) if "certify=" in b)
     scope = {"mjrisk": __import__("mjrisk")}
+    monkeypatch.chdir(tmp_path)  # the example saves plan.json where it runs
     exec(compile(block, "README.md", "exec"), scope)
+    assert (tmp_path / "plan.json").stat().st_size > 0
     plan = scope["planner"].plan(delta=0.1)
     assert (plan.status, round(plan.risk, 3), plan.sampled, round(plan.distance, 3)) == ("certified", 0.092, True,
                                                                                           6.996)
