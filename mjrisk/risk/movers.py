@@ -44,11 +44,11 @@ from mjrisk.sim.maze import MAPS, Maze, as_maze, get_maze
 from mjrisk.sim.scene import DEFAULT_RADIUS, WALL_HEIGHT, add_walls
 
 MOVER_KINDS = ("disc", "box")
-#: Noncentrality from which [`disc_touch_probability`][] uses the normal limit of the Rice distribution
-#: instead of ``scipy.special.chndtr``: chndtr returns NaN from about 1e11 on, and its error grows with the
-#: noncentrality (3.5e-12 at 1e10) while the limit's falls as its inverse (6e-12 at 1e10; both against 40-digit
-#: quadrature).
-NONCENTRAL_LIMIT = 1e10
+#: Noncentrality from which :func:`disc_touch_probability` uses the normal limit of the Rice distribution
+#: instead of ``scipy.special.chndtr``. Both agree there to about 1e-8 (the limit's error falls as the
+#: noncentrality's inverse: 6e-9 at 1e7 against chndtr of scipy 1.17); above it the oldest scipy supported (1.11)
+#: drifts (8e-7 at 1e9) and returns more than 1 at 1e10, and scipy 1.17 returns NaN from about 1e11.
+NONCENTRAL_LIMIT = 1e7
 #: Collision bits of the Monte Carlo model: walls carry bit 0, mover ``j`` bit ``1 + j % MOVER_BITS``.
 WALL_BIT = 1
 MOVER_BITS = 30
@@ -180,8 +180,8 @@ def disc_touch_probability(offset: np.ndarray, variance: np.ndarray, reach: np.n
     ``(...)`` the sum of both radii (the three broadcast together). Returns ``(...)``.
 
     The noncentral chi-square CDF with 2 degrees of freedom and noncentrality ``|offset|^2 / variance`` at
-    ``reach^2 / variance``: exact (to about 1e-11) at every argument, the indicator of ``|offset| <= reach`` at
-    variance 0, never NaN.
+    ``reach^2 / variance``: exact to about 1e-8 where the noncentrality passes `NONCENTRAL_LIMIT` (the switch to
+    the normal limit), closer elsewhere; the indicator of ``|offset| <= reach`` at variance 0; never NaN.
     """
     offset = _check_pair(offset, "offset")
     variance = _check_nonnegative(variance, "variance")
