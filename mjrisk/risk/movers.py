@@ -107,7 +107,11 @@ def _disc(offset: np.ndarray, variance: np.ndarray, reach: np.ndarray) -> np.nda
             nc, x = a * a, (r / s) ** 2
         p = np.empty(len(d))
         small = nc < NONCENTRAL_LIMIT
-        p[small] = chndtr(x[small], 2.0, nc[small])
+        with np.errstate(invalid="ignore"):
+            p[small] = chndtr(x[small], 2.0, nc[small])
+        # scipy 1.15's chndtr gives NaN at a subnormal x (a reach that is nothing beside the noise): there the CDF
+        # is x / 2 exp(-nc / 2) at most, 0 in the floats.
+        p[small] = np.where(np.isnan(p[small]) & (x[small] < 1e-300), 0.0, p[small])
         # |d| is Rice distributed; for a large noncentrality a it is normal with mean a + 1 / (2a) and unit
         # variance, to O(1 / a^2), in units of s: P(|d| <= r) = Phi((r - |d|) / s - s / (2 |d|)).
         big = ~small
@@ -126,7 +130,8 @@ def disc_touch_one(dist: float, variance: float, reach: float) -> float:
     a = dist / s
     nc = a * a
     if nc < NONCENTRAL_LIMIT:
-        p = float(chndtr((reach / s) ** 2, 2.0, nc))
+        x = (reach / s) ** 2
+        p = 0.0 if x < 1e-300 else float(chndtr(x, 2.0, nc))  # as the batched form (scipy 1.15: NaN there)
     else:
         p = float(ndtr((reach - dist) / s - s / (2.0 * dist)))
     return min(max(p, 0.0), 1.0)
