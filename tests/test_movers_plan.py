@@ -187,7 +187,9 @@ def test_a_policy_trained_among_movers_tracks_them_and_plans_among_others(tmp_pa
         warnings.simplefilter("ignore")
         plan = planner.plan(maze=CORRIDOR, movers=movers, delta=0.3, certify="closed_loop", max_evals=2)
         plain = planner.plan(maze=CORRIDOR, delta=0.3, certify=None)  # no movers: the tracker's slots are empty
+        static = planner.plan(maze=CORRIDOR, delta=0.3, certify="closed_loop", max_evals=2)  # batched, no movers
     assert plan.status in ("certified", "no certified plan") and plain.positions.shape[1] == 2
+    assert static.status in ("certified", "no certified plan")
 
 
 def test_a_plan_refused_for_touching_a_mover_says_a_mover():

@@ -484,7 +484,9 @@ class MazeEnv(gym.Env):
         if self._movers is None or not self._movers.tracked:
             return []
         if movers is None:
-            raise ValueError("this env tracks movers: batch_observation needs movers=(positions, velocities)")
+            if self._movers.count:
+                raise ValueError("this env tracks movers: batch_observation needs movers=(positions, velocities)")
+            movers = (np.zeros((len(pos), 0, 2)), np.zeros((len(pos), 0, 2)))  # slots without movers: empty
         return [self._movers.batch_features(pos, *movers)]
 
     def _info(self, risk: float, collision: bool, dist: float, touched_mover: bool = False) -> dict[str, Any]:
