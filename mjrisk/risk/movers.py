@@ -44,7 +44,7 @@ from mjrisk.sim.maze import MAPS, Maze, as_maze, get_maze
 from mjrisk.sim.scene import DEFAULT_RADIUS, WALL_HEIGHT, add_walls
 
 MOVER_KINDS = ("disc", "box")
-#: Noncentrality from which :func:`disc_touch_probability` uses the normal limit of the Rice distribution
+#: Noncentrality from which [`disc_touch_probability`][] uses the normal limit of the Rice distribution
 #: instead of ``scipy.special.chndtr``. Both agree there to about 1e-8 (the limit's error falls as the
 #: noncentrality's inverse: 6e-9 at 1e7 against chndtr of scipy 1.17); above it the oldest scipy supported (1.11)
 #: drifts (8e-7 at 1e9) and returns more than 1 at 1e10, and scipy 1.17 returns NaN from about 1e11.
