@@ -175,6 +175,8 @@ def receding_rows(planner: Planner, scenes: list, d: float, executions_each: int
 
 def decision_seconds(planner: Planner, maze, movers, repeats: int = 200) -> float:
     """The learned policy's decision in the loop: one batched observation and forward pass, median of repeats."""
+    planner.use_maze(maze)
+    planner.use_movers(movers)  # the scene's: the rays and the tracker see its movers
     env = planner._planning_env()
     pos = np.array([maze.start])
     seen = (movers.positions, movers.velocities)
