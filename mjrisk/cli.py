@@ -454,6 +454,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
                              f"{env_id} (drop --env to use the policy's)")
         if policy.planner.map_conditioned:
             kwargs["maze"] = policy.planner.maze  # the map it planned on
+            if maze_text is None:
+                print(f"{policy.planner.env_id} plans on any map; without --maze-map, on the one its env draws with "
+                      f"seed 0: {_where(policy.planner.maze)}", file=sys.stderr)
         env = policy.planner.make_env(**kwargs)
         args.env = env_id
         label = "" if certify is None and policy.status == "uncertified" else \

@@ -442,3 +442,10 @@ def test_docstrings_cross_reference_in_markdown_not_rest_roles():
     assert not found, found[:10]
     config = (ROOT / "mkdocs.yml").read_text()
     assert "scoped_crossrefs: true" in config  # [`plan`][] in a docstring of Planner links its method
+
+
+def test_render_says_which_drawn_map_a_map_conditioned_policy_planned_on(tmp_path):
+    done = _mjrisk("render", "--policy", "pretrained:RandomMaze-Point", "--steps", 2, "--width", 64, "--height", 64,
+                   "--out", tmp_path / "v.gif")
+    assert done.returncode == 0, done.stderr
+    assert "drawn with seed 0" in done.stderr
