@@ -18,7 +18,6 @@ the scene's mocap bodies (`mjrisk.sim.scene.add_movers`: ray casts and the camer
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import mujoco
 import numpy as np
@@ -27,8 +26,7 @@ from mjrisk.limits import MAX_MOVER_SPEED, MAX_MOVERS
 from mjrisk.risk.movers import box_touch_one, disc_touch_one
 from mjrisk.sim.maze import Maze
 from mjrisk.sim.mover_touch import vehicle_touches_one
-from mjrisk.sim.movers import Disc, Movers, MoverSpec, MoversState, MoverState, movers_from_config
-from mjrisk.sim.scene import MOVER_PARK
+from mjrisk.sim.movers import Movers, MoverSpec, MoversState, MoverState, movers_from_config, shape_arrays
 
 #: A tracked mover's offset is seen up to this distance (farther, only its direction), as the goal's.
 TRACK_SCALE = 10.0
@@ -57,8 +55,7 @@ class EnvMovers:
     def __init__(self, movers, *, radius: float, sigma: float, tracked: int | None = None):
         self.movers = as_movers(movers)
         self.shapes = tuple(spec.shape for spec in self.movers.specs)
-        self.disc = [isinstance(s, Disc) for s in self.shapes]
-        self.sizes = [(s.radius, 0.0) if isinstance(s, Disc) else (s.half_x, s.half_y) for s in self.shapes]
+        self.disc, self.sizes = shape_arrays(self.shapes)
         self.count = len(self.shapes)
         if tracked is None:
             tracked = DEFAULT_TRACKED if self.count else 0
@@ -87,11 +84,6 @@ class EnvMovers:
         for k, (x, y) in zip(self._mocap, self._pos):
             mocap_pos[k, 0], mocap_pos[k, 1] = x, y
         mujoco.mj_kinematics(self._model, self._data)  # the rays read the geoms' frames
-
-    def park(self) -> None:
-        """Every mover's body out of the map (before the first reset)."""
-        for k in self._mocap:
-            self._data.mocap_pos[k, :2] = (-MOVER_PARK, -MOVER_PARK)
 
     # ------------------------------------------------------------------ an episode
     def reset(self, rng: np.random.Generator, maze: Maze, start, goal, avoid_radius: float, given=None) -> None:
@@ -193,10 +185,3 @@ class EnvMovers:
         self._read()
         self._write()
 
-
-def mover_kinds(shapes: Sequence) -> tuple[list[str], np.ndarray]:
-    """The movers' kinds and sizes as [`mjrisk.risk.movers.MoverRisk`][] takes them."""
-    kinds = ["disc" if isinstance(s, Disc) else "box" for s in shapes]
-    sizes = np.array([(s.radius, 0.0) if isinstance(s, Disc) else (s.half_x, s.half_y) for s in shapes],
-                     dtype=np.float64).reshape(-1, 2)
-    return kinds, sizes

@@ -128,15 +128,14 @@ class _MoverRollouts:
     each moving on its own draws; the touches of each rollout's vehicle, and each rollout's movers' path."""
 
     def __init__(self, movers, rollouts: int, max_steps: int, radius: float):
-        from mjrisk.sim.movers import Disc
+        from mjrisk.sim.movers import shape_arrays
 
         self.movers = movers.copies(rollouts)
-        shapes = [spec.shape for spec in movers.specs]
-        self.disc = np.array([isinstance(s, Disc) for s in shapes], dtype=bool)
-        self.sizes = np.array([(s.radius, 0.0) if isinstance(s, Disc) else (s.half_x, s.half_y) for s in shapes],
-                              dtype=np.float64).reshape(-1, 2)
+        disc, sizes = shape_arrays([spec.shape for spec in movers.specs])
+        self.disc = np.array(disc, dtype=bool)
+        self.sizes = np.array(sizes, dtype=np.float64).reshape(-1, 2)
         self.radius = radius
-        self.path = np.empty((rollouts, max_steps + 1, len(shapes), 2))
+        self.path = np.empty((rollouts, max_steps + 1, len(disc), 2))
         self.path[:, 0] = self.movers.positions
         self.touched = np.zeros(rollouts, dtype=bool)
 

@@ -40,7 +40,7 @@ from mjrisk.risk.state import (
     check_samples,
     check_sigma,
 )
-from mjrisk.sim.maze import MAPS, Maze, as_maze, get_maze
+from mjrisk.sim.maze import Maze, as_maze
 from mjrisk.sim.scene import DEFAULT_RADIUS, WALL_HEIGHT, add_walls
 
 MOVER_KINDS = ("disc", "box")
@@ -254,11 +254,6 @@ def check_movers(kinds, sizes) -> tuple[np.ndarray, np.ndarray]:
     return disc.astype(bool), s
 
 
-def _maze(maze: Maze | str) -> Maze:
-    """A [`Maze`][mjrisk.sim.maze.Maze], a shipped maze's name or the ASCII text of one, as a Maze."""
-    return get_maze(maze) if isinstance(maze, str) and maze in MAPS else as_maze(maze, "maze")
-
-
 def _mover_state(n: int, count: int, means, std) -> tuple[np.ndarray, np.ndarray]:
     """Movers' means ``(M, 2)`` or ``(B, M, 2)`` and stds ``()``, ``(M,)`` or ``(B, M)``, checked against ``B = n``
     positions and ``M = count`` movers: returns ``(B, M, 2)`` and ``(B, M)``."""
@@ -278,11 +273,14 @@ class MoverRisk:
     ``sigma``. The total is the union bound of the parts: never below the true risk."""
 
     def __init__(self, maze: Maze | str, kinds, sizes, *, sigma: float = DEFAULT_SIGMA,
-                 radius: float = DEFAULT_RADIUS):
-        self.maze = _maze(maze)
+                 radius: float = DEFAULT_RADIUS, walls: ExactRisk | None = None):
+        self.maze = as_maze(maze, "maze")  # a Maze, a shipped maze's name or ASCII text
         self.sigma, self.radius = check_sigma(sigma), check_radius(radius)
         self.discs, self.sizes = check_movers(kinds, sizes)
-        self.walls = ExactRisk(self.maze, radius=self.radius, sigma=self.sigma)
+        if walls is not None and (walls.maze is not self.maze or (walls.radius, walls.sigma) != (self.radius,
+                                                                                               self.sigma)):
+            raise ValueError("walls: an ExactRisk of this maze, radius and sigma (or None: one is made)")
+        self.walls = walls if walls is not None else ExactRisk(self.maze, radius=self.radius, sigma=self.sigma)
         self._reach = self.sizes[self.discs, 0] + self.radius  # (discs,)
         self._half = self.sizes[~self.discs] + self.radius  # (boxes, 2)
 
@@ -355,7 +353,7 @@ class MonteCarloMoverRisk:
     def __init__(self, maze: Maze | str, kinds, sizes, *, sigma: float = DEFAULT_SIGMA,
                  radius: float = DEFAULT_RADIUS, samples: int = DEFAULT_SAMPLES,
                  rng: np.random.Generator | None = None):
-        self.maze = _maze(maze)
+        self.maze = as_maze(maze, "maze")  # a Maze, a shipped maze's name or ASCII text
         self.sigma, self.radius = check_sigma(sigma), check_radius(radius)
         if self.radius == 0.0:
             raise ValueError("radius must be > 0 for the Monte Carlo risk (a MuJoCo sphere has a positive size)")
@@ -500,6 +498,6 @@ def predicted_risks(walls: ExactRisk, positions: np.ndarray, movers, *, sigma: f
         mean, std = movers.predict(k + 1)
         means[k], stds[k] = mean[0], std[0]
     kinds = [spec.shape.kind for spec in specs]
-    sizes = [(s.radius, 0.0) if s.kind == "disc" else (s.half_x, s.half_y) for s in (spec.shape for spec in specs)]
-    total, _, _ = MoverRisk(walls.maze, kinds, sizes, sigma=sigma, radius=radius).parts(p, means, stds)
+    sizes = [spec.shape.dims for spec in specs]
+    total, _, _ = MoverRisk(walls.maze, kinds, sizes, sigma=sigma, radius=radius, walls=walls).parts(p, means, stds)
     return total

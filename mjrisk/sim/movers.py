@@ -128,6 +128,11 @@ class Disc:
         """The radius of the least disc about the position that holds the shape."""
         return self.radius
 
+    @property
+    def dims(self) -> tuple[float, float]:
+        """The shape as the touch tests and the closed forms take it: ``(radius, 0)``."""
+        return (self.radius, 0.0)
+
     def describe(self) -> str:
         return f"a disc of radius {self.radius:g}"
 
@@ -165,6 +170,11 @@ class Box:
         """The radius of the least disc about the position that holds the box (half its diagonal)."""
         return math.hypot(self.half_x, self.half_y)
 
+    @property
+    def dims(self) -> tuple[float, float]:
+        """The shape as the touch tests and the closed forms take it: its half sizes."""
+        return (self.half_x, self.half_y)
+
     def describe(self) -> str:
         return f"a box of half size {self.half_x:g} x {self.half_y:g}"
 
@@ -175,6 +185,12 @@ def _half_size_error(value: object) -> MoverError:
 
 
 Shape = Disc | Box
+
+
+def shape_arrays(shapes) -> tuple[list[bool], list[tuple[float, float]]]:
+    """``shapes`` as [`mjrisk.sim.mover_touch`][] and [`mjrisk.risk.movers`][] take them: whether each is a disc,
+    and its `dims` (a disc's radius and 0, a box's half sizes)."""
+    return [isinstance(s, Disc) for s in shapes], [s.dims for s in shapes]
 
 
 # ---------------------------------------------------------------------- shapes against walls
