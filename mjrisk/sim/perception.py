@@ -88,31 +88,29 @@ class Lidar:
             near, far = along - root, along + root
             hit = (gap >= 0.0) & (far >= 0.0)  # from inside a mover a ray meets its far side, as MuJoCo's do
             t = np.minimum(t, np.where(hit, np.where(near >= 0.0, near, far), np.inf).min(axis=2))
-        if (~disc).any():  # the slab test against each vehicle's boxes
+        if (~disc).any():  # the slab test against each vehicle's boxes, from inside one to its far side
             c, half = rel[:, ~disc], sizes[~disc][None]
-            lo, hi = c - half, c + half  # (B, Mb, 2) relative to the vehicle
-            inv = self._inv[None, :, None, :]  # (1, R, 1, 2)
-            with np.errstate(invalid="ignore"):
-                tx0, tx1 = lo[:, None, :, 0] * inv[..., 0], hi[:, None, :, 0] * inv[..., 0]
-                ty0, ty1 = lo[:, None, :, 1] * inv[..., 1], hi[:, None, :, 1] * inv[..., 1]
-                near = np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1))
-                far = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
-                hit = (far >= np.maximum(near, 0.0)) & np.isfinite(near)
+            near, far, hit = self._slabs(c - half, c + half)
             t = np.minimum(t, np.where(hit, np.where(near >= 0.0, near, far), np.inf).min(axis=2))
         return t
 
     def _walls(self, p: np.ndarray) -> np.ndarray:
         """The distance along each ray ``(B, R)`` to the nearest wall box (``inf`` where it meets none)."""
         b = self._boxes
+        near, _, hit = self._slabs(b[None, :, :2] - p[:, None, :], b[None, :, 2:] - p[:, None, :])
+        return np.where(hit, np.maximum(near, 0.0), np.inf).min(axis=2)
+
+    def _slabs(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each ray against boxes ``[lo, hi]`` given relative to each vehicle (``(B, K, 2)`` or broadcasting to it):
+        the entry and exit distances and whether the ray meets the box ahead, ``(B, R, K)`` each."""
+        inv = self._inv[None, :, None, :]  # (1, R, 1, 2): +-inf along an axis
         with np.errstate(invalid="ignore"):  # 0 * inf where a ray runs along a box's face: treated as a miss
-            tx0 = (b[None, None, :, 0] - p[:, None, None, 0]) * self._inv[None, :, None, 0]
-            tx1 = (b[None, None, :, 2] - p[:, None, None, 0]) * self._inv[None, :, None, 0]
-            ty0 = (b[None, None, :, 1] - p[:, None, None, 1]) * self._inv[None, :, None, 1]
-            ty1 = (b[None, None, :, 3] - p[:, None, None, 1]) * self._inv[None, :, None, 1]
+            tx0, tx1 = lo[:, None, :, 0] * inv[..., 0], hi[:, None, :, 0] * inv[..., 0]
+            ty0, ty1 = lo[:, None, :, 1] * inv[..., 1], hi[:, None, :, 1] * inv[..., 1]
             near = np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1))
             far = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
             hit = (far >= np.maximum(near, 0.0)) & np.isfinite(near)
-        return np.where(hit, np.maximum(near, 0.0), np.inf).min(axis=2)
+        return near, far, hit
 
     def mujoco(self, model: mujoco.MjModel, data: mujoco.MjData, position, height: float, exclude_body: int
                ) -> np.ndarray:
