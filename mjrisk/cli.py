@@ -229,7 +229,7 @@ def _write_json(obj, path: str) -> None:
 
 def _cmd_eval(args: argparse.Namespace) -> int:
     from mjrisk.experiments.evaluation import evaluate_policy
-    from mjrisk.plan.planner import DRAWN_MAP_SEED, Planner
+    from mjrisk.plan.planner import Planner
 
     if (args.run is None) == (args.pretrained is None):
         raise ValueError("give a run directory / policy.pt, or --pretrained NAME (one of them)")
@@ -242,8 +242,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         raise ValueError("--start and --goal place the start and goal on --maze-map FILE (a map-conditioned policy "
                          "plans on it); give the map too")
     elif planner.map_conditioned:
-        print(f"{planner.env_id} plans on any map; without --maze-map, on the one its env draws with seed "
-              f"{DRAWN_MAP_SEED}: {_where(planner.maze)}", file=sys.stderr)
+        _say_drawn_map(planner)
     certify = None if args.certify == "none" else args.certify
     print(f"evaluating {planner.env_id} at Delta {args.deltas}: a plan, {args.repeats} timed repeats and "
           f"{args.rollouts} closed-loop executions each ...", file=sys.stderr)
@@ -275,7 +274,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
            "none": "certify=none: the raw policy's plans; nothing is certified."}[args.certify])
     if args.json:
         _write_json({"env": planner.env_id, "policy": str(args.run or f"pretrained:{args.pretrained}"),
-                     "maze": _maze_record(planner.maze), "rows": rows}, args.json)
+                     "maze": planner.maze.to_dict(), "rows": rows}, args.json)
     return 0
 
 
@@ -285,34 +284,29 @@ def _where(maze) -> str:
             f"goal ({maze.goal[0]:.3f}, {maze.goal[1]:.3f})")
 
 
-def _maze_record(maze) -> dict:
-    """The map an answer was planned and scored on, as data: a reader can rebuild it (``Maze.from_ascii``)."""
-    return {"name": maze.name, "map": maze.to_ascii(), "start": list(maze.start), "goal": list(maze.goal)}
+def _say_drawn_map(planner) -> None:
+    """On stderr: which map a map-conditioned planner given no ``--maze-map`` plans on."""
+    from mjrisk.plan.planner import DRAWN_MAP_SEED
 
-
-#: The largest movers file read (a few tables of numbers).
-MAX_MOVERS_FILE_BYTES = 64 * 1024
+    print(f"{planner.env_id} plans on any map; without --maze-map, on the one its env draws with seed "
+          f"{DRAWN_MAP_SEED}: {_where(planner.maze)}", file=sys.stderr)
 
 
 def _read_movers(name: str) -> list:
-    """The ``[[movers]]`` tables of the TOML file ``--movers FILE``, read as data (never code) and checked
-    ([`mjrisk.sim.movers.movers_from_config`][])."""
+    """The ``[[movers]]`` tables of the TOML file ``--movers FILE`` (a regular file of UTF-8 text, bounded in size,
+    read as data, never code) and checked ([`mjrisk.sim.movers.movers_from_config`][])."""
     try:
         import tomllib
     except ImportError:  # Python 3.10
         import tomli as tomllib
 
+    from mjrisk.learn.config import read_maze_file
     from mjrisk.sim.movers import movers_from_config
 
-    path = Path(name)
-    if not path.is_file():
-        raise ValueError(f"--movers {name!r}: not a regular file")
-    raw = path.open("rb").read(MAX_MOVERS_FILE_BYTES + 1)
-    if len(raw) > MAX_MOVERS_FILE_BYTES:
-        raise ValueError(f"--movers {name!r}: larger than {MAX_MOVERS_FILE_BYTES} bytes, so not a movers file")
+    text = read_maze_file(name, source="", key="--movers", kind="a movers file")
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
         raise ValueError(f"--movers {name!r}: not a TOML file ({err})") from None
     if set(data) != {"movers"}:
         raise ValueError(f"--movers {name!r}: the file holds [[movers]] tables and nothing else, got keys "
@@ -438,10 +432,15 @@ def _cmd_render(args: argparse.Namespace) -> int:
             raise ValueError(f"--policy {args.policy!r}: not {', '.join(POLICIES)}, pretrained:NAME ("
                              f"{', '.join(pretrained_names())}) or a run folder / policy.pt that exists")
         certify = None if getattr(args, "certify", "state") == "none" else getattr(args, "certify", "state")
+        from mjrisk.plan.planner import Planner
+
         maze_text = kwargs.pop("maze_map", None)
-        placed = None if tables is None else _place_movers(args, tables, maze_text)
-        policy = TrainedPolicy(args.policy, args.delta, certify=certify, start=args.start, goal=args.goal,
-                               maze=maze_text, movers=placed)
+        planner = Planner.from_spec(args.policy)
+        if maze_text is not None:  # a map-conditioned policy's map (a one-map policy refuses it by name)
+            planner.use_maze(maze_text, start=args.start, goal=args.goal)
+        placed = None if tables is None else _place_movers(args, tables, planner.maze)
+        policy = TrainedPolicy(planner, args.delta, certify=certify, start=args.start, goal=args.goal,
+                               movers=placed)
         sampled = policy.plan is not None and policy.plan.certified and policy.plan.sampled
         print(f"{args.policy} at Delta {args.delta}: {policy.status}"
               + (" (a plan sampled from the policy, executed by tracking its path)" if sampled else
@@ -455,8 +454,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         if policy.planner.map_conditioned:
             kwargs["maze"] = policy.planner.maze  # the map it planned on
             if maze_text is None:
-                print(f"{policy.planner.env_id} plans on any map; without --maze-map, on the one its env draws with "
-                      f"seed 0: {_where(policy.planner.maze)}", file=sys.stderr)
+                _say_drawn_map(policy.planner)
         env = policy.planner.make_env(**kwargs)
         args.env = env_id
         label = "" if certify is None and policy.status == "uncertified" else \
@@ -481,17 +479,13 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
-def _place_movers(args: argparse.Namespace, tables: list, maze_text: str | None):
-    """The movers of ``tables`` placed (seeded by ``--seed``) on the map a trained policy plans on, away from the
-    start and goal."""
+def _place_movers(args: argparse.Namespace, tables: list, maze):
+    """The movers of ``tables`` placed (seeded by ``--seed``) on ``maze``, the map a trained policy plans on, away
+    from the start and goal."""
     import numpy as np
 
-    from mjrisk.plan.planner import Planner
-    from mjrisk.sim.maze import as_maze
     from mjrisk.sim.movers import Movers
 
-    planner = Planner.from_spec(args.policy)
-    maze = planner.maze if maze_text is None else as_maze(maze_text, "--maze-map", start=args.start, goal=args.goal)
     start = maze.start if args.start is None else tuple(args.start)
     goal = maze.goal if args.goal is None else tuple(args.goal)
     movers = Movers.from_config(tables)

@@ -295,9 +295,11 @@ def resolve_config(name_or_path: str | Path) -> Path:
 MAX_MAZE_FILE_BYTES = 64 * 1024
 
 
-def read_maze_file(name: str, *, base: Path | None = None, source: str = "config", key: str = "maze_file") -> str:
+def read_maze_file(name: str, *, base: Path | None = None, source: str = "config", key: str = "maze_file",
+                   kind: str = "an ASCII map") -> str:
     """The text of the map file ``name`` (relative to ``base``): a regular file of UTF-8 text, read as data.
-    Errors name ``source`` and ``key``, the argument that gave the file."""
+    Errors name ``source`` and ``key``, the argument that gave the file, and say it is not ``kind`` (another small
+    text file read the same way: a movers file)."""
     what = f"{source}: {key} {name!r}" if source else f"{key} {name!r}"
     path = Path(name) if base is None or Path(name).is_absolute() else base / name
     if not path.is_file():
@@ -305,11 +307,11 @@ def read_maze_file(name: str, *, base: Path | None = None, source: str = "config
     with open(path, "rb") as f:
         raw = f.read(MAX_MAZE_FILE_BYTES + 1)
     if len(raw) > MAX_MAZE_FILE_BYTES:
-        raise ConfigError(f"{what}: larger than {MAX_MAZE_FILE_BYTES} bytes, so not a map")
+        raise ConfigError(f"{what}: larger than {MAX_MAZE_FILE_BYTES} bytes, so not {kind}")
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError:
-        raise ConfigError(f"{what}: not UTF-8 text, so not an ASCII map") from None
+        raise ConfigError(f"{what}: not UTF-8 text, so not {kind}") from None
 
 
 def parse_value(raw: str) -> Any:

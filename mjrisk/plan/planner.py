@@ -136,8 +136,7 @@ class Plan:
                 "wall_time_s": self.wall_time_s, "goal": list(self.goal), "goal_radius": self.goal_radius,
                 "positions": self.positions.tolist(), "actions": self.actions.tolist(), "risks": self.risks.tolist(),
                 "trials": [dataclasses.asdict(t) for t in self.trials],
-                "maze": None if self.maze is None else {"name": self.maze.name, "map": self.maze.to_ascii(),
-                                                        "start": list(self.maze.start), "goal": list(self.maze.goal)},
+                "maze": None if self.maze is None else self.maze.to_dict(),
                 "movers": None if self.movers is None else _movers_record(self.movers)}
 
     def save(self, path) -> None:
@@ -762,12 +761,12 @@ class Planner:
 
 
 def _movers_record(movers) -> dict:
-    """Movers as data: their config tables ([`mjrisk.sim.movers.movers_to_config`][], one table a mover) and
-    where they stood, and how fast they went, when planning started."""
+    """Movers as data: their config tables ([`mjrisk.sim.movers.movers_to_config`][]; their counts expand in the
+    order of ``positions``) and where they stood, and how fast they went, when planning started."""
     from mjrisk.sim.movers import movers_to_config
 
-    return {"config": [t | {"count": 1} for spec in movers.specs for t in movers_to_config([spec])],
-            "positions": movers.positions[0].tolist(), "velocities": movers.velocities[0].tolist()}
+    return {"config": movers_to_config(movers.specs), "positions": movers.positions[0].tolist(),
+            "velocities": movers.velocities[0].tolist()}
 
 
 def _reason(paths: list[dict], note: str = "", *, tested: bool = True) -> str:

@@ -40,8 +40,8 @@ class StraightPolicy:
 
 
 class TrainedPolicy:
-    """A trained policy (run directory, ``policy.pt`` or ``pretrained:NAME``) acting deterministically under the
-    bound ``delta``.
+    """A trained policy (run directory, ``policy.pt``, ``pretrained:NAME`` or a loaded Planner) acting
+    deterministically under the bound ``delta``.
 
     ``certify`` (``"state"`` or ``"closed_loop"``; default ``None``, the raw policy): plan from ``start`` to
     ``goal`` (default: the scene's; ``maze``: the map of a map-conditioned policy) with `mjrisk.Planner.plan`
@@ -55,11 +55,11 @@ class TrainedPolicy:
     immediate risk of the state reached, as in `mjrisk.Planner.plan`; [`reset`][] starts an episode.
     """
 
-    def __init__(self, path: str, delta: float = 0.2, *, certify: str | None = None, start=None, goal=None,
+    def __init__(self, path, delta: float = 0.2, *, certify: str | None = None, start=None, goal=None,
                  maze=None, movers=None):
         from mjrisk.plan.planner import Planner
 
-        self.planner = Planner.from_spec(path)
+        self.planner = path if isinstance(path, Planner) else Planner.from_spec(path)  # or a loaded one
         if maze is not None:  # a map-conditioned policy's map (a one-map policy refuses it by name)
             self.planner.use_maze(maze, start=start, goal=goal)  # a map without S / G takes them from here
         delta = check_unit(delta, "delta", "the risk bound")

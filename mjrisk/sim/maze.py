@@ -151,6 +151,11 @@ class Maze:
         """The map as ASCII (walls and free cells only; start and goal are not drawn)."""
         return "\n".join("".join(WALL if w else FREE for w in row) for row in self.walls)
 
+    def to_dict(self) -> dict:
+        """The map as data, for a result that says which map it was made on: ``name``, ``map`` (ASCII), ``start``
+        and ``goal``; ``Maze.from_ascii(d["map"], start=d["start"], goal=d["goal"])`` builds it again."""
+        return {"name": self.name, "map": self.to_ascii(), "start": list(self.start), "goal": list(self.goal)}
+
     # ------------------------------------------------------------------ geometry
     @property
     def shape(self) -> tuple[int, int]:
