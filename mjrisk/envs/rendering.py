@@ -8,6 +8,7 @@ is a few pixels; [`caption`][] writes Delta, the step and the running risk into 
 from __future__ import annotations
 
 import atexit
+import contextlib
 import math
 import os
 import weakref
@@ -153,16 +154,23 @@ def write_video(frames: Iterable[np.ndarray], path: str | os.PathLike, *, fps: f
     frames = [np.asarray(f) for f in frames]
     if not frames:
         raise ValueError("no frames to write")
+    with _replacing(path) as tmp:
+        if suffix == ".mp4":
+            _encode_mp4(np.stack(frames), tmp, fps=fps)
+        else:
+            _encode_gif(frames, tmp, fps=fps)
+    return path
+
+
+@contextlib.contextmanager
+def _replacing(path: Path):
+    """`atomic_path` for a picture or video: any failure of the write is one ``OSError`` saying so."""
     try:
         with atomic_path(path) as tmp:
-            if suffix == ".mp4":
-                _encode_mp4(np.stack(frames), tmp, fps=fps)
-            else:
-                _encode_gif(frames, tmp, fps=fps)
+            yield tmp
     except OSError as err:
         why = err.strerror or str(err)
         raise OSError(f"writing {path} failed ({why}); the previous file, if any, is unchanged") from None
-    return path
 
 
 def write_image(frame: np.ndarray, path: str | os.PathLike) -> Path:
@@ -172,12 +180,8 @@ def write_image(frame: np.ndarray, path: str | os.PathLike) -> Path:
     path = Path(path)
     if path.suffix.lower() != ".png":
         raise ValueError(f"picture path must end in .png, got {str(path)!r}")
-    try:
-        with atomic_path(path) as tmp:
-            Image.fromarray(np.ascontiguousarray(frame, dtype=np.uint8)).save(tmp, format="PNG")
-    except OSError as err:
-        raise OSError(f"writing {path} failed ({err.strerror or err}); the previous file, if any, is "
-                      "unchanged") from None
+    with _replacing(path) as tmp:
+        Image.fromarray(np.ascontiguousarray(frame, dtype=np.uint8)).save(tmp, format="PNG")
     return path
 
 

@@ -64,13 +64,11 @@ def content_digest(obj: Any) -> str:
 
 def atomic_save(obj: dict[str, Any], path: Path) -> None:
     """``torch.save`` atomically (see [`mjrisk._io`][]) with the content hash stored beside the contents
-    (``sha256``, checked by [`safe_load`][]), synced to disk before the rename."""
+    (``sha256``, checked by [`safe_load`][]), synced to disk before the rename (as every atomic write is)."""
     obj = {k: v for k, v in obj.items() if k != "sha256"}
     obj["sha256"] = content_digest(obj)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
 
 
 def check_regular_file(path: Path) -> None:
