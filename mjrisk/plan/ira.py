@@ -190,8 +190,39 @@ class _Problem:
         return out
 
 
-def _why_infeasible(prob: _Problem) -> str:
-    """A reason HiGHS's 'infeasible' can be given where it is plain from the problem, else the usual one."""
+#: Spacing of the grid [`widest_passage`][] measures clearance on.
+PASSAGE_GRID = 0.05
+
+
+def widest_passage(maze: Maze, start, goal, goal_radius: float, reach: float = 1.0) -> float:
+    """The largest clearance ``c`` (distance from a centre to the nearest wall or the map's edge) such that a
+    path from a point within ``reach`` per axis of ``start`` (where a first waypoint may be) to a point of the goal
+    circle keeps at least ``c`` everywhere: twice it is the width of the route's narrowest passage. Measured on a
+    grid of spacing `PASSAGE_GRID` (bisection on ``c``, 4-connected components), 0 where no such path exists."""
+    from scipy import ndimage
+
+    h, w = (float(v) for v in maze.shape)
+    xs, ys = np.arange(PASSAGE_GRID / 2, h, PASSAGE_GRID), np.arange(PASSAGE_GRID / 2, w, PASSAGE_GRID)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    clear = maze.clearance(np.stack([gx, gy], axis=-1))
+    near_start = (np.abs(gx - start[0]) <= reach) & (np.abs(gy - start[1]) <= reach)
+    in_goal = np.hypot(gx - goal[0], gy - goal[1]) < goal_radius
+    lo, hi = 0.0, float(clear.max())
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        labels, _ = ndimage.label(clear >= mid)
+        both = np.intersect1d(labels[near_start], labels[in_goal])
+        lo, hi = (mid, hi) if (both > 0).any() else (lo, mid)
+    return lo
+
+
+def _why_infeasible(prob: _Problem, margins: np.ndarray | None = None) -> str:
+    """Which cause makes the first MILP infeasible, where it is plain from the problem: walls that enclose the
+    start or goal; a route that the waypoints cannot cover; a passage narrower than the first allocation's
+    margins ask (``margins`` ``(N, J)``: each waypoint needs its margin plus the radius on both sides); else
+    the usual two."""
+    from mjrisk.sim.perception import Route
+
     # Are start and goal region in one free region (cells sharing edges; corners seal)?
     regions = prob.maze.regions()
     h, w = regions.shape
@@ -206,6 +237,18 @@ def _why_infeasible(prob: _Problem) -> str:
     if gap > reach:
         return (f"the goal region is {gap:.2f} units away per axis, more than {prob.n} waypoints of at most "
                 f"{prob.v_max:g} per axis can cover: raise n_waypoints")
+    route = Route(prob.maze, tuple(prob.goal)).geodesic_one(*prob.start) - prob.goal_radius
+    if route > math.sqrt(2.0) * reach:
+        return (f"the route around the walls is {route:.2f} long to the goal region, more than {prob.n} waypoints "
+                f"of at most {prob.v_max:g} per axis can cover: the waypoints cannot reach (raise n_waypoints)")
+    if margins is not None:
+        need = float(np.min(margins[:, :len(prob.boxes)])) + prob.r if len(prob.boxes) else 0.0
+        c = widest_passage(prob.maze, prob.start, prob.goal, prob.goal_radius, prob.v_max)
+        if c < need:
+            return (f"the first risk allocation (Delta spread evenly over {prob.n} waypoints x {prob.n_con} "
+                    f"constraints) asks every waypoint for a wall margin of {need - prob.r:.2f} beyond the radius "
+                    f"{prob.r:g} (a passage {2 * need:.2f} wide), and the route's narrowest passage is {2 * c:.2f} "
+                    "wide: Delta is too small for this map and noise (more waypoints ask for wider margins)")
     return ("no path of these waypoints meets the margins of the first risk allocation: Delta is too small for "
             "this map and noise, or the waypoints too few for a detour")
 
@@ -272,7 +315,7 @@ def plan_ira(maze: Maze | str, delta: float, *, start=None, goal=None, n_waypoin
                      active_slack=active_slack, n_waypoints=n_waypoints)
     prob, start = problem_of(maze, start, goal, n_waypoints=n_waypoints, radius=radius, v_max=v_max,
                              goal_radius=goal_radius, n_polygon=n_polygon)
-    return allocate_risk(prob, delta, start, scale=sigma, why_infeasible=lambda margins: _why_infeasible(prob),
+    return allocate_risk(prob, delta, start, scale=sigma, why_infeasible=lambda margins: _why_infeasible(prob, margins),
                          alpha=alpha, tol=tol, max_iter=max_iter, time_limit=time_limit, active_slack=active_slack)
 
 

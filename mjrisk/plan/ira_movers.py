@@ -150,7 +150,7 @@ def _why_infeasible_movers(mp: _MoverProblem, margins: np.ndarray, time_limit: f
     prob, j = mp.prob, mp.prob.n_con
     alone = solve_milp(*prob.build(margins[:, :j]), time_limit)
     if alone.status != 0 or alone.x is None or not mp.n_movers:
-        return _why_infeasible(prob)
+        return _why_infeasible(prob, margins[:, :j])
     n, m, reach = prob.n, mp.n_movers, prob.v_max
     for k in range(m):
         goal = mp.box(n, k, margins[n - 1, j + k])
