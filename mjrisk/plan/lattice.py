@@ -106,7 +106,7 @@ class _Lattice:
         xy = np.stack([sx + gi.ravel() * spacing, sy + gj.ravel() * spacing], axis=1)
         xy[gi.ravel() == 0, 0], xy[gj.ravel() == 0, 1] = sx, sy  # the start exactly, not start + 0 * spacing
         fits = ~maze.disc_collides(xy, radius)
-        self.shape = (len(i), len(j))
+        self.shape, self.spacing = (len(i), len(j)), spacing
         self.index = -np.ones(self.shape, dtype=np.int64)  # grid cell -> node id, -1 where the disc does not fit
         self.index.ravel()[np.nonzero(fits)[0]] = np.arange(int(fits.sum()))
         self.xy = xy[fits]
@@ -177,7 +177,8 @@ def _segments_hit_boxes(p: np.ndarray, q: np.ndarray, boxes: np.ndarray) -> np.n
 
 def plan_lattice(maze: Maze | str, delta: float, *, start=None, goal=None, goal_radius: float | None = None,
                  sigma: float = DEFAULT_SIGMA, radius: float = DEFAULT_RADIUS,
-                 cells_per_step: int = DEFAULT_CELLS_PER_STEP, smooth: bool = True) -> LatticePlan:
+                 cells_per_step: int = DEFAULT_CELLS_PER_STEP, smooth: bool = True,
+                 least_risk: bool = False) -> LatticePlan:
     """The shortest lattice path from ``start`` to the goal circle whose exact state risk is at most ``delta``
     (module docstring), for the point mass; ``maze`` a [`Maze`][mjrisk.sim.maze.Maze], a shipped map's name or
     ASCII text, with its own start and goal unless given. ``goal_radius`` defaults to the point mass's 1.2,
@@ -186,7 +187,9 @@ def plan_lattice(maze: Maze | str, delta: float, *, start=None, goal=None, goal_
 
     Returns a [`LatticePlan`][]: its ``plan`` is certified (its states re-scored and its segments re-checked
     apart from the search), or ``"no certified plan"`` with the reason (no lattice state in the goal circle
-    reachable from the start, or the least-risk path over ``delta``)."""
+    reachable from the start, or the least-risk path over ``delta``). ``least_risk``: the least-risk lattice path
+    instead of the shortest within ``delta`` (still certified only where it keeps ``delta``; the most careful try
+    of a closed-loop search, [`mjrisk.plan.tracked`][])."""
     t0 = time.perf_counter()
     maze = as_maze(maze, "maze", start=start, goal=goal)
     delta = check_unit(delta, "delta", "the risk bound")
@@ -204,11 +207,12 @@ def plan_lattice(maze: Maze | str, delta: float, *, start=None, goal=None, goal_
                    sigma=sigma)
     built = time.perf_counter()
     search = _Search(lat, goal, float(goal_radius), budget=-math.log1p(-delta) if delta < 1.0 else math.inf)
-    found, why = search.run()
+    found, why = search.run(least_risk)
     searched = time.perf_counter()
 
     def result(plan: Plan, multiplier: float) -> LatticePlan:
-        return LatticePlan(plan, multiplier, search.lower_bound, len(lat.xy), len(lat.src), search.runs,
+        return LatticePlan(plan, multiplier, search.multipliers.lower_bound, len(lat.xy), len(lat.src),
+                           search.multipliers.runs,
                            built - t0, searched - built)
 
     common = dict(delta=delta, goal=goal, goal_radius=float(goal_radius), measure="state", maze=maze)
@@ -218,6 +222,7 @@ def plan_lattice(maze: Maze | str, delta: float, *, start=None, goal=None, goal_
                            wall_time_s=time.perf_counter() - t0, status=NOT_CERTIFIED, reason=why, **common),
                       math.nan)
     best = None  # (distance, positions, multiplier): the shortest of the smoothed candidates
+    smooth = smooth and not least_risk  # pulled tight, the least-risk path would spend the whole budget
     for nodes, multiplier in found[:SMOOTHED if smooth else 1]:
         positions = lat.xy[nodes]
         positions[0] = start
@@ -299,8 +304,8 @@ class _Search:
     """Dijkstra on ``length + lambda * w`` over the lattice, the multiplier searched (module docstring)."""
 
     def __init__(self, lat: _Lattice, goal, goal_radius: float, budget: float):
-        self.lat, self.budget, self.runs = lat, budget, 0
-        self.lower_bound = -math.inf
+        self.lat, self.budget = lat, budget
+        self.multipliers = MultiplierSearch(self._shortest, budget)
         g = np.asarray(goal, dtype=np.float64)
         self.in_goal = np.hypot(lat.xy[:, 0] - g[0], lat.xy[:, 1] - g[1]) < goal_radius
         src, dst = lat.src, lat.dst
@@ -323,7 +328,6 @@ class _Search:
 
     def _shortest(self, lam: float, length_scale: float = 1.0):
         """The path minimising ``length_scale * length + lam * w``: ``(nodes, length, sum w)`` or ``None``."""
-        self.runs += 1
         n = len(self.lat.xy)
         cost = length_scale * self.length + lam * self.w
         cost = np.maximum(cost, 1e-12)  # csgraph drops explicit zeros; every move has a cost above 0
@@ -346,40 +350,70 @@ class _Search:
         want = nodes[:-1].astype(np.int64) * len(self.lat.xy) + nodes[1:]
         return order[np.searchsorted(key[order], want)]
 
-    def _bound(self, lam: float, length: float, w: float) -> None:
-        """Weak duality: ``length + lam (w - budget)`` of lambda's minimiser is below every feasible length."""
-        if lam == 0.0 or math.isfinite(self.budget):  # lambda = 0: the shortest path of all bounds every one
-            self.lower_bound = max(self.lower_bound, length + (lam * (w - self.budget) if lam else 0.0))
-
-    def run(self) -> tuple[list[tuple[np.ndarray, float]], str]:
+    def run(self, least_risk: bool = False) -> tuple[list[tuple[np.ndarray, float]], str]:
         """The feasible paths the search drew, shortest first, each with its multiplier; or ``[]`` and why."""
         if self.lat.start in set(self.goals.tolist()):
             return [(np.array([self.lat.start]), 0.0)], ""
         if not len(self.goals):
             return [], "no lattice state fits in the goal circle (a finer cells_per_step may)"
-        first = self._shortest(0.0)
+        return self.multipliers.run(least_risk)
+
+
+class MultiplierSearch:
+    """The Lagrangian relaxation of ``min length s.t. sum w <= budget`` over any path family with a solver
+    ``shortest(lam, length_scale) -> (path, length, sum w)`` of ``length_scale * length + lam * w`` (or ``None``
+    where no path reaches the goal): ``lam = 0`` first (optimal where it keeps the budget), the least-risk path
+    (``lam = 1``, ``length_scale = 1 / LAMBDA_MAX``) to know whether any path keeps it, then ``lam`` grown by 4
+    until a path keeps it and bisected `BISECTIONS` times. ``lower_bound``: the best of ``length + lam (w -
+    budget)`` over the multipliers tried (weak duality: no path that keeps the budget is shorter)."""
+
+    def __init__(self, shortest, budget: float):
+        self.shortest, self.budget, self.runs = shortest, budget, 0
+        self.lower_bound = -math.inf
+
+    def _solve(self, lam: float, length_scale: float = 1.0):
+        self.runs += 1
+        return self.shortest(lam, length_scale)
+
+    def _bound(self, lam: float, length: float, w: float) -> None:
+        if lam == 0.0 or math.isfinite(self.budget):  # lambda = 0: the shortest path of all bounds every one
+            self.lower_bound = max(self.lower_bound, length + (lam * (w - self.budget) if lam else 0.0))
+
+    def run(self, least_risk: bool = False) -> tuple[list[tuple[object, float]], str]:
+        """The paths that keep the budget the search drew, shortest first, each with its multiplier; or ``[]`` and
+        why none does. ``least_risk``: the least-risk path alone, whatever the budget."""
+        if least_risk:
+            safest = self._solve(1.0, 1.0 / LAMBDA_MAX)
+            if safest is None:
+                return [], "no lattice path from the start reaches the goal circle"
+            return [(safest[0], LAMBDA_MAX)], ""
+        first = self._solve(0.0)
         if first is None:
             return [], "no lattice path from the start reaches the goal circle"
         self._bound(0.0, first[1], first[2])
         if first[2] <= self.budget:
             return [(first[0], 0.0)], ""
-        safest = self._shortest(1.0, length_scale=1.0 / LAMBDA_MAX)
+        safest = self._solve(1.0, 1.0 / LAMBDA_MAX)
         if safest[2] > self.budget:
             return [], (f"the least-risk lattice path has state risk {-math.expm1(-safest[2]):.4g}, over Delta "
                         f"{-math.expm1(-self.budget):g}")
-        feasible = {tuple(safest[0].tolist()): (safest[1], LAMBDA_MAX, safest[0])}
+        feasible = {_key(safest[0]): (safest[1], LAMBDA_MAX, safest[0])}
         lo, hi = 0.0, LAMBDA_MAX  # lo infeasible, hi feasible
         lam = max(first[1], 1.0) / max(first[2], 1e-12)  # where risk and length trade at the same scale
         for _ in range(BISECTIONS + 20):
             if hi - lo <= 1e-9 * hi:
                 break
-            found = self._shortest(lam)
+            found = self._solve(lam)
             self._bound(lam, found[1], found[2])
             if found[2] <= self.budget:
                 hi = lam
-                feasible.setdefault(tuple(found[0].tolist()), (found[1], lam, found[0]))
+                feasible.setdefault(_key(found[0]), (found[1], lam, found[0]))
             else:
                 lo = lam
             lam = 0.5 * (lo + hi) if hi < LAMBDA_MAX else 4.0 * lo  # grow until feasible, then bisect
         ranked = sorted(feasible.values(), key=lambda v: v[0])
-        return [(nodes, lam) for _, lam, nodes in ranked], ""
+        return [(path, lam) for _, lam, path in ranked], ""
+
+
+def _key(path) -> bytes:
+    return np.asarray(path).tobytes()

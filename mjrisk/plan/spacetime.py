@@ -1,0 +1,235 @@
+"""The classical planner among movers: the shortest time-indexed lattice path whose state risk keeps the bound.
+
+[`plan_spacetime`][] is [`mjrisk.plan.lattice`][]'s planner with time: the same lattice of one-step moves (plus
+waiting, a move of length 0), each state scored *at its time* against the movers' predicted distributions
+([`mjrisk.sim.movers.Movers.predict`][]: isotropic Gaussians from their state now, under their motion models),
+the walls' and the movers' parts joined by the union bound, as [`mjrisk.risk.movers.predicted_risks`][] scores
+any time-indexed plan. So a plan may wait for a mover to pass, or go round where it will be.
+
+The search over (time, state) is a dynamic programme, one array operation per move and step, under the same
+Lagrangian multiplier search ([`MultiplierSearch`][mjrisk.plan.lattice.MultiplierSearch]) as the static planner;
+its lower bound is over lattice paths of at most ``horizon`` steps. The returned plan is re-scored by
+[`predicted_risks`][mjrisk.risk.movers.predicted_risks] and checked densely against the walls before it is presented
+as certified. What the certificate promises is the state measure among movers: each state of the plan, executed on
+its clock, at its time, against the movers' *predicted* positions: conditional on the motion models, and on a
+forecast that ignores walls; [`mjrisk.plan.tracked`][] certifies a classical plan in closed loop instead, where the
+movers' motion is simulated.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from mjrisk._io import check_unit
+from mjrisk.limits import MAX_STEPS
+from mjrisk.plan.certify import CERTIFIED, NOT_CERTIFIED
+from mjrisk.plan.lattice import DEFAULT_CELLS_PER_STEP, LatticePlan, MultiplierSearch, _Lattice
+from mjrisk.plan.planner import Plan
+from mjrisk.risk.movers import MoverRisk, predicted_risks
+from mjrisk.risk.state import DEFAULT_SIGMA, ExactRisk, check_radius, check_sigma, execution_risk
+from mjrisk.sim.maze import as_maze, as_point
+from mjrisk.sim.scene import DEFAULT_RADIUS
+from mjrisk.sim.vehicles import PointMass
+
+#: The horizon by default: this many times the route's length in steps, plus `HORIZON_EXTRA` (room to wait).
+HORIZON_FACTOR = 2.0
+HORIZON_EXTRA = 20
+
+
+def default_horizon(maze, start, goal) -> int:
+    """``HORIZON_FACTOR x`` the route's length from ``start`` to ``goal`` (one unit a step) ``+ HORIZON_EXTRA``,
+    capped at `MAX_STEPS`."""
+    from mjrisk.sim.perception import Route
+
+    route = Route(maze, goal).geodesic_one(*start)
+    if not math.isfinite(route):
+        return HORIZON_EXTRA
+    return int(min(MAX_STEPS, math.ceil(HORIZON_FACTOR * route) + HORIZON_EXTRA))
+
+
+class _SpaceTime:
+    """The lattice's moves as shifts of its grid (one per move, plus waiting), and each state's ``w`` at each
+    time ``1 .. horizon``."""
+
+    def __init__(self, lat: _Lattice, risks: np.ndarray, goal, goal_radius: float, budget: float):
+        self.lat, self.budget = lat, budget
+        ni, nj = lat.shape
+        self.offsets, masks = [(0, 0)], [lat.index >= 0]  # waiting: every state may stay
+        ij = np.argwhere(lat.index >= 0)  # node id -> grid cell (index is filled in this order)
+        d = ij[lat.dst] - ij[lat.src]
+        for di, dj in sorted({(int(a), int(b)) for a, b in d}):
+            sel = (d[:, 0] == di) & (d[:, 1] == dj)
+            m = np.zeros((ni, nj), dtype=bool)
+            m[tuple(ij[lat.dst[sel]].T)] = True  # the move into the cell is kept
+            self.offsets.append((di, dj))
+            masks.append(m)
+        self.masks = np.stack(masks)
+        self.move_length = np.array([math.hypot(di, dj) for di, dj in self.offsets]) * lat.spacing
+        self.ij = ij
+        with np.errstate(divide="ignore"):
+            w = -np.log1p(-np.clip(risks, 0.0, 1.0))  # (T, N)
+        self.w = np.full((len(risks), ni, nj), np.inf)
+        self.w[:, ij[:, 0], ij[:, 1]] = w
+        g = np.asarray(goal, dtype=np.float64)
+        self.in_goal = np.zeros((ni, nj), dtype=bool)
+        self.in_goal[ij[:, 0], ij[:, 1]] = np.hypot(lat.xy[:, 0] - g[0], lat.xy[:, 1] - g[1]) < goal_radius
+        self.start = tuple(ij[lat.start])
+        # Each move's length into each cell; into the goal, up to where it enters the circle (as the distance).
+        self.lengths = np.broadcast_to(self.move_length[:, None, None], self.masks.shape).copy()
+        gi, gj = np.nonzero(self.in_goal)
+        xy = np.full((ni, nj, 2), np.nan)
+        xy[ij[:, 0], ij[:, 1]] = lat.xy
+        for k, (di, dj) in enumerate(self.offsets):
+            if k == 0:
+                continue
+            b = xy[gi, gj]
+            a = b - lat.spacing * np.array([di, dj], dtype=np.float64)
+            d, e = b - a, a - g
+            qa, qb, qc = (d * d).sum(1), 2.0 * (e * d).sum(1), (e * e).sum(1) - goal_radius**2
+            t = (-qb - np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))) / (2.0 * qa)
+            self.lengths[k, gi, gj] = np.clip(t, 0.0, 1.0) * np.sqrt(qa)
+        self.multipliers = MultiplierSearch(self._shortest, budget)
+
+    def _shortest(self, lam: float, length_scale: float = 1.0):
+        """The time-indexed path minimising ``length_scale * length + lam * sum w`` that ends at its first state
+        in the goal within the horizon: ``(cells (t + 1, 2), length, sum w)``, or ``None``."""
+        ni, nj = self.lat.shape
+        value = np.full((ni, nj), np.inf)
+        value[self.start] = 0.0
+        horizon = len(self.w)
+        choice = np.zeros((horizon, ni, nj), dtype=np.int16)
+        best, best_t, best_cell = np.inf, -1, None
+        step_cost = length_scale * self.lengths
+        for t in range(horizon):
+            new = np.full((ni, nj), np.inf)
+            pick = choice[t]
+            for k, (di, dj) in enumerate(self.offsets):
+                # cells (i, j) reached by move k from (i - di, j - dj)
+                src = value[max(0, -di): ni - max(0, di), max(0, -dj): nj - max(0, dj)]
+                dst = (slice(max(0, di), ni - max(0, -di)), slice(max(0, dj), nj - max(0, -dj)))
+                cand = np.where(self.masks[k][dst], src + step_cost[k][dst], np.inf)
+                better = cand < new[dst]
+                new[dst] = np.where(better, cand, new[dst])
+                pick[dst] = np.where(better, k, pick[dst])
+            new += lam * self.w[t] if lam else np.where(np.isfinite(self.w[t]), 0.0, np.inf)
+            arrived = np.where(self.in_goal, new, np.inf)
+            k = int(np.argmin(arrived))
+            if arrived.flat[k] < best:
+                best, best_t, best_cell = float(arrived.flat[k]), t, np.unravel_index(k, (ni, nj))
+            new[self.in_goal] = np.inf  # a path ends at its first state in the goal
+            value = new
+            if not np.isfinite(value).any():
+                break
+        if best_cell is None:
+            return None
+        cells = [tuple(int(c) for c in best_cell)]
+        for t in range(best_t, -1, -1):
+            di, dj = self.offsets[choice[t][cells[-1]]]
+            cells.append((cells[-1][0] - di, cells[-1][1] - dj))
+        cells = np.array(cells[::-1])
+        k = [choice[t][tuple(c)] for t, c in enumerate(cells[1:])]
+        length = float(sum(self.lengths[kk][tuple(c)] for kk, c in zip(k, cells[1:])))
+        w = float(self.w[np.arange(len(cells) - 1), cells[1:, 0], cells[1:, 1]].sum())
+        return cells, length, w
+
+
+def plan_spacetime(maze, delta: float, movers, *, start=None, goal=None, goal_radius: float | None = None,
+                   sigma: float = DEFAULT_SIGMA, radius: float = DEFAULT_RADIUS,
+                   cells_per_step: int = DEFAULT_CELLS_PER_STEP, horizon: int | None = None,
+                   least_risk: bool = False) -> LatticePlan:
+    """The shortest time-indexed lattice path to the goal circle whose state risk among ``movers`` (a placed
+    [`Movers`][mjrisk.sim.movers.Movers] on ``maze``, as they stand now) is at most ``delta`` (module docstring),
+    for the point mass, within ``horizon`` steps (default: [`default_horizon`][]). Other arguments as
+    [`plan_lattice`][mjrisk.plan.lattice.plan_lattice] (``least_risk`` too). The plan's ``movers`` are the movers
+    it was planned among; execute it on its clock (``actions``, one per step, waiting included)."""
+    from mjrisk.sim.movers import Movers
+
+    t0 = time.perf_counter()
+    maze = as_maze(maze, "maze", start=start, goal=goal)
+    delta = check_unit(delta, "delta", "the risk bound")
+    if not isinstance(movers, Movers):
+        raise TypeError(f"movers must be a placed mjrisk.sim.movers.Movers, got {type(movers).__name__}")
+    if movers.maze is None or not np.array_equal(movers.maze.walls, maze.walls):
+        raise ValueError("movers: placed on another map than the one planned on")
+    start, goal = as_point(maze.start, "start"), as_point(maze.goal, "goal")
+    goal_radius = PointMass.default_goal_radius if goal_radius is None else goal_radius
+    if not (isinstance(goal_radius, (int, float)) and not isinstance(goal_radius, bool)
+            and math.isfinite(goal_radius) and goal_radius > 0.0):
+        raise ValueError(f"goal_radius must be a positive finite number, got {goal_radius!r}")
+    sigma, radius = check_sigma(sigma), check_radius(radius)
+    if isinstance(cells_per_step, bool) or not isinstance(cells_per_step, (int, np.integer)) \
+            or not 1 <= cells_per_step <= 8:
+        raise ValueError(f"cells_per_step must be an integer in [1, 8], got {cells_per_step!r}")
+    horizon = default_horizon(maze, start, goal) if horizon is None else horizon
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or not 1 <= horizon <= MAX_STEPS:
+        raise ValueError(f"horizon must be an integer in [1, {MAX_STEPS:,}], got {horizon!r}")
+    maze.check_point(start, what="start", radius=radius)
+    lat = _Lattice(maze, start, spacing=1.0 / int(cells_per_step), reach=int(cells_per_step), radius=radius,
+                   sigma=sigma)
+    walls = ExactRisk(maze, radius=radius, sigma=sigma)
+    risks = _node_risks(walls, lat.xy, movers, int(horizon), sigma, radius)
+    budget = -math.log1p(-delta) if delta < 1.0 else math.inf
+    search = _SpaceTime(lat, risks, goal, float(goal_radius), budget)
+    built = time.perf_counter()
+    if search.in_goal[search.start]:
+        found, why = [(np.array([search.start]), 0.0)], ""
+    elif not search.in_goal.any():
+        found, why = [], "no lattice state fits in the goal circle (a finer cells_per_step may)"
+    else:
+        found, why = search.multipliers.run(least_risk)
+        if not found and "reaches the goal" in why:
+            why = f"no lattice path from the start reaches the goal circle within {horizon} steps"
+    searched = time.perf_counter()
+    common = dict(delta=delta, goal=goal, goal_radius=float(goal_radius), measure="state", maze=maze, movers=movers)
+
+    def result(plan: Plan, multiplier: float) -> LatticePlan:
+        return LatticePlan(plan, multiplier, search.multipliers.lower_bound, len(lat.xy), len(lat.src),
+                           search.multipliers.runs, built - t0, searched - built)
+
+    if not found:
+        return result(Plan(positions=np.array([start], dtype=np.float64), actions=np.zeros((0, 2)),
+                           risks=np.zeros(0), success=False, wall_time_s=time.perf_counter() - t0,
+                           status=NOT_CERTIFIED, reason=why, **common), math.nan)
+    cells, multiplier = found[0]
+    positions = lat.xy[lat.index[cells[:, 0], cells[:, 1]]]
+    positions[0] = start
+    plan_risks = predicted_risks(walls, positions[1:], movers, sigma=sigma, radius=radius) \
+        if len(positions) > 1 else np.zeros(0)
+    risk = execution_risk(plan_risks)
+    status, why = _check(maze, positions, risk, delta, goal, float(goal_radius), radius)
+    return result(Plan(positions=positions, actions=np.diff(positions, axis=0), risks=plan_risks, success=True,
+                       wall_time_s=time.perf_counter() - t0, risk=risk, risk_upper=risk, status=status, reason=why,
+                       **common), multiplier)
+
+
+def _node_risks(walls: ExactRisk, xy: np.ndarray, movers, horizon: int, sigma: float, radius: float) -> np.ndarray:
+    """The union-bound risk ``(horizon, N)`` of every lattice state at each time ``1 .. horizon``."""
+    specs = movers.specs
+    if not specs or not len(xy):
+        return np.tile(walls(xy) if len(xy) else np.zeros(0), (horizon, 1))
+    risk = MoverRisk(walls.maze, [s.shape.kind for s in specs], [s.shape.dims for s in specs], sigma=sigma,
+                     radius=radius, walls=walls)
+    out = np.empty((horizon, len(xy)))
+    for t in range(horizon):
+        mean, std = movers.predict(t + 1)
+        out[t] = risk(xy, mean[0], std[0])
+    return out
+
+
+def _check(maze, positions: np.ndarray, risk: float, delta: float, goal, goal_radius: float,
+           radius: float) -> tuple[str, str]:
+    """The plan checked apart from the search: in the goal at its end, no segment touching a wall (dense), and
+    its re-scored risk (``risk``, [`predicted_risks`][mjrisk.risk.movers.predicted_risks]) within ``delta``."""
+    seg = np.diff(positions, axis=0)
+    if len(seg):
+        dense = (positions[:-1, None, :] + np.linspace(0.0, 1.0, 51)[None, :, None] * seg[:, None, :]).reshape(-1, 2)
+        if maze.disc_collides(dense, radius).any():
+            return NOT_CERTIFIED, "the re-check found a segment that touches a wall"
+    if math.hypot(positions[-1, 0] - goal[0], positions[-1, 1] - goal[1]) >= goal_radius:
+        return NOT_CERTIFIED, "the re-check found that the path does not end in the goal circle"
+    if risk > delta:
+        return NOT_CERTIFIED, f"the re-scored state risk among the movers {risk:.4g} is over Delta {delta:g}"
+    return CERTIFIED, ""
