@@ -253,7 +253,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
               flush=True)
 
     rows = evaluate_policy(planner, args.deltas, repeats=args.repeats, rollouts=args.rollouts, seed=args.seed,
-                           certify=certify, ceiling=args.ceiling, on_row=progress)
+                           certify=certify, ceiling=args.ceiling, on_row=progress, max_steps=args.steps)
     for row in rows:  # mark every risk above its bound
         row["over_bound"] = ",".join(k for k in ("risk", "risk_exact", "risk_closed_loop")
                                      if row.get(k, 0.0) > row["delta"]) or "-"
@@ -419,6 +419,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
         _check_map_flag(args.env, args.maze_map)
     if args.maze_map is not None:
         kwargs["maze_map"] = _read_map(args.maze_map)
+    if args.steps is not None:  # the episode's TimeLimit (100 steps as registered) never cuts the rollout short
+        kwargs["max_episode_steps"] = args.steps
     if args.policy in POLICIES:
         args.env = args.env or "mjrisk/OneObstacle-Point-v0"
         env = gym.make(args.env, **kwargs)
@@ -439,8 +441,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
         if maze_text is not None:  # a map-conditioned policy's map (a one-map policy refuses it by name)
             planner.use_maze(maze_text, start=args.start, goal=args.goal)
         placed = None if tables is None else _place_movers(args, tables, planner.maze)
+        picture = args.out.lower().endswith(".png")  # the picture is the plan: --steps is its horizon
         policy = TrainedPolicy(planner, args.delta, certify=certify, start=args.start, goal=args.goal,
-                               movers=placed)
+                               movers=placed, max_steps=args.steps if picture else None)
         sampled = policy.plan is not None and policy.plan.certified and policy.plan.sampled
         print(f"{args.policy} at Delta {args.delta}: {policy.status}"
               + (" (a plan sampled from the policy, executed by tracking its path)" if sampled else
@@ -455,6 +458,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
             kwargs["maze"] = policy.planner.maze  # the map it planned on
             if maze_text is None:
                 _say_drawn_map(policy.planner)
+        # no --steps: episodes as long as its plan's horizon (from the map's route; 100 on the shipped maps)
+        kwargs.setdefault("max_episode_steps", policy.planner.horizon(args.start, args.goal))
         env = policy.planner.make_env(**kwargs)
         args.env = env_id
         label = "" if certify is None and policy.status == "uncertified" else \
@@ -499,7 +504,7 @@ def _plan_picture(env, policy, args: argparse.Namespace) -> int:
     from mjrisk.envs.rendering import caption, write_image
 
     plan = policy.plan if policy.plan is not None else policy.planner.plan(
-        start=args.start, goal=args.goal, delta=args.delta, certify=None)
+        start=args.start, goal=args.goal, delta=args.delta, certify=None, max_steps=getattr(args, "steps", None))
     env.reset(seed=args.seed, options={"start": tuple(plan.positions[0]), "goal": plan.goal})
     risk = f"{plan.measure} risk {'>= ' if plan.risk_stopped else ''}{plan.risk:.3f}"
     text = f"Delta {plan.delta:g}  {plan.status}  {risk}  distance {plan.distance:.2f}"
@@ -570,6 +575,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the largest bound a certification search may condition the policy on, above Delta where "
                         "the plan for Delta passes (default 1; 0: never above Delta)")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the rows here (JSON)")
+    p.add_argument("--steps", type=_count(MAX_STEPS), default=None, metavar="N",
+                   help="the planner's max_steps: each rollout of the policy, and each closed-loop execution, takes "
+                        "at most N steps (default: from the map, twice the shortest free route's length plus 20, at "
+                        "least 100); a plan cut short says 'step limit reached' in its reason")
     p.add_argument("--maze-map", default=None, metavar="FILE",
                    help="a map-conditioned policy (RandomMaze-*) plans on this ASCII map, at its S and G (or "
                         "--start, --goal)")
@@ -637,8 +646,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output video, .mp4 or .gif, in a folder that exists; .png: a still picture of the plan (a "
                         "trained policy: the map, the plan, Delta, the verdict and the risk) or of the rollout")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the episode (and of a random policy)")
-    p.add_argument("--steps", type=_count(MAX_STEPS), default=None,
-                   help="stop after this many steps (default: episode end)")
+    p.add_argument("--steps", type=_count(MAX_STEPS), default=None, metavar="N",
+                   help="stop after N steps, or at the goal (the episode's 100-step limit does not apply; default: "
+                        "the episode's end, 100 steps, and for a trained policy its plan's horizon, from the map: "
+                        "twice the shortest free route's length plus 20, at least 100); with --out FILE.png a trained "
+                        "policy plans with max_steps N")
     p.add_argument("--fps", type=_fps, default=4.0, help="frames per second, in [0.1, 240]")
     p.add_argument("--width", type=_count(4096), default=480,
                    help="frame width in pixels (at most 1024, the offscreen buffer)")

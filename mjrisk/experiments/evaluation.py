@@ -45,15 +45,16 @@ def score_in_env(env, positions: np.ndarray, *, sigma: float, **kwargs) -> dict[
                       radius=env.scene.radius, **kwargs)
 
 
-def calibration(planner, deltas: Sequence[float], certify: str | None = None) -> list[dict[str, Any]]:
+def calibration(planner, deltas: Sequence[float], certify: str | None = None, *,
+                max_steps: int | None = None) -> list[dict[str, Any]]:
     """For each bound: the plan from the scene's fixed start, scored (exact risk). Raw by default (how well
-    the trained policy itself holds its bound); ``certify`` as in `mjrisk.Planner.plan`, with the plan's
-    ``certification`` status and ``conditioned_delta`` in each row."""
+    the trained policy itself holds its bound); ``certify`` and ``max_steps`` (default: from the map's route) as
+    in `mjrisk.Planner.plan`, with the plan's ``certification`` status and ``conditioned_delta`` in each row."""
 
     env = planner.make_env().unwrapped
     rows = []
     for d in deltas:
-        plan = planner.plan(delta=float(d), certify=certify)
+        plan = planner.plan(delta=float(d), certify=certify, max_steps=max_steps)
         row = score_in_env(env, plan.positions, sigma=planner.meta["risk_noise_std"])
         rows.append({"delta": float(d), **row, "plan_time_s": plan.wall_time_s, "certification": plan.status,
                      "conditioned_delta": plan.conditioned_delta})
@@ -70,17 +71,17 @@ def bound_summary(risk, deltas: Sequence[float]) -> dict[str, Any]:
 
 
 def random_start_plans(planner, delta: float, *, starts: int = 20, seed: int = 0,
-                       certify: str | None = None) -> list[tuple[object, dict]]:
+                       certify: str | None = None, max_steps: int | None = None) -> list[tuple[object, dict]]:
     """Plans from ``starts`` random free starts (seeded, outside the goal region) at one bound, each with its
-    [`score_path`][] score (exact risk): a list of ``(plan, score)``. ``certify`` as in
-    `mjrisk.Planner.plan` (default: the raw plans)."""
+    [`score_path`][] score (exact risk): a list of ``(plan, score)``. ``certify`` (default: the raw plans) and
+    ``max_steps`` (default: from each start's route) as in `mjrisk.Planner.plan`."""
 
     env = planner.make_env().unwrapped
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(starts):
         start = env.maze.sample_free(rng, env.scene.radius, avoid=tuple(env.goal), avoid_radius=env.goal_radius)
-        plan = planner.plan(start=start, delta=float(delta), certify=certify)
+        plan = planner.plan(start=start, delta=float(delta), certify=certify, max_steps=max_steps)
         out.append((plan, score_in_env(env, plan.positions, sigma=planner.meta["risk_noise_std"])
                     | {"certified": float(plan.certified)}))
     return out
@@ -143,12 +144,14 @@ def _rng(seed: int, delta: float, stream: int = 0) -> np.random.Generator:
     return np.random.default_rng([seed, round(float(delta) * 1_000_000), stream])
 
 
-def closed_loop_scores(env, make_controller, start, sigma: float, rollouts: int, seed: int, delta: float):
+def closed_loop_scores(env, make_controller, start, sigma: float, rollouts: int, seed: int, delta: float, *,
+                       max_steps: int = 100):
     """The closed-loop risk (swept, the figure reported) and, from the same noise seed, rollouts tested at the
     reached states only (``risk_closed_loop_states``, what the paper-way risk measures): their gap is the
-    touches between states. ``make_controller()`` gives a fresh controller for each."""
+    touches between states. ``make_controller()`` gives a fresh controller for each; each execution runs for at
+    most ``max_steps``."""
     kw = {"start": start, "goal": env.goal, "goal_radius": env.goal_radius, "sigma": sigma,
-          "vehicle": env.vehicle.name, "radius": env.scene.radius, "rollouts": rollouts}
+          "vehicle": env.vehicle.name, "radius": env.scene.radius, "rollouts": rollouts, "max_steps": max_steps}
     out = closed_loop_risk(env.maze, make_controller(), rng=_rng(seed, delta, 1), **kw)
     states = closed_loop_risk(env.maze, make_controller(), swept=False, rng=_rng(seed, delta, 1), **kw)
     return out | {"risk_closed_loop_states": states["risk_closed_loop"]}
@@ -163,10 +166,11 @@ def _paper_way(env, positions: np.ndarray, sigma: float, rng: np.random.Generato
 
 def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, rollouts: int = 500,
                     seed: int = 0, certify: str | None = None, ceiling: float | None = None, on_row=None,
-                    ) -> list[dict[str, float]]:
+                    max_steps: int | None = None) -> list[dict[str, float]]:
     """Score a trained policy at each bound: path, planning time, paper-way and closed-loop risk.
 
-    ``certify`` (``None``: the raw plans; ``"state"``, ``"closed_loop"``) and ``ceiling`` as in
+    ``certify`` (``None``: the raw plans; ``"state"``, ``"closed_loop"``), ``ceiling`` and ``max_steps`` (default:
+    from the map's route, `mjrisk.Planner.horizon`; the closed-loop executions run as long) as in
     `mjrisk.Planner.plan`. The
     closed loop executes the plan as its certificate speaks of it (`mjrisk.Planner.executor`: the policy
     conditioned on the plan's ``conditioned_delta``, or a tracker of a sampled plan's path), with noise from
@@ -179,21 +183,23 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
     method = "risk_sac" if planner.conditioned else "sac"
     if planner.meta.get("constraint", "penalty") != "penalty":
         method += f"_{planner.meta['constraint']}"
+    steps = planner.horizon() if max_steps is None else max_steps
     rows = []
     for d in deltas:
         rng = _rng(seed, d)
-        plan = planner.plan(delta=float(d), certify=certify, ceiling=ceiling)
+        plan = planner.plan(delta=float(d), certify=certify, ceiling=ceiling, max_steps=max_steps)
         row = {"method": method if certify is None else f"{method}_certified_{certify}", "delta": float(d),
                "certify": certify or "none", "certification": plan.status, "reason": plan.reason,
                "conditioned_delta": plan.conditioned_delta}
         row.update(_paper_way(env, plan.positions, sigma, rng))
-        row["plan_time_s"] = median_time(lambda d=d: planner.plan(delta=float(d), certify=certify, ceiling=ceiling),
-                                         repeats)
+        row["plan_time_s"] = median_time(lambda d=d: planner.plan(delta=float(d), certify=certify, ceiling=ceiling,
+                                                                  max_steps=max_steps), repeats)
 
         def make_controller(plan=plan):
             return planner.executor(plan, rollouts=rollouts)
 
-        row.update(closed_loop_scores(env, make_controller, env.maze.start, sigma, rollouts, seed, d))
+        row.update(closed_loop_scores(env, make_controller, env.maze.start, sigma, rollouts, seed, d,
+                                      max_steps=steps))
         rows.append(row)
         if on_row is not None:
             on_row(row)

@@ -57,6 +57,7 @@ from mjrisk.plan.certify import (
     search_tries,
 )
 from mjrisk.plan.paths import distance_to_goal, distances_to_goal
+from mjrisk.plan.routes import planning_horizon
 from mjrisk.risk.state import execution_risk, execution_risks
 from mjrisk.sim.maze import Maze, MazeError, as_maze, as_point
 
@@ -416,7 +417,7 @@ class Planner:
 
     # ------------------------------------------------------------------ one path
     def plan(self, start: tuple[float, float] | None = None, goal: tuple[float, float] | None = None,
-             delta: float = 0.2, *, certify: str | None = "state", max_steps: int = 100,
+             delta: float = 0.2, *, certify: str | None = "state", max_steps: int | None = None,
              rollouts: int = DEFAULT_ROLLOUTS, alpha: float = DEFAULT_ALPHA, max_evals: int = DEFAULT_MAX_EVALS,
              samples: int = DEFAULT_SAMPLES, seed: int = 0, max_rollouts: int = DEFAULT_MAX_ROLLOUTS,
              ceiling: float | None = None, maze=None, sample_batches: int = DEFAULT_SAMPLE_BATCHES,
@@ -460,9 +461,17 @@ class Planner:
         exact, so more tries find more plans without weakening it.
         ``None``: the raw plan for ``delta``, scored with the exact state risk but not checked. ``plan.status``
         says which it is.
+
+        ``max_steps``: the steps each rollout of the policy (each try) may take before it counts as not reaching
+        the goal, also the horizon of a closed-loop test's executions. ``None`` (default): from the map
+        ([`horizon`][]): twice the steps the shortest free route from the start to the goal takes at the vehicles'
+        top speed (1 map unit a step), plus 20, never fewer than 100 (what every plan had before: the shipped
+        maps' routes need no more) nor more than ``mjrisk.limits.MAX_STEPS``
+        (`mjrisk.plan.routes.planning_horizon`). A plan whose tries ran out of steps says so in ``plan.reason``
+        (``"step limit reached (N steps)"``): give a larger ``max_steps``.
         """
         delta = check_unit(delta, "delta", "the risk bound")
-        for name, value, least, most in (("max_steps", max_steps, 1, MAX_STEPS),
+        for name, value, least, most in (("max_steps", 1 if max_steps is None else max_steps, 1, MAX_STEPS),
                                          ("samples", samples, 0, MAX_PLAN_SAMPLES),
                                          ("rollouts", rollouts, 1, MAX_ROLLOUTS),
                                          ("max_rollouts", max_rollouts, 1, MAX_ROLLOUTS),
@@ -486,6 +495,8 @@ class Planner:
             samples = 0  # sampled plans are scored without movers' times: the search's tries alone
         if self.map_conditioned:
             self._check_route(start, goal)
+        if max_steps is None:
+            max_steps = self.horizon(start, goal)
         note = self.goal_note(goal)
         if note:
             warnings.warn(note, stacklevel=2)
@@ -493,7 +504,7 @@ class Planner:
             path = self._rollout(start, goal, delta, max_steps)
             return self._plan(path, delta, t0, measure="state", risk=path["state_risk"],
                               risk_upper=path["state_risk"], conditioned_delta=delta, status=UNCERTIFIED,
-                              reason=_reason([path], note, tested=False))
+                              reason=_reason([path], note, tested=False, max_steps=max_steps))
 
         paths: dict[float, dict] = {}  # by conditioning bound: the raw plan for delta is the first try
         stages = rollout_stages(rollouts, max_rollouts)
@@ -553,7 +564,14 @@ class Planner:
                           risk_stopped=trial.stopped, conditioned_delta=trial.conditioned_delta, status=status,
                           trials=found.trials,
                           monotone=found.monotone, sampled=sampled,
-                          reason=note if status == CERTIFIED else _reason(list(paths.values()), note))
+                          reason=note if status == CERTIFIED else _reason(list(paths.values()), note,
+                                                                          max_steps=max_steps))
+
+    def horizon(self, start=None, goal=None) -> int:
+        """The steps [`plan`][] gives each rollout where ``max_steps`` is ``None``: from the shortest free route from
+        ``start`` to ``goal`` (default: the scene's) on the planning map, by
+        `mjrisk.plan.routes.planning_horizon` (100 on every shipped map). Walls between them: a ``MazeError``."""
+        return planning_horizon(self._planning_env().maze, start, goal)
 
     @property
     def delta_range(self) -> tuple[float, float] | None:
@@ -769,10 +787,12 @@ def _movers_record(movers) -> dict:
             "velocities": movers.velocities[0].tolist()}
 
 
-def _reason(paths: list[dict], note: str = "", *, tested: bool = True) -> str:
+def _reason(paths: list[dict], note: str = "", *, tested: bool = True, max_steps: int | None = None) -> str:
     """Why none of ``paths`` (the tries of a search) is certified: none reached the goal, every one that did
-    touched a wall on the way, or every clear one was over the bound; with ``note`` (a goal the policy was not
-    trained for) after it. ``tested=False`` (a raw plan): only what is wrong with the path itself."""
+    touched a wall on the way, or every clear one was over the bound; then, where tries were rolled out for
+    ``max_steps`` and ran out of them before the goal, ``"step limit reached (N steps)"`` (with how many tries did,
+    where not all of several); with ``note`` (a goal the policy was not trained for) after it. ``tested=False`` (a
+    raw plan): only what is wrong with the path itself."""
     if not any(p["success"] for p in paths):
         why = "goal not reached" + (" at any conditioning tried" if tested and len(paths) > 1 else "")
     elif not any(p["clear"] for p in paths):
@@ -781,4 +801,10 @@ def _reason(paths: list[dict], note: str = "", *, tested: bool = True) -> str:
         why = f"touches {what}" + (" at every conditioning tried" if tested and len(paths) > 1 else "")
     else:
         why = "over the bound at every conditioning tried" if tested else ""
-    return "; ".join(x for x in (why, note) if x)
+    cut = 0 if max_steps is None else \
+        sum(not p["success"] and len(p.get("actions", ())) >= max_steps for p in paths)
+    limit = ""
+    if cut:
+        limit = f"step limit reached ({max_steps} steps)" + \
+            (f" by {cut} of {len(paths)} tries" if cut < len(paths) else "")
+    return "; ".join(x for x in (why, limit, note) if x)

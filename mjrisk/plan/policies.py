@@ -49,14 +49,15 @@ class TrainedPolicy:
     certificate speaks of it: act with its ``conditioned_delta``, or, for a plan sampled from the policy's
     distribution, track its path ([`mjrisk.plan.closed_loop.waypoint_tracker`][]). ``self.plan`` is that plan and
     ``self.status`` its status; where no plan is certified the policy acts with ``delta`` and says so in
-    ``status``. ``movers``: a placed [`Movers`][mjrisk.sim.movers.Movers] to plan among (``Planner.plan(movers=)``).
+    ``status``. ``movers``: a placed [`Movers`][mjrisk.sim.movers.Movers] to plan among (``Planner.plan(movers=)``);
+    ``max_steps``: the plan's horizon (``Planner.plan(max_steps=)``; default: from the map's route).
 
     A policy trained with ``budget = "remaining"`` sees the remaining budget, updated each step with the exact
     immediate risk of the state reached, as in `mjrisk.Planner.plan`; [`reset`][] starts an episode.
     """
 
     def __init__(self, path, delta: float = 0.2, *, certify: str | None = None, start=None, goal=None,
-                 maze=None, movers=None):
+                 maze=None, movers=None, max_steps: int | None = None):
         from mjrisk.plan.planner import Planner
 
         self.planner = path if isinstance(path, Planner) else Planner.from_spec(path)  # or a loaded one
@@ -65,7 +66,8 @@ class TrainedPolicy:
         delta = check_unit(delta, "delta", "the risk bound")
         self.delta, self.plan, self.status = delta, None, "uncertified"
         if certify is not None:  # among ``movers`` (placed on the planning map) where given
-            self.plan = self.planner.plan(start=start, goal=goal, delta=delta, certify=certify, movers=movers)
+            self.plan = self.planner.plan(start=start, goal=goal, delta=delta, certify=certify, movers=movers,
+                                          max_steps=max_steps)
             self.status = self.plan.status
             if self.plan.certified:
                 self.delta = self.plan.conditioned_delta
