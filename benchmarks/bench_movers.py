@@ -15,7 +15,10 @@
    must touch within Delta + 2 se. The same plans are executed among movers faster and noisier than their model
    (speeds and noise x2): no bound is claimed there; the row measures what happens.
 3. The same maps and starts without movers: the certified rate of the same planner (the static planner's path).
-4. The baselines on the same scenes, scored by the same executions: IRA with time-indexed obstacles solved once
+4. With ``--classical``: the classical planners on the same scenes ([`mjrisk.plan.spacetime`][]: the space-time
+   lattice's state certificate against the movers' predictions; [`mjrisk.plan.tracked`][]: its plans tracked, with a
+   closed-loop certificate), each certified tracked plan executed again ``--reexecutions`` times here.
+5. The baselines on the same scenes, scored by the same executions: IRA with time-indexed obstacles solved once
    (``--ira``; ``ceil(route length) + 3`` waypoints, at most 24), its waypoints tracked; and IRA re-solved every
    ``--rh-every`` steps from each execution's observed state and movers (a receding horizon of ``--rh-horizon``
    waypoints), on the first ``--rh-scenes`` scenes with ``--rh-executions`` executions each (one MILP per execution
@@ -146,6 +149,31 @@ def ira_row(maze, movers, d: float, n: int, seed: list[int]) -> dict:
     return row
 
 
+def classical_row(maze, movers, d: float, n: int, seed: list[int], scene: int) -> dict:
+    """The classical planners among the movers: the space-time lattice's state certificate, and its plans tracked
+    with a closed-loop certificate (mjrisk.plan.tracked), that plan executed ``n`` fresh times here."""
+    from mjrisk.plan.closed_loop import waypoint_tracker
+    from mjrisk.plan.spacetime import plan_spacetime
+    from mjrisk.plan.tracked import EXTRA_STEPS, certify_tracked
+
+    state = plan_spacetime(maze, d, movers)
+    start = time.perf_counter()
+    tracked = certify_tracked(maze, d, movers=movers, rollouts=500, seed=scene)
+    row = {"state_certified": state.plan.certified, "state_distance": state.plan.distance,
+           "state_time_s": state.plan.wall_time_s, "certified": tracked.plan.certified,
+           "reason": tracked.plan.reason, "plan_time_s": time.perf_counter() - start}
+    if tracked.plan.certified:
+        plan = tracked.plan
+        out = simulate(maze, waypoint_tracker(plan.positions), start=plan.positions[0], goal=plan.goal,
+                       goal_radius=plan.goal_radius, sigma=0.5, rollouts=n,
+                       max_steps=len(plan.positions) - 1 + EXTRA_STEPS, rng=np.random.default_rng(seed),
+                       movers=movers)
+        p = float(out.touched.mean())
+        row.update(distance=plan.distance, touch=p, reached=float(out.reached.mean()),
+                   held=p <= d + 2 * math.sqrt(d * (1 - d) / n))
+    return row
+
+
 def receding_rows(planner: Planner, scenes: list, d: float, executions_each: int, every: int, horizon: int
                   ) -> dict:
     """Receding-horizon IRA and the learned planner's closed-loop plan on the same scenes and executions."""
@@ -196,6 +224,8 @@ def main() -> None:
     parser.add_argument("--reexecutions", type=int, default=2000)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--ira", action="store_true", help="IRA solved once on every scene and Delta")
+    parser.add_argument("--classical", action="store_true",
+                        help="the classical planners among movers on every scene and Delta (plan/spacetime, tracked)")
     parser.add_argument("--rh-scenes", type=int, default=0, help="scenes of the receding-horizon IRA rows")
     parser.add_argument("--rh-executions", type=int, default=20)
     parser.add_argument("--rh-every", type=int, default=3)
@@ -234,6 +264,8 @@ def main() -> None:
                 row["fresh"]["held"] = row["fresh"]["touch"] <= d + 2 * math.sqrt(d * (1 - d) / args.reexecutions)
             if args.ira:
                 row["ira"] = ira_row(maze, movers, d, args.reexecutions, [0x1A, i, round(d * 1e6)])
+            if args.classical:
+                row["classical"] = classical_row(maze, movers, d, args.reexecutions, [0xC1, i, round(d * 1e6)], i)
             rows.append(row)
         if len(kept) < args.rh_scenes:
             kept.append((i, maze, movers))
@@ -261,6 +293,22 @@ def main() -> None:
             "touch_within_delta_2se": rate([r["ira"]["touch"] <= r["delta"] + 2 * math.sqrt(
                 r["delta"] * (1 - r["delta"]) / args.reexecutions) for r in solved]),
             "plan_time_s_median": float(np.median([r["ira"]["plan_time_s"] for r in rows])) if rows else math.nan}
+    if args.classical:
+        both = [r for r in rows if r["certified"] and r["classical"]["certified"]]
+        cert = [r["classical"] for r in rows if r["classical"]["certified"]]
+        summary["classical"] = {
+            "tracked_certified_closed_loop": rate([r["classical"]["certified"] for r in rows]),
+            "tracked_by_delta": {str(d): rate([r["classical"]["certified"] for r in rows if r["delta"] == d])
+                                 for d in args.deltas},
+            "tracked_reexecuted_within_delta_2se": rate([c["held"] for c in cert]),
+            "spacetime_state_certified": rate([r["classical"]["state_certified"] for r in rows]),
+            "learned_or_tracked_certified": rate([r["certified"] or r["classical"]["certified"] for r in rows]),
+            "learned_over_tracked_distance_median": float(np.median(
+                [r["distance"] / r["classical"]["distance"] for r in both])) if both else math.nan,
+            "pairs_both_certified": len(both),
+            "tracked_plan_time_s_median": float(np.median([r["classical"]["plan_time_s"] for r in rows])),
+            "tracked_success_mean": float(np.mean([c["reached"] * (1 - c["touch"]) for c in cert])) if cert
+            else math.nan}
     if kept:
         summary["receding_horizon"] = receding_rows(planner, kept, args.rh_delta, args.rh_executions, args.rh_every,
                                                     args.rh_horizon)

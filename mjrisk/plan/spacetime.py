@@ -28,26 +28,12 @@ from mjrisk.limits import MAX_STEPS
 from mjrisk.plan.certify import CERTIFIED, NOT_CERTIFIED
 from mjrisk.plan.lattice import DEFAULT_CELLS_PER_STEP, LatticePlan, MultiplierSearch, _Lattice
 from mjrisk.plan.planner import Plan
+from mjrisk.plan.routes import planning_horizon, route_length
 from mjrisk.risk.movers import MoverRisk, predicted_risks
 from mjrisk.risk.state import DEFAULT_SIGMA, ExactRisk, check_radius, check_sigma, execution_risk
-from mjrisk.sim.maze import as_maze, as_point
+from mjrisk.sim.maze import MazeError, as_maze, as_point
 from mjrisk.sim.scene import DEFAULT_RADIUS
 from mjrisk.sim.vehicles import PointMass
-
-#: The horizon by default: this many times the route's length in steps, plus `HORIZON_EXTRA` (room to wait).
-HORIZON_FACTOR = 2.0
-HORIZON_EXTRA = 20
-
-
-def default_horizon(maze, start, goal) -> int:
-    """``HORIZON_FACTOR x`` the route's length from ``start`` to ``goal`` (one unit a step) ``+ HORIZON_EXTRA``,
-    capped at `MAX_STEPS`."""
-    from mjrisk.sim.perception import Route
-
-    route = Route(maze, goal).geodesic_one(*start)
-    if not math.isfinite(route):
-        return HORIZON_EXTRA
-    return int(min(MAX_STEPS, math.ceil(HORIZON_FACTOR * route) + HORIZON_EXTRA))
 
 
 class _SpaceTime:
@@ -121,7 +107,7 @@ class _SpaceTime:
                 best, best_t, best_cell = float(arrived.flat[k]), t, np.unravel_index(k, (ni, nj))
             new[self.in_goal] = np.inf  # a path ends at its first state in the goal
             value = new
-            if not np.isfinite(value).any():
+            if not value.min() < best:  # every cost is >= 0: no path still running can arrive cheaper
                 break
         if best_cell is None:
             return None
@@ -142,9 +128,11 @@ def plan_spacetime(maze, delta: float, movers, *, start=None, goal=None, goal_ra
                    least_risk: bool = False) -> LatticePlan:
     """The shortest time-indexed lattice path to the goal circle whose state risk among ``movers`` (a placed
     [`Movers`][mjrisk.sim.movers.Movers] on ``maze``, as they stand now) is at most ``delta`` (module docstring),
-    for the point mass, within ``horizon`` steps (default: [`default_horizon`][]). Other arguments as
-    [`plan_lattice`][mjrisk.plan.lattice.plan_lattice] (``least_risk`` too). The plan's ``movers`` are the movers
-    it was planned among; execute it on its clock (``actions``, one per step, waiting included)."""
+    for the point mass, within ``horizon`` steps (default: the planner's,
+    [`planning_horizon`][mjrisk.plan.routes.planning_horizon]); walls between start and goal: a ``MazeError``.
+    Other arguments as [`plan_lattice`][mjrisk.plan.lattice.plan_lattice] (``least_risk`` too). The plan's
+    ``movers`` are the movers it was planned among; execute it on its clock (``actions``, one per step, waiting
+    included)."""
     from mjrisk.sim.movers import Movers
 
     t0 = time.perf_counter()
@@ -163,7 +151,9 @@ def plan_spacetime(maze, delta: float, movers, *, start=None, goal=None, goal_ra
     if isinstance(cells_per_step, bool) or not isinstance(cells_per_step, (int, np.integer)) \
             or not 1 <= cells_per_step <= 8:
         raise ValueError(f"cells_per_step must be an integer in [1, 8], got {cells_per_step!r}")
-    horizon = default_horizon(maze, start, goal) if horizon is None else horizon
+    if route_length(maze, start, goal) == math.inf:
+        raise MazeError(f"maze {maze.name!r}: walls separate the start {start} from the goal {goal}")
+    horizon = planning_horizon(maze, start, goal) if horizon is None else horizon
     if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or not 1 <= horizon <= MAX_STEPS:
         raise ValueError(f"horizon must be an integer in [1, {MAX_STEPS:,}], got {horizon!r}")
     maze.check_point(start, what="start", radius=radius)
