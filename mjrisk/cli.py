@@ -377,6 +377,62 @@ def _cmd_ira(args: argparse.Namespace) -> int:
     return 0 if all(r["status"] == "optimal" for r in rows) else 1
 
 
+def _cmd_plan(args: argparse.Namespace) -> int:
+    """``mjrisk plan``: the classical planner (no training) on a map, optionally among movers, certified."""
+    from mjrisk.sim.maze import MAPS, Maze
+
+    if args.out is not None:
+        check_output_file(args.out, "--out")
+    if args.maze_map in MAPS:
+        from mjrisk.sim.maze import get_maze
+
+        maze = get_maze(args.maze_map)
+        maze = maze if args.start is None and args.goal is None else maze.with_points(
+            tuple(args.start or maze.start), tuple(args.goal or maze.goal))
+    else:
+        maze = Maze.from_ascii(_read_map(args.maze_map), name=Path(args.maze_map).stem,
+                               start=None if args.start is None else tuple(args.start),
+                               goal=None if args.goal is None else tuple(args.goal))
+    movers = None
+    if args.movers is not None:
+        movers = _place_movers(args, _read_movers(args.movers), maze)
+    kwargs = dict(sigma=args.sigma, cells_per_step=args.cells_per_step)
+    if args.certify == "closed_loop":
+        from mjrisk.plan.tracked import certify_tracked
+
+        found = certify_tracked(maze, args.delta, movers=movers, rollouts=args.rollouts, seed=args.seed, **kwargs)
+    elif movers is not None:
+        from mjrisk.plan.spacetime import plan_spacetime
+
+        found = plan_spacetime(maze, args.delta, movers, **kwargs)
+    else:
+        from mjrisk.plan.lattice import plan_lattice
+
+        found = plan_lattice(maze, args.delta, **kwargs)
+    print(f"on {_where(maze)}" + ("" if movers is None else f", among {len(movers.specs)} movers"))
+    print(found)
+    if args.out is not None and args.out.lower().endswith(".png"):
+        import gymnasium as gym
+
+        import mjrisk  # noqa: F401  (registers the ids)
+        from mjrisk.envs.rendering import caption, write_image
+
+        plan = found.plan
+        env = gym.make("mjrisk/Maze-Point-v0", maze_map=maze.to_ascii(), start=maze.start, goal=maze.goal,
+                       render_mode="rgb_array", width=args.width, height=args.height,
+                       **({} if args.movers is None else {"movers": _read_movers(args.movers)}))
+        env.reset(seed=args.seed, options=None if movers is None else {"movers": movers})
+        risk = f"{plan.measure} risk {plan.risk:.3f}" if plan.certified else plan.status
+        frame = caption(env.unwrapped.render_path(plan.positions), f"lattice: Delta {plan.delta:g}  {plan.status}  "
+                        f"{risk}  distance {plan.distance:.2f}")
+        env.close()
+        print(f"wrote {write_image(frame, args.out)}")
+    elif args.out is not None:
+        found.plan.save(args.out)
+        print(f"wrote {args.out}")
+    return 0 if found.plan.certified else 1
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from mjrisk.experiments.reproduce import reproduce
     from mjrisk.learn.cpu import usable_cpus
@@ -606,6 +662,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0, help="seed of the Monte Carlo risk and closed-loop noise")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the rows here (JSON)")
     p.set_defaults(func=_cmd_ira)
+
+    p = sub.add_parser("plan", help="plan with the classical risk-bounded planner (point mass, no training): "
+                                    "certified, on any map, among movers too")
+    p.add_argument("--maze-map", required=True, metavar="FILE",
+                   help="an ASCII map file (# wall, . free, S start, G goal), or a shipped map's name")
+    _add_points(p, start="the start, where the map has no S (or another)", goal="the goal, where the map has no G")
+    p.add_argument("--delta", type=_open_bound, default=0.1, help="the risk bound, in (0, 1)")
+    p.add_argument("--certify", choices=["state", "closed_loop"], default="state",
+                   help="state: the plan's exact paper-way risk (among movers: each state at its time against their "
+                        "predicted positions); closed_loop: the plan tracked in noisy executions, touches between "
+                        "states counted, movers' motion drawn anew each time (Clopper-Pearson, 95 %%)")
+    p.add_argument("--movers", default=None, metavar="FILE",
+                   help="a TOML file of [[movers]] tables: plan among moving obstacles, placed by --seed")
+    p.add_argument("--cells-per-step", type=_count(8), default=2,
+                   help="lattice states per unit of a step (spacing 1/N): finer finds shorter plans, at N^4 the cost")
+    p.add_argument("--sigma", type=_positive_float, default=0.5, help="the risk model's position noise std")
+    p.add_argument("--rollouts", type=_count(MAX_ROLLOUTS), default=1000,
+                   help="closed-loop executions per try (--certify closed_loop)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the movers' placement and the executions")
+    p.add_argument("--out", default=None, metavar="FILE",
+                   help="write the plan: FILE.json (positions, actions, certificate, the map) or FILE.png (a picture)")
+    p.add_argument("--width", type=_count(1024), default=480, help="picture width in pixels")
+    p.add_argument("--height", type=_count(1024), default=480, help="picture height in pixels")
+    p.set_defaults(func=_cmd_plan)
 
     p = sub.add_parser("reproduce", help="train (or reuse runs) and write the paper's tables, figures and videos")
     p.add_argument("--out", required=True, help="output folder (its runs/ are reused or resumed)")

@@ -139,3 +139,23 @@ def test_bad_arguments():
         plan_lattice("OneObstacle", 0.1, goal_radius=math.nan)
     with pytest.raises(MazeError, match="start"):
         plan_lattice(L_CORRIDOR, 0.1, start=(0.5, 0.5))
+
+
+def test_cli_plan_writes_a_certified_plan_and_refuses_what_it_cannot(tmp_path, capsys):
+    import json
+
+    from mjrisk.cli import main
+
+    path = tmp_path / "L.txt"
+    path.write_text(L_CORRIDOR)
+    out = tmp_path / "plan.json"
+    assert main(["plan", "--maze-map", str(path), "--delta", "0.1", "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["status"] == "certified" and data["measure"] == "state" and data["risk"] <= 0.1
+    assert data["maze"]["map"] == Maze.from_ascii(L_CORRIDOR).to_ascii()  # the map it was planned on
+    assert main(["plan", "--maze-map", str(path), "--delta", "0.05"]) == 1  # no certified plan: exit 1, says why
+    assert "least-risk lattice path" in capsys.readouterr().out
+    assert main(["plan", "--maze-map", "OneObstacle", "--delta", "0.2", "--out", str(tmp_path / "p.png"),
+                 "--width", "64", "--height", "64"]) == 0
+    assert (tmp_path / "p.png").stat().st_size > 0
+    assert main(["plan", "--maze-map", str(tmp_path / "missing.txt")]) == 2

@@ -79,13 +79,13 @@ class LatticePlan:
     @property
     def dual_gap(self) -> float:
         """Returned length minus the lower bound (>= 0; 0: no lattice path that keeps the bound is shorter).
-        ``nan`` without a certified plan."""
-        if not self.plan.certified:
+        ``nan`` without a certified state plan (a closed-loop plan's bound is another measure's)."""
+        if not (self.plan.certified and self.plan.measure == "state" and math.isfinite(self.lower_bound)):
             return math.nan
         return max(self.plan.distance - self.lower_bound, 0.0)
 
     def __str__(self) -> str:
-        gap = f", dual gap {self.dual_gap:.3f}" if self.plan.certified else ""
+        gap = f", dual gap {self.dual_gap:.3f}" if math.isfinite(self.dual_gap) else ""
         return (f"lattice: {self.plan}{gap} ({self.nodes:,} nodes, {self.edges:,} moves, {self.searches} searches, "
                 f"{self.plan.wall_time_s * 1e3:.0f} ms)")
 
