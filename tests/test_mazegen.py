@@ -1,3 +1,4 @@
+import hashlib
 import math
 
 import numpy as np
@@ -6,7 +7,8 @@ from scipy import ndimage
 
 from mjrisk.sim import mazegen
 from mjrisk.sim.maze import Maze, MazeError
-from mjrisk.sim.mazegen import FAMILIES, MAX_SIDE, MIN_SIDE, random_maze, sample_start_goal
+from mjrisk.sim.mazegen import ALL_FAMILIES, FAMILIES, MAX_SIDE, MIN_SIDE, NEW_FAMILIES, random_maze, sample_start_goal
+from mjrisk.sim.perception import Route
 
 SHAPES = [(5, 5), (11, 11), (8, 13), (20, 7), (64, 64)]
 RADIUS = 0.1
@@ -218,7 +220,8 @@ def test_a_corridor_lattice_fills_its_side():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"family": "spiral"}, "family must be one of rooms, blocks, corridors, got 'spiral'"),
+        ({"family": "caves"}, "family must be one of rooms, blocks, corridors, spiral, serpentine, l_walls, "
+                              "pillars, got 'caves'"),
         ({"shape": (4, 11)}, "shape must be .* from 5 to 64, got \\(4, 11\\)"),
         ({"shape": (65, 11)}, "shape must be .* from 5 to 64"),
         ({"shape": (11.5, 11)}, "shape must be .* an int"),
@@ -240,3 +243,254 @@ def test_bad_arguments_are_refused(kwargs, message):
 def test_no_pair_on_any_draw_is_refused():
     with pytest.raises(MazeError, match=r"no 'rooms' map of shape 5x5 with a start and goal more than 50 apart"):
         random_maze((5, 5), "rooms", 0, min_separation=50.0)
+
+
+# ---------------------------------------------------------------------- the new families
+NEW_SHAPES = [(5, 5), (8, 13), (24, 24), (40, 40)]
+
+
+def not_three_wide(walls: np.ndarray, width: int = 3) -> np.ndarray:
+    """The free cells a ``width x width`` square of free cells inside the map cannot reach, ``(h, w)`` bool; all of
+    them where the squares that fit are not one region (moving a square a cell at a time, it cannot go from one
+    to another: a passage narrower than ``width`` lies between, e.g. two squares that meet at a corner).
+
+    Where this flags nothing and [`narrow_cells`][] nothing either, every passage is ``width`` or more wide."""
+    free = ~np.asarray(walls, dtype=bool)
+    h, w = free.shape
+    s = np.zeros((h + 1, w + 1), dtype=int)
+    s[1:, 1:] = free.cumsum(0).cumsum(1)
+    k = width
+    fits = (s[k:, k:] - s[:-k, k:] - s[k:, :-k] + s[:-k, :-k]) == k * k  # by the square's top-left cell
+    reached = np.zeros_like(free)
+    for di in range(k):
+        for dj in range(k):
+            reached[di:di + fits.shape[0], dj:dj + fits.shape[1]] |= fits
+    if ndimage.label(fits)[1] > 1:
+        return free
+    return free & ~reached
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        # a 2-wide corridor between two rooms
+        """
+        ....#....
+        ....#....
+        .........
+        .........
+        ....#....
+        ....#....
+        """,
+        # a 2-wide gap between a block and the map edge
+        """
+        ........
+        ........
+        ........
+        ........
+        ...##...
+        ........
+        ........
+        """,
+        # two rooms that meet at a corner only (a diagonal pinch: no wall cell on either side of the free ones)
+        """
+        ...####
+        ...####
+        .......
+        ###....
+        ###....
+        ###....
+        """,
+    ],
+)
+def test_the_three_wide_check_flags_narrower_passages(text):
+    walls = Maze.from_ascii(text, start=(0.5, 0.5), goal=(0.5, 0.5)).walls
+    assert not_three_wide(walls).any()
+
+
+def test_the_three_wide_check_passes_three_wide_passages():
+    text = """
+    ...#.....
+    ...#.....
+    .........
+    .........
+    .........
+    ...#...##
+    ...#.....
+    ...#.....
+    ...#.....
+    """
+    walls = Maze.from_ascii(text, start=(0.5, 0.5), goal=(0.5, 0.5)).walls
+    assert not not_three_wide(walls).any() and not narrow_cells(walls).any()
+
+
+@pytest.mark.parametrize("family", NEW_FAMILIES)
+def test_new_families_are_one_region_with_passages_three_wide(family):
+    for maze in maps([family], shapes=NEW_SHAPES + [(5, 13), (7, 16), (20, 7), (31, 23), (64, 64)], seeds=range(8)):
+        assert maze.regions().max() == 0, f"{maze.name}\n{maze.to_ascii()}"
+        assert not narrow_cells(maze.walls).any(), f"{maze.name}\n{maze.to_ascii()}"
+        assert not not_three_wide(maze.walls).any(), f"{maze.name}\n{maze.to_ascii()}"
+        maze.check_point(maze.start, what="start", radius=RADIUS)
+        maze.check_point(maze.goal, what="goal", radius=RADIUS)
+        assert math.dist(maze.start, maze.goal) >= 3.0 and maze.name.startswith(family)
+
+
+def test_the_old_families_keep_three_wide_passages_too():
+    # the check the new families are held to, on the old corridors and blocks (rooms may be 2 wide on small maps)
+    for maze in maps(["corridors", "blocks"], shapes=[(8, 13), (24, 24)], seeds=range(4)):
+        assert not not_three_wide(maze.walls).any(), f"{maze.name}\n{maze.to_ascii()}"
+
+
+@pytest.mark.parametrize("family", NEW_FAMILIES)
+def test_new_families_same_seed_same_map(family):
+    for shape in NEW_SHAPES:
+        for seed in (0, 7):
+            a, b = random_maze(shape, family, seed), random_maze(shape, family, seed)
+            c = random_maze(shape, family, np.random.default_rng(seed))
+            for other in (b, c):
+                assert np.array_equal(a.walls, other.walls) and a.start == other.start and a.goal == other.goal
+
+
+@pytest.mark.parametrize("family", NEW_FAMILIES)
+def test_new_families_different_seeds_give_different_maps(family):
+    # a 5 x 5 map has no room for a turn, a piece or a pillar 3 cells from the next wall: open, each family's
+    # simplest version (only its start and goal differ); the larger ones vary
+    for shape, least in (((5, 5), 1), ((8, 13), 4), ((24, 24), 15), ((40, 40), 15)):
+        drawn = [random_maze(shape, family, seed) for seed in range(20)]
+        assert len({m.walls.tobytes() for m in drawn}) >= least, shape
+        assert len({m.start for m in drawn}) == 20
+    assert not random_maze((5, 5), family, 0).walls.any()
+
+
+def test_the_old_families_draw_what_they_drew():
+    # FAMILIES is the default of the training env and of shipped policies' metadata: adding families changed none
+    # of their draws (the digest of these maps, starts and goals as the module drew them before the new families)
+    assert FAMILIES == ("rooms", "blocks", "corridors") and ALL_FAMILIES == FAMILIES + NEW_FAMILIES
+    h = hashlib.sha256()
+    for family in FAMILIES:
+        for shape in ((5, 5), (12, 12), (9, 17), (40, 40)):
+            for seed in range(5):
+                m = random_maze(shape, family, seed)
+                h.update(m.walls.tobytes())
+                h.update(f"{m.start[0]:.9f},{m.start[1]:.9f},{m.goal[0]:.9f},{m.goal[1]:.9f}".encode())
+    assert h.hexdigest() == "a5828cd2c2031d517f2e6dfc34a6889284b0e96d7ad15a4797e33cf117c6c7c8"
+
+
+@pytest.mark.parametrize("family", ["spiral", "serpentine"])
+def test_spiral_and_serpentine_routes_are_long(family):
+    ratios = []
+    for seed in range(12):
+        maze = random_maze((24, 24), family, seed)
+        route = Route(maze, maze.goal)
+        length = route.geodesic_one(*maze.start)
+        ratios.append(length / math.dist(maze.start, maze.goal))
+        # the start and the goal at the two ends: the route is (nearly) the longest one on the map
+        assert length >= 0.9 * route.distance[np.isfinite(route.distance)].max(), maze.to_ascii()
+    assert np.mean(ratios) >= 2.0 * (2 if family == "spiral" else 1)
+
+
+def test_spirals_wind_more_on_larger_maps():
+    def turns(maze):  # the corners the wall line makes (cells of wall with a wall neighbour across rows and columns)
+        w = np.pad(maze.walls, 1)
+        up, down, left, right = w[:-2, 1:-1], w[2:, 1:-1], w[1:-1, :-2], w[1:-1, 2:]
+        return int((maze.walls & (up | down) & (left | right)).sum())
+
+    for seed in range(6):
+        small, large = random_maze((8, 13), "spiral", seed), random_maze((40, 40), "spiral", seed)
+        assert turns(small) <= 2 and turns(large) >= 15
+        assert Route(large, large.goal).geodesic_one(*large.start) >= 300  # 10 x 10 corridor nodes, one after another
+        w = large.walls
+        assert not (w[:-1, :-1] & w[1:, :-1] & w[:-1, 1:] & w[1:, 1:]).any()  # walls 1 cell thick
+        assert ndimage.label(w, structure=np.ones((3, 3)))[1] == 1  # one wall line
+
+
+def test_spirals_turn_both_ways_and_serpentines_run_both_ways():
+    turns = set()
+    for seed in range(40):
+        maze = random_maze((24, 24), "spiral", seed)
+        outer, inner = (maze.start, maze.goal) if math.dist(maze.start, (12, 12)) > math.dist(maze.goal, (12, 12)) \
+            else (maze.goal, maze.start)
+        ahead = np.subtract(Route(maze, inner).waypoint(*outer), outer)  # the way the route leaves the outer end
+        out = np.subtract(outer, (12, 12))
+        turns.add(float(np.sign(out[0] * ahead[1] - out[1] * ahead[0])))  # clockwise or counter-clockwise
+    assert turns == {-1.0, 1.0}
+    axes = set()
+    for seed in range(20):
+        walls = random_maze((24, 24), "serpentine", seed).walls
+        full_rows, full_cols = walls.sum(1) >= 24 - 4, walls.sum(0) >= 24 - 4
+        assert full_rows.any() != full_cols.any()  # wall lines across the rows or across the columns
+        lines = walls[full_rows] if full_rows.any() else walls.T[full_cols]
+        assert len(lines) >= 4 and lines.sum() == walls.sum()  # nothing but the lines
+        gaps_right = [bool(not line[-1]) for line in lines]  # each line's gap at the right end or the left
+        assert all(a != b for a, b in zip(gaps_right, gaps_right[1:]))  # the turn gaps alternate ends
+        axes.add(bool(full_rows.any()))
+    assert axes == {True, False}
+
+
+def test_l_walls_are_thin_bent_pieces_apart():
+    kinds = set()
+    for maze in maps(["l_walls"], shapes=[(12, 12), (24, 24), (40, 40)], seeds=range(10)):
+        w = maze.walls
+        edge = np.zeros_like(w)
+        edge[[0, -1], :] = edge[:, [0, -1]] = True
+        labels, n = ndimage.label(w, structure=np.ones((3, 3)))
+        assert n >= 1, maze.to_ascii()
+        for k, box in enumerate(ndimage.find_objects(labels), 1):
+            piece = labels[box] == k
+            # the arms: full sides of the piece's box, 2 for an L (one across, one along) and 3 for a U, and
+            # nothing else
+            sides = [(0, slice(None)), (-1, slice(None)), (slice(None), 0), (slice(None), -1)]
+            arms = [side for side in sides if piece[side].all()]
+            drawn = np.zeros_like(piece)
+            for side in arms:
+                drawn[side] = True
+            assert (drawn == piece).all() and min(piece.shape) >= 2, maze.to_ascii()
+            assert len(arms) == 3 or (len(arms) == 2 and piece.sum() == sum(piece.shape) - 1), maze.to_ascii()
+            assert max(piece.shape) <= max(mazegen.ARM_LENGTHS[1], mazegen.U_BASES[1])
+            kinds.add(len(arms))
+            # no other piece within BLOCK_GAP cells (Chebyshev), and the map edge touched at one cell at most
+            grown = ndimage.binary_dilation(labels == k, structure=np.ones((3, 3)), iterations=mazegen.BLOCK_GAP)
+            assert set(np.unique(labels[grown]).tolist()) <= {0, k}, maze.to_ascii()
+            assert (edge & (labels == k)).sum() <= 1, maze.to_ascii()
+    assert kinds == {2, 3}  # both Ls and Us
+
+
+def test_pillars_are_a_lattice_of_equal_squares():
+    sizes, removed = set(), set()
+    for maze in maps(["pillars"], shapes=[(12, 12), (24, 24), (40, 40)], seeds=range(10)):
+        labels, n = ndimage.label(maze.walls, structure=np.ones((3, 3)))
+        boxes = ndimage.find_objects(labels)
+        side = {labels[b].shape for b in boxes}
+        assert len(side) == 1 and all((labels[b] > 0).all() for b in boxes)  # full squares, all of one size
+        (sq,) = side
+        assert sq[0] == sq[1] and sq[0] in mazegen.PILLAR_SIZES
+        rows, cols = {b[0].start for b in boxes}, {b[1].start for b in boxes}
+        removed.add(n < len(rows) * len(cols))
+        assert n <= len(rows) * len(cols)  # on the lattice of their rows and columns
+        gaps = np.diff(sorted(rows)).tolist() + np.diff(sorted(cols)).tolist()
+        assert min(gaps, default=99) >= sq[0] + 3  # 3 free cells or more between two
+        h, w = maze.shape
+        assert min(rows) >= 3 and min(cols) >= 3 and max(rows) + sq[0] <= h - 3 and max(cols) + sq[0] <= w - 3
+        sizes.add(sq[0])
+    assert sizes == {1, 2} and removed == {True, False}
+
+
+def test_an_env_draws_spirals():
+    import gymnasium as gym
+
+    from mjrisk.envs.random_maze import check_families
+
+    env = gym.make("mjrisk/RandomMaze-Point-v0", maze_families=["spiral"], maze_size=[24, 24])
+    try:
+        for seed in (0, 1):
+            obs, _ = env.reset(seed=seed)
+            maze = env.unwrapped.maze
+            assert maze.name == "spiral-24x24" and np.isfinite(obs).all()
+            for _ in range(5):
+                obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+                assert np.isfinite(obs).all() and np.isfinite(reward)
+    finally:
+        env.close()
+    assert check_families(["pillars", "rooms"]) == ("pillars", "rooms")
+    with pytest.raises(ValueError, match="maze_families must be a non-empty list of rooms, .*, pillars"):
+        check_families(["caves"])

@@ -22,7 +22,7 @@ import numpy as np
 
 from mjrisk.envs.env import MazeEnv
 from mjrisk.sim.maze import MAX_SIDE, Maze, as_maze
-from mjrisk.sim.mazegen import FAMILIES, random_maze
+from mjrisk.sim.mazegen import ALL_FAMILIES, FAMILIES, random_maze
 from mjrisk.sim.perception import DEFAULT_LOOKAHEAD, DEFAULT_RANGE, DEFAULT_RAYS, Lidar, Route
 from mjrisk.sim.scene import WALL_HEIGHT
 from mjrisk.sim.slots import SlotScenes
@@ -47,8 +47,8 @@ def check_size(size) -> tuple[int, int]:
 def check_families(families) -> tuple[str, ...]:
     if isinstance(families, str):
         families = (families,)
-    if not (isinstance(families, (tuple, list)) and families and all(f in FAMILIES for f in families)):
-        raise ValueError(f"maze_families must be a non-empty list of {', '.join(FAMILIES)}, got {families!r}")
+    if not (isinstance(families, (tuple, list)) and families and all(f in ALL_FAMILIES for f in families)):
+        raise ValueError(f"maze_families must be a non-empty list of {', '.join(ALL_FAMILIES)}, got {families!r}")
     return tuple(families)
 
 
@@ -73,7 +73,9 @@ class RandomMazeEnv(MazeEnv):
     Args:
         maze_size: the least and largest side of a drawn map (rows and columns drawn independently), or one side
             (default `DEFAULT_SIZE`; not with ``maze``, which keeps one map).
-        maze_families: the [`mjrisk.sim.mazegen`][] families drawn from, uniformly (default all).
+        maze_families: the [`mjrisk.sim.mazegen`][] families drawn from, uniformly (default the three of
+            `FAMILIES`, what the shipped policies were trained on; `ALL_FAMILIES` adds spirals, serpentines, L walls
+            and pillars).
         maze: one map for every episode (a [`Maze`][mjrisk.sim.maze.Maze] or ASCII text) instead of drawn ones.
         maze_map, start, goal: the same as ASCII text, with its start and goal where it has no ``S`` / ``G`` (how
             a config's ``maze_map`` reaches this env: a perceiving policy trained on one map).

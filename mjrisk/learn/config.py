@@ -52,7 +52,8 @@ class TrainConfig:
     """``mjrisk/RandomMaze-*-v0``: the least and the largest side ``[lo, hi]`` of the maps drawn (empty: the env's
     default, `mjrisk.envs.random_maze.DEFAULT_SIZE`)."""
     maze_families: tuple[str, ...] = ()
-    """``mjrisk/RandomMaze-*-v0``: the [`mjrisk.sim.mazegen`][] families the maps are drawn from (empty: all)."""
+    """``mjrisk/RandomMaze-*-v0``: the [`mjrisk.sim.mazegen`][] families the maps are drawn from (empty: the three
+    of `FAMILIES`; any of `ALL_FAMILIES`)."""
     movers: tuple[dict, ...] = ()
     """Moving obstacles of every episode: ``[[movers]]`` tables (kind, shape, sizes, speeds, noise:
     `mjrisk.sim.movers.movers_from_config`), placed anew at each reset, seen through the rays and the tracker.
