@@ -9,6 +9,7 @@ nav:
   - Training: training.md
   - Certified planning: certified-planning.md
   - Moving obstacles: movers.md
+  - The classical planner: classical.md
   - Evaluation, IRA, reproduction: evaluation.md
   - Speed: speed.md
   - API reference: api.md

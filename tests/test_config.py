@@ -67,7 +67,17 @@ def test_all_shipped_configs_are_tested():
         "one_obstacle_lambda100", "one_obstacle_lagrangian", "one_obstacle_swept", "two_rooms_dubins_lagrangian",
         "two_rooms_dubins_swept", "one_obstacle_dual", "one_obstacle_swept_dual", "two_rooms_dubins_dual",
         "two_rooms_dubins_swept_dual", "two_rooms_dubins_swept_dual_warm", "random_maze_point",
-        "one_obstacle_random_goal", "random_maze_dubins", "one_obstacle_random_goal_warm", "random_maze_point_movers"}
+        "one_obstacle_random_goal", "random_maze_dubins", "one_obstacle_random_goal_warm", "random_maze_point_movers",
+        "random_maze_point_all"}
+
+
+def test_the_all_families_config_is_the_map_conditioned_one_on_every_family():
+    from mjrisk.sim.mazegen import ALL_FAMILIES
+
+    c = TrainConfig.load(resolve_config("random_maze_point_all"))
+    general = TrainConfig.load(resolve_config("random_maze_point"))
+    assert tuple(c.maze_families) == ALL_FAMILIES and tuple(c.maze_size) == (8, 24)
+    assert c.replace(maze_families=general.maze_families, maze_size=general.maze_size) == general
 
 
 def test_the_movers_config_is_the_map_conditioned_one_among_movers():

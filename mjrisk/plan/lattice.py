@@ -21,8 +21,9 @@ best lattice path that keeps the bound could be, at most. Where even the least-r
 bound, the answer is "no certified plan" with that path's risk.
 
 Every returned path is checked by code apart from the search before it is presented as certified: its states
-re-scored by [`mjrisk.experiments.evaluation.score_path`][] (exact state risk <= Delta), and its segments
-sampled densely against the map with [`Maze.disc_collides`][mjrisk.sim.maze.Maze.disc_collides] (no touch).
+re-scored as [`mjrisk.experiments.evaluation.score_path`][] scores every planner's path (exact state risk <= Delta,
+by the shared `immediate_risk`), and its segments sampled densely against the map with
+[`Maze.disc_collides`][mjrisk.sim.maze.Maze.disc_collides] (no touch).
 The plan is a [`Plan`][mjrisk.plan.planner.Plan] with ``measure="state"``, executed open loop (``actions``:
 the velocity of each step) or tracked, as IRA's waypoints are.
 
@@ -282,21 +283,25 @@ def _shortcut(positions: np.ndarray, lat: _Lattice, budget: float, in_goal) -> n
 
 def _check(maze: Maze, positions: np.ndarray, delta: float, goal, goal_radius: float, sigma: float,
            radius: float) -> tuple[np.ndarray, str, str]:
-    """The path re-scored apart from the search: the one scorer's exact state risk, and a dense touch check."""
-    from mjrisk.experiments.evaluation import score_path
+    """The path re-scored apart from the search, the way `score_path` scores every planner's path: the states up
+    to the first inside the goal circle, their exact risk by the shared scorer (`immediate_risk`), and a dense
+    touch check of every segment."""
+    from mjrisk.plan.paths import goal_entry
     from mjrisk.risk.state import immediate_risk
 
-    scored = score_path(maze, positions, goal=goal, goal_radius=goal_radius, sigma=sigma, radius=radius)
-    risks = immediate_risk(maze, positions[1:int(scored["steps"]) + 1], sigma=sigma, radius=radius)
+    entry = goal_entry(positions, goal, goal_radius)
+    end = entry[0] if entry is not None else len(positions) - 1
+    risks = immediate_risk(maze, positions[1:end + 1], sigma=sigma, radius=radius) if end > 0 else np.zeros(0)
     seg = np.diff(positions, axis=0)
     n = max(2, int(math.ceil(CHECK_DENSITY * float(np.abs(seg).max(initial=0.0)))) + 1)
     dense = (positions[:-1, None, :] + np.linspace(0.0, 1.0, n)[None, :, None] * seg[:, None, :]).reshape(-1, 2)
     if maze.disc_collides(dense, radius).any():
         return risks, NOT_CERTIFIED, "the re-check found a segment that touches a wall"
-    if not scored["success"]:
+    if entry is None:
         return risks, NOT_CERTIFIED, "the re-check found that the path does not enter the goal circle"
-    if scored["risk"] > delta:
-        return risks, NOT_CERTIFIED, f"the re-scored state risk {scored['risk']:.4g} is over Delta {delta:g}"
+    risk = execution_risk(risks)
+    if risk > delta:
+        return risks, NOT_CERTIFIED, f"the re-scored state risk {risk:.4g} is over Delta {delta:g}"
     return risks, CERTIFIED, ""
 
 
