@@ -211,3 +211,19 @@ def test_a_second_reproduction_into_the_same_folder_is_refused_at_once(tmp_path)
     finally:
         lock.release()
     assert list(tmp_path.iterdir()) == []  # nothing trained, nothing written (the lock gone with its holder)
+
+
+def test_a_reproduction_that_fails_before_writing_leaves_no_folder(tmp_path, monkeypatch):
+    def unreachable(*args, **kwargs):
+        raise ConnectionError("no Ray cluster at 10.0.0.1:6379")  # as a failed --address does
+
+    monkeypatch.setattr(repro, "_reproduce", unreachable)
+    new = tmp_path / "new"
+    with pytest.raises(ConnectionError):
+        repro.reproduce(new, quick=True, ray="10.0.0.1:6379")
+    assert not new.exists()
+    kept = tmp_path / "kept"  # a folder that was there before stays, even empty
+    kept.mkdir()
+    with pytest.raises(ConnectionError):
+        repro.reproduce(kept, quick=True, ray="10.0.0.1:6379")
+    assert kept.is_dir()

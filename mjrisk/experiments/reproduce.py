@@ -313,12 +313,15 @@ def reproduce(out: str | Path, *, quick: bool = False, jobs: int | None = 1, ray
     from mjrisk._io import FolderLock
 
     out = Path(out)
+    made = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     lock = FolderLock(out)  # one writer of the tables and figures (each run's trainer locks its own folder)
     try:
         return _reproduce(out, quick, jobs, ray)
     finally:
         lock.release()
+        if made and not any(out.iterdir()):  # a run that failed before writing anything leaves no folder behind
+            out.rmdir()
 
 
 def _reproduce(out: Path, quick: bool, jobs: int | None, ray: str | None) -> Path:
