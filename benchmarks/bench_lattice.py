@@ -12,7 +12,9 @@ held-out maps of every family, and its cost as the map grows.
    (``ceil(route) + 3`` waypoints, 10 to 40, ``--ira-time-limit`` per MILP). Every certified plan is re-scored
    here by [`mjrisk.experiments.evaluation.score_path`][] (exact paper-way state risk <= Delta, goal reached);
    IRA's by the same code. Risk measure of every figure: state (paper-way ``1 - prod(1 - r_b)``, exact ``r_b``).
-3. Cost: the lattice planner on rooms maps of sides ``--cost-sides`` at Delta `COST_DELTA` (nodes, moves,
+3. Large maps: ``--large-per-family`` maps of each family at 40 x 40 (a stream of their own), Delta 0.2, the learned
+   planner given no ``max_steps`` (its horizon from the route), beside the lattice planner.
+4. Cost: the lattice planner on rooms maps of sides ``--cost-sides`` at Delta `COST_DELTA` (nodes, moves,
    searches, the lattice's build and search times, time per Dijkstra, the whole call's median of ``--repeats``).
 
 Targets (issue 35): the lattice planner plans on >= 99 % of the (map, Delta) pairs where any planner's certified
@@ -50,6 +52,8 @@ RESULTS = Path(__file__).resolve().parent.parent / "results" / "lattice.json"
 LATTICE_STREAM = 0x6C617474  # "latt": this benchmark's maps, drawn by nothing else
 DELTAS = (0.05, 0.1, 0.2, 0.3)
 SIGMA, RADIUS, GOAL_RADIUS = 0.5, 0.1, 1.2
+#: The large maps (issue 35: 40 x 40 plans without an argument), from a stream of their own, at one bound.
+LARGE_SIDE, LARGE_DELTA, LARGE_STREAM = 40, 0.2, 40
 #: The bound of the cost rows: tight enough that the multiplier search runs on most maps.
 COST_DELTA = 0.02
 
@@ -64,10 +68,10 @@ def rate(flags: list[bool]) -> dict:
     return {"k": k, "n": n, "rate": k / n, "ci95": [lo, hi]}
 
 
-def held_out_maps(per_family: int, sizes: tuple[int, int]):
+def held_out_maps(per_family: int, sizes: tuple[int, int], stream: int = 0):
     for f, family in enumerate(ALL_FAMILIES):
         for i in range(per_family):
-            rng = np.random.default_rng([LATTICE_STREAM, f, i])
+            rng = np.random.default_rng([LATTICE_STREAM, stream, f, i] if stream else [LATTICE_STREAM, f, i])
             side = int(rng.integers(sizes[0], sizes[1] + 1))
             yield family, i, random_maze((side, side), family, rng, name=f"{family}-{i}")
 
@@ -178,6 +182,8 @@ def main() -> None:
     parser.add_argument("--ira-time-limit", type=float, default=5.0)
     parser.add_argument("--cost-sides", type=int, nargs="+", default=[8, 16, 24, 32, 40, 64])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--large-per-family", type=int, default=2,
+                        help="maps of each family at 40 x 40 (no max_steps given: the horizon follows the route)")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", type=output_file, default=RESULTS)
     args = parser.parse_args()
@@ -199,6 +205,16 @@ def main() -> None:
               f"{sum(r['learned_certified'] for r in rows[-len(args.deltas):])}/{len(args.deltas)}, IRA "
               f"{sum(r.get('ira_ok', False) for r in rows[-len(args.deltas):])}/{len(args.deltas)}",
               file=sys.stderr, flush=True)
+    large = []
+    for family, i, maze in held_out_maps(args.large_per_family, (LARGE_SIDE, LARGE_SIDE), stream=LARGE_STREAM):
+        row = {"family": family, "map_index": i, "shape": list(maze.shape), "delta": LARGE_DELTA,
+               "map": maze.to_ascii()}
+        row |= run_lattice(maze, LARGE_DELTA) | run_learned(planner, maze, LARGE_DELTA)
+        row["learned_horizon"] = planner.horizon()
+        large.append(row)
+        print(f"[{time.perf_counter() - t_start:7.1f}s] {maze.name} {maze.shape} at Delta {LARGE_DELTA}: lattice "
+              f"{row['lattice_certified']}, learned {row['learned_certified']} ({row['learned_reason']})",
+              file=sys.stderr, flush=True)
     summary = summarise(rows)
     s = summary["all"]
     trained = [f for f in ALL_FAMILIES if f in FAMILIES]
@@ -211,6 +227,14 @@ def main() -> None:
         "seed_stream": LATTICE_STREAM, "summary": summary, "cost": cost(args.cost_sides, args.repeats),
         "rows": rows, "wall_time_s": time.perf_counter() - t_start,
     }
+    if large:
+        where = [r for r in large if r["lattice_certified"]]
+        result["large_maps"] = {
+            "side": LARGE_SIDE, "delta": LARGE_DELTA, "maps": len(large),
+            "lattice_certified": rate([r["lattice_certified"] for r in large]),
+            "learned_where_lattice": rate([bool(r.get("learned_within")) for r in where]),
+            "learned_step_limit_reached": sum("step limit reached" in r["learned_reason"] for r in large),
+            "rows": large}
     speed = s["lattice_time_median_s"] / s["learned_time_median_s"]
     result["targets"] = {
         "lattice_plans_where_any_certified": {"target": ">= 0.99", "measured": s["lattice_where_any"],
@@ -227,6 +251,11 @@ def main() -> None:
         "learned_faster_than_lattice": {"target": ">= 10x (median planning time)", "measured": speed,
                                         "met": speed >= 10.0},
     }
+    if large:
+        big = result["large_maps"]["learned_where_lattice"]
+        result["targets"]["large_maps_learned_where_lattice"] = {
+            "target": f"{LARGE_SIDE} x {LARGE_SIDE} maps plan without an argument and certify where the lattice does",
+            "measured": big, "met": big["n"] > 0 and big["k"] == big["n"]}
     finish(result, args.out)
 
 
