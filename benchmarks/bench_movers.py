@@ -316,8 +316,9 @@ def main() -> None:
     share = summary["certified_closed_loop"]["rate"]
     result = {
         "command": "python benchmarks/bench_movers.py " + " ".join(
+            f"--{k.replace('_', '-')}" if v is True else
             f"--{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, list) else v}"
-            for k, v in vars(args).items() if k != "out") + f" --out {args.out}",
+            for k, v in vars(args).items() if k != "out" and v is not False) + f" --out {args.out}",
         "machine": {"platform": platform.platform(), "python": platform.python_version()},
         "policy": args.policy, "risk_measure": "closed loop: touches of walls and movers during each step, vehicle "
         "noise 0.5 per axis and step, movers' motion drawn from their models", "summary": summary,
