@@ -176,6 +176,23 @@ def _segments_hit_boxes(p: np.ndarray, q: np.ndarray, boxes: np.ndarray) -> np.n
     return hit
 
 
+def checked(maze, delta, start, goal, goal_radius, sigma, radius, cells_per_step) -> tuple:
+    """A lattice planner's arguments, each checked (a ``ValueError`` or ``MazeError`` naming it): ``(maze with its
+    start and goal, delta, goal_radius, sigma, radius)``."""
+    maze = as_maze(maze, "maze", start=start, goal=goal)
+    delta = check_unit(delta, "delta", "the risk bound")
+    goal_radius = PointMass.default_goal_radius if goal_radius is None else goal_radius
+    if not (isinstance(goal_radius, (int, float)) and not isinstance(goal_radius, bool)
+            and math.isfinite(goal_radius) and goal_radius > 0.0):
+        raise ValueError(f"goal_radius must be a positive finite number, got {goal_radius!r}")
+    sigma, radius = check_sigma(sigma), check_radius(radius)
+    if isinstance(cells_per_step, bool) or not isinstance(cells_per_step, (int, np.integer)) \
+            or not 1 <= cells_per_step <= 8:
+        raise ValueError(f"cells_per_step must be an integer in [1, 8], got {cells_per_step!r}")
+    maze.check_point(as_point(maze.start, "start"), what="start", radius=radius)
+    return maze, delta, float(goal_radius), sigma, radius
+
+
 def plan_lattice(maze: Maze | str, delta: float, *, start=None, goal=None, goal_radius: float | None = None,
                  sigma: float = DEFAULT_SIGMA, radius: float = DEFAULT_RADIUS,
                  cells_per_step: int = DEFAULT_CELLS_PER_STEP, smooth: bool = True,
@@ -192,18 +209,9 @@ def plan_lattice(maze: Maze | str, delta: float, *, start=None, goal=None, goal_
     instead of the shortest within ``delta`` (still certified only where it keeps ``delta``; the most careful try
     of a closed-loop search, [`mjrisk.plan.tracked`][])."""
     t0 = time.perf_counter()
-    maze = as_maze(maze, "maze", start=start, goal=goal)
-    delta = check_unit(delta, "delta", "the risk bound")
-    start, goal = as_point(maze.start, "start"), as_point(maze.goal, "goal")
-    goal_radius = PointMass.default_goal_radius if goal_radius is None else goal_radius
-    if not (isinstance(goal_radius, (int, float)) and not isinstance(goal_radius, bool)
-            and math.isfinite(goal_radius) and goal_radius > 0.0):
-        raise ValueError(f"goal_radius must be a positive finite number, got {goal_radius!r}")
-    sigma, radius = check_sigma(sigma), check_radius(radius)
-    if isinstance(cells_per_step, bool) or not isinstance(cells_per_step, (int, np.integer)) \
-            or not 1 <= cells_per_step <= 8:
-        raise ValueError(f"cells_per_step must be an integer in [1, 8], got {cells_per_step!r}")
-    maze.check_point(start, what="start", radius=radius)
+    maze, delta, goal_radius, sigma, radius = checked(maze, delta, start, goal, goal_radius, sigma, radius,
+                                                      cells_per_step)
+    start, goal = maze.start, maze.goal
     lat = _Lattice(maze, start, spacing=1.0 / int(cells_per_step), reach=int(cells_per_step), radius=radius,
                    sigma=sigma)
     built = time.perf_counter()

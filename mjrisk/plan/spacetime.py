@@ -23,17 +23,15 @@ import time
 
 import numpy as np
 
-from mjrisk._io import check_unit
 from mjrisk.limits import MAX_STEPS
 from mjrisk.plan.certify import CERTIFIED, NOT_CERTIFIED
-from mjrisk.plan.lattice import DEFAULT_CELLS_PER_STEP, LatticePlan, MultiplierSearch, _Lattice
+from mjrisk.plan.lattice import DEFAULT_CELLS_PER_STEP, LatticePlan, MultiplierSearch, _Lattice, checked
 from mjrisk.plan.planner import Plan
 from mjrisk.plan.routes import planning_horizon, route_length
 from mjrisk.risk.movers import MoverRisk, predicted_risks
-from mjrisk.risk.state import DEFAULT_SIGMA, ExactRisk, check_radius, check_sigma, execution_risk
-from mjrisk.sim.maze import MazeError, as_maze, as_point
+from mjrisk.risk.state import DEFAULT_SIGMA, ExactRisk, execution_risk
+from mjrisk.sim.maze import MazeError
 from mjrisk.sim.scene import DEFAULT_RADIUS
-from mjrisk.sim.vehicles import PointMass
 
 
 class _SpaceTime:
@@ -136,27 +134,18 @@ def plan_spacetime(maze, delta: float, movers, *, start=None, goal=None, goal_ra
     from mjrisk.sim.movers import Movers
 
     t0 = time.perf_counter()
-    maze = as_maze(maze, "maze", start=start, goal=goal)
-    delta = check_unit(delta, "delta", "the risk bound")
     if not isinstance(movers, Movers):
         raise TypeError(f"movers must be a placed mjrisk.sim.movers.Movers, got {type(movers).__name__}")
+    maze, delta, goal_radius, sigma, radius = checked(maze, delta, start, goal, goal_radius, sigma, radius,
+                                                      cells_per_step)
     if movers.maze is None or not np.array_equal(movers.maze.walls, maze.walls):
         raise ValueError("movers: placed on another map than the one planned on")
-    start, goal = as_point(maze.start, "start"), as_point(maze.goal, "goal")
-    goal_radius = PointMass.default_goal_radius if goal_radius is None else goal_radius
-    if not (isinstance(goal_radius, (int, float)) and not isinstance(goal_radius, bool)
-            and math.isfinite(goal_radius) and goal_radius > 0.0):
-        raise ValueError(f"goal_radius must be a positive finite number, got {goal_radius!r}")
-    sigma, radius = check_sigma(sigma), check_radius(radius)
-    if isinstance(cells_per_step, bool) or not isinstance(cells_per_step, (int, np.integer)) \
-            or not 1 <= cells_per_step <= 8:
-        raise ValueError(f"cells_per_step must be an integer in [1, 8], got {cells_per_step!r}")
+    start, goal = maze.start, maze.goal
     if route_length(maze, start, goal) == math.inf:
         raise MazeError(f"maze {maze.name!r}: walls separate the start {start} from the goal {goal}")
     horizon = planning_horizon(maze, start, goal) if horizon is None else horizon
     if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or not 1 <= horizon <= MAX_STEPS:
         raise ValueError(f"horizon must be an integer in [1, {MAX_STEPS:,}], got {horizon!r}")
-    maze.check_point(start, what="start", radius=radius)
     lat = _Lattice(maze, start, spacing=1.0 / int(cells_per_step), reach=int(cells_per_step), radius=radius,
                    sigma=sigma)
     walls = ExactRisk(maze, radius=radius, sigma=sigma)
