@@ -195,3 +195,118 @@ def test_the_env_risk_is_the_closed_form_of_mjrisk_risk_movers():
         assert info["risk_movers"] == pytest.approx(float(movers.sum()), rel=1e-12, abs=1e-15)
         assert info["risk_walls"] == pytest.approx(float(walls[0]), rel=1e-9, abs=1e-12)
         assert info["risk"] == pytest.approx(float(total[0]), rel=1e-9, abs=1e-12)
+
+
+# ---------------------------------------------------------------------- the per-step fast paths against references
+def _reference_risk(x, y, positions, specs, radius, variance):
+    """The movers' part of the risk as the env first computed it (a loop over the movers with the closed forms of
+    mjrisk.risk.movers), to hold the fused per-step pass to it bitwise."""
+    import math
+
+    from mjrisk.envs.movers import RISK_CUTOFF_SIGMAS
+    from mjrisk.risk.movers import box_touch_one, disc_touch_one
+    total, cutoff = 0.0, RISK_CUTOFF_SIGMAS * math.sqrt(variance)
+    for (mx, my), spec in zip(positions, specs):
+        dx, dy = x - mx, y - my
+        dist = math.hypot(dx, dy)
+        if isinstance(spec.shape, Disc):
+            if dist - (radius + spec.shape.radius) <= cutoff:
+                total += disc_touch_one(dist, variance, radius + spec.shape.radius)
+        elif dist - (radius + math.hypot(spec.shape.half_x, spec.shape.half_y)) <= cutoff:
+            total += box_touch_one(dx, dy, variance, spec.shape.half_x + radius, spec.shape.half_y + radius)
+    return total
+
+
+def _reference_features(x, y, positions, velocities, tracked):
+    import math
+    near = sorted((math.hypot(mx - x, my - y), k) for k, (mx, my) in enumerate(positions))[:tracked]
+    out = []
+    for d, k in near:
+        (mx, my), (vx, vy) = positions[k], velocities[k]
+        scale = max(d, 10.0)
+        out += [(mx - x) / scale, (my - y) / scale, vx, vy, 1.0]
+    return np.array(out + [0.0] * (5 * (tracked - len(near))), dtype=np.float32)
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), [("mjrisk/RandomMaze-Point-v0", {}),
+                                                 ("mjrisk/FourRooms-Point-v0", {"process_noise_std": 0.2}),
+                                                 ("mjrisk/RandomMaze-Dubins-v0", {"tracked_movers": 2})])
+def test_each_step_reports_what_the_reference_functions_compute(env_id, kwargs):
+    """The env's movers step on one fused pass (touch, distances, risk, tracker features) and on normals drawn
+    ahead: the same touches, risk and observations bitwise as the reference functions of the closed forms, the
+    touch test and the tracker, step by step, at every reset too."""
+    env = _make(env_id, **kwargs).unwrapped
+    specs, radius, variance = env.movers.specs, env.scene.radius, env._movers.variance
+    disc, sizes = env._movers.disc, env._movers.sizes
+    tracked = env._movers.tracked
+    rng = np.random.default_rng(0)
+    touches = near = 0
+    for seed in range(3):
+        obs, info = env.reset(seed=seed)
+        for _ in range(150):
+            before, p0 = env.movers.positions_one(), tuple(env.position.tolist())
+            obs, _, term, trunc, info = env.step(rng.uniform(-1, 1, 2) * env.action_space.high)
+            after, velocities = env.movers.positions_one(), env.movers.velocities_one()
+            p1 = tuple(env.position.tolist())
+            assert info["mover_collision"] == any(vehicle_touches_one(p0, p1, before, after, disc, sizes, radius))
+            assert info["risk_movers"] == _reference_risk(*p1, after, specs, radius, variance)
+            tracker = _reference_features(*p1, after, velocities, tracked)
+            assert obs[len(obs) - 5 * tracked:].tobytes() == tracker.tobytes()
+            touches += info["mover_collision"]
+            near += info["risk_movers"] > 0.0
+            if term or trunc:
+                obs, info = env.reset()
+                p = tuple(env.position.tolist())
+                assert info["risk_movers"] == _reference_risk(*p, env.movers.positions_one(), specs, radius, variance)
+    assert near > 50 and (touches > 0 or "Dubins" in env_id)
+
+
+def test_the_movers_generator_reads_as_one_draw_a_step():
+    """The env draws its movers' normals many steps at a time; their Generator, as get_state reports it, is where
+    one draw a step (Movers.step) leaves it, and restoring it goes on bitwise."""
+    env = _make("mjrisk/FourRooms-Point-v0").unwrapped
+    env.reset(seed=7)
+    start = env.get_state()["movers"]
+    reference = env.movers.copies(1)
+    rng = np.random.Generator(np.random.PCG64())
+    rng.bit_generator.state = start["rng"]
+    actions = np.random.default_rng(1).uniform(-1, 1, (70, 2))
+    for t, a in enumerate(actions):
+        env.step(a)
+        reference.step(rng)
+        assert env.movers.positions.tobytes() == reference.positions.tobytes()
+        if t in (0, 5, 31, 32, 33, 69):
+            state = env.get_state()
+            assert state["movers"]["rng"] == rng.bit_generator.state
+    resumed = _make("mjrisk/FourRooms-Point-v0").unwrapped
+    resumed.reset(seed=0)
+    resumed.set_state(state)
+    for a in actions[:40]:
+        o1, _, _, _, i1 = env.step(a)
+        o2, _, _, _, i2 = resumed.step(a)
+        assert o1.tobytes() == o2.tobytes() and i1 == i2
+
+
+def test_touching_any_mover_is_any_of_the_touch_tests():
+    """The env's touch test (the relative segment ruled out along an axis first, then the exact test) against
+    vehicle_touches_one of each mover, on moves that graze the reach within a hair on either side."""
+    from mjrisk.sim.mover_touch import touch_shapes, touches_any_one
+    rng = np.random.default_rng(2)
+    disc, sizes, radius = [True, False, True, False], [(0.3, 0.0), (0.25, 0.4), (0.05, 0.0), (0.6, 0.1)], 0.2
+    shapes = touch_shapes(disc, sizes, radius)
+    hits = 0
+    for _ in range(20000):
+        p0 = tuple(rng.uniform(0, 10, 2).tolist())
+        p1 = tuple((np.array(p0) + rng.normal(0, 0.5, 2)).tolist())
+        m0 = [tuple((np.array(p0) + rng.normal(0, 0.8, 2)).tolist()) for _ in disc]
+        m1 = [tuple((np.array(m) + rng.normal(0, 0.2, 2)).tolist()) for m in m0]
+        k = int(rng.integers(4))
+        reach = radius + (sizes[k][0] if disc[k] else sizes[k][1])
+        nudge = rng.choice([-1e-13, 0.0, 1e-13, 1e-7])
+        m0[k] = m1[k] = (p1[0] + rng.choice([-1, 1]) * (reach + nudge), p1[1])  # at the reach along an axis
+        one = [(*m, 0.0, 0.0, None) for m in m1]
+        expected = any(vehicle_touches_one(p0, p1, m0, m1, disc, sizes, radius))
+        assert touches_any_one(p0, p1, m0, m1, shapes, radius) == expected
+        assert touches_any_one(p0, p1, [(*m, 0.0, 0.0, None) for m in m0], one, shapes, radius) == expected
+        hits += expected
+    assert 2000 < hits < 18000

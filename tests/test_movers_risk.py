@@ -337,3 +337,39 @@ def test_bad_input_errors_name_the_argument(call, name):
     with pytest.raises(ValueError, match=name) as err:
         call(exact)
     assert "\n" not in str(err.value)
+
+
+def test_the_scalar_special_functions_are_the_ufuncs_bitwise():
+    """An env's step calls scipy's special functions on Python floats through ``cython_special`` (the ufuncs' own C
+    functions, at a fraction of a ufunc call): the same values bitwise as the ufuncs, edges included."""
+    from scipy.special import chndtr
+
+    from mjrisk.risk.movers import _chndtr_one, _ndtr_one
+
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.uniform(0, 10, 50_000) ** 2, [0.0, 1e-310, 1e-300, 1e3]])
+    nc = np.concatenate([rng.uniform(0, 3000, 50_000) * rng.uniform(0, 1, 50_000) ** 3,
+                         [0.0, 3.0, 2.0, NONCENTRAL_LIMIT]])
+    got = np.array([_chndtr_one(a, 2.0, b) for a, b in zip(x.tolist(), nc.tolist())])
+    assert got.view(np.int64).tolist() == chndtr(x, 2.0, nc).view(np.int64).tolist()
+    z = np.concatenate([rng.standard_normal(50_000) * 12.0, [0.0, -40.0, 40.0, -1e-300]])
+    assert np.array([_ndtr_one(v) for v in z.tolist()]).view(np.int64).tolist() == ndtr(z).view(np.int64).tolist()
+
+
+def test_one_state_forms_are_the_batched_forms():
+    """``disc_touch_one`` and ``box_touch_one`` (an env's per-step closed forms) against the batched forms they
+    mirror, on states near and far, the normal limit of the disc's form included."""
+    from mjrisk.risk.movers import box_touch_one, disc_touch_one
+
+    rng = np.random.default_rng(4)
+    offset = rng.normal(0.0, 2.0, (3000, 2)) * rng.uniform(0, 1, (3000, 1)) ** 2
+    offset[:5] = [[0.0, 0.0], [3e3, 0.0], [0.0, 1e4], [1e-9, 0.0], [0.3, 0.4]]
+    variance = rng.uniform(0.001, 0.5, 3000)
+    reach, half = rng.uniform(0.05, 1.0, 3000), rng.uniform(0.05, 1.0, (3000, 2))
+    disc = disc_touch_probability(offset, variance, reach)
+    box = box_touch_probability(offset, variance, half)
+    for k in range(3000):
+        dx, dy = offset[k].tolist()
+        assert disc_touch_one(float(np.hypot(dx, dy)), float(variance[k]), float(reach[k])) == pytest.approx(
+            float(disc[k]), rel=1e-12, abs=1e-300)
+        assert box_touch_one(dx, dy, float(variance[k]), *half[k].tolist()) == float(box[k])

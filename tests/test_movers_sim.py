@@ -619,3 +619,96 @@ def test_one_copy_steps_on_the_map_of_its_last_reset():
         movers.reset(rng, second)
         runs.append(np.array([movers.step(rng).positions for _ in range(500)]))
     assert runs[0].tobytes() == runs[1].tobytes()
+
+
+def _crowded() -> Maze:
+    """A small map whose free space a few movers fill: placement takes many rounds (the array draws too)."""
+    return Maze.from_ascii("\n".join(["#######", "#.....#", "#.#.#.#", "#.....#", "#######"]), name="crowded",
+                           start=(1.5, 1.5), goal=(3.5, 5.5))
+
+
+@pytest.mark.parametrize("affine", [True, False], ids=["affine-draws", "uniform-draws"])
+def test_one_copy_placement_on_floats_is_the_vectorised_placement(affine, monkeypatch):
+    """A reset of one copy places on floats (`_place_one`): the same positions, velocities and phases bitwise as the
+    vectorised placement, and the Generator left in the same state, on maps from roomy to crowded (many rounds)."""
+    import mjrisk.sim.movers as movers_module
+    monkeypatch.setattr(movers_module, "_UNIFORM_AFFINE", affine and movers_module._UNIFORM_AFFINE)
+    cases = [(maze, _specs_of_kind(kind, maze)) for maze in ONE_COPY_MAZES.values()
+             for kind in ("constant_velocity", "random_walk", "patrol", "mixed")]
+    small = [MoverSpec(Disc(0.2), ConstantVelocity((0.1, 0.4), accel_std=0.05)),
+             MoverSpec(Box(0.2, 0.1), RandomWalk(0.2)), MoverSpec(Disc(0.15), RandomWalk(0.1)),
+             MoverSpec(Box(0.1, 0.25), ConstantVelocity((0.0, 0.3)))]
+    cases.append((_crowded(), small))
+    batches = set()  # the candidates a round drew: 1, 2 (scalar draws), 4 and more (array draws)
+    candidates = movers_module._candidates_one
+    monkeypatch.setattr(movers_module, "_candidates_one",
+                        lambda spec, rng, maze, k: batches.add(k) or candidates(spec, rng, maze, k))
+    for maze, specs in cases:
+        for seed in range(6):
+            runs = []
+            for fast in (True, False):
+                movers, rng = Movers(specs), np.random.default_rng(seed)
+                movers._fast_one = fast
+                try:
+                    state = movers.reset(rng, maze, avoid_radius=0.3)
+                except MoverError as err:
+                    runs.append(str(err))
+                    continue
+                runs.append((state.positions.tobytes(), state.velocities.tobytes(),
+                             [None if s.phase is None else s.phase.tobytes() for s in state.movers],
+                             rng.bit_generator.state))
+            assert runs[0] == runs[1], (maze.name, seed)
+    assert {1, 2, 4, 8} <= batches
+
+
+@pytest.mark.parametrize("few", [0, 1000], ids=["cell-table", "every-box"])
+def test_one_copy_wall_test_finds_its_boxes_either_way(few, monkeypatch):
+    """The float wall test takes a map's boxes from its cell table, or each box where the map has few
+    (`_FEW_BOXES`): the same trajectories bitwise either way, as the vectorised code's."""
+    import mjrisk.sim.movers as movers_module
+    maze = ONE_COPY_MAZES["FourRooms"]
+    specs = _specs_of_kind("mixed", maze)
+    reference, ref_rng = _trajectory(specs, maze, seed=8, steps=1500)
+    monkeypatch.setattr(movers_module, "_FEW_BOXES", few)
+    fast, fast_rng = _trajectory(specs, maze, seed=8, steps=1500, monkeypatch=monkeypatch)
+    assert fast.view(np.int64).tolist() == reference.view(np.int64).tolist() and fast_rng == ref_rng
+
+
+def test_a_free_box_keeps_off_every_wall_and_the_edge():
+    """Every move a mover's free box lets pass untested (both ends inside) is one the exact wall test finds free,
+    for boxes made anywhere: the box of the swept shape keeps off each wall box and the map's edge."""
+    import mjrisk.sim.movers as movers_module
+    rng = np.random.default_rng(5)
+    passed = 0
+    for maze in (*ONE_COPY_MAZES.values(), PINCHES):
+        for shape in (*SHAPES, Disc(0.05), Box(0.45, 0.05)):
+            walls = movers_module._WallsOne(maze, shape)
+            free = movers_module._FreeBox(walls)
+            h, w = maze.shape
+            for x, y in rng.uniform((0, 0), (h, w), (300, 2)).tolist():
+                x0, x1, y0, y1 = free._about(x, y)
+                if not (x0 < x < x1 and y0 < y < y1):
+                    continue
+                ends = rng.uniform((x0, y0), (x1, y1), (20, 2))
+                ends = np.concatenate([ends, [[x0 + 1e-12, y0 + 1e-12], [x1 - 1e-12, y1 - 1e-12]]])
+                for bx, by in ends.tolist():
+                    if x0 < bx < x1 and y0 < by < y1:
+                        assert not walls.sweep(x, y, bx, by)
+                        assert not free.sweep(x, y, bx, by)
+                        passed += 1
+    assert passed > 1000
+
+
+def test_the_c_hypot_and_the_affine_draws_are_numpys():
+    """The float paths' stand-ins for numpy: its hypot (the C library's, through ctypes where it agrees) and, where
+    the probe found them so, its uniform draws as ``lo + (hi - lo) * random()``: bitwise."""
+    import mjrisk.sim.movers as movers_module
+    rng = np.random.default_rng(6)
+    x = rng.standard_normal(100_000) * 10.0 ** rng.integers(-6, 6, 100_000)
+    y = rng.standard_normal(100_000) * 10.0 ** rng.integers(-6, 6, 100_000)
+    got = np.array([movers_module._hypot_exact(a, b) for a, b in zip(x.tolist(), y.tolist())])
+    assert got.view(np.int64).tolist() == np.hypot(x, y).view(np.int64).tolist()
+    if movers_module._UNIFORM_AFFINE:
+        for lo, hi in ((0.0, 2 * math.pi), (0.35, 11.65), (0.2, 7.8), (0.05, 1.2)):
+            a, b = np.random.default_rng(9), np.random.default_rng(9)
+            assert a.uniform(lo, hi, 20_000).tolist() == [lo + (hi - lo) * u for u in b.random(20_000).tolist()]

@@ -270,8 +270,14 @@ class MazeEnv(gym.Env):
             vx, vy = vx + e0 / STEP_DURATION, vy + e1 / STEP_DURATION
         if self.vehicle.yaw is not None:
             self.mover.set_yaw(self.vehicle.yaw)
-        self._x, self._y, collision = self.mover.move_xy(x0, y0, vx, vy, STEP_DURATION)
-        touched_mover = self._movers is not None and self._movers.step((x0, y0), (self._x, self._y))
+        movers = self._movers
+        if movers is None:
+            self._x, self._y, collision = self.mover.move_xy(x0, y0, vx, vy, STEP_DURATION)
+            touched_mover = False
+        else:  # moved first: the vehicle's move ends in the kinematics that places their bodies for the rays
+            movers.advance()
+            self._x, self._y, collision = self.mover.move_xy(x0, y0, vx, vy, STEP_DURATION)
+            touched_mover = movers.touched(x0, y0, self._x, self._y)
         self._path_length += math.hypot(self._x - x0, self._y - y0)
         self._trail.append((self._x, self._y))
         dist = math.hypot(self._x - self._gx, self._y - self._gy)
@@ -490,18 +496,14 @@ class MazeEnv(gym.Env):
         return [self._movers.batch_features(pos, *movers)]
 
     def _info(self, risk: float, collision: bool, dist: float, touched_mover: bool = False) -> dict[str, Any]:
-        info = {
-            "risk": risk,
-            "collision": bool(collision or touched_mover),
-            "distance_to_goal": dist,
-            "path_length": self._path_length,
-            "is_success": dist < self.goal_radius,
-        }
-        if self._movers is not None:  # the parts apart, and their union bound as the risk
-            movers = self._movers.risk(self._x, self._y)
-            info.update(risk=min(1.0, risk + movers), risk_walls=risk, risk_movers=movers,
-                        wall_collision=bool(collision), mover_collision=bool(touched_mover))
-        return info
+        if self._movers is None:
+            return {"risk": risk, "collision": bool(collision or touched_mover), "distance_to_goal": dist,
+                    "path_length": self._path_length, "is_success": dist < self.goal_radius}
+        movers = self._movers.risk(self._x, self._y)  # the parts apart, and their union bound as the risk
+        return {"risk": min(1.0, risk + movers), "collision": bool(collision or touched_mover),
+                "distance_to_goal": dist, "path_length": self._path_length, "is_success": dist < self.goal_radius,
+                "risk_walls": risk, "risk_movers": movers, "wall_collision": bool(collision),
+                "mover_collision": bool(touched_mover)}
 
 
 class CustomMazeEnv(MazeEnv):

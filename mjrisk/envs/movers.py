@@ -23,9 +23,9 @@ import mujoco
 import numpy as np
 
 from mjrisk.limits import MAX_MOVER_SPEED, MAX_MOVERS
-from mjrisk.risk.movers import box_touch_one, disc_touch_one
+from mjrisk.risk.movers import NONCENTRAL_LIMIT, _chndtr_one, box_touch_one, disc_touch_one
 from mjrisk.sim.maze import Maze
-from mjrisk.sim.mover_touch import vehicle_touches_one
+from mjrisk.sim.mover_touch import _origin_distance_one, _touches_box_one, touch_shapes
 from mjrisk.sim.movers import Movers, MoverSpec, MoversState, MoverState, movers_from_config, shape_arrays
 
 #: A tracked mover's offset is seen up to this distance (farther, only its direction), as the goal's.
@@ -37,6 +37,9 @@ DEFAULT_TRACKED = 4
 #: Beyond this many combined standard deviations past touching, a mover's part of the risk is taken as 0 (below
 #: 1e-15: a normal tail at 8 sigma).
 RISK_CUTOFF_SIGMAS = 8.0
+#: Steps of the movers' standard normals drawn at once (one Generator call: the same numbers, in the same order,
+#: as a call per step; [`EnvMovers.get_state`][] reports the Generator as the steps taken left it).
+NOISE_BLOCK = 32
 
 
 def as_movers(value) -> Movers:
@@ -50,7 +53,14 @@ def as_movers(value) -> Movers:
 
 
 class EnvMovers:
-    """The movers of one env and what it reports of them (see the module's docstring)."""
+    """The movers of one env and what it reports of them (see the module's docstring).
+
+    An env's step calls [`advance`][] before it moves the vehicle (the vehicle's move ends in ``mj_kinematics``,
+    which places the movers' bodies for the rays: they touch nothing in MuJoCo, ``contype`` 0), then
+    [`touched`][]; [`step`][] is the two with a kinematics of its own. Everything per step is on Python floats:
+    each mover's ``(x, y, vx, vy, phase)`` of [`mjrisk.sim.movers.MoversState.one`][] as it stands now
+    (``self._one``) and before the step, the distances from the vehicle shared by [`risk`][] and [`features`][] at
+    one position, the mocap bodies written through a flat view of ``data.mocap_pos``."""
 
     def __init__(self, movers, *, radius: float, sigma: float, tracked: int | None = None):
         self.movers = as_movers(movers)
@@ -64,11 +74,38 @@ class EnvMovers:
         self.tracked = int(tracked)
         self.radius, self.variance = float(radius), float(sigma) ** 2
         self._reach = [self.radius + (a if d else math.hypot(a, b)) for d, (a, b) in zip(self.disc, self.sizes)]
+        # Per mover, what risk() adds up: (is_disc, reach, the disc's reach or the box's grown half sizes, and
+        # disc_touch_one's x = (reach / s) ** 2, s = sqrt(variance): a constant of the mover).
+        self._sigma = s = math.sqrt(self.variance)
+        self._risk_shapes = [(d, reach, self.radius + a, a + self.radius, b + self.radius,
+                              ((self.radius + a) / s) ** 2 if s > 0.0 else 0.0)
+                             for d, (a, b), reach in zip(self.disc, self.sizes, self._reach)]
+        self._cutoff = RISK_CUTOFF_SIGMAS * s
+        self._index = tuple(range(self.count))
+        self._all_tracked = self.tracked >= self.count
+        self._track_len = TRACK_FEATURES * self.tracked
+        self._touch_shapes = touch_shapes(self.disc, self.sizes, self.radius)
+        self._pass_shapes = [(k, *t, *r[1:]) for k, (t, r) in enumerate(zip(self._touch_shapes, self._risk_shapes))]
         self._mocap: tuple[int, ...] = ()
         self._model = self._data = None
-        self._pos: list[tuple[float, float]] = []
-        self._vel: list[tuple[float, float]] = []
-        self.trails: list[list[tuple[float, float]]] = []
+        self._flat = None  # data.mocap_pos as one flat view of doubles (None: written through numpy)
+        self._slots: tuple[tuple[int, int], ...] = ()  # (where its body starts in it, mover)
+        self._one: tuple = ()  # each mover's (x, y, vx, vy, phase) now; () before the first reset
+        self._before: tuple = ()  # ... before the last step
+        self._history: list = []  # self._one (or (x, y) pairs) of every step of the episode: the trails
+        self._dist_x = self._dist_y = None  # where the distances self._dist were taken from
+        self._dist: list[float] = []
+        self._pass_x = self._pass_y = None  # where touched() took the movers' risk and features:
+        self._risk = 0.0  # ... risk() there
+        self._near: list | None = None  # ... and each mover's (distance, index, features) there (features())
+        self._noise = iter(())  # the movers' normals drawn for the next steps (NOISE_BLOCK at a time)
+        self._noise_left = 0  # how many of them are left
+        self._noise_from = None  # the Generator's state before they were drawn
+
+    @property
+    def trails(self) -> list[list[tuple[float, float]]]:
+        """Each mover's positions ``(x, y)`` this episode, from the reset on."""
+        return [[(m[0], m[1]) for m in trail] for trail in zip(*self._history)]
 
     # ------------------------------------------------------------------ the scene
     def attach(self, mocap: tuple[int, ...], model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -76,13 +113,28 @@ class EnvMovers:
         if len(mocap) != self.count:
             raise ValueError(f"the scene has {len(mocap)} mover bodies for {self.count} movers")
         self._mocap, self._model, self._data = mocap, model, data
-        if self._pos:
+        pos = data.mocap_pos
+        flat = pos.size and pos.flags.c_contiguous and pos.dtype == np.float64
+        self._flat = memoryview(pos).cast("B").cast("d") if flat else None
+        self._slots = tuple((3 * j, k) for k, j in enumerate(mocap))  # mover k's x, y at flat[3 j], flat[3 j + 1]
+        if self._one:
             self._write()
 
+    def _place(self) -> None:
+        """Write each mover's position into its mocap body (the next ``mj_kinematics`` moves its geom there)."""
+        flat, one = self._flat, self._one
+        if flat is None:
+            mocap_pos = self._data.mocap_pos
+            for k, m in zip(self._mocap, one):
+                mocap_pos[k, 0], mocap_pos[k, 1] = m[0], m[1]
+            return
+        for i, k in self._slots:
+            m = one[k]
+            flat[i] = m[0]
+            flat[i + 1] = m[1]
+
     def _write(self) -> None:
-        mocap_pos = self._data.mocap_pos
-        for k, (x, y) in zip(self._mocap, self._pos):
-            mocap_pos[k, 0], mocap_pos[k, 1] = x, y
+        self._place()
         mujoco.mj_kinematics(self._model, self._data)  # the rays read the geoms' frames
 
     # ------------------------------------------------------------------ an episode
@@ -91,6 +143,7 @@ class EnvMovers:
         ``given`` (a placed [`Movers`][mjrisk.sim.movers.Movers] of the same shapes on this map), start from its
         state (copied: ``given`` itself does not move)."""
         self._rng = rng
+        self._noise, self._noise_left, self._noise_from = iter(()), 0, None
         if given is None:
             self.movers.reset(rng, maze, avoid=(tuple(start), tuple(goal)), avoid_radius=avoid_radius)
         else:
@@ -100,49 +153,134 @@ class EnvMovers:
                 raise ValueError("reset options['movers']: placed on another map than this episode's")
             self.movers = given.copies(1)
         self._read()
-        self.trails = [[p] for p in self._pos]
+        self._history = [self._one]
         self._write()
 
     def _read(self) -> None:
-        self._pos = self.movers.positions_one()
-        self._vel = self.movers.velocities_one()
+        self._one = self._before = self.movers.state.one()
+        self._dist_x = self._pass_x = None
+
+    def advance(self) -> None:
+        """Move every mover one step and write them into the mocap bodies (without kinematics: see the class)."""
+        if not self.count:  # nothing moves (an env that tracks movers it does not have)
+            return
+        self._before = self._one
+        movers = self.movers
+        if movers._fast_one:  # one copy on floats: on normals drawn NOISE_BLOCK steps at a time
+            k = movers.draws_one
+            if self._noise_left < k:
+                self._noise_from = self._rng.bit_generator.state
+                self._noise = iter(self._rng.standard_normal(NOISE_BLOCK * k).tolist())
+                self._noise_left = NOISE_BLOCK * k
+            self._noise_left -= k
+            self._one = one = movers.step_drawn(self._noise)
+        else:
+            self._one = one = movers.step(self._rng).one()
+        self._history.append(one)
+        self._dist_x = self._pass_x = None
+        flat = self._flat  # _place()
+        if flat is None:
+            self._place()
+            return
+        for i, k in self._slots:
+            m = one[k]
+            flat[i] = m[0]
+            flat[i + 1] = m[1]
+
+    def touched(self, px: float, py: float, x: float, y: float) -> bool:
+        """Whether the vehicle, moved from ``(px, py)`` to ``(x, y)`` during the last [`advance`][], touched a mover
+        on the way ([`mjrisk.sim.mover_touch.touches_any_one`][]). The same pass over the movers takes their
+        distances from ``(x, y)``, their part of the risk and their tracker features there, which [`risk`][] and
+        [`features`][] at ``(x, y)`` then read: the same numbers, the sum in the same order."""
+        radius, cutoff, variance, s = self.radius, self._cutoff, self.variance, self._sigma
+        hit, total = False, 0.0
+        near = [] if self.tracked else None  # features(): each mover's (distance, index, features)
+        hypot, least = math.hypot, TRACK_SCALE
+        for m, b, (k, is_disc, sa, sb, rx, ry, reach, disc_reach, half_x, half_y, xq) in zip(
+                self._one, self._before, self._pass_shapes):
+            dx, dy = x - m[0], y - m[1]  # the vehicle from the mover now: the touch test's end, the risk's offset
+            d = hypot(dx, dy)
+            if near is not None:
+                scale = least if least > d else d  # max(d, TRACK_SCALE)
+                near.append((d, k, ((m[0] - x) / scale, (m[1] - y) / scale, m[2], m[3], 1.0)))
+            if not hit:
+                ax, ay = px - b[0], py - b[1]  # ... and before the step: the relative segment (ax, ay) -> (dx, dy)
+                if not ((ax > rx and dx > rx) or (ax < -rx and dx < -rx) or (ay > ry and dy > ry)
+                        or (ay < -ry and dy < -ry)):
+                    hit = _origin_distance_one(ax, ay, dx, dy) <= radius + sa if is_disc else \
+                        _touches_box_one(ax, ay, dx, dy, sa, sb, radius)
+            if d - reach > cutoff:  # risk(): the same terms in the same order
+                continue
+            if not is_disc:
+                total += box_touch_one(dx, dy, variance, half_x, half_y)
+                continue
+            if variance > 0.0 and xq >= 1e-300:
+                a = d / s
+                nc = a * a
+                if nc < NONCENTRAL_LIMIT:
+                    p = _chndtr_one(xq, 2.0, nc)
+                    total += 0.0 if p < 0.0 else (1.0 if p > 1.0 else p)
+                    continue
+            total += disc_touch_one(d, variance, disc_reach)
+        self._pass_x, self._pass_y, self._risk, self._near = x, y, total, near
+        return hit
 
     def step(self, p0: tuple[float, float], p1: tuple[float, float]) -> bool:
         """Move every mover one step while the vehicle moved ``p0 -> p1``; whether it touched one on the way."""
-        before = self._pos
-        self.movers.step(self._rng)
-        self._read()
-        for trail, p in zip(self.trails, self._pos):
-            trail.append(p)
-        self._write()
-        return any(vehicle_touches_one(p0, p1, before, self._pos, self.disc, self.sizes, self.radius))
+        self.advance()
+        mujoco.mj_kinematics(self._model, self._data)
+        return self.touched(p0[0], p0[1], p1[0], p1[1])
+
+    def _distances(self, x: float, y: float) -> list[float]:
+        """Each mover's distance from ``(x, y)`` now (remembered for the next call at the same position)."""
+        if x != self._dist_x or y != self._dist_y:
+            self._dist = [math.hypot(x - m[0], y - m[1]) for m in self._one]
+            self._dist_x, self._dist_y = x, y
+        return self._dist
 
     def risk(self, x: float, y: float) -> float:
         """The movers' part of the immediate risk at ``(x, y)``: the sum over movers of the probability that the
-        noisy vehicle touches it at its position now (closed forms of [`mjrisk.risk.movers`][])."""
+        noisy vehicle touches it at its position now (closed forms of [`mjrisk.risk.movers`][]: a disc's
+        [`disc_touch_one`][mjrisk.risk.movers.disc_touch_one] with its constants taken once, a box's
+        [`box_touch_one`][mjrisk.risk.movers.box_touch_one]; a test holds the sum to theirs)."""
+        if x == self._pass_x and y == self._pass_y:  # taken by touched() at this position, since the last step
+            return self._risk
         total = 0.0
-        cutoff = RISK_CUTOFF_SIGMAS * math.sqrt(self.variance)
-        for (mx, my), is_disc, (a, b), reach in zip(self._pos, self.disc, self.sizes, self._reach):
-            dx, dy = x - mx, y - my
-            dist = math.hypot(dx, dy)
+        cutoff, variance, s = self._cutoff, self.variance, self._sigma
+        for dist, m, (is_disc, reach, disc_reach, half_x, half_y, xq) in zip(self._distances(x, y), self._one,
+                                                                              self._risk_shapes):
             if dist - reach > cutoff:
                 continue
-            if is_disc:
-                total += disc_touch_one(dist, self.variance, self.radius + a)
-            else:
-                total += box_touch_one(dx, dy, self.variance, a + self.radius, b + self.radius)
+            if not is_disc:
+                total += box_touch_one(x - m[0], y - m[1], variance, half_x, half_y)
+                continue
+            if variance > 0.0 and xq >= 1e-300:  # disc_touch_one's arithmetic where it calls chndtr
+                a = dist / s
+                nc = a * a
+                if nc < NONCENTRAL_LIMIT:
+                    p = _chndtr_one(xq, 2.0, nc)
+                    total += 0.0 if p < 0.0 else (1.0 if p > 1.0 else p)  # min(max(p, 0.0), 1.0), NaN kept
+                    continue
+            total += disc_touch_one(dist, variance, disc_reach)
         return total
 
     # ------------------------------------------------------------------ what the vehicle sees
     def features(self, x: float, y: float) -> list[float]:
         """The tracker's part of the observation (`TRACK_FEATURES` per tracked mover, nearest first)."""
-        near = sorted((math.hypot(mx - x, my - y), k) for k, (mx, my) in enumerate(self._pos))[:self.tracked]
         out: list[float] = []
-        for d, k in near:
-            (mx, my), (vx, vy) = self._pos[k], self._vel[k]
-            scale = max(d, TRACK_SCALE)
-            out += [(mx - x) / scale, (my - y) / scale, vx, vy, 1.0]
-        return out + [0.0] * (TRACK_FEATURES * (self.tracked - len(near)))
+        if x == self._pass_x and y == self._pass_y and self._near is not None:  # taken by touched() here
+            near = sorted(self._near)  # nearest first, ties: the first mover first (never the features compared)
+            for _, _, f in (near if self._all_tracked else near[:self.tracked]):
+                out += f
+        else:
+            one, least = self._one, TRACK_SCALE
+            for d, k in sorted(zip(self._distances(x, y), self._index))[:self.tracked]:
+                m = one[k]
+                scale = least if least > d else d  # max(d, TRACK_SCALE)
+                out += ((m[0] - x) / scale, (m[1] - y) / scale, m[2], m[3], 1.0)
+        if len(out) < self._track_len:
+            out += [0.0] * (self._track_len - len(out))
+        return out
 
     def batch_features(self, positions: np.ndarray, movers: np.ndarray, velocities: np.ndarray) -> np.ndarray:
         """[`features`][] of many vehicles at once: positions ``(B, 2)``, each one's movers ``(B, M, 2)`` and
@@ -168,9 +306,18 @@ class EnvMovers:
         return low, high
 
     # ------------------------------------------------------------------ exact resume
+    def _rng_state(self) -> dict:
+        """The movers' Generator's state as the steps taken left it (without the normals drawn ahead)."""
+        if not self._noise_left:
+            return self._rng.bit_generator.state
+        rng = np.random.Generator(type(self._rng.bit_generator)())
+        rng.bit_generator.state = self._noise_from
+        rng.standard_normal(NOISE_BLOCK * self.movers.draws_one - self._noise_left)  # the normals the steps took
+        return rng.bit_generator.state
+
     def get_state(self) -> dict:
         state = self.movers.state
-        return {"rng": self._rng.bit_generator.state, "trails": [[list(p) for p in t] for t in self.trails],
+        return {"rng": self._rng_state(), "trails": [[list(p) for p in t] for t in self.trails],
                 "movers": [{"positions": s.positions.tolist(), "velocities": s.velocities.tolist(),
                             "phase": None if s.phase is None else s.phase.tolist()} for s in state.movers]}
 
@@ -178,10 +325,11 @@ class EnvMovers:
         rng = np.random.Generator(np.random.PCG64())
         rng.bit_generator.state = data["rng"]
         self._rng = rng
+        self._noise, self._noise_left, self._noise_from = iter(()), 0, None
         states = [MoverState(np.array(s["positions"]), np.array(s["velocities"]),
                              None if s["phase"] is None else np.array(s["phase"])) for s in data["movers"]]
         self.movers.placed(maze, MoversState.of(states, 1))
-        self.trails = [[tuple(p) for p in t] for t in data["trails"]]
         self._read()
+        self._history = list(zip(*[[tuple(p) for p in t] for t in data["trails"]]))
         self._write()
 

@@ -27,7 +27,7 @@ import math
 
 import mujoco
 import numpy as np
-from scipy.special import chndtr, ndtr
+from scipy.special import chndtr, cython_special, ndtr
 
 from mjrisk._io import shown
 from mjrisk.risk.state import (
@@ -121,6 +121,13 @@ def _disc(offset: np.ndarray, variance: np.ndarray, reach: np.ndarray) -> np.nda
     return np.clip(out, 0.0, 1.0)
 
 
+# scipy's special functions of Python floats, as Python floats: ``scipy.special.cython_special``'s, the C functions of
+# the ufuncs' loops (so the same values bitwise; a test holds them equal) called directly, at a fraction of a ufunc
+# call's cost on one value (an env's step calls them for every mover near the vehicle).
+_chndtr_one = cython_special.chndtr
+_ndtr_one = cython_special.ndtr
+
+
 def disc_touch_one(dist: float, variance: float, reach: float) -> float:
     """[`disc_touch_probability`][] of one state on Python floats (an env's step), ``dist`` the distance between
     the means: the same arithmetic as the batched form, without its checks (a test holds the two equal)."""
@@ -131,9 +138,9 @@ def disc_touch_one(dist: float, variance: float, reach: float) -> float:
     nc = a * a
     if nc < NONCENTRAL_LIMIT:
         x = (reach / s) ** 2
-        p = 0.0 if x < 1e-300 else float(chndtr(x, 2.0, nc))  # as the batched form (scipy 1.15: NaN there)
+        p = 0.0 if x < 1e-300 else _chndtr_one(x, 2.0, nc)  # as the batched form (scipy 1.15: NaN there)
     else:
-        p = float(ndtr((reach - dist) / s - s / (2.0 * dist)))
+        p = _ndtr_one((reach - dist) / s - s / (2.0 * dist))
     return min(max(p, 0.0), 1.0)
 
 
@@ -143,8 +150,8 @@ def box_touch_one(dx: float, dy: float, variance: float, half_x: float, half_y: 
         return float(abs(dx) <= half_x and abs(dy) <= half_y)
     s = math.sqrt(variance)
     ox, oy = abs(dx), abs(dy)
-    px = float(ndtr((half_x - ox) / s)) - float(ndtr((-half_x - ox) / s))
-    py = float(ndtr((half_y - oy) / s)) - float(ndtr((-half_y - oy) / s))
+    px = _ndtr_one((half_x - ox) / s) - _ndtr_one((-half_x - ox) / s)
+    py = _ndtr_one((half_y - oy) / s) - _ndtr_one((-half_y - oy) / s)
     return min(max(px * py, 0.0), 1.0)
 
 

@@ -11,7 +11,8 @@ wall. Movers are described as [`mjrisk.risk.movers.MoverRisk`][] takes them: ``d
 ``sizes`` ``(M, 2)`` (a disc's radius in column 0; a box's half sizes).
 
 [`vehicle_touches`][] is the batched test (closed-loop executions); [`vehicle_touches_one`][] the same on
-Python floats for one vehicle (an env's step, where numpy's per-call cost would exceed the arithmetic).
+Python floats for one vehicle, and [`touches_any_one`][] whether it touches any (an env's step, where numpy's
+per-call cost would exceed the arithmetic).
 """
 
 from __future__ import annotations
@@ -84,19 +85,58 @@ def vehicle_touches_one(p0: tuple[float, float], p1: tuple[float, float], m0, m1
     for (ax, ay), (bx, by), is_disc, (sa, sb) in zip(m0, m1, disc, sizes):
         ax, ay = p0[0] - ax, p0[1] - ay  # the relative segment a -> b
         bx, by = p1[0] - bx, p1[1] - by
-        if is_disc:
-            out.append(_origin_distance_one(ax, ay, bx, by) <= radius + sa)
-            continue
-        if math.hypot(ax, ay) - math.hypot(bx - ax, by - ay) > radius + math.hypot(sa, sb):
-            out.append(False)  # no point of the segment comes within reach of the box's corners
-            continue
-        near = min(math.hypot(max(abs(ax) - sa, 0.0), max(abs(ay) - sb, 0.0)),
-                   math.hypot(max(abs(bx) - sa, 0.0), max(abs(by) - sb, 0.0)))
-        for cx in (-sa, sa):
-            for cy in (-sb, sb):
-                near = min(near, _origin_distance_one(ax - cx, ay - cy, bx - cx, by - cy))
-        out.append(near <= radius or _crosses_box_one(ax, ay, bx, by, sa, sb))
+        out.append(_origin_distance_one(ax, ay, bx, by) <= radius + sa if is_disc
+                   else _touches_box_one(ax, ay, bx, by, sa, sb, radius))
     return out
+
+
+#: [`touches_any_one`][] rules a mover out without the exact test where the whole relative segment lies farther than
+#: its reach plus this along x or y: far more than the few ulps by which the exact test's points can stray from the
+#: segment (the map's coordinates are at most `mjrisk.sim.maze.MAX_SIDE`), so the exact test would say no too.
+_AXIS_MARGIN = 1e-6
+
+
+def touch_shapes(disc, sizes, radius: float) -> list[tuple[bool, float, float, float, float]]:
+    """The movers as [`touches_any_one`][] takes them: ``(is_disc, a, b, reach_x, reach_y)`` each (``a, b`` as in
+    ``sizes``; ``reach_x``, ``reach_y`` how far from a mover's centre along x and y the vehicle's centre can
+    touch it, plus `_AXIS_MARGIN`)."""
+    out = []
+    for is_disc, (a, b) in zip(disc, sizes):
+        a, b = float(a), float(b)
+        reach_x = radius + a + _AXIS_MARGIN
+        out.append((bool(is_disc), a, b, reach_x, reach_x if is_disc else radius + b + _AXIS_MARGIN))
+    return out
+
+
+def touches_any_one(p0: tuple[float, float], p1: tuple[float, float], m0, m1, shapes, radius: float) -> bool:
+    """``any(vehicle_touches_one(...))`` of one vehicle, ``m0`` and ``m1`` each mover's ``(x, y, ...)`` before and
+    after the step (its first two items are read), ``shapes`` of [`touch_shapes`][]: the same answer, ruling a
+    mover out first where the relative segment stays beyond its reach along an axis (every point of it then lies
+    there, so no test of [`vehicle_touches_one`][] comes within reach), and stopping at the first touch."""
+    px, py, qx, qy = p0[0], p0[1], p1[0], p1[1]
+    for a, b, (is_disc, sa, sb, rx, ry) in zip(m0, m1, shapes):
+        ax, ay = px - a[0], py - a[1]  # the relative segment a -> b
+        bx, by = qx - b[0], qy - b[1]
+        if (ax > rx and bx > rx) or (ax < -rx and bx < -rx) or (ay > ry and by > ry) or (ay < -ry and by < -ry):
+            continue
+        if is_disc:
+            if _origin_distance_one(ax, ay, bx, by) <= radius + sa:
+                return True
+        elif _touches_box_one(ax, ay, bx, by, sa, sb, radius):
+            return True
+    return False
+
+
+def _touches_box_one(ax: float, ay: float, bx: float, by: float, sa: float, sb: float, radius: float) -> bool:
+    """[`vehicle_touches_one`][] of a box mover of half sizes ``(sa, sb)``, the relative segment ``a -> b``."""
+    if math.hypot(ax, ay) - math.hypot(bx - ax, by - ay) > radius + math.hypot(sa, sb):
+        return False  # no point of the segment comes within reach of the box's corners
+    near = min(math.hypot(max(abs(ax) - sa, 0.0), max(abs(ay) - sb, 0.0)),
+               math.hypot(max(abs(bx) - sa, 0.0), max(abs(by) - sb, 0.0)))
+    for cx in (-sa, sa):
+        for cy in (-sb, sb):
+            near = min(near, _origin_distance_one(ax - cx, ay - cy, bx - cx, by - cy))
+    return near <= radius or _crosses_box_one(ax, ay, bx, by, sa, sb)
 
 
 def _origin_distance_one(ax: float, ay: float, bx: float, by: float) -> float:

@@ -314,11 +314,33 @@ One = tuple[float, float, float, float, float | None]
 _TINY = float(np.finfo(float).tiny)
 _EDGE = 1e-12  # relative: far more than the ulp or two by which math.hypot and np.hypot can differ
 _NEAR_MEMO = 1 << 14  # cell ranges a _WallsOne remembers the wall boxes of (forgets them all beyond)
+_FEW_BOXES = 12  # a map of at most this many wall boxes: a _WallsOne tests each (the near test first), no table
 
 
-def _hypot_exact(x: float, y: float) -> float:
-    """``np.hypot(x, y)`` (numpy's rounding, which [`math.hypot`][] does not share)."""
+def _numpy_hypot(x: float, y: float) -> float:
     return float(np.hypot(x, y))
+
+
+def _c_hypot() -> Callable[[float, float], float]:
+    """``np.hypot`` of two Python floats, as a Python float: the C library's ``hypot`` through ctypes, which is what
+    numpy's float64 hypot calls (``npy_hypot``) and costs half a ufunc call on two scalars, where it agrees with
+    np.hypot bitwise on a probe of values (a test holds the two equal on many more); np.hypot itself otherwise."""
+    try:
+        import ctypes
+
+        c_hypot = ctypes.PYFUNCTYPE(ctypes.c_double, ctypes.c_double, ctypes.c_double)(("hypot", ctypes.CDLL(None)))
+        probe = np.random.default_rng(0).standard_normal((2, 256)) * np.logspace(-6, 6, 256)
+        x, y = probe.tolist()
+        x, y = x + [3.0, 0.0, 1e-310, 1e300, 0.1], y + [4.0, 0.0, 3e-310, 1e300, 0.2]
+        if np.hypot(x, y).tolist() != [c_hypot(a, b) for a, b in zip(x, y)]:
+            return _numpy_hypot
+    except Exception:  # no C library to reach (or no ctypes): numpy's
+        return _numpy_hypot
+    return c_hypot
+
+
+#: ``np.hypot(x, y)`` of two floats (numpy's rounding, which [`math.hypot`][] does not share), as a float.
+_hypot_exact = _c_hypot()
 
 
 def _hypot_at_most(x: float, y: float, r: float) -> bool:
@@ -357,31 +379,50 @@ class _WallsOne:
     range of cells is remembered. Each candidate then gets the vectorised test's own "near" test, then the exact
     one ([`_sweep_hits`][]), its per-box constants computed by the vectorised expressions."""
 
+    #: The box of centre positions known free that a step_one tests first ([`_FreeBox`][]'s): none here.
+    x0 = x1 = y0 = y1 = math.nan
+
     def __init__(self, maze: Maze, shape: Shape) -> None:
         (self.hx, self.hy), (h, w) = shape.half_extent, maze.shape
         self.x_top, self.y_top = h - self.hx, w - self.hy  # as _leaves_map computes them
         self.rows, self.cols = h, w
-        self.radius = shape.radius if isinstance(shape, Disc) else None
-        boxes = maze.wall_array()
-        centre, half = 0.5 * (boxes[:, :2] + boxes[:, 2:]), 0.5 * (boxes[:, 2:] - boxes[:, :2])
-        if self.radius is None:  # x0, y0, x1, y1, centre, the box grown by the shape
-            parts = [boxes, centre, half + np.array(shape.half_extent)]
-        else:  # ..., the two crossed boxes, the four corners
-            crossed, corners = half + self.radius * _CROSS, centre + half * _CORNERS
-            parts = [boxes, centre, *crossed, *corners]
-        self.boxes: list[tuple[float, ...]] = [tuple(b) for b in np.concatenate(parts, axis=1).tolist()]
-        self.cells: list[list[list[int]]] = [[[] for _ in range(w)] for _ in range(h)]
-        for k, (x0, y0, x1, y1) in enumerate(boxes.tolist()):
-            for i in range(max(math.ceil(x0) - 1, 0), min(math.floor(x1), h - 1) + 1):
-                for j in range(max(math.ceil(y0) - 1, 0), min(math.floor(y1), w - 1) + 1):
-                    self.cells[i][j].append(k)
+        self.radius = r = shape.radius if isinstance(shape, Disc) else None
+        # Each box's row of constants, on floats: the vectorised expressions of _sweep_hits element by element
+        # (``centre = 0.5 * (lo + hi)``, ``half = 0.5 * (hi - lo)``, ``half + r * _CROSS``, ``centre + half *
+        # _CORNERS``), each one IEEE operation, so the same values bitwise without numpy's per-call cost.
+        self.boxes: list[tuple[float, ...]] = []
+        ex, ey = shape.half_extent
+        for x0, y0, x1, y1 in maze.wall_array().tolist():
+            cx, cy, bx, by = 0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (x1 - x0), 0.5 * (y1 - y0)
+            if r is None:  # x0, y0, x1, y1, centre, the box grown by the shape
+                self.boxes.append((x0, y0, x1, y1, cx, cy, bx + ex, by + ey))
+            else:  # ..., the two crossed boxes, the four corners
+                self.boxes.append((x0, y0, x1, y1, cx, cy, bx + r * 1.0, by + r * 0.0, bx + r * 0.0, by + r * 1.0,
+                                   cx + bx * 1.0, cy + by * 1.0, cx + bx * 1.0, cy + by * -1.0,
+                                   cx + bx * -1.0, cy + by * 1.0, cx + bx * -1.0, cy + by * -1.0))
+        self.grown = [(b[0] - ex, b[1] - ey, b[2] + ex, b[3] + ey) for b in self.boxes]  # for _FreeBox
+        self._cells: dict[tuple[int, int], list[int]] | None = None  # made by the first _candidates
         self._near: dict[tuple[int, int, int, int], tuple[tuple[float, ...], ...]] = {}
+
+    @property
+    def cells(self) -> dict[tuple[int, int], list[int]]:
+        """The wall boxes (indices) that meet each map cell ``(i, j)``, edges included (a cell that none meets:
+        absent)."""
+        if self._cells is None:
+            h, w = self.rows, self.cols
+            self._cells = {}
+            for k, (x0, y0, x1, y1, *_) in enumerate(self.boxes):
+                for i in range(max(math.ceil(x0) - 1, 0), min(math.floor(x1), h - 1) + 1):
+                    for j in range(max(math.ceil(y0) - 1, 0), min(math.floor(y1), w - 1) + 1):
+                        self._cells.setdefault((i, j), []).append(k)
+        return self._cells
 
     def _candidates(self, key: tuple[int, int, int, int]) -> tuple[tuple[float, ...], ...]:
         """The wall boxes that meet the cells ``i0..i1`` x ``j0..j1`` of ``key = (i0, i1, j0, j1)``, in the maze's
         order (remembered)."""
         i0, i1, j0, j1 = key
-        ks = sorted({k for i in range(i0, i1 + 1) for j in range(j0, j1 + 1) for k in self.cells[i][j]})
+        cells = self.cells
+        ks = sorted({k for i in range(i0, i1 + 1) for j in range(j0, j1 + 1) for k in cells.get((i, j), ())})
         if len(self._near) >= _NEAR_MEMO:
             self._near.clear()
         found = self._near[key] = tuple(self.boxes[k] for k in ks)
@@ -396,14 +437,17 @@ class _WallsOne:
         # The bounding box of the swept shape (np.minimum, np.maximum; conditionals cost less than min, max).
         lo_x, hi_x = (ax - hx, bx + hx) if ax <= bx else (bx - hx, ax + hx)
         lo_y, hi_y = (ay - hy, by + hy) if ay <= by else (by - hy, ay + hy)
-        # Both ends inside the map: lo_x, lo_y > 0, so int() is floor; hi_x, hi_y may round onto the map's edge.
-        i1, j1 = int(hi_x), int(hi_y)
-        key = (int(lo_x), i1 if i1 < self.rows else self.rows - 1, int(lo_y), j1 if j1 < self.cols else self.cols - 1)
-        near = self._near.get(key)
-        if near is None:
-            near = self._candidates(key)
-        if not near:
-            return False
+        if len(self.boxes) <= _FEW_BOXES:  # every box, each to the near test below (the table would list no other)
+            near = self.boxes
+        else:  # both ends inside the map: lo_x, lo_y > 0, so int() is floor; hi_x, hi_y may round onto its edge
+            i1, j1 = int(hi_x), int(hi_y)
+            key = (int(lo_x), i1 if i1 < self.rows else self.rows - 1, int(lo_y),
+                   j1 if j1 < self.cols else self.cols - 1)
+            near = self._near.get(key)
+            if near is None:
+                near = self._candidates(key)
+            if not near:
+                return False
         dx, dy, mid_x, mid_y = bx - ax, by - ay, 0.5 * (ax + bx), 0.5 * (ay + by)
         r = self.radius
         for box in near:
@@ -425,6 +469,60 @@ class _WallsOne:
                 if _near_point_one(ax, ay, dx, dy, dd, box[c], box[c + 1], r):
                     return True
         return False
+
+
+#: A mover's free box ([`_FreeBox`][]) keeps this much more from the walls than it needs: far more than the few
+#: ulps by which the wall test's arithmetic can stray (the map's coordinates are at most `MAX_SIDE`).
+_FREE_MARGIN = 1e-9
+
+
+class _FreeBox:
+    """[`_WallsOne.sweep`][] for one mover, without the test where a move cannot come near a wall.
+
+    It keeps a box of centre positions about a point it met (``x0 < x < x1``, ``y0 < y < y1``): the map's room for
+    the centre, cut on one side for each wall box (the side that separates the point from the wall box grown by
+    the shape's half sides, by the most), less `_FREE_MARGIN`. While both ends of a move lie inside, the box that
+    holds the swept shape keeps more than the margin from the boundary and, along one axis, from every wall box: the
+    test would find the move inside the map and no wall box near it, so no touch, exactly its answer. A move that
+    leaves the box makes a new one about its start (one that leaves that one too is tested)."""
+
+    __slots__ = ("walls", "cx", "cy", "x0", "x1", "y0", "y1")
+
+    def __init__(self, walls: _WallsOne) -> None:
+        self.walls = walls
+        self.cx = self.cy = math.nan  # the point the box was made about: none yet
+        self.x0 = self.x1 = self.y0 = self.y1 = 0.0
+
+    def sweep(self, ax: float, ay: float, bx: float, by: float) -> bool:
+        x0, x1, y0, y1 = self.x0, self.x1, self.y0, self.y1
+        if x0 < ax < x1 and y0 < ay < y1 and x0 < bx < x1 and y0 < by < y1:
+            return False
+        if ax != self.cx or ay != self.cy:  # a new start (a mover that did not move would make the same box)
+            x0, x1, y0, y1 = self._about(ax, ay)
+            if x0 < bx < x1 and y0 < by < y1 and x0 < ax < x1 and y0 < ay < y1:
+                return False
+        return self.walls.sweep(ax, ay, bx, by)
+
+    def _about(self, x: float, y: float) -> tuple[float, float, float, float]:
+        walls = self.walls
+        lo_x, hi_x, lo_y, hi_y = walls.hx, walls.x_top, walls.hy, walls.y_top  # the centre's room in the map
+        for g0, h0, g1, h1 in walls.grown:
+            right, left, up, down = g0 - x, x - g1, h0 - y, y - h1
+            if right >= left and right >= up and right >= down:
+                if g0 < hi_x:
+                    hi_x = g0
+            elif left >= up and left >= down:
+                if g1 > lo_x:
+                    lo_x = g1
+            elif up >= down:
+                if h0 < hi_y:
+                    hi_y = h0
+            elif h1 > lo_y:
+                lo_y = h1
+        self.cx, self.cy = x, y
+        self.x0, self.x1 = lo_x + _FREE_MARGIN, hi_x - _FREE_MARGIN
+        self.y0, self.y1 = lo_y + _FREE_MARGIN, hi_y - _FREE_MARGIN
+        return self.x0, self.x1, self.y0, self.y1
 
 
 # ---------------------------------------------------------------------- motion models
@@ -486,10 +584,12 @@ class MotionModel(abc.ABC):
         """How many standard normal draws a step of one copy takes (what [`step`][] draws for ``n == 1``)."""
 
     @abc.abstractmethod
-    def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | None) -> One:
+    def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | _FreeBox | None) -> One:
         """[`step`][] of one copy on Python floats, bitwise the same: ``one`` is the copy's ``(x, y, vx, vy,
         phase)``, ``noise`` yields the [`draws_one`][] standard normals [`step`][] would draw, in its order,
-        and ``walls`` tests the mover's moves on its map (`_WallsOne`; None for a kind that tests none)."""
+        and ``walls`` tests the mover's moves on its map (`_WallsOne`, or a mover's `_FreeBox` of it: a move with both
+        ends strictly inside its ``x0 < x < x1``, ``y0 < y < y1`` touches no wall, tested inline; None for a kind
+        that tests none)."""
 
     @abc.abstractmethod
     def predict(self, state: MoverState, t: int) -> tuple[np.ndarray, np.ndarray]:
@@ -580,15 +680,19 @@ class ConstantVelocity(MotionModel):
     def draws_one(self) -> int:
         return 2 if self.accel_std > 0.0 else 0
 
-    def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | None) -> One:
+    def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | _FreeBox | None) -> One:
         x, y, vx, vy, _ = one
-        if self.accel_std > 0.0:
-            vx, vy = vx + self.accel_std * next(noise), vy + self.accel_std * next(noise)
+        a = self.accel_std
+        if a > 0.0:
+            vx, vy = vx + a * next(noise), vy + a * next(noise)
         if vx * vx + vy * vy >= self._clip_from:  # else the speed is below hi, and the clip's factor 1.0
             f = min(1.0, self.speed[1] / max(_hypot_exact(vx, vy), _TINY))
             vx, vy = vx * f, vy * f
-        if not walls.sweep(x, y, x + vx, y + vy):  # type: ignore[union-attr]
-            return (x + vx, y + vy, vx, vy, None)
+        nx, ny = x + vx, y + vy
+        w = walls
+        if (w.x0 < nx < w.x1 and w.y0 < ny < w.y1 and w.x0 < x < w.x1 and w.y0 < y < w.y1  # type: ignore[union-attr]
+                or not w.sweep(x, y, nx, ny)):  # type: ignore[union-attr]
+            return (nx, ny, vx, vy, None)
         # The moves along x alone and along y alone: p + v * (1, 0) is (x + vx, y) bitwise (y + 0.0 == y, y > 0).
         by_x, by_y = walls.sweep(x, y, x + vx, y), walls.sweep(x, y, x, y + vy)  # type: ignore[union-attr]
         corner = not by_x and not by_y
@@ -635,12 +739,15 @@ class RandomWalk(MotionModel):
     def draws_one(self) -> int:
         return 2
 
-    def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | None) -> One:
+    def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | _FreeBox | None) -> One:
         x, y = one[0], one[1]
         dx, dy = self.step_std * next(noise), self.step_std * next(noise)
-        if walls.sweep(x, y, x + dx, y + dy):  # type: ignore[union-attr]
-            return (x, y, 0.0, 0.0, None)
-        return (x + dx, y + dy, dx, dy, None)
+        nx, ny = x + dx, y + dy
+        w = walls
+        if (w.x0 < nx < w.x1 and w.y0 < ny < w.y1 and w.x0 < x < w.x1 and w.y0 < y < w.y1  # type: ignore[union-attr]
+                or not w.sweep(x, y, nx, ny)):  # type: ignore[union-attr]
+            return (nx, ny, dx, dy, None)
+        return (x, y, 0.0, 0.0, None)
 
     def predict(self, state: MoverState, t: int) -> tuple[np.ndarray, np.ndarray]:
         """Mean ``p``; std ``sqrt(t) * step_std`` per axis (ignoring refused steps)."""
@@ -743,7 +850,7 @@ class Patrol(MotionModel):
     def draws_one(self) -> int:
         return 1 if self.speed_std > 0.0 else 0
 
-    def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | None) -> One:
+    def step_one(self, one: One, noise: Iterator[float], walls: _WallsOne | _FreeBox | None) -> One:
         if one[4] is None:
             raise MoverError("state has no phase: it is not a patrol's state")
         ds = self.speed
@@ -914,7 +1021,7 @@ class Movers:
         self._maze: Maze | None = None
         self._state: MoversState | None = None
         # Each mover's step_one and its wall test on the map _steps_on, made by the first step of one copy there.
-        self._steps_one: list[tuple[Callable[..., One], _WallsOne | None]] = []
+        self._steps_one: list[tuple[Callable[..., One], _FreeBox | None]] = []
         self._steps_on: Maze | None = None
         self._draws_one = sum(spec.model.draws_one for spec in specs)
 
@@ -942,8 +1049,13 @@ class Movers:
         radius = _real(avoid_radius, "avoid_radius", lo=0.0, hi=float(MAX_SIDE))
         for i, spec in enumerate(self.specs):
             spec.model.check(maze, spec.shape, what=f"movers[{i}]")
+        order = sorted(range(len(self.specs)), key=lambda i: self.specs[i].model.placed)  # stable: patrols first
+        if n == 1 and self._fast_one:  # one copy: on floats, the state made of them
+            self._maze, self._state = maze, MoversState.of_one(_place_one(self.specs, order, rng, maze, points,
+                                                                          radius))
+            return self._state
         states: list[MoverState | None] = [None] * len(self.specs)
-        for i in sorted(range(len(self.specs)), key=lambda i: self.specs[i].model.placed):  # stable: patrols first
+        for i in order:
             placed = [(j, self.specs[j].shape, s.positions) for j, s in enumerate(states) if s is not None]
             keep = _Keep(maze, points, radius, placed)
             states[i] = _place_fixed(i, self.specs[i], rng, n, keep) if _is_fixed(self.specs[i].model) else \
@@ -956,23 +1068,42 @@ class Movers:
 
         One copy takes the float path: every mover's draws at once (``rng.standard_normal(k)``: the numbers,
         order and Generator state that each mover's own draws would give, one after the other), then each
-        model's ``step_one`` on its share."""
-        state, maze = self.state, self._maze
+        model's ``step_one`` on its share ([`step_drawn`][])."""
+        state = self.state
         rng = _check_rng(rng)
         if self._fast_one and state.n == 1:
-            if self._steps_on is not maze:
-                shapes = {spec.shape for spec in self.specs if spec.model.placed}
-                by_shape = {shape: _WallsOne(maze, shape) for shape in shapes}  # type: ignore[arg-type]
-                self._steps_one = [(spec.model.step_one, by_shape[spec.shape] if spec.model.placed else None)
-                                   for spec in self.specs]
-                self._steps_on = maze
-            noise = iter(rng.standard_normal(self._draws_one).tolist() if self._draws_one else ())
-            self._state = MoversState.of_one([step_one(one, noise, walls) for (step_one, walls), one
-                                              in zip(self._steps_one, state.one())])
-            return self._state
-        movers = [spec.model.step(s, rng, maze, spec.shape) for spec, s in zip(self.specs, state.movers)]
+            self.step_drawn(iter(rng.standard_normal(self._draws_one).tolist() if self._draws_one else ()))
+            return self._state  # type: ignore[return-value]
+        movers = [spec.model.step(s, rng, self._maze, spec.shape) for spec, s in zip(self.specs, state.movers)]
         self._state = MoversState.of(movers, state.n)
         return self._state
+
+    @property
+    def draws_one(self) -> int:
+        """How many standard normals a step of one copy draws ([`step`][]'s ``rng.standard_normal(draws_one)``)."""
+        return self._draws_one
+
+    def step_drawn(self, noise: Iterator[float]) -> tuple[One, ...]:
+        """[`step`][] of one copy (``n == 1``, on the float path) given the [`draws_one`][] standard normals it would
+        draw, in their order (``noise`` yields them; the next ones are left to the next step): the same state
+        bitwise ([`state`][] after it), returned as each mover's ``(x, y, vx, vy, phase)`` (`MoversState.one`).
+        How an env steps its movers on normals it draws many steps at a time (the same numbers: a Generator's
+        normals are drawn one after another, in blocks or not)."""
+        state, maze = self._state, self._maze
+        if state is None:
+            state = self.state  # the error of movers never placed
+        if self._steps_on is not maze:
+            shapes = {spec.shape for spec in self.specs if spec.model.placed}
+            by_shape = {shape: _WallsOne(maze, shape) for shape in shapes}  # type: ignore[arg-type]
+            self._steps_one = [(spec.model.step_one, _FreeBox(by_shape[spec.shape]) if spec.model.placed
+                                else None) for spec in self.specs]
+            self._steps_on = maze
+        before = state._one if state._one is not None else state.one()
+        ones = tuple([step_one(one, noise, walls) for (step_one, walls), one in zip(self._steps_one, before)])
+        self._state = new = MoversState.__new__(MoversState)  # MoversState.of_one(ones)
+        new._positions = new._velocities = new._movers = None
+        new._one = ones
+        return ones
 
     def predict(self, t: int) -> tuple[np.ndarray, np.ndarray]:
         """Every mover's [`MotionModel.predict`][] ``t`` steps ahead: mean ``(n, M, 2)``, std ``(n, M)``."""
@@ -1094,6 +1225,97 @@ class _Keep:
         return "is free"
 
 
+class _KeepOne:
+    """[`_Keep.bad`][] of one position on Python floats, for one copy (``n == 1``, an environment's reset): the same
+    tests ([`touches_walls`][], the distances to the ``avoid`` points, [`shapes_overlap`][] with the movers placed
+    before, ``placed``: shape, x, y) in the same arithmetic, numpy's hypot asked on the edge (`_hypot_at_most`), so
+    the same answer without numpy's per-call cost on one position."""
+
+    def __init__(self, maze: Maze, avoid: np.ndarray, radius: float) -> None:
+        self.boxes: list[list[float]] = maze.wall_array().tolist()
+        self.h, self.w = maze.shape
+        self.avoid: list[list[float]] = avoid.tolist()
+        self.radius = radius
+        self.placed: list[tuple[Shape, float, float]] = []
+
+    def bad(self, shape: Shape, x: float, y: float) -> bool:
+        """[`_Keep.bad`][] of ``shape`` at ``(x, y)``. Each test first rules out what lies farther than its reach
+        along x or y (a hypot is at least either side, numpy's too), so the exact tests run on few."""
+        hx, hy = shape.half_extent
+        if not (x > hx and x < self.h - hx and y > hy and y < self.w - hy):
+            return True  # _leaves_map (or not finite)
+        r = shape.radius if isinstance(shape, Disc) else None
+        for x0, y0, x1, y1 in self.boxes:  # touches_walls: dx, dy = max(max(x0 - x, x - x1), 0.0), ... of each box
+            dx, dy = x0 - x, y0 - y
+            if x - x1 > dx:
+                dx = x - x1
+            if y - y1 > dy:
+                dy = y - y1
+            if r is None:
+                if dx <= hx and dy <= hy:  # (a gap below 0 is 0 there)
+                    return True
+            elif dx <= r and dy <= r and _hypot_at_most(dx if dx > 0.0 else 0.0, dy if dy > 0.0 else 0.0, r):
+                return True
+        reach = self.radius + shape.size
+        for ax, ay in self.avoid:
+            gx, gy = x - ax, y - ay
+            if -reach <= gx <= reach and -reach <= gy <= reach and _hypot_at_most(gx, gy, reach):
+                return True
+        for other, ox, oy in self.placed:
+            gx, gy = abs(x - ox), abs(y - oy)
+            if isinstance(shape, Disc) and isinstance(other, Disc):
+                reach = shape.radius + other.radius
+                hit = gx <= reach and gy <= reach and _hypot_at_most(gx, gy, reach)
+            elif isinstance(shape, Box) and isinstance(other, Box):
+                hit = gx <= shape.half_x + other.half_x and gy <= shape.half_y + other.half_y
+            else:
+                disc, box = (shape, other) if isinstance(shape, Disc) else (other, shape)
+                gx, gy = max(gx - box.half_x, 0.0), max(gy - box.half_y, 0.0)  # type: ignore[union-attr]
+                hit = gx <= disc.radius and gy <= disc.radius and _hypot_at_most(gx, gy, disc.radius)
+            if hit:
+                return True
+        return False
+
+
+def _place_one(specs: Sequence[MoverSpec], order: list[int], rng: np.random.Generator, maze: Maze,
+               points: np.ndarray, radius: float) -> list[One]:
+    """[`Movers.reset`][] of one copy: each mover's ``(x, y, vx, vy, phase)``, placed in ``order`` by the same
+    draws and the same tests as the vectorised placement, on floats ([`_place_random_one`][])."""
+    keep = _KeepOne(maze, points, radius)
+    ones: list[One | None] = [None] * len(specs)
+    for i in order:
+        spec = specs[i]
+        if _is_fixed(spec.model):
+            placed = [(j, specs[j].shape, np.array([m[:2]])) for j, m in enumerate(ones) if m is not None]
+            state = _place_fixed(i, spec, rng, 1, _Keep(maze, points, radius, placed))
+            ones[i] = (*state.positions[0].tolist(), *state.velocities[0].tolist(),
+                       None if state.phase is None else float(state.phase[0]))
+        else:
+            ones[i] = _place_random_one(i, spec, rng, maze, keep)
+        keep.placed.append((spec.shape, ones[i][0], ones[i][1]))  # type: ignore[index]
+    return ones  # type: ignore[return-value]
+
+
+def _place_random_one(i: int, spec: MoverSpec, rng: np.random.Generator, maze: Maze, keep: _KeepOne) -> One:
+    """[`_place_random`][] of one copy: the same rounds and draws, each candidate tested on floats ([`_KeepOne`][])
+    in order, the first that breaks no rule kept (as the vectorised rounds keep it)."""
+    tried = 0
+    for r in range(PLACE_ROUNDS):
+        batch = min(1 << r, PLACE_BATCH)
+        found, phase = _candidates_one(spec, rng, maze, batch), None
+        if found is None:
+            cand = _candidates(spec, rng, maze, batch)
+            found = [(*p, *v) for p, v in zip(cand.positions.tolist(), cand.velocities.tolist())]
+            phase = None if cand.phase is None else cand.phase.tolist()
+        for k, (x, y, vx, vy) in enumerate(found):
+            if not keep.bad(spec.shape, x, y):
+                return (x, y, vx, vy, None if phase is None else phase[k])
+        tried += batch
+        if tried >= PLACE_HOPELESS:
+            break
+    raise _no_position(i, spec, maze, keep.radius, 1, 1)
+
+
 def _place_fixed(i: int, spec: MoverSpec, rng: np.random.Generator, n: int, keep: _Keep) -> MoverState:
     """A mover whose copies all start at one position: there, or a [`MoverError`][]."""
     state = spec.model.init(rng, n)
@@ -1119,15 +1341,70 @@ def _place_random(i: int, spec: MoverSpec, rng: np.random.Generator, maze: Maze,
         if len(pending) == 0 or (len(pending) == n and tried >= PLACE_HOPELESS):
             break
     if len(pending):
-        raise MoverError(f"movers[{i}] ({spec.describe()}): no position on maze {maze.name!r} for {len(pending)} of "
-                         f"{n} copies: the map's free space is too small for it (it must touch no wall, keep "
-                         f"avoid_radius {keep.radius:g} + its size {spec.shape.size:g} from the start and goal, and "
-                         "clear the movers placed before it)")
+        raise _no_position(i, spec, maze, keep.radius, len(pending), n)
     order = np.argsort(np.concatenate([c for c, _ in parts]))
     states = [s for _, s in parts]
     phase = None if states[0].phase is None else np.concatenate([s.phase for s in states])[order]
     return MoverState(np.concatenate([s.positions for s in states])[order],
                       np.concatenate([s.velocities for s in states])[order], phase)
+
+
+def _uniform_is_affine() -> bool:
+    """Whether ``Generator.uniform(lo, hi)`` is ``lo + (hi - lo) * Generator.random()`` bitwise in this numpy: its C
+    code computes exactly that (``random_uniform``: the same ``next_double``, one multiply, one add), unless the
+    compiler fused the multiply and add (an FMA, which some builds allow); a probe of draws decides (a fused build
+    differs on a large share of them)."""
+    for lo, hi in ((0.0, 2.0 * math.pi), (0.3, 9.7), (0.25, 10.75), (0.05, 0.2), (1e-3, 63.999), (2.5, 3.1)):
+        a, b = np.random.Generator(np.random.PCG64(7)), np.random.Generator(np.random.PCG64(7))
+        if a.uniform(lo, hi, 64).tolist() != [lo + (hi - lo) * u for u in b.random(64).tolist()]:
+            return False
+    return True
+
+
+_UNIFORM_AFFINE = _uniform_is_affine()
+
+
+def _candidates_one(spec: MoverSpec, rng: np.random.Generator, maze: Maze, k: int
+                    ) -> list[tuple[float, float, float, float]] | None:
+    """[`_candidates`][] of a [`ConstantVelocity`][] or [`RandomWalk`][] mover as floats, ``(x, y, vx, vy)`` each:
+    the same draws in the same order and the same arithmetic, without the arrays. Each uniform draw is
+    ``lo + (hi - lo) * u`` of the Generator's next double ``u`` where that is numpy's own ([`_uniform_is_affine`][]),
+    so all of a round's doubles come from one ``rng.random``; else a few candidates draw each coordinate by a scalar
+    ``rng.uniform(lo, hi)`` (the same function of the same low and range as the array draw, element by element, in
+    its order). The cosines and sines of the headings are numpy's, of an array of the round's headings as
+    ``init`` takes them. None, drawing nothing, for another kind."""
+    model = spec.model
+    if type(model) not in (ConstantVelocity, RandomWalk):
+        return None
+    (hx, hy), (h, w) = spec.shape.half_extent, maze.shape
+    top_x, top_y = max(hx, h - hx), max(hy, w - hy)
+    cv = type(model) is ConstantVelocity
+    if _UNIFORM_AFFINE:
+        u = rng.random((4 if cv else 2) * k).tolist()  # x0, y0, x1, y1, ..., then the headings, then the speeds
+        rx, ry = top_x - hx, top_y - hy
+        xy = [(hx + rx * u[2 * i], hy + ry * u[2 * i + 1]) for i in range(k)]
+        if not cv:  # RandomWalk.init: velocities 0
+            return [(x, y, 0.0, 0.0) for x, y in xy]
+        turn, (lo, hi) = 2.0 * math.pi - 0.0, model.speed  # type: ignore[attr-defined]
+        theta = np.array([0.0 + turn * t for t in u[2 * k:3 * k]])
+        speed = [lo + (hi - lo) * v for v in u[3 * k:]]
+    else:
+        if k <= 2:
+            xy = [(rng.uniform(hx, top_x), rng.uniform(hy, top_y)) for _ in range(k)]
+        else:
+            xy = rng.uniform((hx, hy), (top_x, top_y), size=(k, 2)).tolist()
+        if not cv:
+            return [(x, y, 0.0, 0.0) for x, y in xy]
+        theta = rng.uniform(0.0, 2.0 * math.pi, k)  # ConstantVelocity.init's draws and arithmetic
+        speed = rng.uniform(model.speed[0], model.speed[1], k).tolist()  # type: ignore[attr-defined]
+    return [(x, y, s * c, s * n) for (x, y), s, c, n in zip(xy, speed, np.cos(theta).tolist(), np.sin(theta).tolist())]
+
+
+def _no_position(i: int, spec: MoverSpec, maze: Maze, radius: float, pending: int, n: int) -> MoverError:
+    return MoverError(f"movers[{i}] ({spec.describe()}): no position on maze {maze.name!r} for {pending} of "
+                      f"{n} copies: the map's free space is too small for it (it must touch no wall, keep "
+                      f"avoid_radius {radius:g} + its size {spec.shape.size:g} from the start and goal, and "
+                      "clear the movers placed before it)")
 
 
 def _candidates(spec: MoverSpec, rng: np.random.Generator, maze: Maze, k: int) -> MoverState:
