@@ -100,7 +100,8 @@ class EnvMovers:
         self._near: list | None = None  # ... and each mover's (distance, index, features) there (features())
         self._noise = iter(())  # the movers' normals drawn for the next steps (NOISE_BLOCK at a time)
         self._noise_left = 0  # how many of them are left
-        self._noise_from = None  # the Generator's state before they were drawn
+        self._noise_from = None  # the Generator's state before the first of this episode's were drawn
+        self._noise_drawn = 0  # how many it has drawn since
 
     @property
     def trails(self) -> list[list[tuple[float, float]]]:
@@ -143,7 +144,7 @@ class EnvMovers:
         ``given`` (a placed [`Movers`][mjrisk.sim.movers.Movers] of the same shapes on this map), start from its
         state (copied: ``given`` itself does not move)."""
         self._rng = rng
-        self._noise, self._noise_left, self._noise_from = iter(()), 0, None
+        self._noise, self._noise_left, self._noise_from, self._noise_drawn = iter(()), 0, None, 0
         if given is None:
             self.movers.reset(rng, maze, avoid=(tuple(start), tuple(goal)), avoid_radius=avoid_radius)
         else:
@@ -169,9 +170,11 @@ class EnvMovers:
         if movers._fast_one:  # one copy on floats: on normals drawn NOISE_BLOCK steps at a time
             k = movers.draws_one
             if self._noise_left < k:
-                self._noise_from = self._rng.bit_generator.state
+                if self._noise_from is None:
+                    self._noise_from = self._rng.bit_generator.state
                 self._noise = iter(self._rng.standard_normal(NOISE_BLOCK * k).tolist())
                 self._noise_left = NOISE_BLOCK * k
+                self._noise_drawn += NOISE_BLOCK * k
             self._noise_left -= k
             self._one = one = movers.step_drawn(self._noise)
         else:
@@ -312,7 +315,7 @@ class EnvMovers:
             return self._rng.bit_generator.state
         rng = np.random.Generator(type(self._rng.bit_generator)())
         rng.bit_generator.state = self._noise_from
-        rng.standard_normal(NOISE_BLOCK * self.movers.draws_one - self._noise_left)  # the normals the steps took
+        rng.standard_normal(self._noise_drawn - self._noise_left)  # the normals the steps took
         return rng.bit_generator.state
 
     def get_state(self) -> dict:
@@ -325,7 +328,7 @@ class EnvMovers:
         rng = np.random.Generator(np.random.PCG64())
         rng.bit_generator.state = data["rng"]
         self._rng = rng
-        self._noise, self._noise_left, self._noise_from = iter(()), 0, None
+        self._noise, self._noise_left, self._noise_from, self._noise_drawn = iter(()), 0, None, 0
         states = [MoverState(np.array(s["positions"]), np.array(s["velocities"]),
                              None if s["phase"] is None else np.array(s["phase"])) for s in data["movers"]]
         self.movers.placed(maze, MoversState.of(states, 1))
