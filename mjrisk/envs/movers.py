@@ -57,10 +57,14 @@ class EnvMovers:
 
     An env's step calls [`advance`][] before it moves the vehicle (the vehicle's move ends in ``mj_kinematics``,
     which places the movers' bodies for the rays: they touch nothing in MuJoCo, ``contype`` 0), then
-    [`touched`][]; [`step`][] is the two with a kinematics of its own. Everything per step is on Python floats:
-    each mover's ``(x, y, vx, vy, phase)`` of [`mjrisk.sim.movers.MoversState.one`][] as it stands now
-    (``self._one``) and before the step, the distances from the vehicle shared by [`risk`][] and [`features`][] at
-    one position, the mocap bodies written through a flat view of ``data.mocap_pos``."""
+    [`touched`][] at the vehicle's new position, whose one pass over the movers also takes what [`risk`][] and
+    [`features`][] report there; [`step`][] is advance and touched with a kinematics of its own. Everything per
+    step is on Python floats, each mover's ``(x, y, vx, vy, phase)`` of [`mjrisk.sim.movers.MoversState.one`][]
+    now (``self._one``) and before the step: the movers' normals drawn `NOISE_BLOCK` steps at a time
+    ([`mjrisk.sim.movers.Movers.step_drawn`][]), the mocap bodies written through a flat view of
+    ``data.mocap_pos``, whose bytes after each step are the trails' record. The results are those of the reference
+    functions bitwise ([`mjrisk.sim.mover_touch.touches_any_one`][], [`mjrisk.risk.movers.disc_touch_one`][],
+    [`mjrisk.risk.movers.box_touch_one`][], a sort of the distances): the tests hold them so, step by step."""
 
     def __init__(self, movers, *, radius: float, sigma: float, tracked: int | None = None):
         self.movers = as_movers(movers)
@@ -92,7 +96,9 @@ class EnvMovers:
         self._slots: tuple[tuple[int, int], ...] = ()  # (where its body starts in it, mover)
         self._one: tuple = ()  # each mover's (x, y, vx, vy, phase) now; () before the first reset
         self._before: tuple = ()  # ... before the last step
-        self._history: list = []  # self._one (or (x, y) pairs) of every step of the episode: the trails
+        # Every step's positions this episode (the trails): a copy of the mocap buffer the step wrote (bytes: one
+        # object, nothing to free one by one at the next reset), or each mover's (x, y).
+        self._history: list[bytes | tuple[tuple[float, float], ...]] = []
         self._dist_x = self._dist_y = None  # where the distances self._dist were taken from
         self._dist: list[float] = []
         self._pass_x = self._pass_y = None  # where touched() took the movers' risk and features:
@@ -106,7 +112,19 @@ class EnvMovers:
     @property
     def trails(self) -> list[list[tuple[float, float]]]:
         """Each mover's positions ``(x, y)`` this episode, from the reset on."""
-        return [[(m[0], m[1]) for m in trail] for trail in zip(*self._history)]
+        return [list(trail) for trail in zip(*[self._positions_of(h) for h in self._history])]
+
+    def _positions_of(self, step) -> tuple[tuple[float, float], ...]:
+        """Each mover's ``(x, y)`` in a step of the history."""
+        if not isinstance(step, bytes):
+            return step
+        v = memoryview(step).cast("d")
+        return tuple((v[i], v[i + 1]) for i, _ in self._slots)
+
+    def _record(self) -> None:
+        """The positions just written, into the history."""
+        self._history.append(self._flat.tobytes() if self._flat is not None else  # type: ignore[union-attr]
+                             tuple((m[0], m[1]) for m in self._one))
 
     # ------------------------------------------------------------------ the scene
     def attach(self, mocap: tuple[int, ...], model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -116,8 +134,11 @@ class EnvMovers:
         self._mocap, self._model, self._data = mocap, model, data
         pos = data.mocap_pos
         flat = pos.size and pos.flags.c_contiguous and pos.dtype == np.float64
+        slots = tuple((3 * j, k) for k, j in enumerate(mocap))  # mover k's x, y at flat[3 j], flat[3 j + 1]
+        if slots != self._slots:  # the history's copies of another layout, as positions
+            self._history = [self._positions_of(h) for h in self._history]
         self._flat = memoryview(pos).cast("B").cast("d") if flat else None
-        self._slots = tuple((3 * j, k) for k, j in enumerate(mocap))  # mover k's x, y at flat[3 j], flat[3 j + 1]
+        self._slots = slots
         if self._one:
             self._write()
 
@@ -154,8 +175,9 @@ class EnvMovers:
                 raise ValueError("reset options['movers']: placed on another map than this episode's")
             self.movers = given.copies(1)
         self._read()
-        self._history = [self._one]
+        self._history = []
         self._write()
+        self._record()
 
     def _read(self) -> None:
         self._one = self._before = self.movers.state.one()
@@ -179,16 +201,17 @@ class EnvMovers:
             self._one = one = movers.step_drawn(self._noise)
         else:
             self._one = one = movers.step(self._rng).one()
-        self._history.append(one)
         self._dist_x = self._pass_x = None
-        flat = self._flat  # _place()
+        flat = self._flat  # _place(), then _record()
         if flat is None:
             self._place()
+            self._history.append(tuple((m[0], m[1]) for m in one))
             return
         for i, k in self._slots:
             m = one[k]
             flat[i] = m[0]
             flat[i + 1] = m[1]
+        self._history.append(flat.tobytes())
 
     def touched(self, px: float, py: float, x: float, y: float) -> bool:
         """Whether the vehicle, moved from ``(px, py)`` to ``(x, y)`` during the last [`advance`][], touched a mover
@@ -333,6 +356,6 @@ class EnvMovers:
                              None if s["phase"] is None else np.array(s["phase"])) for s in data["movers"]]
         self.movers.placed(maze, MoversState.of(states, 1))
         self._read()
-        self._history = list(zip(*[[tuple(p) for p in t] for t in data["trails"]]))
+        self._history = list(zip(*[[tuple(p) for p in t] for t in data["trails"]]))  # each step's positions
         self._write()
 

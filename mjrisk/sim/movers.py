@@ -376,8 +376,10 @@ class _WallsOne:
 
     Those are found through a coarse table: each map cell lists the wall boxes that meet it (edges included), so
     the cells under the bounding box of the swept shape list every box that bounding box meets; the union of a
-    range of cells is remembered. Each candidate then gets the vectorised test's own "near" test, then the exact
-    one ([`_sweep_hits`][]), its per-box constants computed by the vectorised expressions."""
+    range of cells is remembered (on a map of at most `_FEW_BOXES` boxes, every box is a candidate: no table).
+    Each candidate then gets the vectorised test's own "near" test, then the exact one ([`_sweep_hits`][]), its
+    per-box constants computed by the vectorised expressions. The table and the constants are made when first
+    needed: most moves are let through by a mover's [`_FreeBox`][] without them."""
 
     #: The box of centre positions known free that a step_one tests first ([`_FreeBox`][]'s): none here.
     x0 = x1 = y0 = y1 = math.nan
@@ -386,23 +388,33 @@ class _WallsOne:
         (self.hx, self.hy), (h, w) = shape.half_extent, maze.shape
         self.x_top, self.y_top = h - self.hx, w - self.hy  # as _leaves_map computes them
         self.rows, self.cols = h, w
-        self.radius = r = shape.radius if isinstance(shape, Disc) else None
-        # Each box's row of constants, on floats: the vectorised expressions of _sweep_hits element by element
-        # (``centre = 0.5 * (lo + hi)``, ``half = 0.5 * (hi - lo)``, ``half + r * _CROSS``, ``centre + half *
-        # _CORNERS``), each one IEEE operation, so the same values bitwise without numpy's per-call cost.
-        self.boxes: list[tuple[float, ...]] = []
-        ex, ey = shape.half_extent
-        for x0, y0, x1, y1 in maze.wall_array().tolist():
-            cx, cy, bx, by = 0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (x1 - x0), 0.5 * (y1 - y0)
-            if r is None:  # x0, y0, x1, y1, centre, the box grown by the shape
-                self.boxes.append((x0, y0, x1, y1, cx, cy, bx + ex, by + ey))
-            else:  # ..., the two crossed boxes, the four corners
-                self.boxes.append((x0, y0, x1, y1, cx, cy, bx + r * 1.0, by + r * 0.0, bx + r * 0.0, by + r * 1.0,
-                                   cx + bx * 1.0, cy + by * 1.0, cx + bx * 1.0, cy + by * -1.0,
-                                   cx + bx * -1.0, cy + by * 1.0, cx + bx * -1.0, cy + by * -1.0))
-        self.grown = [(b[0] - ex, b[1] - ey, b[2] + ex, b[3] + ey) for b in self.boxes]  # for _FreeBox
+        self.radius = shape.radius if isinstance(shape, Disc) else None
+        self._walls: list[list[float]] = maze.wall_array().tolist()
+        self._few = len(self._walls) <= _FEW_BOXES
+        ex, ey = self.hx, self.hy
+        self.grown = [(x0 - ex, y0 - ey, x1 + ex, y1 + ey) for x0, y0, x1, y1 in self._walls]  # for _FreeBox
+        self._boxes: list[tuple[float, ...]] | None = None  # made by the first exact test
         self._cells: dict[tuple[int, int], list[int]] | None = None  # made by the first _candidates
         self._near: dict[tuple[int, int, int, int], tuple[tuple[float, ...], ...]] = {}
+
+    @property
+    def boxes(self) -> list[tuple[float, ...]]:
+        """Each wall box's row of constants, on floats: the vectorised expressions of _sweep_hits element by element
+        (``centre = 0.5 * (lo + hi)``, ``half = 0.5 * (hi - lo)``, ``half + r * _CROSS``, ``centre + half *
+        _CORNERS``), each one IEEE operation, so the same values bitwise without numpy's per-call cost:
+        ``x0, y0, x1, y1``, the centre, then the box grown by a box shape, or by a disc's the two crossed boxes and
+        the four corners."""
+        if self._boxes is None:
+            r, (ex, ey), self._boxes = self.radius, (self.hx, self.hy), []
+            for x0, y0, x1, y1 in self._walls:
+                cx, cy, bx, by = 0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (x1 - x0), 0.5 * (y1 - y0)
+                if r is None:
+                    self._boxes.append((x0, y0, x1, y1, cx, cy, bx + ex, by + ey))
+                else:
+                    self._boxes.append((x0, y0, x1, y1, cx, cy, bx + r * 1.0, by + r * 0.0, bx + r * 0.0,
+                                        by + r * 1.0, cx + bx * 1.0, cy + by * 1.0, cx + bx * 1.0, cy + by * -1.0,
+                                        cx + bx * -1.0, cy + by * 1.0, cx + bx * -1.0, cy + by * -1.0))
+        return self._boxes
 
     @property
     def cells(self) -> dict[tuple[int, int], list[int]]:
@@ -411,7 +423,7 @@ class _WallsOne:
         if self._cells is None:
             h, w = self.rows, self.cols
             self._cells = {}
-            for k, (x0, y0, x1, y1, *_) in enumerate(self.boxes):
+            for k, (x0, y0, x1, y1) in enumerate(self._walls):
                 for i in range(max(math.ceil(x0) - 1, 0), min(math.floor(x1), h - 1) + 1):
                     for j in range(max(math.ceil(y0) - 1, 0), min(math.floor(y1), w - 1) + 1):
                         self._cells.setdefault((i, j), []).append(k)
@@ -437,7 +449,7 @@ class _WallsOne:
         # The bounding box of the swept shape (np.minimum, np.maximum; conditionals cost less than min, max).
         lo_x, hi_x = (ax - hx, bx + hx) if ax <= bx else (bx - hx, ax + hx)
         lo_y, hi_y = (ay - hy, by + hy) if ay <= by else (by - hy, ay + hy)
-        if len(self.boxes) <= _FEW_BOXES:  # every box, each to the near test below (the table would list no other)
+        if self._few:  # every box, each to the near test below (the table would list no other)
             near = self.boxes
         else:  # both ends inside the map: lo_x, lo_y > 0, so int() is floor; hi_x, hi_y may round onto its edge
             i1, j1 = int(hi_x), int(hi_y)
@@ -488,7 +500,11 @@ class _FreeBox:
 
     __slots__ = ("walls", "cx", "cy", "x0", "x1", "y0", "y1")
 
-    def __init__(self, walls: _WallsOne) -> None:
+    def __init__(self, walls: _WallsOne | None = None) -> None:
+        self.on(walls)
+
+    def on(self, walls: _WallsOne | None) -> None:
+        """Test against ``walls`` (another map's) from now on, with no box yet."""
         self.walls = walls
         self.cx = self.cy = math.nan  # the point the box was made about: none yet
         self.x0 = self.x1 = self.y0 = self.y1 = 0.0
@@ -1020,10 +1036,15 @@ class Movers:
         self.specs = specs
         self._maze: Maze | None = None
         self._state: MoversState | None = None
-        # Each mover's step_one and its wall test on the map _steps_on, made by the first step of one copy there.
-        self._steps_one: list[tuple[Callable[..., One], _FreeBox | None]] = []
+        # Each mover's step_one and its wall test, on the map _steps_on from the first step of one copy there: the
+        # shapes of the placed kinds (one _WallsOne each) and the mover's of them.
+        self._steps_one: list[tuple[Callable[..., One], _FreeBox | None]] = [
+            (spec.model.step_one, _FreeBox() if spec.model.placed else None) for spec in specs]
         self._steps_on: Maze | None = None
+        self._wall_shapes = list(dict.fromkeys(spec.shape for spec in specs if spec.model.placed))
+        self._wall_of = [self._wall_shapes.index(spec.shape) if spec.model.placed else -1 for spec in specs]
         self._draws_one = sum(spec.model.draws_one for spec in specs)
+        self._place_order = sorted(range(len(specs)), key=lambda i: specs[i].model.placed)  # stable: patrols first
 
     @classmethod
     def from_config(cls, data: object) -> Movers:
@@ -1048,8 +1069,9 @@ class Movers:
         points = _avoid_points((maze.start, maze.goal) if avoid is None else avoid)
         radius = _real(avoid_radius, "avoid_radius", lo=0.0, hi=float(MAX_SIDE))
         for i, spec in enumerate(self.specs):
-            spec.model.check(maze, spec.shape, what=f"movers[{i}]")
-        order = sorted(range(len(self.specs)), key=lambda i: self.specs[i].model.placed)  # stable: patrols first
+            if type(spec.model).check is not MotionModel.check:  # (the others check nothing)
+                spec.model.check(maze, spec.shape, what=f"movers[{i}]")
+        order = self._place_order
         if n == 1 and self._fast_one:  # one copy: on floats, the state made of them
             self._maze, self._state = maze, MoversState.of_one(_place_one(self.specs, order, rng, maze, points,
                                                                           radius))
@@ -1092,11 +1114,11 @@ class Movers:
         state, maze = self._state, self._maze
         if state is None:
             state = self.state  # the error of movers never placed
-        if self._steps_on is not maze:
-            shapes = {spec.shape for spec in self.specs if spec.model.placed}
-            by_shape = {shape: _WallsOne(maze, shape) for shape in shapes}  # type: ignore[arg-type]
-            self._steps_one = [(spec.model.step_one, _FreeBox(by_shape[spec.shape]) if spec.model.placed
-                                else None) for spec in self.specs]
+        if self._steps_on is not maze:  # a new map: the wall tests of each shape on it
+            walls = [_WallsOne(maze, shape) for shape in self._wall_shapes]  # type: ignore[arg-type]
+            for (_, free), k in zip(self._steps_one, self._wall_of):
+                if free is not None:
+                    free.on(walls[k])
             self._steps_on = maze
         before = state._one if state._one is not None else state.one()
         ones = tuple([step_one(one, noise, walls) for (step_one, walls), one in zip(self._steps_one, before)])
@@ -1175,6 +1197,13 @@ class Movers:
 
 def _avoid_points(avoid: object) -> np.ndarray:
     """``avoid`` as ``(A, 2)`` finite floats."""
+    if isinstance(avoid, tuple):  # pairs of floats (as an env passes its start and goal): the values as they are
+        for item in avoid:
+            if not (type(item) is tuple and len(item) == 2 and isinstance(item[0], float)
+                    and isinstance(item[1], float) and math.isfinite(item[0]) and math.isfinite(item[1])):
+                break
+        else:
+            return np.array(avoid, dtype=np.float64).reshape(-1, 2)
     if not isinstance(avoid, (list, tuple, np.ndarray)):
         raise MoverError(f"avoid must be a list of points (x, y), got {shown(avoid)}")
     points = []
