@@ -176,8 +176,14 @@ def classical_row(maze, movers, d: float, n: int, seed: list[int], scene: int) -
 
 def receding_rows(planner: Planner, scenes: list, d: float, executions_each: int, every: int, horizon: int
                   ) -> dict:
-    """Receding-horizon IRA and the learned planner's closed-loop plan on the same scenes and executions."""
+    """Receding-horizon IRA and the learned planner's closed-loop plan on the same scenes and executions: success
+    (the goal reached, nothing touched) and the distance travelled to the goal by the executions that succeeded."""
     from mjrisk.plan.ira_movers import receding_horizon_ira
+    from mjrisk.plan.paths import distances_to_goal
+
+    def travelled(out, goal, radius) -> list[float]:
+        ok = np.nonzero(out.reached)[0]
+        return distances_to_goal(out.positions[ok], out.steps[ok], goal, radius).tolist() if len(ok) else []
 
     ira, learned, times = [], [], []
     for i, maze, movers in scenes:
@@ -185,19 +191,28 @@ def receding_rows(planner: Planner, scenes: list, d: float, executions_each: int
         seed = [0x5E, i]
         out = simulate(maze, controller, start=maze.start, goal=maze.goal, goal_radius=1.2, sigma=0.5,
                        rollouts=executions_each, max_steps=100, rng=np.random.default_rng(seed), movers=movers)
-        ira.append({"scene": i, "touch": float(out.touched.mean()), "reached": float(out.reached.mean())})
+        ira.append({"scene": i, "touch": float(out.touched.mean()), "reached": float(out.reached.mean()),
+                    "distances": travelled(out, maze.goal, 1.2)})
         times += controller.solve_times
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             plan = planner.plan(maze=maze, movers=movers, delta=d, certify="closed_loop")
         row = {"scene": i, "certified": plan.certified}
         if plan.certified:
-            row.update(executions(planner, plan, maze, movers, executions_each, seed))
+            out = simulate(maze, planner.executor(plan, rollouts=executions_each), start=plan.positions[0],
+                           goal=plan.goal, goal_radius=plan.goal_radius, sigma=0.5, vehicle=planner.vehicle,
+                           rollouts=executions_each, max_steps=100, rng=np.random.default_rng(seed), movers=movers)
+            row.update(touch=float(out.touched.mean()), reached=float(out.reached.mean()),
+                       distances=travelled(out, plan.goal, plan.goal_radius))
         learned.append(row)
+    both = [(a, b) for a, b in zip(ira, learned) if a["distances"] and b.get("distances")]
     return {"delta": d, "executions_each": executions_each, "replan_every": every, "horizon": horizon,
             "receding_ira": ira, "learned": learned,
             "receding_ira_success": float(np.mean([r["reached"] for r in ira])) if ira else float("nan"),
             "learned_success": float(np.mean([r.get("reached", 0.0) for r in learned])) if learned else float("nan"),
+            "learned_over_receding_distance_median": float(np.median(
+                [np.median(b["distances"]) / np.median(a["distances"]) for a, b in both])) if both else float("nan"),
+            "scenes_both_succeeded": len(both),
             "receding_ira_decision_s_median": float(np.median(times)) if times else float("nan")}
 
 
@@ -230,7 +245,8 @@ def main() -> None:
     parser.add_argument("--rh-executions", type=int, default=20)
     parser.add_argument("--rh-every", type=int, default=3)
     parser.add_argument("--rh-horizon", type=int, default=8)
-    parser.add_argument("--rh-delta", type=float, default=0.2)
+    parser.add_argument("--rh-delta", type=float, nargs="+", default=[0.2],
+                        help="the bounds of the receding-horizon rows (each a row of its own)")
     parser.add_argument("--out", type=output_file, default=RESULTS)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -310,8 +326,8 @@ def main() -> None:
             "tracked_success_mean": float(np.mean([c["reached"] * (1 - c["touch"]) for c in cert])) if cert
             else math.nan}
     if kept:
-        summary["receding_horizon"] = receding_rows(planner, kept, args.rh_delta, args.rh_executions, args.rh_every,
-                                                    args.rh_horizon)
+        summary["receding_horizon"] = [receding_rows(planner, kept, d, args.rh_executions, args.rh_every,
+                                                     args.rh_horizon) for d in args.rh_delta]
         summary["learned_decision_s_median"] = decision_seconds(planner, *kept[0][1:])
     share = summary["certified_closed_loop"]["rate"]
     result = {
