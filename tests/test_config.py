@@ -68,7 +68,7 @@ def test_all_shipped_configs_are_tested():
         "two_rooms_dubins_swept", "one_obstacle_dual", "one_obstacle_swept_dual", "two_rooms_dubins_dual",
         "two_rooms_dubins_swept_dual", "two_rooms_dubins_swept_dual_warm", "random_maze_point",
         "one_obstacle_random_goal", "random_maze_dubins", "one_obstacle_random_goal_warm", "random_maze_point_movers",
-        "random_maze_point_all"}
+        "random_maze_point_all", "random_maze_point_all_mid", "random_maze_dubins_swept"}
 
 
 def test_the_all_families_config_is_the_map_conditioned_one_on_every_family():
@@ -78,6 +78,24 @@ def test_the_all_families_config_is_the_map_conditioned_one_on_every_family():
     general = TrainConfig.load(resolve_config("random_maze_point"))
     assert tuple(c.maze_families) == ALL_FAMILIES and tuple(c.maze_size) == (8, 24)
     assert c.replace(maze_families=general.maze_families, maze_size=general.maze_size) == general
+
+
+def test_the_mid_size_all_families_config_is_the_all_families_one_at_8_to_16():
+    c = TrainConfig.load(resolve_config("random_maze_point_all_mid"))
+    every = TrainConfig.load(resolve_config("random_maze_point_all"))
+    assert tuple(c.maze_size) == (8, 16) and c.threads == 1
+    assert c.replace(maze_size=every.maze_size, threads=every.threads) == every
+
+
+def test_the_swept_car_config_is_the_map_conditioned_car_on_the_closed_loop_measure():
+    c = TrainConfig.load(resolve_config("random_maze_dubins_swept"))
+    car = TrainConfig.load(resolve_config("random_maze_dubins"))
+    warm = TrainConfig.load(resolve_config("two_rooms_dubins_swept_dual_warm"))
+    assert (c.risk_model, c.process_noise_std, c.dual_measure, c.dual_probes) == (
+        warm.risk_model, warm.process_noise_std, warm.dual_measure, warm.dual_probes) == ("swept", 0.5,
+                                                                                           "first_touch", 4)
+    assert c.replace(risk_model=car.risk_model, process_noise_std=car.process_noise_std,
+                     dual_measure=car.dual_measure, dual_probes=car.dual_probes, threads=car.threads) == car
 
 
 def test_the_movers_config_is_the_map_conditioned_one_among_movers():
