@@ -4,7 +4,8 @@
 
 Measures env steps/s (random actions, pre-drawn, episodes reset on termination or truncation) for
 PointMaze and for mjrisk envs with ``risk_method="exact"`` and ``"mc"``, and the time of one 500-sample
-MuJoCo Monte Carlo risk query. Each figure is the median of ``--repeats`` interleaved repetitions.
+MuJoCo Monte Carlo risk query. Each figure is the median of ``--repeats`` interleaved repetitions; each target's
+ratio is the median of the ratios within a repetition (the two envs run back to back).
 The map-conditioned env (``mjrisk/RandomMaze-Point-v0``) is measured on one map and with a new map every episode,
 and the time of a reset of each, and with 4 movers (`MOVERS_4`). Targets: a step with exact risk at least 1.5x
 PointMaze's plain step rate; a 500-sample MC query under 0.5 ms; a new map per episode keeps at least 0.8x the step
@@ -105,11 +106,15 @@ def main() -> None:
                      "repeats": [round(v, 1) for v in values]})
     mc_row = {"mc_query_ms_random_free_state": statistics.median(mc_free) * 1e3,
               "mc_query_ms_within_1_of_a_wall": statistics.median(mc_near) * 1e3}
-    exact_ratio = rows[1]["ratio_to_pointmaze"]
-    by_name = {row["env"]: row["steps_per_s"] for row in rows}
-    new_map = by_name["RandomMaze-Point, a new map per episode"] / by_name["RandomMaze-Point, one map"]
-    with_movers = by_name["RandomMaze-Point, a new map per episode, 4 movers"] / \
-        by_name["RandomMaze-Point, a new map per episode"]
+
+    def paired(name: str, reference: str) -> float:
+        """The median over repeats of one repeat's rate over the reference's in the same repeat: the two ran
+        back to back, so a drift in the machine's load between repeats cancels (medians of each apart do not)."""
+        return statistics.median(a / b for a, b in zip(rates[name], rates[reference]))
+
+    exact_ratio = paired("OneObstacle-Point exact", "PointMaze_UMaze-v3 (reference)")
+    new_map = paired("RandomMaze-Point, a new map per episode", "RandomMaze-Point, one map")
+    with_movers = paired("RandomMaze-Point, a new map per episode, 4 movers", "RandomMaze-Point, a new map per episode")
     resets = {}
     for name in ("RandomMaze-Point, one map", "RandomMaze-Point, a new map per episode"):
         env = envs[name]
