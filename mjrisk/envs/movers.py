@@ -58,13 +58,13 @@ class EnvMovers:
     An env's step calls [`advance`][] before it moves the vehicle (the vehicle's move ends in ``mj_kinematics``,
     which places the movers' bodies for the rays: they touch nothing in MuJoCo, ``contype`` 0), then
     [`touched`][] at the vehicle's new position, whose one pass over the movers also takes what [`risk`][] and
-    [`features`][] report there; [`step`][] is advance and touched with a kinematics of its own. Everything per
-    step is on Python floats, each mover's ``(x, y, vx, vy, phase)`` of [`mjrisk.sim.movers.MoversState.one`][]
-    now (``self._one``) and before the step: the movers' normals drawn `NOISE_BLOCK` steps at a time
-    ([`mjrisk.sim.movers.Movers.step_drawn`][]), the mocap bodies written through a flat view of
-    ``data.mocap_pos``, whose bytes after each step are the trails' record. The results are those of the reference
-    functions bitwise ([`mjrisk.sim.mover_touch.touches_any_one`][], [`mjrisk.risk.movers.disc_touch_one`][],
-    [`mjrisk.risk.movers.box_touch_one`][], a sort of the distances): the tests hold them so, step by step."""
+    [`features`][] report there. Everything per step is on Python floats, each mover's ``(x, y, vx, vy, phase)``
+    of [`mjrisk.sim.movers.MoversState.one`][] now (``self._one``) and before the step: the movers' normals drawn
+    `NOISE_BLOCK` steps at a time ([`mjrisk.sim.movers.Movers.step_drawn`][]), the mocap bodies written through a
+    flat view of ``data.mocap_pos``, whose bytes after each step are the trails' record. The results are those of
+    the reference functions bitwise ([`mjrisk.sim.mover_touch.touches_any_one`][],
+    [`mjrisk.risk.movers.disc_touch_one`][], [`mjrisk.risk.movers.box_touch_one`][], a sort of the distances): the
+    tests hold them so, step by step."""
 
     def __init__(self, movers, *, radius: float, sigma: float, tracked: int | None = None):
         self.movers = as_movers(movers)
@@ -250,12 +250,6 @@ class EnvMovers:
             total += disc_touch_one(d, variance, disc_reach)
         self._pass_x, self._pass_y, self._risk, self._near = x, y, total, near
         return hit
-
-    def step(self, p0: tuple[float, float], p1: tuple[float, float]) -> bool:
-        """Move every mover one step while the vehicle moved ``p0 -> p1``; whether it touched one on the way."""
-        self.advance()
-        mujoco.mj_kinematics(self._model, self._data)
-        return self.touched(p0[0], p0[1], p1[0], p1[1])
 
     def _distances(self, x: float, y: float) -> list[float]:
         """Each mover's distance from ``(x, y)`` now (remembered for the next call at the same position)."""
