@@ -496,14 +496,13 @@ class MazeEnv(gym.Env):
         return [self._movers.batch_features(pos, *movers)]
 
     def _info(self, risk: float, collision: bool, dist: float, touched_mover: bool = False) -> dict[str, Any]:
-        if self._movers is None:
-            return {"risk": risk, "collision": bool(collision or touched_mover), "distance_to_goal": dist,
-                    "path_length": self._path_length, "is_success": dist < self.goal_radius}
-        movers = self._movers.risk(self._x, self._y)  # the parts apart, and their union bound as the risk
-        return {"risk": min(1.0, risk + movers), "collision": bool(collision or touched_mover),
-                "distance_to_goal": dist, "path_length": self._path_length, "is_success": dist < self.goal_radius,
-                "risk_walls": risk, "risk_movers": movers, "wall_collision": bool(collision),
-                "mover_collision": bool(touched_mover)}
+        info = {"risk": risk, "collision": bool(collision or touched_mover), "distance_to_goal": dist,
+                "path_length": self._path_length, "is_success": dist < self.goal_radius}
+        if self._movers is not None:  # the parts apart, and their union bound as the risk
+            movers = self._movers.risk(self._x, self._y)
+            info.update(risk=min(1.0, risk + movers), risk_walls=risk, risk_movers=movers,
+                        wall_collision=bool(collision), mover_collision=bool(touched_mover))
+        return info
 
 
 class CustomMazeEnv(MazeEnv):
