@@ -122,10 +122,15 @@ def scaled(spec: MoverSpec, factor: float) -> MoverSpec:
     return MoverSpec(spec.shape, model)
 
 
+def execute(planner: Planner, plan, maze, movers, n: int, seed: list[int]):
+    """``n`` fresh executions of ``plan`` among ``movers`` (``closed_loop.simulate``'s rollouts)."""
+    return simulate(maze, planner.executor(plan, rollouts=n), start=plan.positions[0], goal=plan.goal,
+                    goal_radius=plan.goal_radius, sigma=0.5, vehicle=planner.vehicle, rollouts=n, max_steps=100,
+                    rng=np.random.default_rng(seed), movers=movers)
+
+
 def executions(planner: Planner, plan, maze, movers, n: int, seed: list[int]) -> dict:
-    out = simulate(maze, planner.executor(plan, rollouts=n), start=plan.positions[0], goal=plan.goal,
-                   goal_radius=plan.goal_radius, sigma=0.5, vehicle=planner.vehicle, rollouts=n, max_steps=100,
-                   rng=np.random.default_rng(seed), movers=movers)
+    out = execute(planner, plan, maze, movers, n, seed)
     p = float(out.touched.mean())
     return {"touch": p, "se": math.sqrt(p * (1 - p) / n), "touch_mover": float(out.touched_mover.mean()),
             "reached": float(out.reached.mean())}
@@ -199,9 +204,7 @@ def receding_rows(planner: Planner, scenes: list, d: float, executions_each: int
             plan = planner.plan(maze=maze, movers=movers, delta=d, certify="closed_loop")
         row = {"scene": i, "certified": plan.certified}
         if plan.certified:
-            out = simulate(maze, planner.executor(plan, rollouts=executions_each), start=plan.positions[0],
-                           goal=plan.goal, goal_radius=plan.goal_radius, sigma=0.5, vehicle=planner.vehicle,
-                           rollouts=executions_each, max_steps=100, rng=np.random.default_rng(seed), movers=movers)
+            out = execute(planner, plan, maze, movers, executions_each, seed)
             row.update(touch=float(out.touched.mean()), reached=float(out.reached.mean()),
                        distances=travelled(out, plan.goal, plan.goal_radius))
         learned.append(row)
