@@ -159,3 +159,17 @@ def test_cli_plan_writes_a_certified_plan_and_refuses_what_it_cannot(tmp_path, c
                  "--width", "64", "--height", "64"]) == 0
     assert (tmp_path / "p.png").stat().st_size > 0
     assert main(["plan", "--maze-map", str(tmp_path / "missing.txt")]) == 2
+
+
+@pytest.mark.parametrize("given", ["object", "name", "text"])
+def test_a_start_and_goal_given_beside_a_map_are_the_ones_planned_for(given):
+    """plan_lattice(map, start=, goal=) plans from that start to that goal whatever form the map takes: a Maze
+    object's own points once won over the ones given (the plan started at the map's start)."""
+    maze = Maze.from_ascii(L_CORRIDOR.replace("S", ".").replace("G", "."), name="L", start=(2.0, 2.0),
+                           goal=(10.5, 9.5))
+    value = {"object": maze, "name": "OneObstacle", "text": L_CORRIDOR.replace("S", ".").replace("G", ".")}[given]
+    start, goal = ((2.0, 5.0), (2.0, 8.0)) if given == "name" else ((2.5, 9.0), (9.5, 9.0))
+    result = plan_lattice(value, 0.3, start=start, goal=goal)
+    assert result.plan.certified, result.plan.reason
+    assert np.allclose(result.plan.positions[0], start) and np.allclose(result.plan.goal, goal)
+    assert math.dist(result.plan.positions[-1], goal) < result.plan.goal_radius

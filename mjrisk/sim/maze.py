@@ -378,13 +378,11 @@ def as_point(value, what: str) -> tuple[float, float]:
 
 
 def as_maze(value, what: str, *, start=None, goal=None) -> Maze:
-    """``value``, a [`Maze`][], a shipped maze's name ([`MAPS`][], with ``start`` / ``goal`` in place of its
-    own where given) or the ASCII text of one (``start`` / ``goal`` where it has no ``S`` / ``G``); a
+    """``value``, a [`Maze`][] or a shipped maze's name ([`MAPS`][]), with ``start`` / ``goal`` in place of its
+    own where given, or the ASCII text of one (``start`` / ``goal`` where it has no ``S`` / ``G``); a
     `MazeError` naming ``what`` otherwise. Every reader of a map takes these three alike."""
-    if isinstance(value, Maze):
-        return value
-    if isinstance(value, str) and value in MAPS:
-        maze = get_maze(value)
+    if isinstance(value, Maze) or (isinstance(value, str) and value in MAPS):
+        maze = value if isinstance(value, Maze) else get_maze(value)
         if start is None and goal is None:
             return maze
         return maze.with_points(maze.start if start is None else as_point(start, "start"),
