@@ -22,7 +22,9 @@
    (``--ira``; ``ceil(route length) + 3`` waypoints, at most 24), its waypoints tracked; and IRA re-solved every
    ``--rh-every`` steps from each execution's observed state and movers (a receding horizon of ``--rh-horizon``
    waypoints), on the first ``--rh-scenes`` scenes with ``--rh-executions`` executions each (one MILP per execution
-   and decision: far slower), beside the learned planner's plan at the same Delta on those executions' scenes.
+   and decision: far slower), beside the learned planner's plan at the same Delta on those executions' scenes;
+   ``--rh-planner spacetime`` re-plans the space-time lattice ([`mjrisk.plan.spacetime`][]: whole paths to the goal,
+   waiting included) the same way instead, or beside it (``--rh-planner ira spacetime``).
    Planning time per decision: the learned policy's forward pass in the loop against one receding-horizon re-solve.
 
 Risk measure everywhere: closed loop, touches of walls and movers between states counted, under the movers'
@@ -179,25 +181,41 @@ def classical_row(maze, movers, d: float, n: int, seed: list[int], scene: int) -
     return row
 
 
-def receding_rows(planner: Planner, scenes: list, d: float, executions_each: int, every: int, horizon: int
-                  ) -> dict:
-    """Receding-horizon IRA and the learned planner's closed-loop plan on the same scenes and executions: success
-    (the goal reached, nothing touched) and the distance travelled to the goal by the executions that succeeded."""
-    from mjrisk.plan.ira_movers import receding_horizon_ira
+#: The receding-horizon baselines: the planner re-solved in the loop (``--rh-planner``), by name.
+RECEDING = ("ira", "spacetime")
+
+
+def receding_controller_of(name: str, maze, d: float, movers, every: int, horizon: int):
+    """The receding-horizon controller ``name`` (one of `RECEDING`): IRA with ``horizon`` waypoints, or the
+    space-time lattice planning whole paths to the goal (its horizon from each re-plan's route)."""
+    if name == "ira":
+        from mjrisk.plan.ira_movers import receding_horizon_ira
+
+        return receding_horizon_ira(maze, d, movers, replan_every=every, horizon=horizon)
+    from mjrisk.plan.spacetime import receding_horizon_spacetime
+
+    return receding_horizon_spacetime(maze, d, movers, replan_every=every)
+
+
+def receding_rows(planner: Planner, scenes: list, d: float, executions_each: int, every: int, horizon: int,
+                  name: str = "ira") -> dict:
+    """A receding-horizon baseline (``name``) and the learned planner's closed-loop plan on the same scenes and
+    executions: success (the goal reached, nothing touched) and the distance travelled to the goal by the
+    executions that succeeded; the keys name the baseline (``receding_ira``, ``receding_spacetime``)."""
     from mjrisk.plan.paths import distances_to_goal
 
     def travelled(out, goal, radius) -> list[float]:
         ok = np.nonzero(out.reached)[0]
         return distances_to_goal(out.positions[ok], out.steps[ok], goal, radius).tolist() if len(ok) else []
 
-    ira, learned, times = [], [], []
+    base, learned, times = [], [], []
     for i, maze, movers in scenes:
-        controller = receding_horizon_ira(maze, d, movers, replan_every=every, horizon=horizon)
+        controller = receding_controller_of(name, maze, d, movers, every, horizon)
         seed = [0x5E, i]
         out = simulate(maze, controller, start=maze.start, goal=maze.goal, goal_radius=1.2, sigma=0.5,
                        rollouts=executions_each, max_steps=100, rng=np.random.default_rng(seed), movers=movers)
-        ira.append({"scene": i, "touch": float(out.touched.mean()), "reached": float(out.reached.mean()),
-                    "distances": travelled(out, maze.goal, 1.2)})
+        base.append({"scene": i, "touch": float(out.touched.mean()), "reached": float(out.reached.mean()),
+                     "distances": travelled(out, maze.goal, 1.2)})
         times += controller.solve_times
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -208,15 +226,19 @@ def receding_rows(planner: Planner, scenes: list, d: float, executions_each: int
             row.update(touch=float(out.touched.mean()), reached=float(out.reached.mean()),
                        distances=travelled(out, plan.goal, plan.goal_radius))
         learned.append(row)
-    both = [(a, b) for a, b in zip(ira, learned) if a["distances"] and b.get("distances")]
-    return {"delta": d, "executions_each": executions_each, "replan_every": every, "horizon": horizon,
-            "receding_ira": ira, "learned": learned,
-            "receding_ira_success": float(np.mean([r["reached"] for r in ira])) if ira else float("nan"),
+        print(f"receding {name} at Delta {d:g}, scene {i}: success {base[-1]['reached']:.2f}, learned "
+              f"{row.get('reached', 0.0):.2f}", flush=True)
+    both = [(a, b) for a, b in zip(base, learned) if a["distances"] and b.get("distances")]
+    key = f"receding_{name}"
+    return {"delta": d, "baseline": name, "executions_each": executions_each, "replan_every": every,
+            "horizon": horizon if name == "ira" else "the route's (planning_horizon)",
+            key: base, "learned": learned,
+            f"{key}_success": float(np.mean([r["reached"] for r in base])) if base else float("nan"),
             "learned_success": float(np.mean([r.get("reached", 0.0) for r in learned])) if learned else float("nan"),
-            "learned_over_receding_distance_median": float(np.median(
+            f"learned_over_{name}_distance_median": float(np.median(
                 [np.median(b["distances"]) / np.median(a["distances"]) for a, b in both])) if both else float("nan"),
             "scenes_both_succeeded": len(both),
-            "receding_ira_decision_s_median": float(np.median(times)) if times else float("nan")}
+            f"{key}_decision_s_median": float(np.median(times)) if times else float("nan")}
 
 
 def decision_seconds(planner: Planner, maze, movers, repeats: int = 200) -> float:
@@ -250,6 +272,9 @@ def main() -> None:
     parser.add_argument("--rh-horizon", type=int, default=8)
     parser.add_argument("--rh-delta", type=float, nargs="+", default=[0.2],
                         help="the bounds of the receding-horizon rows (each a row of its own)")
+    parser.add_argument("--rh-planner", nargs="+", choices=RECEDING, default=["ira"],
+                        help="the planners re-solved in the loop: ira (--rh-horizon waypoints), spacetime (the "
+                             "space-time lattice, whole paths to the goal)")
     parser.add_argument("--out", type=output_file, default=RESULTS)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -330,7 +355,8 @@ def main() -> None:
             else math.nan}
     if kept:
         summary["receding_horizon"] = [receding_rows(planner, kept, d, args.rh_executions, args.rh_every,
-                                                     args.rh_horizon) for d in args.rh_delta]
+                                                     args.rh_horizon, name) for name in args.rh_planner
+                                       for d in args.rh_delta]
         summary["learned_decision_s_median"] = decision_seconds(planner, *kept[0][1:])
     share = summary["certified_closed_loop"]["rate"]
     result = {

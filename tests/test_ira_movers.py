@@ -8,7 +8,8 @@ from scipy.stats import norm
 from mjrisk.plan import ira_movers
 from mjrisk.plan.closed_loop import simulate
 from mjrisk.plan.ira import IRAResult, plan_ira
-from mjrisk.plan.ira_movers import observed_movers, plan_ira_movers, receding_horizon_ira
+from mjrisk.plan.ira_movers import plan_ira_movers, receding_horizon_ira
+from mjrisk.plan.receding import observed_movers
 from mjrisk.risk.movers import predicted_risks
 from mjrisk.risk.state import ExactRisk
 from mjrisk.sim.maze import Maze, get_maze

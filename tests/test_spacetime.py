@@ -8,7 +8,7 @@ import pytest
 
 from mjrisk.plan.closed_loop import simulate, waypoint_tracker
 from mjrisk.plan.lattice import plan_lattice
-from mjrisk.plan.spacetime import plan_spacetime
+from mjrisk.plan.spacetime import plan_spacetime, receding_horizon_spacetime
 from mjrisk.plan.tracked import certify_tracked
 from mjrisk.risk.movers import predicted_risks
 from mjrisk.risk.state import ExactRisk, execution_risk
@@ -101,3 +101,68 @@ def test_tracked_without_a_plan_says_so():
     assert not plan.certified and "reaches the goal circle" in plan.reason
     with pytest.raises(ValueError, match="rollouts"):
         certify_tracked(CORRIDOR, 0.2, rollouts=0)
+
+
+# ---------------------------------------------------------------------- receding horizon
+def _receding_run(controller, movers, *, rollouts, max_steps, sigma=0.3, seed=1):
+    return simulate(CORRIDOR, controller, start=CORRIDOR.start, goal=CORRIDOR.goal, goal_radius=1.2, sigma=sigma,
+                    rollouts=rollouts, max_steps=max_steps, rng=np.random.default_rng(seed), movers=movers)
+
+
+def test_receding_spacetime_replans_at_the_expected_steps_with_the_remaining_budget():
+    movers, delta, every = _movers(), 0.3, 2
+    controller = receding_horizon_spacetime(CORRIDOR, delta, movers, replan_every=every, horizon=30)
+    assert controller.sees_movers and controller.rollouts is None and controller.vehicle == "point"
+    out = _receding_run(controller, movers, rollouts=3, max_steps=30)
+    assert out.reached.sum() >= 2
+    assert len(controller.solve_times) == sum(not d.status.startswith("skipped") for d in controller.decisions) > 0
+    for i in range(3):
+        mine = {d.step: d for d in controller.decisions if d.execution == i}
+        assert sorted(mine) == list(range(0, int(out.steps[i]), every))
+        spent, plan, made = 0.0, None, 0
+        for t in range(int(out.steps[i])):
+            if t and plan is not None:  # the state reached at step t, under the plan in force before it
+                spent += plan.risks[min(t - made, len(plan.risks)) - 1]
+            d = mine.get(t)
+            if d is None:
+                continue
+            assert d.budget == pytest.approx(delta - spent, abs=1e-12)  # delta less the shares reached so far
+            if d.status == "ok":
+                plan, made = d.result.plan, t
+                assert plan.certified and plan.risk <= d.budget * (1 + 1e-12)
+                assert np.allclose(plan.positions[0], out.positions[i, t])  # from where the execution stood
+        assert spent <= delta * (1 + 1e-9)
+
+
+def test_receding_spacetime_tracks_each_plan_it_makes():
+    movers, every = _movers(), 3
+    controller = receding_horizon_spacetime(CORRIDOR, 0.3, movers, replan_every=every, horizon=30, budget="delta")
+    out = _receding_run(controller, movers, rollouts=1, max_steps=30, sigma=0.0)  # noise-free: on each state
+    assert out.reached[0] and not out.touched[0]
+    for d in controller.decisions:
+        assert d.budget == 0.3 and d.status == "ok"
+        ahead = min(every, int(out.steps[0]) - d.step, len(d.result.plan.positions) - 1)
+        assert np.allclose(out.positions[0, d.step:d.step + ahead + 1], d.result.plan.positions[:ahead + 1],
+                           atol=1e-9)
+
+
+def test_receding_spacetime_bad_input():
+    movers = _movers()
+    with pytest.raises(ValueError, match="n_waypoints is not an option of receding_horizon_spacetime"):
+        receding_horizon_spacetime(CORRIDOR, 0.2, movers, n_waypoints=4)
+    with pytest.raises(TypeError, match="movers must be a placed"):
+        receding_horizon_spacetime(CORRIDOR, 0.2, None)
+    with pytest.raises(ValueError, match="replan_every must be an integer >= 1"):
+        receding_horizon_spacetime(CORRIDOR, 0.2, movers, replan_every=0)
+    with pytest.raises(ValueError, match="budget must be one of"):
+        receding_horizon_spacetime(CORRIDOR, 0.2, movers, budget="all")
+    with pytest.raises(ValueError, match="delta"):
+        receding_horizon_spacetime(CORRIDOR, 1.5, movers)
+    other = Maze.from_ascii(CORRIDOR.to_ascii().replace("#.........#\n#.........#", "#.........#\n#....#....#", 1),
+                            start=CORRIDOR.start, goal=CORRIDOR.goal)
+    with pytest.raises(ValueError, match="placed on another map"):
+        receding_horizon_spacetime(other, 0.2, movers)
+    controller = receding_horizon_spacetime(CORRIDOR, 0.2, movers)
+    with pytest.raises(ValueError, match="pass movers= to simulate"):
+        simulate(CORRIDOR, controller, start=CORRIDOR.start, goal=CORRIDOR.goal, goal_radius=1.2, sigma=0.3,
+                 rollouts=2, max_steps=3)

@@ -23,16 +23,13 @@ approximation is a closed-loop one.
 
 from __future__ import annotations
 
-import dataclasses
 import inspect
 import math
-import time
 
 import numpy as np
 from scipy import sparse
 from scipy.optimize import Bounds, LinearConstraint
 
-from mjrisk.plan.closed_loop import Controller
 from mjrisk.plan.ira import (
     IRAResult,
     _check_arguments,
@@ -43,10 +40,10 @@ from mjrisk.plan.ira import (
     problem_of,
     solve_milp,
 )
+from mjrisk.plan.receding import BUDGETS, RecedingHorizonController, Replan, receding_controller, whole
 from mjrisk.sim.maze import Box, Maze, MazeError, as_maze
-from mjrisk.sim.movers import Movers, MoversState, MoverState, Patrol
+from mjrisk.sim.movers import Movers
 
-BUDGETS = ("remaining", "delta")
 #: The ``hurry`` of [`receding_horizon_ira`][mjrisk.plan.ira_movers.receding_horizon_ira]'s re-solves: path length
 #: alone leaves waiting free, and a plan re-solved each step that waits first may never set off.
 RECEDING_HURRY = 1e-3
@@ -234,94 +231,13 @@ _OPTIONS = {name: p.default for name, p in inspect.signature(plan_ira_movers).pa
 _OPTIONS["hurry"] = RECEDING_HURRY
 
 
-def _patrol_phase(model: Patrol, p: np.ndarray, v: np.ndarray) -> float:
-    """The arc length along ``model``'s loop of an observed position ``p`` (the nearest point of the loop), the
-    segment whose direction best matches the velocity ``v`` where several are as near (a loop that retraces a
-    segment; with ``v = 0`` the first)."""
-    a = np.array(model.waypoints)
-    d = np.roll(a, -1, axis=0) - a
-    seg = np.hypot(d[:, 0], d[:, 1])
-    cum = np.concatenate([[0.0], np.cumsum(seg)])  # as Patrol's loop
-    u = np.clip(((p - a) * d).sum(axis=1) / seg**2, 0.0, 1.0)
-    dist = np.hypot(*(a + u[:, None] * d - p).T)
-    near = np.flatnonzero(dist <= dist.min() + 1e-9)
-    k = int(near[np.argmax((d[near] @ v) / seg[near])])
-    return float(math.fmod(cum[k] + u[k] * seg[k], cum[-1]))
-
-
-def observed_movers(movers: Movers, positions, velocities) -> Movers:
-    """A one-copy [`Movers`][mjrisk.sim.movers.Movers] of ``movers``' specs on their map standing at the observed
-    ``positions`` ``(M, 2)`` with the observed ``velocities`` ``(M, 2)`` (what
-    [`simulate`][mjrisk.plan.closed_loop.simulate] shows a controller): a constant-velocity mover predicts along its
-    velocity, a random walk ignores it, a patrol's phase is the nearest point of its loop (the velocity picks
-    between segments that are as near)."""
-    p = np.asarray(positions, dtype=np.float64).reshape(len(movers.specs), 2)
-    v = np.asarray(velocities, dtype=np.float64).reshape(len(movers.specs), 2)
-    states = [MoverState(p[k:k + 1], v[k:k + 1],
-                         [_patrol_phase(spec.model, p[k], v[k])] if isinstance(spec.model, Patrol) else None)
-              for k, spec in enumerate(movers.specs)]
-    return Movers(movers.specs).placed(movers.maze, MoversState.of(states, 1))  # type: ignore[arg-type]
-
-
-@dataclasses.dataclass(frozen=True)
-class Decision:
-    """One decision of [`receding_horizon_ira`][mjrisk.plan.ira_movers.receding_horizon_ira] for one execution:
-    ``status`` of its re-solve (``"optimal"``: the new plan is tracked; anything else keeps the previous plan), the
-    budget it had, its wall time (0 where it did not solve) and the re-solve's result (``None`` where none)."""
-
-    execution: int
-    step: int
-    status: str
-    budget: float
-    solve_time_s: float
-    result: IRAResult | None = None
-
-
-@dataclasses.dataclass(frozen=True)
-class RecedingHorizonController(Controller):
-    """A [`Controller`][mjrisk.plan.closed_loop.Controller] with its log: ``solve_times`` (seconds, one per decision
-    that solved, in order) and ``decisions`` ([`Decision`][mjrisk.plan.ira_movers.Decision], every decision, skipped
-    ones included); both grow over every [`simulate`][mjrisk.plan.closed_loop.simulate] it runs (clear them between
-    runs to time one)."""
-
-    solve_times: list[float] = dataclasses.field(default_factory=list)
-    decisions: list[Decision] = dataclasses.field(default_factory=list)
-
-
-@dataclasses.dataclass
-class _Run:
-    """One execution's state: the plan tracked (``None`` before the first success), the step it was made at, the
-    risk allocated to each of its waypoints ``(N,)`` and the risk spent so far."""
-
-    plan: np.ndarray | None = None
-    made_at: int = 0
-    risk: np.ndarray | None = None
-    spent: float = 0.0
-
-    def reached(self, step: int) -> None:
-        """Count the allocated risk of the waypoint reached at ``step`` (beyond the plan: its last one's)."""
-        if self.plan is not None and step > 0:
-            self.spent += float(self.risk[min(step - self.made_at, len(self.risk)) - 1])  # type: ignore[index]
-
-    def action(self, pos: np.ndarray, step: int) -> np.ndarray:
-        if self.plan is None:
-            return np.zeros(2)  # no plan yet: stand still until a re-solve succeeds
-        return np.clip(self.plan[min(step - self.made_at + 1, len(self.plan) - 1)] - pos, -1.0, 1.0)
-
-
-def _whole(value: object, name: str, low: int) -> int:
-    if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    return int(value)
-
-
 def receding_horizon_ira(maze: Maze | str, delta: float, movers: Movers | None, *, replan_every: int = 1,
                          horizon: int = 10, goal=None, budget: str = "remaining",
                          **options) -> RecedingHorizonController:
     """A point-mass [`simulate`][mjrisk.plan.closed_loop.simulate] controller that, for each execution, re-solves
     [`plan_ira_movers`][mjrisk.plan.ira_movers.plan_ira_movers] (``horizon`` waypoints, the last in the goal region)
     every ``replan_every`` steps (steps 0, k, 2k, ...) from the execution's observed position and its observed
-    movers ([`observed_movers`][mjrisk.plan.ira_movers.observed_movers]), and steers to the latest plan's next
+    movers ([`observed_movers`][mjrisk.plan.receding.observed_movers]), and steers to the latest plan's next
     waypoint (as [`waypoint_tracker`][mjrisk.plan.closed_loop.waypoint_tracker]). A re-solve that fails
     (infeasible, time limit) keeps the previous plan; an execution with none yet stands still. ``options``:
     ``plan_ira_movers``'s (``sigma``, ``radius``, ``v_max``, ``max_iter``, ``time_limit``, ...), the same for every
@@ -347,9 +263,9 @@ def receding_horizon_ira(maze: Maze | str, delta: float, movers: Movers | None, 
         hint = "; the waypoints are horizon=" if unknown[0] == "n_waypoints" else ""
         raise ValueError(f"{unknown[0]} is not an option of receding_horizon_ira (options: {', '.join(_OPTIONS)})"
                          + hint)
-    _check_arguments(**{**_OPTIONS, **options, "delta": delta, "n_waypoints": _whole(horizon, "horizon", 1)})
+    _check_arguments(**{**_OPTIONS, **options, "delta": delta, "n_waypoints": whole(horizon, "horizon", 1)})
     _check_hurry(options["hurry"])
-    replan_every = _whole(replan_every, "replan_every", 1)
+    replan_every = whole(replan_every, "replan_every", 1)
     if replan_every > horizon:
         raise ValueError(f"replan_every must be at most horizon ({horizon}), or plans run out; got {replan_every}")
     if budget not in BUDGETS:
@@ -357,44 +273,18 @@ def receding_horizon_ira(maze: Maze | str, delta: float, movers: Movers | None, 
     _check_movers(movers, maze)
     goal = maze.goal if goal is None else goal
     maze.check_point(goal, what="goal")
-    scene, specs = movers, () if movers is None else movers.specs
-    runs: dict[int, _Run] = {}
-    solve_times: list[float] = []
-    decisions: list[Decision] = []
 
-    def decide(i: int, run: _Run, pos: np.ndarray, positions, velocities, step: int) -> None:
-        left = delta - run.spent if budget == "remaining" else delta
-        if left <= 1e-9 * delta:
-            decisions.append(Decision(i, step, "skipped: the budget is spent", left, 0.0))
-            return
-        t0 = time.perf_counter()
-        now = observed_movers(scene, positions, velocities) if specs else None  # type: ignore[arg-type]
+    def replan(pos: np.ndarray, left: float, now: Movers | None) -> Replan:
         try:
-            result = plan_ira_movers(maze, min(left, delta), now, start=pos, goal=goal, n_waypoints=horizon,
-                                     explain=False, **options)
+            result = plan_ira_movers(maze, left, now, start=pos, goal=goal, n_waypoints=horizon, explain=False,
+                                     **options)
         except MazeError as err:  # the observed position, say, within the radius of a wall it has not touched
             result = IRAResult(f"error: {err}", None, None, [], math.nan, 0, 0.0, 0.0, float(left))
-        elapsed = time.perf_counter() - t0
-        solve_times.append(elapsed)
-        decisions.append(Decision(i, step, result.status, left, elapsed, result))
-        if result.success:
-            run.plan, run.made_at, run.risk = result.waypoints, step, result.allocation.sum(axis=1)
+        if not result.success:
+            return Replan(result.status, result=result)
+        return Replan(result.status, result.waypoints, result.allocation.sum(axis=1), result)
 
-    def act(idx, pos, theta, speed, step, movers=None):
-        if specs and movers is None:
-            raise ValueError("the receding-horizon IRA controller observes the movers: pass movers= to simulate")
-        if step == 0:
-            runs.clear()  # a new simulate call
-        out = np.zeros((len(idx), 2))
-        for k, i in enumerate(np.asarray(idx).tolist()):
-            run = runs.setdefault(i, _Run())
-            run.reached(step)
-            if step % replan_every == 0:
-                decide(i, run, pos[k], *((movers[0][k], movers[1][k]) if specs else (None, None)), step)
-            out[k] = run.action(pos[k], step)
-        return out
-
-    text = (f"receding-horizon IRA (Delta = {delta:g}, {budget} budget, {horizon} waypoints, re-solved every "
-            f"{replan_every} steps among {len(specs)} movers)")
-    return RecedingHorizonController(act, "point", "tracker", text, rollouts=None, sees_movers=True,
-                                     solve_times=solve_times, decisions=decisions)
+    n = 0 if movers is None else len(movers.specs)
+    return receding_controller(replan, delta, movers, replan_every=replan_every, budget=budget,
+                               description=f"receding-horizon IRA (Delta = {delta:g}, {budget} budget, {horizon} "
+                                           f"waypoints, re-solved every {replan_every} steps among {n} movers)")

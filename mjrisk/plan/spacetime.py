@@ -212,3 +212,52 @@ def _check(maze, positions: np.ndarray, risk: float, delta: float, goal, goal_ra
     if risk > delta:
         return NOT_CERTIFIED, f"the re-scored state risk among the movers {risk:.4g} is over Delta {delta:g}"
     return CERTIFIED, ""
+
+
+#: ``plan_spacetime``'s options that [`receding_horizon_spacetime`][mjrisk.plan.spacetime.receding_horizon_spacetime]
+#: passes on to every re-plan.
+RECEDING_OPTIONS = ("goal_radius", "sigma", "radius", "cells_per_step", "horizon")
+
+
+def receding_horizon_spacetime(maze, delta: float, movers, *, replan_every: int = 5, goal=None,
+                               budget: str = "remaining", **options):
+    """The space-time lattice in closed loop: a point-mass [`simulate`][mjrisk.plan.closed_loop.simulate]
+    controller that, for each execution, re-plans [`plan_spacetime`][mjrisk.plan.spacetime.plan_spacetime] every
+    ``replan_every`` steps from the execution's observed position and movers and tracks the plan's next state
+    ([`mjrisk.plan.receding`][]: the budget, what a failed re-plan does). A plan's shares of the budget are its
+    states' predicted risks. ``options``: ``plan_spacetime``'s `RECEDING_OPTIONS`, the same for every re-plan
+    (``horizon`` by default from each re-plan's route, to the goal: the lattice plans whole paths, so a horizon
+    too short for the route plans nothing). ``movers``: the scene's (placed, one copy), for their specs and map;
+    run ``simulate`` with the same ``goal_radius`` (1.2 by default).
+
+    Cost: one ``plan_spacetime`` per live execution per decision, about ``R T / replan_every`` for ``R``
+    executions of ``T`` steps; each one's wall time is logged (``solve_times``; ``decisions``)."""
+    from mjrisk.plan.receding import Replan, receding_controller
+    from mjrisk.sim.movers import Movers
+
+    unknown = sorted(set(options) - set(RECEDING_OPTIONS))
+    if unknown:
+        raise ValueError(f"{unknown[0]} is not an option of receding_horizon_spacetime (options: "
+                         f"{', '.join(RECEDING_OPTIONS)})")
+    if not isinstance(movers, Movers):
+        raise TypeError(f"movers must be a placed mjrisk.sim.movers.Movers, got {type(movers).__name__}")
+    maze, delta, *_ = checked(maze, delta, None, goal, options.get("goal_radius"),
+                              options.get("sigma", DEFAULT_SIGMA), options.get("radius", DEFAULT_RADIUS),
+                              options.get("cells_per_step", DEFAULT_CELLS_PER_STEP))
+    if movers.maze is None or not np.array_equal(movers.maze.walls, maze.walls):
+        raise ValueError("movers: placed on another map than the one planned on")
+    goal = maze.goal
+
+    def replan(pos: np.ndarray, left: float, now) -> Replan:
+        try:
+            found = plan_spacetime(maze, left, now, start=pos, goal=goal, **options)
+        except MazeError as err:  # the observed position, say, within the radius of a wall it has not touched
+            return Replan(f"error: {err}")
+        if not found.plan.certified:
+            return Replan(f"no plan: {found.plan.reason}", result=found)
+        return Replan("ok", found.plan.positions, found.plan.risks, found)
+
+    return receding_controller(replan, delta, movers, replan_every=replan_every, budget=budget,
+                               description=f"receding-horizon space-time lattice (Delta = {delta:g}, {budget} "
+                                           f"budget, re-planned every {replan_every} steps among "
+                                           f"{len(movers.specs)} movers)")
