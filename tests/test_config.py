@@ -68,7 +68,8 @@ def test_all_shipped_configs_are_tested():
         "two_rooms_dubins_swept", "one_obstacle_dual", "one_obstacle_swept_dual", "two_rooms_dubins_dual",
         "two_rooms_dubins_swept_dual", "two_rooms_dubins_swept_dual_warm", "random_maze_point",
         "one_obstacle_random_goal", "random_maze_dubins", "one_obstacle_random_goal_warm", "random_maze_point_movers",
-        "random_maze_point_all", "random_maze_point_all_mid", "random_maze_dubins_swept"}
+        "random_maze_point_all", "random_maze_point_all_mid", "random_maze_dubins_swept",
+        "random_maze_point_lofo_corridors", "random_maze_point_all_warm"}
 
 
 def test_the_all_families_config_is_the_map_conditioned_one_on_every_family():
@@ -85,6 +86,23 @@ def test_the_mid_size_all_families_config_is_the_all_families_one_at_8_to_16():
     every = TrainConfig.load(resolve_config("random_maze_point_all"))
     assert tuple(c.maze_size) == (8, 16) and c.threads == 1
     assert c.replace(maze_size=every.maze_size, threads=every.threads) == every
+
+
+def test_the_leave_corridors_out_config_is_the_shipped_recipe_without_corridors():
+    from mjrisk.sim.mazegen import FAMILIES
+
+    c = TrainConfig.load(resolve_config("random_maze_point_lofo_corridors"))
+    general = TrainConfig.load(resolve_config("random_maze_point"))
+    assert not general.maze_families and FAMILIES == ("rooms", "blocks", "corridors")  # the shipped one: the default
+    assert tuple(c.maze_families) == ("rooms", "blocks")
+    assert c.replace(maze_families=general.maze_families, threads=general.threads) == general
+
+
+def test_the_warm_all_families_config_starts_from_the_shipped_recipe_s_run():
+    c = TrainConfig.load(resolve_config("random_maze_point_all_warm"))
+    mid = TrainConfig.load(resolve_config("random_maze_point_all_mid"))
+    assert c.init_from == "random_maze_point-seed{seed}" and c.epochs == 400
+    assert c.replace(init_from=mid.init_from, epochs=mid.epochs) == mid
 
 
 def test_the_swept_car_config_is_the_map_conditioned_car_on_the_closed_loop_measure():
