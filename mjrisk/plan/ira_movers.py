@@ -285,6 +285,7 @@ def receding_horizon_ira(maze: Maze | str, delta: float, movers: Movers | None, 
         return Replan(result.status, result.waypoints, result.allocation.sum(axis=1), result)
 
     n = 0 if movers is None else len(movers.specs)
-    return receding_controller(replan, delta, movers, replan_every=replan_every, budget=budget,
-                               description=f"receding-horizon IRA (Delta = {delta:g}, {budget} budget, {horizon} "
-                                           f"waypoints, re-solved every {replan_every} steps among {n} movers)")
+    name = "receding-horizon IRA"
+    return receding_controller(replan, delta, movers, replan_every=replan_every, budget=budget, name=name,
+                               description=f"{name} (Delta = {delta:g}, {budget} budget, {horizon} waypoints, "
+                                           f"re-solved every {replan_every} steps among {n} movers)")

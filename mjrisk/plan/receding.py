@@ -132,12 +132,13 @@ def whole(value: object, name: str, low: int) -> int:
 
 
 def receding_controller(replan: Callable[[np.ndarray, float, Movers | None], Replan], delta: float,
-                        movers: Movers | None, *, replan_every: int, budget: str, description: str
+                        movers: Movers | None, *, replan_every: int, budget: str, name: str, description: str
                         ) -> RecedingHorizonController:
     """A point-mass controller that calls ``replan(position, budget, movers_now)`` for each execution every
     ``replan_every`` steps and tracks the plan it returns (the module docstring). ``movers``: the scene's (placed,
     one copy), for their specs and map (``None``: none; ``movers_now`` is then ``None``); ``budget``: one of
-    `BUDGETS`. A budget spent to ``1e-9 delta`` or less keeps the plan without re-planning."""
+    `BUDGETS`; ``name``: what the controller is called in its errors, ``description`` the controller's. A budget
+    spent to ``1e-9 delta`` or less keeps the plan without re-planning."""
     replan_every = whole(replan_every, "replan_every", 1)
     if budget not in BUDGETS:
         raise ValueError(f"budget must be one of {', '.join(BUDGETS)}, got {budget!r}")
@@ -162,8 +163,7 @@ def receding_controller(replan: Callable[[np.ndarray, float, Movers | None], Rep
 
     def act(idx, pos, theta, speed, step, movers=None):
         if specs and movers is None:
-            raise ValueError(f"the {description.split(' (')[0]} controller observes the movers: pass movers= to "
-                             "simulate")
+            raise ValueError(f"the {name} controller observes the movers: pass movers= to simulate")
         if step == 0:
             runs.clear()  # a new simulate call
         out = np.zeros((len(idx), 2))

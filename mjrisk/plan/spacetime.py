@@ -257,7 +257,7 @@ def receding_horizon_spacetime(maze, delta: float, movers, *, replan_every: int 
             return Replan(f"no plan: {found.plan.reason}", result=found)
         return Replan("ok", found.plan.positions, found.plan.risks, found)
 
-    return receding_controller(replan, delta, movers, replan_every=replan_every, budget=budget,
-                               description=f"receding-horizon space-time lattice (Delta = {delta:g}, {budget} "
-                                           f"budget, re-planned every {replan_every} steps among "
-                                           f"{len(movers.specs)} movers)")
+    name = "receding-horizon space-time lattice"
+    return receding_controller(replan, delta, movers, replan_every=replan_every, budget=budget, name=name,
+                               description=f"{name} (Delta = {delta:g}, {budget} budget, re-planned every "
+                                           f"{replan_every} steps among {len(movers.specs)} movers)")
