@@ -101,7 +101,7 @@ def test_the_leave_corridors_out_config_is_the_shipped_recipe_without_corridors(
 def test_the_warm_all_families_config_starts_from_the_shipped_recipe_s_run():
     c = TrainConfig.load(resolve_config("random_maze_point_all_warm"))
     mid = TrainConfig.load(resolve_config("random_maze_point_all_mid"))
-    assert c.init_from == "random_maze_point-seed{seed}" and c.epochs == 400
+    assert c.init_from == "random_maze_point-seed{seed}" and c.epochs == 300
     assert c.replace(init_from=mid.init_from, epochs=mid.epochs) == mid
 
 
