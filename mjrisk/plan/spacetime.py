@@ -51,6 +51,13 @@ class _SpaceTime:
             self.offsets.append((di, dj))
             masks.append(m)
         self.masks = np.stack(masks)
+        # Every move at once: the source of cell (i, j) under move k is flat entry gather[k, i, j] of the values
+        # padded by `pad` cells of inf on every side (a source off the grid is no source).
+        off = np.array(self.offsets)
+        self.pad = int(np.abs(off).max())
+        rows = np.arange(ni)[None, :, None] - off[:, 0, None, None] + self.pad  # (moves, ni, 1)
+        cols = np.arange(nj)[None, None, :] - off[:, 1, None, None] + self.pad  # (moves, 1, nj)
+        self.gather = (rows * (nj + 2 * self.pad) + cols).astype(np.intp)  # flat indices into the padded values
         self.move_length = np.array([math.hypot(di, dj) for di, dj in self.offsets]) * lat.spacing
         self.ij = ij
         with np.errstate(divide="ignore"):
@@ -86,18 +93,15 @@ class _SpaceTime:
         horizon = len(self.w)
         choice = np.zeros((horizon, ni, nj), dtype=np.int16)
         best, best_t, best_cell = np.inf, -1, None
-        step_cost = length_scale * self.lengths
+        step_cost = np.where(self.masks, length_scale * self.lengths, np.inf)  # inf: no such move into the cell
+        pad = self.pad
+        padded = np.full((ni + 2 * pad, nj + 2 * pad), np.inf)
+        inner, flat = padded[pad:pad + ni, pad:pad + nj], padded.ravel()
         for t in range(horizon):
-            new = np.full((ni, nj), np.inf)
-            pick = choice[t]
-            for k, (di, dj) in enumerate(self.offsets):
-                # cells (i, j) reached by move k from (i - di, j - dj)
-                src = value[max(0, -di): ni - max(0, di), max(0, -dj): nj - max(0, dj)]
-                dst = (slice(max(0, di), ni - max(0, -di)), slice(max(0, dj), nj - max(0, -dj)))
-                cand = np.where(self.masks[k][dst], src + step_cost[k][dst], np.inf)
-                better = cand < new[dst]
-                new[dst] = np.where(better, cand, new[dst])
-                pick[dst] = np.where(better, k, pick[dst])
+            inner[...] = value
+            cand = flat.take(self.gather) + step_cost  # (moves, ni, nj): each cell reached from each source
+            choice[t] = cand.argmin(axis=0)  # the first of equal moves, waiting first
+            new = cand.min(axis=0)
             new += lam * self.w[t] if lam else np.where(np.isfinite(self.w[t]), 0.0, np.inf)
             arrived = np.where(self.in_goal, new, np.inf)
             k = int(np.argmin(arrived))
