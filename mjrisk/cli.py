@@ -337,6 +337,7 @@ def _cmd_ira(args: argparse.Namespace) -> int:
             raise ValueError("--policy: IRA plans on the policy's own map; drop --env and --maze-map")
         planner = Planner.from_spec(args.policy)
         args.env, env_data = planner.env_id, {k: v for k, v in planner.env_kwargs.items() if k != "risk_noise_std"}
+        noise = {"risk_noise_std": float(planner.meta["risk_noise_std"])}  # IRA plans for the policy's noise
         if planner.map_conditioned:  # the map the policy plans on, never the env's placeholder
             maze = planner.maze
             env_data = {"maze_map": maze.to_ascii(), "start": maze.start, "goal": maze.goal}
@@ -360,6 +361,8 @@ def _cmd_ira(args: argparse.Namespace) -> int:
         if getattr(args, key) is not None:
             env_data[key] = tuple(getattr(args, key))
     env_data = env_kwargs(args.env, **env_data)  # a Maze-* id needs a map; a shipped one takes none
+    if args.policy is not None:
+        env_data |= noise
     print(f"IRA on {args.env}: solving MILPs (iterative risk allocation) for Delta {args.deltas}, {args.repeats} "
           "timed repeats each ...", file=sys.stderr)
     def progress(row: dict) -> None:
@@ -479,6 +482,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
         kwargs["max_episode_steps"] = args.steps
     if args.policy in POLICIES:
         args.env = args.env or "mjrisk/OneObstacle-Point-v0"
+        if args.maze_map is not None:  # a map without S / G takes its start and goal where the env is made
+            kwargs |= {key: tuple(getattr(args, key)) for key in ("start", "goal") if getattr(args, key) is not None}
         env = gym.make(args.env, **kwargs)
         policy = POLICIES[args.policy](env.unwrapped, seed=args.seed)
     else:

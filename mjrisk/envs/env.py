@@ -383,6 +383,11 @@ class MazeEnv(gym.Env):
                             movers=self.mover_shapes), None
 
     @property
+    def risk_noise_std(self) -> float:
+        """The position noise ``sigma`` of the immediate risk (``risk_noise_std=``)."""
+        return float(self._risk_noise_std)
+
+    @property
     def mover_shapes(self) -> tuple:
         """The shapes of the env's movers (``movers=``), in order; ``()`` for none."""
         return () if self._movers is None else self._movers.shapes

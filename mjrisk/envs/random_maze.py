@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from mjrisk.envs.env import MazeEnv
-from mjrisk.sim.maze import MAX_SIDE, Maze, as_maze
+from mjrisk.sim.maze import MAX_SIDE, MIN_SEPARATION, Maze, as_maze
 from mjrisk.sim.mazegen import ALL_FAMILIES, FAMILIES, random_maze
 from mjrisk.sim.perception import DEFAULT_LOOKAHEAD, DEFAULT_RANGE, DEFAULT_RAYS, Lidar, Route
 from mjrisk.sim.scene import WALL_HEIGHT
@@ -159,7 +159,8 @@ class RandomMazeEnv(MazeEnv):
         else:
             size = tuple(int(self.np_random.integers(self.maze_size[0], self.maze_size[1] + 1)) for _ in range(2))
             family = self.maze_families[int(self.np_random.integers(len(self.maze_families)))]
-            maze, own = random_maze(size, family, self.np_random, radius=self._radius), False
+            apart = max(self.goal_radius, MIN_SEPARATION)  # as MazeEnv draws goals: never within reach of the start
+            maze, own = random_maze(size, family, self.np_random, radius=self._radius, min_separation=apart), False
         self._use(maze)
         self._drawn = not own  # one region by construction (mjrisk.sim.mazegen): nothing to check at the reset
         if not (own and self.random_start):

@@ -145,15 +145,17 @@ def _rng(seed: int, delta: float, stream: int = 0) -> np.random.Generator:
 
 
 def closed_loop_scores(env, make_controller, start, sigma: float, rollouts: int, seed: int, delta: float, *,
-                       max_steps: int = 100):
+                       max_steps: int = 100, maze=None, goal=None):
     """The closed-loop risk (swept, the figure reported) and, from the same noise seed, rollouts tested at the
     reached states only (``risk_closed_loop_states``, what the paper-way risk measures): their gap is the
     touches between states. ``make_controller()`` gives a fresh controller for each; each execution runs for at
-    most ``max_steps``."""
-    kw = {"start": start, "goal": env.goal, "goal_radius": env.goal_radius, "sigma": sigma,
-          "vehicle": env.vehicle.name, "radius": env.scene.radius, "rollouts": rollouts, "max_steps": max_steps}
-    out = closed_loop_risk(env.maze, make_controller(), rng=_rng(seed, delta, 1), **kw)
-    states = closed_loop_risk(env.maze, make_controller(), swept=False, rng=_rng(seed, delta, 1), **kw)
+    most ``max_steps``, on ``maze`` to ``goal`` (default: the env's), with the env's goal radius and vehicle."""
+    maze = env.maze if maze is None else maze
+    kw = {"start": start, "goal": env.goal if goal is None else goal, "goal_radius": env.goal_radius,
+          "sigma": sigma, "vehicle": env.vehicle.name, "radius": env.scene.radius, "rollouts": rollouts,
+          "max_steps": max_steps}
+    out = closed_loop_risk(maze, make_controller(), rng=_rng(seed, delta, 1), **kw)
+    states = closed_loop_risk(maze, make_controller(), swept=False, rng=_rng(seed, delta, 1), **kw)
     return out | {"risk_closed_loop_states": states["risk_closed_loop"]}
 
 
@@ -174,7 +176,9 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
     `mjrisk.Planner.plan`. The
     closed loop executes the plan as its certificate speaks of it (`mjrisk.Planner.executor`: the policy
     conditioned on the plan's ``conditioned_delta``, or a tracker of a sampled plan's path), with noise from
-    other streams than the certification's, so a certified plan is scored on fresh rollouts. ``on_row(row)`` is
+    other streams than the certification's, so a certified plan is scored on fresh rollouts: ``seed`` and
+    ``rollouts`` are the scoring's; the certificate is `mjrisk.Planner.plan`'s with its own defaults (seed 0, 500
+    executions). ``on_row(row)`` is
     called as each bound's row is done (progress).
     """
 
@@ -207,19 +211,30 @@ def evaluate_policy(planner, deltas: Sequence[float], *, repeats: int = 20, roll
 
 
 def evaluate_ira(env_id: str, deltas: Sequence[float], *, repeats: int = 20, rollouts: int = 500, seed: int = 0,
-                 sigma: float = 0.5, env_kwargs: dict | None = None, on_row=None,
+                 sigma: float | None = None, env_kwargs: dict | None = None, on_row=None,
                  **ira_kwargs) -> list[dict[str, float]]:
     """Score IRA at each bound with the same scorer; its waypoints are also checked densely along each segment,
-    and its closed-loop risk uses a tracker that steers to the next waypoint each step. ``env_kwargs``: the map
-    of a ``mjrisk/Maze-*-v0`` id (``maze_map``, ``start``, ``goal``). ``on_row(row)`` is called as each bound's
-    row is done (progress)."""
+    and its closed-loop risk uses a tracker that steers to the next waypoint each step, each execution as long
+    as the map's planning horizon (`mjrisk.plan.routes.planning_horizon`, 100 on the shipped maps) or the plan's
+    waypoints and 20 steps more, whichever is longer. ``env_kwargs``: the map of a ``mjrisk/Maze-*-v0`` id
+    (``maze_map``, ``start``, ``goal``) and the env's other keywords; ``sigma`` (default: the env's
+    ``risk_noise_std``) is the noise IRA plans for and every score uses: a ``sigma`` other than the env's is a
+    ``ValueError``. ``on_row(row)`` is called as each bound's row is done (progress)."""
     import gymnasium as gym
 
     from mjrisk.plan.ira import plan_ira
+    from mjrisk.plan.routes import planning_horizon
+    from mjrisk.plan.tracked import EXTRA_STEPS
 
     env = gym.make(env_id, **(env_kwargs or {})).unwrapped
     if env.vehicle.name != "point":
         raise ValueError(f"IRA plans for the point mass only, not {env_id}")
+    if sigma is None:
+        sigma = env.risk_noise_std
+    elif float(sigma) != env.risk_noise_std:
+        raise ValueError(f"sigma {sigma!r} is not the env's risk_noise_std {env.risk_noise_std!r}: IRA would plan "
+                         "and be scored at another noise than the env's risk (give risk_noise_std in env_kwargs)")
+    horizon = planning_horizon(env.maze)
     rows = []
     for d in deltas:
         rng = _rng(seed, d)
@@ -238,7 +253,8 @@ def evaluate_ira(env_id: str, deltas: Sequence[float], *, repeats: int = 20, rol
         row["segments_clear"] = float(not env.maze.disc_collides(dense, env.scene.radius).any())
         row["plan_time_s"] = median_time(lambda d=d, kw=kwargs: plan_ira(env.maze, float(d), **kw), repeats)
 
-        row.update(closed_loop_scores(env, lambda wp=wp: waypoint_tracker(wp), wp[0], sigma, rollouts, seed, d))
+        row.update(closed_loop_scores(env, lambda wp=wp: waypoint_tracker(wp), wp[0], sigma, rollouts, seed, d,
+                                      max_steps=max(horizon, len(wp) - 1 + EXTRA_STEPS)))
         rows.append(row)
         if on_row is not None:
             on_row(row)

@@ -1,6 +1,6 @@
 """Distance against risk for every planner, over a range of bounds: the data of the frontier figure.
 
-For each bound Delta, each planner's plan from the scene's fixed start is scored with one scorer: the fair
+For each bound Delta, each planner's plan on one scene (a map, a start and a goal) is scored with one scorer: the fair
 distance (`mjrisk.plan.paths.distance_to_goal`), the exact paper-way state risk, and the closed-loop risk
 (`mjrisk.Planner.executor`: the policy conditioned on the plan's Delta' in the loop, or a waypoint tracker
 for sampled plans and for IRA's and the reference planner's paths; noise from the evaluator's streams). The
@@ -19,18 +19,41 @@ from typing import Any
 
 import numpy as np
 
-from mjrisk.experiments.evaluation import closed_loop_scores, score_in_env
+from mjrisk.experiments.evaluation import closed_loop_scores, score_path
 from mjrisk.plan.closed_loop import waypoint_tracker
+from mjrisk.sim.maze import as_maze
 
 CERTIFY = {"raw": None, "certified (state)": "state", "certified (closed loop)": "closed_loop"}
 
 
-def _row(env, positions, sigma, make_controller, start, *, rollouts, seed, delta, **fields) -> dict[str, Any]:
-    score = score_in_env(env, positions, sigma=sigma)
-    loop = closed_loop_scores(env, make_controller, start, sigma, rollouts, seed, delta)
+def _row(scene: dict, positions, sigma, make_controller, *, rollouts, seed, delta, **fields) -> dict[str, Any]:
+    score = score_path(scene["maze"], positions, goal=scene["goal"], goal_radius=scene["goal_radius"], sigma=sigma,
+                       radius=scene["env"].scene.radius)
+    loop = closed_loop_scores(scene["env"], make_controller, scene["maze"].start, sigma, rollouts, seed, delta,
+                              max_steps=scene["max_steps"], maze=scene["maze"], goal=scene["goal"])
     return {**fields, "seed": seed, "delta": float(delta), "distance": score["distance"], "success": score["success"],
             "risk_state": score["risk"], "risk_closed_loop": loop["risk_closed_loop"],
             "risk_closed_loop_se": loop["risk_closed_loop_se"]}
+
+
+def _scene(env, first, plan_options: dict[str, Any]) -> dict:
+    """The table's one scene: the first planner's planning map with the start and goal ``plan_options`` give (the
+    map's own where not), the env's goal radius and vehicle, and the executions' step limit: ``plan_options``'
+    ``max_steps``, else the planner's horizon on that map (`mjrisk.Planner.horizon`: 100 on the shipped maps)."""
+    maze = as_maze(first.maze, "maze", start=plan_options.get("start"), goal=plan_options.get("goal"))
+    steps = plan_options.get("max_steps") or first.horizon(maze.start, maze.goal)
+    return {"env": env, "maze": maze, "goal": tuple(maze.goal), "goal_radius": env.goal_radius,
+            "max_steps": int(steps)}
+
+
+def _same_scene(plan, scene: dict, name: str) -> None:
+    """A plan of the table is of its scene (one answer, one map): its map's walls, its start and its goal."""
+    maze = plan.maze if plan.maze is not None else scene["maze"]
+    if not (np.array_equal(maze.walls, scene["maze"].walls) and np.allclose(plan.positions[0], scene["maze"].start)
+            and np.allclose(plan.goal, scene["goal"])):
+        raise ValueError(f"tradeoff_rows: {name}'s plan is of another map, start or goal than the table's (the first "
+                         f"planner's map {scene['maze'].name!r} from {scene['maze'].start} to {scene['goal']}): give "
+                         "every planner the same map, and the start and goal by plan_options")
 
 
 def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float], *, rollouts: int = 500,
@@ -41,7 +64,11 @@ def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float],
 
     ``groups`` maps a name to its runs' planners (one per seed). IRA and the reference planner run only where
     the vehicle is the point mass (and ``ira`` / ``reference`` are set). ``plan_options`` go to every
-    `mjrisk.Planner.plan` call (e.g. ``max_rollouts``).
+    `mjrisk.Planner.plan` call (e.g. ``max_rollouts``). One scene for every row: the first planner's planning map
+    ([`maze`][mjrisk.Planner.maze]) from the start to the goal of ``plan_options`` (the map's own by default),
+    where IRA and the reference planner plan too and every plan is scored, its executions as long as
+    ``plan_options``' ``max_steps`` or the planner's horizon there; a planner whose plan is of another map, start
+    or goal is a ``ValueError``.
     """
     import gymnasium as gym
 
@@ -49,6 +76,8 @@ def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float],
     first = next(iter(groups.values()))[0]
     sigma = float(first.meta["risk_noise_std"])
     point = env.vehicle.name == "point"
+    scene = _scene(env, first, dict(plan_options or {}))
+    maze = scene["maze"]
     rows: list[dict[str, Any]] = []
     for d in deltas:
         warm = []
@@ -56,13 +85,14 @@ def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float],
             for seed, planner in enumerate(planners):
                 for variant, certify in CERTIFY.items():
                     plan = planner.plan(delta=float(d), certify=certify, **(plan_options or {}))
+                    _same_scene(plan, scene, f"{name} (seed {seed})")
                     if certify == "state" and plan.certified:
                         warm.append(plan.positions)
 
                     def make(plan=plan, p=planner):
                         return p.executor(plan, rollouts=rollouts)
 
-                    rows.append(_row(env, plan.positions, sigma, make, env.maze.start, rollouts=rollouts, seed=seed,
+                    rows.append(_row(scene, plan.positions, sigma, make, rollouts=rollouts, seed=seed,
                                      delta=d, planner=f"{name}, {variant}", status=plan.status,
                                      conditioned_delta=plan.conditioned_delta))
         if not point:
@@ -70,21 +100,21 @@ def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float],
         if ira:
             from mjrisk.plan.ira import plan_ira
 
-            result = plan_ira(env.maze, float(d), sigma=sigma, radius=env.scene.radius, goal_radius=env.goal_radius)
+            result = plan_ira(maze, float(d), sigma=sigma, radius=env.scene.radius, goal_radius=env.goal_radius)
             if result.success:
                 warm.append(result.waypoints)
-                rows.append(_row(env, result.waypoints, sigma, lambda wp=result.waypoints: waypoint_tracker(wp),
-                                 env.maze.start, rollouts=rollouts, seed=0, delta=d, planner="IRA",
-                                 status=result.status, conditioned_delta=float("nan")))
+                rows.append(_row(scene, result.waypoints, sigma, lambda wp=result.waypoints: waypoint_tracker(wp),
+                                 rollouts=rollouts, seed=0, delta=d, planner="IRA", status=result.status,
+                                 conditioned_delta=float("nan")))
         if reference and warm:
             from mjrisk.plan.frontier import plan_reference
 
-            ref = plan_reference(env.maze, float(d), warm, goal=env.goal, goal_radius=env.goal_radius, sigma=sigma,
+            ref = plan_reference(maze, float(d), warm, goal=scene["goal"], goal_radius=env.goal_radius, sigma=sigma,
                                  radius=env.scene.radius)
             if ref.success:
-                rows.append(_row(env, ref.positions, sigma, lambda wp=ref.positions: waypoint_tracker(wp),
-                                 env.maze.start, rollouts=rollouts, seed=0, delta=d, planner="reference (state)",
-                                 status="checked", conditioned_delta=float("nan")))
+                rows.append(_row(scene, ref.positions, sigma, lambda wp=ref.positions: waypoint_tracker(wp),
+                                 rollouts=rollouts, seed=0, delta=d, planner="reference (state)", status="checked",
+                                 conditioned_delta=float("nan")))
     return rows
 
 

@@ -430,7 +430,8 @@ class Planner:
         mover's motion from its model for each execution, touches of walls and movers during each step counted;
         the ``"state"`` certificate scores each state of the plan at its time against the movers' predicted
         distributions ([`predict`][mjrisk.sim.movers.Movers.predict]: isotropic Gaussians that ignore walls, so the
-        closed loop is the stronger promise), for a plan executed on its clock; it draws no sampled plans.
+        closed loop is the stronger promise), for a plan executed on its clock; it draws no sampled plans (nor the
+        batch's plans above ``delta``): the search's tries alone.
 
         ``maze``: for a map-conditioned policy ([`map_conditioned`][], trained on ``mjrisk/RandomMaze-*-v0``), the
         map to plan on (a [`Maze`][mjrisk.sim.maze.Maze] or ASCII text), with its own start and goal unless ``start``
@@ -546,7 +547,8 @@ class Planner:
             path, trial, status = paths[delta], found.trials[0], NOT_CERTIFIED
         sampled = False
         above = delta + (ceiling - delta) * np.linspace(0.0, 1.0, MEAN_LEVELS_ABOVE + 1)[1:] ** 2 \
-            if certify == "state" and ceiling > delta and found.trials[0].passes(delta) else np.empty(0)
+            if certify == "state" and ceiling > delta and found.trials[0].passes(delta) and movers is None \
+            else np.empty(0)  # the batch is rolled out without movers: among them the search's tries alone
         if certify == "state" and (samples or len(above)):
             shortest = distance_to_goal(path["positions"], path["goal"], path["goal_radius"]) if found.certified \
                 else np.inf
