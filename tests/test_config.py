@@ -69,7 +69,8 @@ def test_all_shipped_configs_are_tested():
         "two_rooms_dubins_swept_dual", "two_rooms_dubins_swept_dual_warm", "random_maze_point",
         "one_obstacle_random_goal", "random_maze_dubins", "one_obstacle_random_goal_warm", "random_maze_point_movers",
         "random_maze_point_all", "random_maze_point_all_mid", "random_maze_dubins_swept",
-        "random_maze_point_lofo_corridors", "random_maze_point_all_warm"}
+        "random_maze_point_lofo_corridors", "random_maze_point_all_warm", "random_maze_point_all_small",
+        "random_maze_point_lofo_rooms"}
 
 
 def test_the_all_families_config_is_the_map_conditioned_one_on_every_family():
@@ -96,6 +97,21 @@ def test_the_leave_corridors_out_config_is_the_shipped_recipe_without_corridors(
     assert not general.maze_families and FAMILIES == ("rooms", "blocks", "corridors")  # the shipped one: the default
     assert tuple(c.maze_families) == ("rooms", "blocks")
     assert c.replace(maze_families=general.maze_families, threads=general.threads) == general
+
+
+def test_the_leave_rooms_out_config_is_the_leave_corridors_out_one_on_blocks_and_corridors():
+    c = TrainConfig.load(resolve_config("random_maze_point_lofo_rooms"))
+    other = TrainConfig.load(resolve_config("random_maze_point_lofo_corridors"))
+    assert tuple(c.maze_families) == ("blocks", "corridors")
+    assert c.replace(maze_families=other.maze_families) == other
+
+
+def test_the_small_all_families_config_is_the_mid_one_at_the_shipped_sizes():
+    c = TrainConfig.load(resolve_config("random_maze_point_all_small"))
+    mid = TrainConfig.load(resolve_config("random_maze_point_all_mid"))
+    general = TrainConfig.load(resolve_config("random_maze_point"))
+    assert tuple(c.maze_size) == tuple(general.maze_size) == (8, 12)
+    assert c.replace(maze_size=mid.maze_size) == mid
 
 
 def test_the_warm_all_families_config_starts_from_the_shipped_recipe_s_run():
