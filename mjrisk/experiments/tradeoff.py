@@ -27,10 +27,11 @@ CERTIFY = {"raw": None, "certified (state)": "state", "certified (closed loop)":
 
 
 def _row(scene: dict, positions, sigma, make_controller, *, rollouts, seed, delta, **fields) -> dict[str, Any]:
-    score = score_path(scene["maze"], positions, goal=scene["goal"], goal_radius=scene["goal_radius"], sigma=sigma,
-                       radius=scene["env"].scene.radius)
-    loop = closed_loop_scores(scene["env"], make_controller, scene["maze"].start, sigma, rollouts, seed, delta,
-                              max_steps=scene["max_steps"], maze=scene["maze"], goal=scene["goal"])
+    env, maze = scene["env"], scene["maze"]
+    score = score_path(maze, positions, goal=maze.goal, goal_radius=env.goal_radius, sigma=sigma,
+                       radius=env.scene.radius)
+    loop = closed_loop_scores(env, make_controller, maze.start, sigma, rollouts, seed, delta,
+                              max_steps=scene["max_steps"], maze=maze, goal=maze.goal)
     return {**fields, "seed": seed, "delta": float(delta), "distance": score["distance"], "success": score["success"],
             "risk_state": score["risk"], "risk_closed_loop": loop["risk_closed_loop"],
             "risk_closed_loop_se": loop["risk_closed_loop_se"]}
@@ -38,22 +39,22 @@ def _row(scene: dict, positions, sigma, make_controller, *, rollouts, seed, delt
 
 def _scene(env, first, plan_options: dict[str, Any]) -> dict:
     """The table's one scene: the first planner's planning map with the start and goal ``plan_options`` give (the
-    map's own where not), the env's goal radius and vehicle, and the executions' step limit: ``plan_options``'
+    map's own where not), the env (its goal radius and vehicle), and the executions' step limit: ``plan_options``'
     ``max_steps``, else the planner's horizon on that map (`mjrisk.Planner.horizon`: 100 on the shipped maps)."""
     maze = as_maze(first.maze, "maze", start=plan_options.get("start"), goal=plan_options.get("goal"))
     steps = plan_options.get("max_steps") or first.horizon(maze.start, maze.goal)
-    return {"env": env, "maze": maze, "goal": tuple(maze.goal), "goal_radius": env.goal_radius,
-            "max_steps": int(steps)}
+    return {"env": env, "maze": maze, "max_steps": int(steps)}
 
 
 def _same_scene(plan, scene: dict, name: str) -> None:
     """A plan of the table is of its scene (one answer, one map): its map's walls, its start and its goal."""
-    maze = plan.maze if plan.maze is not None else scene["maze"]
-    if not (np.array_equal(maze.walls, scene["maze"].walls) and np.allclose(plan.positions[0], scene["maze"].start)
-            and np.allclose(plan.goal, scene["goal"])):
+    table = scene["maze"]
+    maze = plan.maze if plan.maze is not None else table
+    if not (np.array_equal(maze.walls, table.walls) and np.allclose(plan.positions[0], table.start)
+            and np.allclose(plan.goal, table.goal)):
         raise ValueError(f"tradeoff_rows: {name}'s plan is of another map, start or goal than the table's (the first "
-                         f"planner's map {scene['maze'].name!r} from {scene['maze'].start} to {scene['goal']}): give "
-                         "every planner the same map, and the start and goal by plan_options")
+                         f"planner's map {table.name!r} from {table.start} to {table.goal}): give every planner the "
+                         "same map, and the start and goal by plan_options")
 
 
 def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float], *, rollouts: int = 500,
@@ -109,7 +110,7 @@ def tradeoff_rows(env_id: str, groups: dict[str, list], deltas: Sequence[float],
         if reference and warm:
             from mjrisk.plan.frontier import plan_reference
 
-            ref = plan_reference(maze, float(d), warm, goal=scene["goal"], goal_radius=env.goal_radius, sigma=sigma,
+            ref = plan_reference(maze, float(d), warm, goal=maze.goal, goal_radius=env.goal_radius, sigma=sigma,
                                  radius=env.scene.radius)
             if ref.success:
                 rows.append(_row(scene, ref.positions, sigma, lambda wp=ref.positions: waypoint_tracker(wp),
